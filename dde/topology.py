@@ -1,0 +1,440 @@
+"""Combinatorics of triangle meshes, vectorized with numpy and scipy.sparse.
+
+Conventions
+-----------
+``F`` is an ``(m, 3)`` integer array of vertex indices.  Half-edge ``h = 3*f + p``
+goes from ``F[f, p]`` to ``F[f, (p + 1) % 3]``; its successor inside the face
+is ``3*f + (p + 1) % 3``.  A *boundary* half-edge has no twin.
+
+Every function here works on arrays only (no Open3D) and has no Python loop
+over vertices, edges or faces: loops run over fan depth or list-ranking
+rounds, which are logarithmic or bounded by the vertex valence.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .errors import TopologyError
+
+
+def halfedges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Source and destination vertex of every half-edge.
+
+    Returns
+    -------
+    src, dst : (3m,) int arrays, half-edge ``3*f + p`` is ``F[f,p] -> F[f,(p+1)%3]``.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    src = F.reshape(-1)
+    dst = F[:, [1, 2, 0]].reshape(-1)
+    return src, dst
+
+
+def next_halfedge(h: np.ndarray) -> np.ndarray:
+    """Successor of half-edge ``h`` inside its face."""
+    return 3 * (h // 3) + (h % 3 + 1) % 3
+
+
+def twins(F: np.ndarray, n_vertices: int | None = None) -> np.ndarray:
+    """Twin of every half-edge, ``-1`` where there is none.
+
+    A half-edge ``a -> b`` is paired with the half-edge ``b -> a``.  Where a
+    directed half-edge occurs more than once (inconsistent orientation or a
+    non-manifold edge), :class:`TopologyError` is raised: call
+    :func:`edge_face_counts` first to diagnose such meshes.
+    """
+    src, dst = halfedges(F)
+    n = int(n_vertices if n_vertices is not None else (F.max() + 1 if F.size else 0))
+    key = src * n + dst
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    if skey.size and np.any(skey[1:] == skey[:-1]):
+        raise TopologyError(
+            "a directed edge is used by two faces (inconsistent orientation or non-manifold edge)")
+    rev = dst * n + src
+    pos = np.searchsorted(skey, rev)
+    pos_c = np.minimum(pos, max(skey.size - 1, 0))
+    found = (pos < skey.size) & (skey[pos_c] == rev) if skey.size else np.zeros(0, bool)
+    tw = np.full(src.shape[0], -1, dtype=np.int64)
+    tw[found] = order[pos_c[found]]
+    return tw
+
+
+def unique_edges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Undirected edges and how many faces use each.
+
+    Returns
+    -------
+    E : (k, 2) int array, sorted vertex pairs ``E[:,0] < E[:,1]``.
+    counts : (k,) int array, number of faces using each edge.
+    he_edge : (3m,) int array, the undirected edge of every half-edge.
+    """
+    src, dst = halfedges(F)
+    a = np.minimum(src, dst)
+    b = np.maximum(src, dst)
+    E, inv, counts = np.unique(np.stack([a, b], 1), axis=0, return_inverse=True, return_counts=True)
+    return E, counts, inv.reshape(-1)
+
+
+def edge_face_counts(F: np.ndarray) -> dict:
+    """Counts that describe how manifold a mesh is.
+
+    Returns a dict with ``boundary_edges`` (used by one face), ``interior_edges`` (two
+    faces with opposite orientation), ``non_manifold_edges`` (three or more faces) and
+    ``misoriented_edges`` (two faces that traverse the edge in the same direction).
+    """
+    E, counts, he_edge = unique_edges(F)
+    src, _ = halfedges(F)
+    # an edge with 2 faces is well oriented iff its two half-edges start at different vertices
+    two = counts == 2
+    first_src = np.full(E.shape[0], -1, dtype=np.int64)
+    order = np.argsort(he_edge, kind="stable")
+    starts = np.r_[0, np.cumsum(counts)[:-1]]
+    first_src = src[order[starts]]
+    second_src = src[order[np.minimum(starts + 1, order.size - 1)]]
+    mis = two & (first_src == second_src)
+    return {
+        "edges": int(E.shape[0]),
+        "boundary_edges": int(np.sum(counts == 1)),
+        "interior_edges": int(np.sum(two & ~mis)),
+        "non_manifold_edges": int(np.sum(counts > 2)),
+        "misoriented_edges": int(np.sum(mis)),
+    }
+
+
+def is_edge_manifold(F: np.ndarray) -> bool:
+    """True when every edge has one or two faces and the orientation is consistent."""
+    if len(F) == 0:
+        return True
+    c = edge_face_counts(F)
+    return c["non_manifold_edges"] == 0 and c["misoriented_edges"] == 0
+
+
+@dataclass(frozen=True)
+class EdgeStencils:
+    """The interior edges of a mesh with the two triangles around each.
+
+    For edge ``e``, ``T = faces[e,0]`` holds the half-edge ``i -> j`` and
+    ``T' = faces[e,1]`` holds ``j -> i``; ``k`` and ``l`` are the vertices opposite
+    the edge in ``T`` and ``T'`` (paper, Figure 5).
+    """
+
+    ijkl: np.ndarray   # (E, 4) int: i, j, k, l
+    faces: np.ndarray  # (E, 2) int: T, T'
+    corner: np.ndarray  # (E, 2) int: local index p in T of i, and in T' of j
+
+
+def interior_edge_stencils(F: np.ndarray, n_vertices: int | None = None) -> EdgeStencils:
+    """Interior edges (two faces, consistent orientation) as 4-vertex stencils."""
+    F = np.asarray(F, dtype=np.int64)
+    tw = twins(F, n_vertices)
+    h = np.nonzero(tw > np.arange(tw.size))[0]  # each interior edge once
+    t = tw[h]
+    fT, pT = h // 3, h % 3
+    fU, pU = t // 3, t % 3
+    i = F[fT, pT]
+    j = F[fT, (pT + 1) % 3]
+    k = F[fT, (pT + 2) % 3]
+    l = F[fU, (pU + 2) % 3]
+    return EdgeStencils(
+        ijkl=np.stack([i, j, k, l], 1),
+        faces=np.stack([fT, fU], 1),
+        corner=np.stack([pT, pU], 1),
+    )
+
+
+@dataclass(frozen=True)
+class BoundaryLoop:
+    """One closed boundary curve, its vertices in the order of the faces' orientation
+    (the faces are on the left, the hole on the right)."""
+
+    vertices: np.ndarray   # (L,) int, may repeat a vertex for a figure-eight loop
+    halfedges: np.ndarray  # (L,) int, half-edge vertices[t] -> vertices[t+1]
+
+
+def boundary_loops(F: np.ndarray, n_vertices: int | None = None) -> list[BoundaryLoop]:
+    """All boundary loops, robust to pinched (non-manifold) vertices.
+
+    At a vertex where several boundary loops meet (a pinched vertex, where two
+    fans of faces touch in one point), the outgoing edge is chosen by walking
+    around the vertex inside the fan of the incoming edge, so a pinched vertex
+    neither merges two loops into one nor splits one loop into several (libigl's
+    ``boundary_loop_all`` over-counts there).
+
+    Loops are sorted by decreasing number of edges, ties by smallest vertex index.
+
+    Raises
+    ------
+    TopologyError
+        if the mesh has non-manifold or misoriented edges (clean it first).
+    """
+    F = np.asarray(F, dtype=np.int64)
+    if F.shape[0] == 0:
+        return []
+    tw = twins(F, n_vertices)
+    bh = np.nonzero(tw < 0)[0]
+    if bh.size == 0:
+        return []
+    src, dst = halfedges(F)
+    # fan walk: succ(i->j) = first boundary half-edge leaving j, rotating from i->j's face
+    cur = next_halfedge(bh)
+    active = np.ones(bh.size, dtype=bool)
+    for _ in range(F.shape[0] + 1):
+        t = tw[cur]
+        active = t >= 0
+        if not active.any():
+            break
+        cur = np.where(active, next_halfedge(np.where(active, t, 0)), cur)
+    else:  # pragma: no cover - a walk cannot be longer than the number of faces
+        raise TopologyError("boundary walk did not terminate (corrupt connectivity)")
+    loc = np.full(tw.size, -1, dtype=np.int64)
+    loc[bh] = np.arange(bh.size)
+    succ = loc[cur]
+    if np.any(succ < 0):
+        raise TopologyError("boundary walk left the boundary (corrupt connectivity)")
+    nb = bh.size
+    pred = np.empty(nb, dtype=np.int64)
+    pred[succ] = np.arange(nb)
+    g = sp.csr_matrix((np.ones(nb), (np.arange(nb), succ)), shape=(nb, nb))
+    ncomp, lab = connected_components(g, directed=True, connection="weak")
+    rep = np.full(ncomp, nb, dtype=np.int64)
+    np.minimum.at(rep, lab, np.arange(nb))
+    is_rep = np.zeros(nb, dtype=bool)
+    is_rep[rep] = True
+    # Wyllie list ranking: distance of every element from its loop's representative
+    p = np.where(is_rep, np.arange(nb), pred)
+    d = np.where(is_rep, 0, 1).astype(np.int64)
+    for _ in range(int(np.ceil(np.log2(nb + 1))) + 1):
+        d = d + d[p]  # a representative points to itself with d = 0
+        p = p[p]
+    order = np.lexsort((d, lab))
+    lab_sorted = lab[order]
+    cuts = np.nonzero(np.diff(lab_sorted))[0] + 1
+    loops = []
+    for chunk in np.split(order, cuts):  # one iteration per loop
+        he = bh[chunk]
+        loops.append(BoundaryLoop(vertices=src[he], halfedges=he))
+    loops.sort(key=lambda L: (-L.vertices.size, int(L.vertices.min())))
+    return loops
+
+
+def face_components(F: np.ndarray, n_vertices: int | None = None) -> tuple[int, np.ndarray]:
+    """Edge-connected components of the faces.
+
+    Returns ``(count, labels)`` with ``labels`` an ``(m,)`` int array.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    m = F.shape[0]
+    if m == 0:
+        return 0, np.zeros(0, dtype=np.int64)
+    E, counts, he_edge = unique_edges(F)
+    f = np.arange(3 * m) // 3
+    # faces sharing an edge: connect every half-edge's face to the edge node
+    g = sp.csr_matrix((np.ones(3 * m), (f, he_edge)), shape=(m, E.shape[0]))
+    adj = (g @ g.T).tocsr()
+    n, lab = connected_components(adj, directed=False)
+    return int(n), lab.astype(np.int64)
+
+
+def vertex_fans(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """Split the corners of every vertex into fans (edge-connected umbrellas).
+
+    Two corners of the same vertex belong to one fan when their faces share an
+    edge incident to that vertex.  A manifold vertex has one fan; a pinched
+    vertex has two or more.
+
+    Returns
+    -------
+    fan : (3m,) int array, fan id of corner ``3*f + p`` (a corner is ``F[f,p]``).
+    fan_vertex : (n_fans,) int array, the vertex of each fan.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    m = F.shape[0]
+    tw = twins(F, n_vertices)
+    h = np.arange(3 * m)
+    # corner at the source of half-edge h is corner h. Its twin t = (dst -> src):
+    # the corner of src in t's face is next(t).
+    has = tw >= 0
+    a = h[has]
+    b = next_halfedge(tw[has])
+    g = sp.csr_matrix((np.ones(a.size), (a, b)), shape=(3 * m, 3 * m))
+    nf, fan = connected_components(g, directed=False)
+    fan_vertex = np.zeros(nf, dtype=np.int64)
+    fan_vertex[fan] = F.reshape(-1)
+    return fan.astype(np.int64), fan_vertex
+
+
+def split_pinched_vertices(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """Give every fan of a pinched vertex its own vertex.
+
+    Returns
+    -------
+    F2 : (m, 3) int array over the new vertices.
+    origin : (n2,) int array, the original vertex of every new vertex; the first
+        ``n_vertices`` entries are the identity (unreferenced vertices kept).
+    """
+    F = np.asarray(F, dtype=np.int64)
+    if F.shape[0] == 0:
+        return F.copy(), np.arange(n_vertices)
+    fan, fan_vertex = vertex_fans(F, n_vertices)
+    nf = fan_vertex.size
+    # the first fan of each vertex (smallest fan id) keeps the vertex index
+    first = np.full(n_vertices, nf, dtype=np.int64)
+    np.minimum.at(first, fan_vertex, np.arange(nf))
+    extra = np.nonzero(first[fan_vertex] != np.arange(nf))[0]
+    new_id = fan_vertex.copy()
+    new_id[extra] = n_vertices + np.arange(extra.size)
+    F2 = new_id[fan].reshape(-1, 3)
+    origin = np.concatenate([np.arange(n_vertices), fan_vertex[extra]])
+    return F2, origin
+
+
+def count_pinched_vertices(F: np.ndarray, n_vertices: int) -> int:
+    """Number of vertices with more than one fan."""
+    if len(F) == 0:
+        return 0
+    _, fan_vertex = vertex_fans(F, n_vertices)
+    return int(np.sum(np.bincount(fan_vertex, minlength=n_vertices) > 1))
+
+
+def vertex_face_incidence(F: np.ndarray, n_vertices: int) -> sp.csr_matrix:
+    """Sparse ``(n, m)`` 0/1 matrix, entry ``(v, f)`` set when face ``f`` uses vertex ``v``."""
+    F = np.asarray(F, dtype=np.int64)
+    m = F.shape[0]
+    return sp.csr_matrix(
+        (np.ones(3 * m), (F.reshape(-1), np.repeat(np.arange(m), 3))), shape=(n_vertices, m))
+
+
+def ring_faces(F: np.ndarray, n_vertices: int, seeds: np.ndarray, rings: int,
+               VF: sp.csr_matrix | None = None) -> np.ndarray:
+    """Faces within ``rings`` face-rings of the seed vertices (a count of edges).
+
+    Ring 1 is every face that uses a seed vertex; ring k+1 adds every face that uses
+    a vertex of ring k.  Returns a boolean ``(m,)`` mask.
+    """
+    VF = vertex_face_incidence(F, n_vertices) if VF is None else VF
+    vmask = np.zeros(n_vertices, dtype=bool)
+    vmask[np.asarray(seeds, dtype=np.int64)] = True
+    fmask = np.zeros(F.shape[0], dtype=bool)
+    for _ in range(max(int(rings), 0)):
+        fmask = (VF.T @ vmask.astype(np.float64)) > 0
+        vmask = np.zeros(n_vertices, dtype=bool)
+        vmask[F[fmask].reshape(-1)] = True
+    return fmask
+
+
+@dataclass(frozen=True)
+class TopologySummary:
+    """Counts for a report: components, loops, Euler characteristic and genus."""
+
+    vertices: int
+    faces: int
+    components: int
+    boundary_loops: int
+    euler_characteristic: int
+    genus: int | None
+    edge_manifold: bool
+    pinched_vertices: int
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def topology_summary(F: np.ndarray, n_vertices: int) -> TopologySummary:
+    """Topology of a mesh, with the genus computed after splitting pinched vertices.
+
+    ``genus`` is ``None`` when the mesh is not edge-manifold (it is then not defined).
+    Unreferenced vertices are not counted.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    used = np.unique(F.reshape(-1)) if F.size else np.zeros(0, dtype=np.int64)
+    if F.shape[0] == 0:
+        return TopologySummary(int(used.size), 0, 0, 0, 0, None, True, 0)
+    counts = edge_face_counts(F)
+    manifold = counts["non_manifold_edges"] == 0 and counts["misoriented_edges"] == 0
+    ncomp, _ = face_components(F, n_vertices)
+    chi = int(used.size - counts["edges"] + F.shape[0])
+    if not manifold:
+        return TopologySummary(int(used.size), int(F.shape[0]), ncomp, -1, chi, None, False, 0)
+    loops = boundary_loops(F, n_vertices)
+    F2, origin = split_pinched_vertices(F, n_vertices)
+    pinched = int(np.unique(origin[n_vertices:]).size)
+    chi2 = chi + int(origin.size - n_vertices)
+    # sum over components of (2 - 2g - b) = chi2
+    g2 = 2 * ncomp - len(loops) - chi2
+    genus = g2 // 2 if g2 >= 0 and g2 % 2 == 0 else None
+    return TopologySummary(int(used.size), int(F.shape[0]), ncomp, len(loops), chi, genus, True, pinched)
+
+
+def unique_faces(F: np.ndarray) -> np.ndarray:
+    """Mask keeping the first of every set of faces with the same three vertices,
+    whatever their order or orientation."""
+    F = np.asarray(F, dtype=np.int64)
+    if F.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    _, first = np.unique(np.sort(F, axis=1), axis=0, return_index=True)
+    keep = np.zeros(F.shape[0], dtype=bool)
+    keep[first] = True
+    return keep
+
+
+def orient_faces(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """Orient the faces of an edge-manifold mesh consistently, per component.
+
+    Orientation is propagated along a breadth-first spanning tree of the dual graph
+    (faces adjacent across an edge); the parity of every face relative to its root is
+    computed by pointer jumping, so there is no Python loop over faces.  The root of
+    each component keeps its orientation.
+
+    Returns
+    -------
+    F2 : (m, 3) int array, faces flipped where needed.
+    conflicts : (c, 2) int array of face pairs that still disagree across their shared
+        edge; empty exactly when the mesh is orientable.
+    """
+    from scipy.sparse.csgraph import breadth_first_order
+
+    F = np.asarray(F, dtype=np.int64)
+    m = F.shape[0]
+    if m == 0:
+        return F.copy(), np.zeros((0, 2), dtype=np.int64)
+    E, counts, he_edge = unique_edges(F)
+    if np.any(counts > 2):
+        raise TopologyError("orient_faces needs an edge-manifold mesh")
+    src, _ = halfedges(F)
+    order = np.argsort(he_edge, kind="stable")
+    starts = np.r_[0, np.cumsum(counts)[:-1]]
+    two = np.nonzero(counts == 2)[0]
+    h1 = order[starts[two]]
+    h2 = order[starts[two] + 1]
+    f1, f2 = h1 // 3, h2 // 3
+    flip = (src[h1] == src[h2]).astype(np.int8)  # same direction: orientations disagree
+    # a super-root (node m) joined to one face per component makes one BFS
+    ncomp, lab = face_components(F, n_vertices)
+    roots = np.full(ncomp, m, dtype=np.int64)
+    np.minimum.at(roots, lab, np.arange(m))
+    rows = np.concatenate([f1, f2, np.full(ncomp, m), roots])
+    cols = np.concatenate([f2, f1, roots, np.full(ncomp, m)])
+    g = sp.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(m + 1, m + 1))
+    _, pred = breadth_first_order(g, m, directed=False, return_predecessors=True)
+    pred = pred.astype(np.int64)
+    # flip value of the tree edge (f, pred f); the roots' edge to the super-root is 0
+    key = np.minimum(f1, f2) * (m + 1) + np.maximum(f1, f2)
+    ks = np.argsort(key)
+    par = pred[:m]
+    is_root = par == m
+    q = np.minimum(np.arange(m), np.where(is_root, 0, par)) * (m + 1) + np.maximum(np.arange(m), np.where(is_root, 0, par))
+    pos = np.searchsorted(key[ks], q)
+    x = np.where(is_root, 0, flip[ks][np.minimum(pos, ks.size - 1)]).astype(np.int8)
+    p = np.where(is_root, np.arange(m), par)
+    for _ in range(int(np.ceil(np.log2(m + 1))) + 1):  # pointer jumping to the roots
+        x = x ^ x[p]
+        p = p[p]
+    F2 = np.where(x[:, None] == 1, F[:, [0, 2, 1]], F)
+    bad = flip ^ x[f1] ^ x[f2]
+    conflicts = np.stack([f1[bad == 1], f2[bad == 1]], 1)
+    return F2, conflicts
