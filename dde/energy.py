@@ -1,0 +1,279 @@
+"""The discrete minimal-energy-surface (MES) energy of Lévy 2003, §2.3.
+
+For an interior edge ``e = (i, j)`` shared by triangles ``T`` (which holds the
+half-edge ``i -> j``) and ``T'`` (which holds ``j -> i``), with the opposite vertices
+``k`` in ``T`` and ``l`` in ``T'``::
+
+    w2(e) = (v_i - v_j, u_j - u_i)                 (paper, below Eq. in §2.3)
+    a_e   = J_T  w2(e),   b_e = J_T' w2(e)        (J_T: Eq. 5, the Jacobian of the
+                                                    piecewise-linear map (u,v) -> x)
+    F(x)  = 1/(6 δ) Σ_e  ω_e || a_e/|a_e| - b_e/|b_e| ||²,     δ = 1
+
+with ``ω_e = 1 / (A(T) + A(T'))`` (``weighting="paper"``, exactly §2.3, ``A`` the
+unsigned parameter-space area).  Because ``J_T`` is linear in the 3D positions,
+``a_e = Σ_p α_ep x_p`` over the four stencil vertices ``(i, j, k, l)``, with
+``α_ep = ∇φ_p · w2(e)`` (``∇φ_p`` the parameter-space gradient of the hat function of
+vertex ``p`` in ``T``); the same holds for ``b_e`` with ``β``.  All three coordinates
+share the coefficients, which is what makes the SQP system of §2.3 one matrix for
+x, y and z.
+
+``weighting="consistent"`` uses ``ω_e = 3|e|² / (4 (A(T) + A(T')))`` (``|e|`` the
+parameter-space edge length).  The paper's weight makes ``F`` grow like ``1/h²`` under
+refinement; this one converges (see ``../shared/NOTES.md``).  It is not the paper's
+energy, and is offered so that fills mixing old and refined triangles are not biased.
+
+What this module does not handle: a triangle that is degenerate in 3D makes
+``|a_e|`` zero; such norms are clamped to a tiny positive value, so the energy stays
+finite but is not meaningful there.  Parameter-space triangles must be
+non-degenerate (check them with :func:`dde.parameterize.check_parameterization`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .topology import EdgeStencils, interior_edge_stencils
+
+WEIGHTINGS = ("paper", "consistent")
+_TINY = 1e-300
+
+
+def as_mask(sel: np.ndarray, n: int) -> np.ndarray:
+    """A boolean ``(n,)`` mask from either a mask or an array of indices."""
+    sel = np.asarray(sel)
+    if sel.dtype == bool:
+        if sel.shape != (n,):
+            raise ValueError(f"mask has shape {sel.shape}, expected ({n},)")
+        return sel
+    m = np.zeros(n, dtype=bool)
+    m[sel.astype(np.int64)] = True
+    return m
+
+
+def face_gradients(UV: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Parameter-space gradients of the three hat functions of every face.
+
+    Returns
+    -------
+    G : (m, 3, 2) float array, ``G[f, p]`` = ∇φ_p in face ``f`` (Eq. 5's rows divided
+        by ``2 A(T)``, with the signed area so that ``J_T`` is the true Jacobian).
+    area : (m,) float array, signed parameter-space area (positive when
+        counter-clockwise).
+    """
+    q = UV[F]  # (m, 3, 2)
+    e = q[:, [2, 0, 1]] - q[:, [1, 2, 0]]  # edge opposite to corner p: q[p+2] - q[p+1]
+    d1 = q[:, 1] - q[:, 0]
+    d2 = q[:, 2] - q[:, 0]
+    area2 = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    rot = np.stack([-e[..., 1], e[..., 0]], axis=-1)  # rotate by +90°
+    with np.errstate(divide="ignore", invalid="ignore"):
+        G = rot / area2[:, None, None]
+    return G, 0.5 * area2
+
+
+def jacobians(V: np.ndarray, UV: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Jacobian ``J_T`` (Eq. 4-5) of the map from parameter space to 3D, per face.
+
+    Returns an ``(m, 3, 2)`` array: column 0 is ∂x/∂u, column 1 is ∂x/∂v.
+    """
+    G, _ = face_gradients(UV, F)
+    return np.einsum("fpc,fpd->fcd", V[F], G)
+
+
+@dataclass
+class MESEnergy:
+    """The §2.3 energy of one fixed parameterization, ready to be evaluated many times.
+
+    Build it once per (UV, F) with :meth:`build`; :meth:`value`, :meth:`gradient`,
+    :meth:`hessian` and :meth:`sqp_matrix` then cost one pass over the edges.
+
+    With ``free`` given, only the edges whose stencil holds a free vertex are kept:
+    the others do not depend on the free vertices, so the energy differs by a
+    constant and its derivatives are the same.
+    """
+
+    stencils: np.ndarray  # (E, 4) int, i j k l
+    alpha: np.ndarray     # (E, 4) coefficients of a_e on the stencil
+    beta: np.ndarray      # (E, 4) coefficients of b_e on the stencil
+    weight: np.ndarray    # (E,) ω_e / (6 δ)
+    n_vertices: int
+
+    @classmethod
+    def build(cls, UV: np.ndarray, F: np.ndarray, *, weighting: str = "paper",
+              delta: float = 1.0, free: np.ndarray | None = None,
+              stencils: EdgeStencils | None = None) -> "MESEnergy":
+        UV = np.asarray(UV, dtype=np.float64)
+        F = np.asarray(F, dtype=np.int64)
+        n = UV.shape[0]
+        if weighting not in WEIGHTINGS:
+            raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
+        st = interior_edge_stencils(F, n) if stencils is None else stencils
+        ijkl, faces, corner = st.ijkl, st.faces, st.corner
+        if free is not None:
+            fm = as_mask(free, n)
+            keep = fm[ijkl].any(axis=1)
+            ijkl, faces, corner = ijkl[keep], faces[keep], corner[keep]
+        G, area = face_gradients(UV, F)
+        i, j = ijkl[:, 0], ijkl[:, 1]
+        d = UV[j] - UV[i]
+        w2 = np.stack([-d[:, 1], d[:, 0]], axis=1)  # (v_i - v_j, u_j - u_i)
+        fT, fU = faces[:, 0], faces[:, 1]
+        pT, pU = corner[:, 0], corner[:, 1]
+        cT = np.einsum("epc,ec->ep", G[fT], w2)  # coefficients on F[fT] (corner order)
+        cU = np.einsum("epc,ec->ep", G[fU], w2)
+        E = ijkl.shape[0]
+        r = np.arange(E)
+        alpha = np.zeros((E, 4))
+        beta = np.zeros((E, 4))
+        # in T: i is corner pT, j is pT+1, k is pT+2; in T': j is pU, i is pU+1, l is pU+2
+        alpha[:, 0] = cT[r, pT]
+        alpha[:, 1] = cT[r, (pT + 1) % 3]
+        alpha[:, 2] = cT[r, (pT + 2) % 3]
+        beta[:, 1] = cU[r, pU]
+        beta[:, 0] = cU[r, (pU + 1) % 3]
+        beta[:, 3] = cU[r, (pU + 2) % 3]
+        asum = np.abs(area[fT]) + np.abs(area[fU])
+        with np.errstate(divide="ignore"):
+            if weighting == "paper":
+                w = 1.0 / asum
+            else:
+                w = 0.75 * np.einsum("ec,ec->e", d, d) / asum
+        return cls(stencils=ijkl, alpha=alpha, beta=beta, weight=w / (6.0 * delta), n_vertices=n)
+
+    # -- evaluation -----------------------------------------------------------------
+    def _ab(self, X: np.ndarray):
+        P = X[self.stencils]  # (E, 4, 3)
+        a = np.einsum("ep,epc->ec", self.alpha, P)
+        b = np.einsum("ep,epc->ec", self.beta, P)
+        na = np.maximum(np.linalg.norm(a, axis=1), _TINY)
+        nb = np.maximum(np.linalg.norm(b, axis=1), _TINY)
+        return a, b, na, nb
+
+    def terms(self, X: np.ndarray) -> np.ndarray:
+        """Per-edge contributions ``ω_e/(6δ) ||â - b̂||²``, shape ``(E,)``."""
+        a, b, na, nb = self._ab(X)
+        diff = a / na[:, None] - b / nb[:, None]
+        return self.weight * np.einsum("ec,ec->e", diff, diff)
+
+    def value(self, X: np.ndarray) -> float:
+        """F(x) of §2.3 (restricted to the kept edges)."""
+        return float(np.sum(self.terms(X)))
+
+    def gradient(self, X: np.ndarray) -> np.ndarray:
+        """∇F with respect to the 3D positions, shape ``(n, 3)``."""
+        a, b, na, nb = self._ab(X)
+        ah = a / na[:, None]
+        bh = b / nb[:, None]
+        diff = ah - bh
+        # d||â-b̂||²/da = 2 (I - ââᵀ)(â - b̂)/|a| ;  d/db = 2 (I - b̂b̂ᵀ)(b̂ - â)/|b|
+        ga = 2.0 * (diff - ah * np.einsum("ec,ec->e", ah, diff)[:, None]) / na[:, None]
+        gb = 2.0 * (-diff - bh * np.einsum("ec,ec->e", bh, -diff)[:, None]) / nb[:, None]
+        ga *= self.weight[:, None]
+        gb *= self.weight[:, None]
+        contrib = self.alpha[:, :, None] * ga[:, None, :] + self.beta[:, :, None] * gb[:, None, :]
+        out = np.zeros((self.n_vertices, 3))
+        idx = self.stencils.reshape(-1)
+        c = contrib.reshape(-1, 3)
+        for k in range(3):  # three coordinates, not a loop over mesh elements
+            out[:, k] = np.bincount(idx, weights=c[:, k], minlength=self.n_vertices)
+        return out
+
+    def edge_hessian_blocks(self, X: np.ndarray) -> np.ndarray:
+        """Exact Hessian of every edge term with respect to its 4 stencil vertices.
+
+        Returns an ``(E, 12, 12)`` array, rows and columns ordered ``(vertex p, coord c)``
+        as ``3*p + c`` over the stencil ``(i, j, k, l)``.
+        """
+        a, b, na, nb = self._ab(X)
+        ah = a / na[:, None]
+        bh = b / nb[:, None]
+        I = np.eye(3)[None]
+        dot = np.einsum("ec,ec->e", ah, bh)
+        Pa = I - ah[:, :, None] * ah[:, None, :]
+        Pb = I - bh[:, :, None] * bh[:, None, :]
+        # f = 2 - 2 â·b̂ ; ∂f/∂a = -2 Pa b̂/|a|
+        Haa = (2.0 / na**2)[:, None, None] * (
+            bh[:, :, None] * ah[:, None, :] + ah[:, :, None] * bh[:, None, :]
+            + dot[:, None, None] * (I - 3.0 * ah[:, :, None] * ah[:, None, :]))
+        Hbb = (2.0 / nb**2)[:, None, None] * (
+            ah[:, :, None] * bh[:, None, :] + bh[:, :, None] * ah[:, None, :]
+            + dot[:, None, None] * (I - 3.0 * bh[:, :, None] * bh[:, None, :]))
+        Hab = -(2.0 / (na * nb))[:, None, None] * np.einsum("eij,ejk->eik", Pa, Pb)
+        w = self.weight[:, None, None, None, None]
+        al, be = self.alpha, self.beta
+        blocks = (al[:, :, None, None, None] * al[:, None, :, None, None] * Haa[:, None, None]
+                  + al[:, :, None, None, None] * be[:, None, :, None, None] * Hab[:, None, None]
+                  + be[:, :, None, None, None] * al[:, None, :, None, None]
+                  * np.swapaxes(Hab, 1, 2)[:, None, None]
+                  + be[:, :, None, None, None] * be[:, None, :, None, None] * Hbb[:, None, None])
+        blocks = w * blocks  # (E, 4, 4, 3, 3)
+        return blocks.transpose(0, 1, 3, 2, 4).reshape(-1, 12, 12)
+
+    def hessian(self, X: np.ndarray, blocks: np.ndarray | None = None) -> sp.csr_matrix:
+        """Exact sparse Hessian, ``(3n, 3n)``, variables ordered ``3*v + c``."""
+        B = self.edge_hessian_blocks(X) if blocks is None else blocks
+        dof = (3 * self.stencils[:, :, None] + np.arange(3)[None, None]).reshape(-1, 12)
+        rows = np.repeat(dof, 12, axis=1).reshape(-1)
+        cols = np.tile(dof, (1, 12)).reshape(-1)
+        n3 = 3 * self.n_vertices
+        return sp.csr_matrix((B.reshape(-1), (rows, cols)), shape=(n3, n3))
+
+    def sqp_matrix(self, X: np.ndarray | None = None) -> sp.csr_matrix:
+        """The SQP quadratic form of §2.3, one ``(n, n)`` matrix for x, y and z.
+
+        With the norms ``|a_e|`` and ``|b_e|`` frozen at their values in ``X`` (or at 1
+        when ``X`` is None, the paper's first iteration), the energy is
+        ``Σ_c X[:,c]ᵀ Q X[:,c]`` with ``Q = Rᵀ diag(ω/(6δ)) R`` and row ``e`` of ``R`` equal to
+        ``α_e/|a_e| - β_e/|b_e|`` on the stencil.
+        """
+        E = self.stencils.shape[0]
+        if X is None:
+            na = np.ones(E)
+            nb = np.ones(E)
+        else:
+            _, _, na, nb = self._ab(X)
+        coef = self.alpha / na[:, None] - self.beta / nb[:, None]
+        R = sp.csr_matrix((coef.reshape(-1), (np.repeat(np.arange(E), 4), self.stencils.reshape(-1))),
+                          shape=(E, self.n_vertices))
+        return (R.T @ sp.diags(self.weight) @ R).tocsr()
+
+
+def mes_energy(V: np.ndarray, UV: np.ndarray, F: np.ndarray, *, weighting: str = "paper") -> float:
+    """MES energy F(x) of Lévy 2003, §2.3, over all interior edges of ``(V, F)``.
+
+    Parameters
+    ----------
+    V : (n, 3) float array, 3D positions.
+    UV : (n, 2) float array, parameter-space positions (the parameterization).
+    F : (m, 3) int array, faces; counter-clockwise in parameter space.
+    weighting : ``"paper"`` (default, exactly §2.3) or ``"consistent"``.
+
+    Returns
+    -------
+    float. It is 0 when ``V`` is an affine image of ``UV`` and positive otherwise,
+    also on a plane whose parameterization is not affine.
+
+    Example
+    -------
+    >>> import numpy as np
+    >>> UV = np.array([[0., 0], [1, 0], [0, 1], [1, 1]]); F = np.array([[0, 1, 2], [2, 1, 3]])
+    >>> V = np.c_[UV, np.zeros(4)]
+    >>> mes_energy(V, UV, F)
+    0.0
+    """
+    V = np.asarray(V, dtype=np.float64)
+    return MESEnergy.build(UV, F, weighting=weighting).value(V)
+
+
+def mes_gradient(V: np.ndarray, UV: np.ndarray, F: np.ndarray, *, weighting: str = "paper") -> np.ndarray:
+    """Gradient of :func:`mes_energy` with respect to ``V``, shape ``(n, 3)``."""
+    V = np.asarray(V, dtype=np.float64)
+    return MESEnergy.build(UV, F, weighting=weighting).gradient(V)
+
+
+def mes_hessian(V: np.ndarray, UV: np.ndarray, F: np.ndarray, *, weighting: str = "paper") -> sp.csr_matrix:
+    """Exact Hessian of :func:`mes_energy`, sparse ``(3n, 3n)``, variables ``3*v + c``."""
+    V = np.asarray(V, dtype=np.float64)
+    return MESEnergy.build(UV, F, weighting=weighting).hessian(V)
