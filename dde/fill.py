@@ -1,0 +1,270 @@
+"""Hole filling in one chart: DDE steps 1, 3, 4 and 5 (Lévy 2003, §2).
+
+1. the chart is parameterized with LSCM and natural boundaries (or a given UV);
+3. each hole's outline is triangulated in parameter space (constrained Delaunay);
+4. the triangulation is refined to the average parameter-space area of the
+   initial triangles around the hole;
+5. the new vertices, started from a harmonic interpolation in parameter space,
+   are moved to minimize the discrete MES energy of §2.3.
+
+Arrays in, arrays out: no mesh library, no files.  The caller (``stages/dde.py``)
+cuts the chart and merges the result.
+
+What this does not handle: a hole whose outline overlaps the rest of the chart in
+parameter space (a global overlap, §2.1) is refused with
+:class:`~dde.errors.TriangulationError`, so the caller can retry with another chart.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import DDEError, TriangulationError
+from .laplacian import harmonic_interpolation
+from .optimize import Convergence, OptimizeResult, minimize_mes
+from .parameterize import check_parameterization, lscm, signed_areas
+from .topology import ring_faces
+from .triangulate import points_in_polygon, polygon_signed_area, triangulate_polygon
+
+
+@dataclass(frozen=True)
+class FillOptions:
+    """Parameters of the fill; units are given with each one."""
+
+    area_reference: str = "local"      # "local": faces within local_rings of the hole; "chart": all chart faces
+    local_rings: int = 3               # count of face rings around the hole, for area_reference="local"
+    area_scale: float = 1.0            # target area = area_scale × the reference mean area (step 4 uses 1)
+    min_angle_deg: float = 20.0        # Triangle's quality bound, degrees
+    max_new_vertices: int = 200_000    # resource guard per hole, a count of vertices
+    max_chord_splits: int = 8          # rounds of splitting chords that duplicate existing edges
+    method: str = "sqp"
+    weighting: str = "paper"
+    sqp_first_norms: str = "current"
+    convergence: Convergence = field(default_factory=Convergence)
+    backend: str = "superlu"
+
+
+@dataclass
+class HoleFill:
+    """The new geometry of one filled hole, in chart-local indices.
+
+    ``faces`` index into ``[chart vertices (0..n-1), new vertices (n..n+k-1)]``,
+    counter-clockwise in parameter space, so their orientation agrees with the chart.
+    """
+
+    hole: int
+    points: np.ndarray       # (k, 3) optimized positions of the new vertices
+    uv: np.ndarray           # (k, 2) their parameter-space positions
+    faces: np.ndarray        # (t, 3)
+    attributes: np.ndarray | None  # (k, d) harmonic interpolation of the chart's attributes
+    optimizer: OptimizeResult
+    initial_points: np.ndarray  # (k, 3) the harmonic initial guess
+    target_area: float
+    # the local system that was optimized: old faces along the hole plus the new faces
+    local_vertices: np.ndarray  # (nl,) chart ids of its old vertices; new ones follow
+    local_faces: np.ndarray     # (ml, 3) into [old local vertices, new vertices]
+    local_uv: np.ndarray        # (nl + k, 2) the parameterization used
+    inverted: bool = False      # the chart's UV was inverted for this hole (see _fill_one)
+
+
+@dataclass
+class HoleFailure:
+    hole: int
+    reason: str
+
+
+def edge_keys(F: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
+    """Sorted unique int64 keys ``min*2^31 + max`` of the undirected edges of ``F``,
+    in the numbering ``ids[F]`` when ``ids`` is given."""
+    G = F if ids is None else ids[F]
+    a = G.reshape(-1)
+    b = G[:, [1, 2, 0]].reshape(-1)
+    return np.unique(np.minimum(a, b) * (1 << 31) + np.maximum(a, b))
+
+
+def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *,
+                        UV: np.ndarray | None = None, attributes: np.ndarray | None = None,
+                        options: FillOptions = FillOptions(), vertex_ids: np.ndarray | None = None,
+                        existing_edges: np.ndarray | None = None) -> tuple[np.ndarray, list]:
+    """Fill the given holes of one chart.
+
+    Parameters
+    ----------
+    V : (n, 3) float array, chart vertices (all used by ``F``).
+    F : (m, 3) int array, chart faces, a topological disc with holes.
+    holes : list of ``(L,)`` int arrays, each a boundary loop of the chart in the
+        orientation of the faces (faces on the left).
+    UV : optional ``(n, 2)`` parameterization; LSCM (§2.1) when omitted.
+    attributes : optional ``(n, d)`` per-vertex values (colours, ...) to extend
+        harmonically over the new vertices.
+    vertex_ids, existing_edges : the id of every chart vertex in the caller's mesh, and
+        the sorted :func:`edge_keys` of that mesh's edges.  A new edge between two hole
+        vertices that already exists there would make a non-manifold edge; such chords
+        are split by an interior point and the hole re-triangulated.  Default: the
+        chart's own edges.
+
+    Returns
+    -------
+    UV : (n, 2) the chart's parameterization.
+    results : one :class:`HoleFill` or :class:`HoleFailure` per hole, in order.
+        A failure carries the reason; other holes are still filled.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    n = V.shape[0]
+    if UV is None:
+        UV = lscm(V, F)
+    A = np.abs(signed_areas(UV, F))
+    ids = np.arange(n) if vertex_ids is None else np.asarray(vertex_ids, dtype=np.int64)
+    keys = edge_keys(F, ids) if existing_edges is None else np.asarray(existing_edges, dtype=np.int64)
+    results: list = []
+    for h, loop in enumerate(holes):  # one iteration per hole
+        loop = np.asarray(loop, dtype=np.int64)
+        try:
+            r = _fill_one(V, F, UV, A, h, loop, attributes, options, ids, keys)
+            results.append(r)
+            keys = np.union1d(keys, new_chord_keys(r.faces, n, ids))  # later holes must not reuse them
+        except DDEError as exc:
+            results.append(HoleFailure(hole=h, reason=f"{type(exc).__name__}: {exc.message}"))
+    return UV, results
+
+
+def invert_uv(UV: np.ndarray, F: np.ndarray, loop: np.ndarray) -> np.ndarray:
+    """Möbius inversion ``z -> 1/(z - c)`` of a chart's parameterization.
+
+    Used when a hole came out as the *outer* boundary of its chart (a ring around
+    the open end of a tube maps to an annulus either way round).  ``c`` is the centroid
+    of the largest other boundary loop, which then lies outside the chart; the
+    inversion is conformal and orientation-preserving, so the hole becomes an inner
+    boundary.  The caller checks the result for flipped triangles.
+    """
+    from .topology import boundary_loops
+
+    others = [L.vertices for L in boundary_loops(F, UV.shape[0])
+              if not np.array_equal(np.sort(L.vertices), np.sort(loop))]
+    if not others:
+        raise TriangulationError("the hole is the only boundary of its chart")
+    inner = max(others, key=lambda v: abs(polygon_signed_area(UV[v])))
+    c = UV[inner].mean(axis=0)
+    z = (UV[:, 0] - c[0]) + 1j * (UV[:, 1] - c[1])
+    w = 1.0 / z
+    return np.c_[w.real, w.imag]
+
+
+def new_chord_keys(faces: np.ndarray, n: int, ids: np.ndarray) -> np.ndarray:
+    """:func:`edge_keys` of the edges of new ``faces`` that join two old vertices
+    (ids below ``n``), in the numbering ``ids``."""
+    a = faces.reshape(-1)
+    b = faces[:, [1, 2, 0]].reshape(-1)
+    old = (a < n) & (b < n)
+    ga, gb = ids[a[old]], ids[b[old]]
+    return np.unique(np.minimum(ga, gb) * (1 << 31) + np.maximum(ga, gb))
+
+
+def _bad_edges(tri, loop, ids, keys) -> np.ndarray:
+    """Edges of a hole's triangulation that would not be manifold once merged.
+
+    In the mesh's numbering (``ids``; pinched-vertex copies share one id) every edge
+    of the new faces may have at most two faces in all: a hole edge has one old face,
+    an edge already in the mesh (``keys``) has two.  A chord that duplicates an existing
+    edge, or two chart copies of one pinched vertex both joined to the same new vertex,
+    break that.  Returns ``(c, 2)`` pairs of triangulation vertex indices (polygon
+    vertices first, then the new points).
+    """
+    L = loop.size
+    T = tri.faces
+    big = int(ids.max()) + 1 if ids.size else 0
+    gid = np.concatenate([ids[loop], big + np.arange(tri.points.shape[0])])
+    a = T.reshape(-1)
+    b = T[:, [1, 2, 0]].reshape(-1)
+    ga, gb = gid[a], gid[b]
+    k = np.minimum(ga, gb) * (1 << 31) + np.maximum(ga, gb)
+    uk, inv, cnt = np.unique(k, return_inverse=True, return_counts=True)
+    pos = np.minimum(np.searchsorted(keys, uk), max(keys.size - 1, 0))
+    exists = (keys[pos] == uk) if keys.size else np.zeros(uk.size, dtype=bool)
+    gap = np.abs(a - b)
+    segment = (a < L) & (b < L) & ((gap == 1) | (gap == L - 1))
+    seg_key = np.zeros(uk.size, dtype=bool)
+    seg_key[inv[segment]] = True
+    existing = np.where(exists, np.where(seg_key, 1, 2), 0)
+    bad = (cnt + existing > 2)[inv] | (ga == gb)
+    bad &= ~segment
+    pairs = np.unique(np.sort(np.stack([a[bad], b[bad]], 1), axis=1), axis=0)
+    return pairs
+
+
+def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys) -> HoleFill:
+    n = V.shape[0]
+    P = UV[loop]
+    inverted = False
+    if polygon_signed_area(P) > 0:
+        # the hole is the outer boundary of the chart in parameter space: invert
+        UV = invert_uv(UV, F, loop)
+        try:
+            check_parameterization(UV, F, what="inverted LSCM")
+        except DDEError as exc:
+            raise TriangulationError(f"the hole is the outer boundary of its chart and {exc.message}") from None
+        A = np.abs(signed_areas(UV, F))
+        P = UV[loop]
+        inverted = True
+        if polygon_signed_area(P) > 0:
+            raise TriangulationError("the hole is the outer boundary of its chart, also after inversion")
+    # global overlap: no other chart vertex may lie inside the hole's outline
+    lo, hi = P.min(0), P.max(0)
+    cand = np.nonzero(np.all((UV >= lo) & (UV <= hi), axis=1))[0]
+    cand = cand[~np.isin(ids[cand], ids[loop])]  # pinched copies of hole vertices sit on the outline
+    if cand.size and np.any(points_in_polygon(UV[cand], P)):
+        raise TriangulationError("the hole's outline overlaps the chart in parameter space")
+    if opt.area_reference == "chart":
+        ref = float(np.mean(A))
+    else:
+        fm = ring_faces(F, n, loop, opt.local_rings)
+        ref = float(np.mean(A[fm])) if fm.any() else float(np.mean(A))
+    target = opt.area_scale * ref
+    extra = np.zeros((0, 2))
+    for _ in range(opt.max_chord_splits + 1):  # a few rounds, usually one
+        tri = triangulate_polygon(P, target, min_angle_deg=opt.min_angle_deg,
+                                  max_new_vertices=opt.max_new_vertices, interior_points=extra)
+        bad = _bad_edges(tri, loop, ids, keys)
+        if bad.shape[0] == 0:
+            break
+        Q = np.vstack([P, tri.points])
+        extra = np.vstack([tri.points, 0.5 * (Q[bad[:, 0]] + Q[bad[:, 1]])])
+    else:
+        raise TriangulationError("could not avoid new edges that would be non-manifold "
+                                 "(chords duplicating existing edges)")
+    L = loop.size
+    k = tri.points.shape[0]
+    # chart ids of the polygon's vertices, then the new vertices numbered n, n+1, ...
+    newF = np.concatenate([loop, n + np.arange(k)])[tri.faces]
+    # The §2.3 stencils that hold a new vertex lie in the new faces and the old faces
+    # along the hole, so the optimization runs on that small local system only.
+    ring = ring_faces(F, n, loop, 1)
+    oldF = F[ring]
+    vids = np.unique(np.concatenate([oldF.reshape(-1), loop]))
+    ids = np.concatenate([vids, n + np.arange(k)])
+    local = np.full(n + k, -1, dtype=np.int64)
+    local[ids] = np.arange(ids.size)
+    nl = vids.size
+    UVl = np.vstack([UV[vids], tri.points])
+    Xl = np.vstack([V[vids], np.zeros((k, 3))])
+    Fl_new = local[newF]
+    Fl = np.vstack([local[oldF], Fl_new])
+    free = np.zeros(nl + k, dtype=bool)
+    free[nl:] = True
+    # harmonic initial guess in parameter space, on the hole's own triangulation
+    vals = Xl
+    if attributes is not None:
+        vals = np.c_[Xl, np.vstack([attributes[vids], np.zeros((k, attributes.shape[1]))])]
+    if k:
+        vals = harmonic_interpolation(UVl, Fl_new, vals, free)
+    Xl[nl:] = vals[nl:, :3]
+    att_new = vals[nl:, 3:] if attributes is not None else None
+    X_init = Xl[nl:].copy()
+    res = minimize_mes(Xl, UVl, Fl, free, method=opt.method, weighting=opt.weighting,
+                       convergence=opt.convergence, sqp_first_norms=opt.sqp_first_norms,
+                       backend=opt.backend)
+    return HoleFill(hole=h, points=res.X[nl:], uv=tri.points, faces=newF, attributes=att_new,
+                    optimizer=res, initial_points=X_init, target_area=target,
+                    local_vertices=vids, local_faces=Fl, local_uv=UVl, inverted=inverted)

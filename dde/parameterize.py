@@ -1,0 +1,99 @@
+"""Global parameterization of a chart: LSCM with natural boundaries (paper, step 1, §2.1).
+
+LSCM [Lévy et al. 2002] minimizes the conformal energy with two pinned vertices;
+every other boundary vertex is free (natural boundary).  The solve is libigl's
+``igl.lscm``.  libigl can return success with NaN coordinates (libigl issue 2439),
+and LSCM offers no guarantee against flipped triangles, so every result goes through
+:func:`check_parameterization`.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import ParameterizationError
+from .topology import boundary_loops
+
+
+def signed_areas(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Signed parameter-space area of every face (positive: counter-clockwise)."""
+    q = UV[F]
+    d1 = q[:, 1] - q[:, 0]
+    d2 = q[:, 2] - q[:, 0]
+    return 0.5 * (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+
+
+def check_parameterization(UV: np.ndarray, F: np.ndarray, *, what: str = "LSCM") -> None:
+    """Raise :class:`ParameterizationError` unless ``UV`` is finite and flip-free.
+
+    A face is flipped when its signed area is not positive; zero-area faces count as
+    flipped because the §2.3 energy divides by the area.
+    """
+    if not np.all(np.isfinite(UV)):
+        raise ParameterizationError(f"{what} returned non-finite coordinates "
+                                    f"({int(np.sum(~np.isfinite(UV).all(1)))} vertices)")
+    A = signed_areas(UV, F)
+    scale = np.max(np.abs(A)) if A.size else 0.0
+    bad = A <= 1e-14 * scale
+    if np.any(bad):
+        raise ParameterizationError(f"{what} flipped or collapsed {int(bad.sum())} of {F.shape[0]} triangles")
+
+
+def farthest_boundary_pair(V: np.ndarray, loop: np.ndarray) -> tuple[int, int]:
+    """Two vertices of a boundary loop far apart in 3D (two sweeps of farthest point).
+
+    Deterministic: ties go to the first vertex in loop order.
+    """
+    P = V[loop]
+    a = int(np.argmax(np.linalg.norm(P - P[0], axis=1)))
+    b = int(np.argmax(np.linalg.norm(P - P[a], axis=1)))
+    return int(loop[a]), int(loop[b])
+
+
+def lscm(V: np.ndarray, F: np.ndarray, *, pinned: tuple[int, int] | None = None) -> np.ndarray:
+    """LSCM parameterization with natural boundaries, scaled to 3D units.
+
+    Parameters
+    ----------
+    V : (n, 3) float array; every vertex must be used by ``F`` (a single connected
+        chart that is a topological disc, possibly with holes).
+    F : (m, 3) int array.
+    pinned : two vertex indices to pin; default: two far-apart vertices of the longest
+        boundary loop.  They are pinned at their 3D distance, so parameter-space lengths
+        are comparable with 3D lengths.
+
+    Returns
+    -------
+    UV : (n, 2) float array with every face counter-clockwise (the map is mirrored
+        if LSCM returned it clockwise).
+
+    Raises
+    ------
+    ParameterizationError
+        if the chart has no boundary, or the result is non-finite or has flipped triangles.
+    """
+    import igl  # soft import: keeps `import dde` light
+
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    if pinned is None:
+        loops = boundary_loops(F, V.shape[0])
+        if not loops:
+            raise ParameterizationError("chart has no boundary: LSCM needs a disc")
+        pinned = farthest_boundary_pair(V, loops[0].vertices)
+    i, j = pinned
+    if i == j:
+        raise ParameterizationError("LSCM needs two distinct pinned vertices")
+    dist = float(np.linalg.norm(V[i] - V[j]))
+    b = np.array([i, j], dtype=np.int64)
+    bc = np.array([[0.0, 0.0], [dist, 0.0]])
+    try:
+        out = igl.lscm(V, F, b, bc)
+    except Exception as exc:  # libigl raises RuntimeError/ValueError with C++ messages
+        raise ParameterizationError(f"LSCM solve failed: {exc}") from None
+    UV = np.asarray(out[0] if isinstance(out, tuple) else out, dtype=np.float64)
+    if UV.shape != (V.shape[0], 2):
+        raise ParameterizationError(f"LSCM returned shape {UV.shape}")
+    if np.all(np.isfinite(UV)) and np.sum(signed_areas(UV, F)) < 0:
+        UV[:, 1] = -UV[:, 1]  # mirror into counter-clockwise
+    check_parameterization(UV, F)
+    return UV

@@ -1,0 +1,157 @@
+"""Triangulating holes in parameter space (paper, steps 3 and 4).
+
+A hole is a closed polygon in the chart's parameter space.  It is filled with a
+constrained Delaunay triangulation (Shewchuk's Triangle, through the ``triangle``
+package) and refined by Delaunay refinement until no triangle is larger than a target
+area: step 4 of the paper inserts circumcenters of the largest triangles "until the
+area of the largest triangle is equal to the average area of the initial triangles";
+Triangle's ``a`` switch does that refinement, and its ``q`` switch also bounds the
+minimum angle.  The ``Y`` switch forbids Steiner points on the polygon's edges, so
+the hole's 3D boundary is kept exactly.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import TriangulationError
+
+
+def polygon_signed_area(P: np.ndarray) -> float:
+    """Shoelace area of a closed polygon ``(L, 2)``; positive when counter-clockwise."""
+    x, y = P[:, 0], P[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _orient(a, b, c):
+    return (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
+
+
+def polygon_self_intersections(P: np.ndarray, chunk: int = 1024) -> int:
+    """Number of pairs of non-adjacent edges of a closed polygon that properly cross
+    or touch; 0 for a simple polygon.  Vectorized, ``O(L²)`` work in chunks."""
+    L = P.shape[0]
+    A = P
+    B = np.roll(P, -1, axis=0)
+    count = 0
+    idx = np.arange(L)
+    for s in range(0, L, chunk):  # chunks of edges, not a loop over elements
+        ia = idx[s:s + chunk]
+        a, b = A[ia][:, None], B[ia][:, None]
+        c, d = A[None], B[None]
+        o1 = _orient(a, b, c)
+        o2 = _orient(a, b, d)
+        o3 = _orient(c, d, a)
+        o4 = _orient(c, d, b)
+        cross = (o1 * o2 <= 0) & (o3 * o4 <= 0)
+        # bounding boxes must overlap (handles collinear false positives)
+        bb = ((np.minimum(a[..., 0], b[..., 0]) <= np.maximum(c[..., 0], d[..., 0]))
+              & (np.minimum(c[..., 0], d[..., 0]) <= np.maximum(a[..., 0], b[..., 0]))
+              & (np.minimum(a[..., 1], b[..., 1]) <= np.maximum(c[..., 1], d[..., 1]))
+              & (np.minimum(c[..., 1], d[..., 1]) <= np.maximum(a[..., 1], b[..., 1])))
+        jj = idx[None, :]
+        ii = ia[:, None]
+        gap = (jj - ii) % L
+        nonadj = (gap > 1) & (gap < L - 1) & (jj > ii)
+        count += int(np.sum(cross & bb & nonadj))
+    return count
+
+
+def points_in_polygon(Q: np.ndarray, P: np.ndarray, chunk: int = 4096) -> np.ndarray:
+    """Boolean mask of the points ``Q (k, 2)`` strictly inside the polygon ``P (L, 2)``
+    (crossing-number test; points on an edge count as outside only up to rounding)."""
+    inside = np.zeros(Q.shape[0], dtype=bool)
+    if Q.shape[0] == 0:
+        return inside
+    A = P
+    B = np.roll(P, -1, axis=0)
+    for s in range(0, Q.shape[0], chunk):
+        q = Q[s:s + chunk][:, None]
+        ya, yb = A[None, :, 1], B[None, :, 1]
+        straddle = (ya > q[..., 1]) != (yb > q[..., 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xint = A[None, :, 0] + (q[..., 1] - ya) * (B[None, :, 0] - A[None, :, 0]) / (yb - ya)
+        hits = straddle & (q[..., 0] < xint)
+        inside[s:s + chunk] = (np.sum(hits, axis=1) % 2) == 1
+    return inside
+
+
+@dataclass
+class PolygonTriangulation:
+    """Result of :func:`triangulate_polygon`.
+
+    ``points`` are the new interior vertices; ``faces`` index into
+    ``[polygon vertices (0..L-1), new points (L..)]`` and are counter-clockwise.
+    """
+
+    points: np.ndarray  # (k, 2)
+    faces: np.ndarray   # (t, 3)
+
+
+def triangulate_polygon(P: np.ndarray, max_area: float, *, min_angle_deg: float = 20.0,
+                        max_new_vertices: int | None = None,
+                        interior_points: np.ndarray | None = None) -> PolygonTriangulation:
+    """Constrained Delaunay triangulation of a simple polygon, refined to ``max_area``.
+
+    Parameters
+    ----------
+    P : (L, 2) float array, polygon vertices in order (either orientation), L >= 3.
+    max_area : largest allowed triangle area, in parameter-space units (paper step 4:
+        the average area of the initial triangles).
+    min_angle_deg : minimum-angle bound of Triangle's quality refinement, in degrees
+        (0 disables it; Triangle guarantees termination up to about 33°).
+    max_new_vertices : refuse (raise) when the estimated number of new vertices
+        ``area / max_area / 2`` would exceed it; a resource guard.
+    interior_points : optional ``(k, 2)`` points strictly inside the polygon that the
+        triangulation must use (they come first among the new points).
+
+    Raises
+    ------
+    TriangulationError
+        when the polygon is degenerate or self-intersecting, the estimate exceeds
+        ``max_new_vertices``, or Triangle put a point on the boundary.
+    """
+    import triangle as tr
+
+    P = np.asarray(P, dtype=np.float64)
+    L = P.shape[0]
+    if L < 3:
+        raise TriangulationError(f"hole outline has {L} vertices")
+    if not np.all(np.isfinite(P)):
+        raise TriangulationError("hole outline has non-finite coordinates")
+    area = abs(polygon_signed_area(P))
+    if area <= 0:
+        raise TriangulationError("hole outline has zero area in parameter space")
+    if not (max_area > 0 and np.isfinite(max_area)):
+        raise TriangulationError(f"invalid target area {max_area!r}")
+    est = area / max_area / 2.0
+    if max_new_vertices is not None and est > max_new_vertices:
+        raise TriangulationError(
+            f"hole would get about {int(est)} new vertices, above max_new_vertices={max_new_vertices}")
+    nx = polygon_self_intersections(P)
+    if nx:
+        raise TriangulationError(f"hole outline intersects itself in parameter space ({nx} crossings)")
+    seg = np.stack([np.arange(L), (np.arange(L) + 1) % L], 1)
+    pts = P if interior_points is None or len(interior_points) == 0 else np.vstack([P, interior_points])
+    opts = "pYzQ" + (f"q{min_angle_deg:.6g}" if min_angle_deg > 0 else "") + f"a{max_area:.17g}"
+    try:
+        out = tr.triangulate({"vertices": pts, "segments": seg}, opts)
+    except Exception as exc:  # Triangle aborts with a message for bad input
+        raise TriangulationError(f"Triangle failed: {exc}") from None
+    if "triangles" not in out or len(out["triangles"]) == 0:
+        raise TriangulationError("Triangle returned no triangles")
+    Vout = np.asarray(out["vertices"], dtype=np.float64)
+    T = np.asarray(out["triangles"], dtype=np.int64)
+    if Vout.shape[0] < pts.shape[0] or not np.array_equal(Vout[:pts.shape[0]], pts):
+        raise TriangulationError("Triangle changed or dropped boundary vertices (duplicate points?)")
+    new = Vout[L:]
+    if new.size:
+        ins = points_in_polygon(new, P)
+        if not np.all(ins):
+            raise TriangulationError(f"{int(np.sum(~ins))} new points are not strictly inside the hole")
+    # Triangle returns counter-clockwise triangles; make sure
+    q = Vout[T]
+    sa = (q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1]) - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0])
+    T = np.where((sa < 0)[:, None], T[:, [0, 2, 1]], T)
+    return PolygonTriangulation(points=new, faces=T)
