@@ -1,0 +1,6 @@
+# Triangulating holes in parameter space (dde/triangulate.py, paper steps 3-4)
+area_reference: local   # local: mean parameter-space area of the faces within local_rings of the hole; chart: of the whole chart
+local_rings: 3          # a count of face rings, for area_reference=local
+area_scale: 1.0         # max new-triangle area = area_scale x the reference mean area (paper: 1)
+min_angle_deg: 20.0     # Triangle's minimum-angle bound in degrees (0: none)
+max_new_vertices: 200000  # resource guard: holes needing more new vertices (a count) are skipped

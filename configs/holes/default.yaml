@@ -1,0 +1,6 @@
+# Which boundary loops are holes to fill (stages/holes.py); the others stay open as borders.
+fill_all: false                   # true: every loop is a hole
+max_hole_edges: 2000              # loops with more edges (a count) are borders
+max_hole_perimeter_rel_diag: 2.0  # loops longer than this, relative to the bbox diagonal, are borders
+longest_loop_is_border: auto      # auto | true | false, per edge-connected component
+border_isoperimetric_min: 0.1     # auto: the longest loop is a border when L^2/(4 pi A_component) >= this

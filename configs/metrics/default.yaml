@@ -1,0 +1,2 @@
+# Quality metrics (stages/metrics.py); all of them are computed on every run.
+enabled: true

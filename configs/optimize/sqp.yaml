@@ -1,0 +1,8 @@
+# MES minimization (dde/optimize.py, paper step 5, §2.3)
+method: sqp               # sqp (the paper's SQP: norms frozen per iteration)
+weighting: paper          # paper: 1/(A(T)+A(T')) exactly as §2.3 | consistent: 3|e|^2/(4(A(T)+A(T')))
+sqp_first_norms: current  # current: freeze the norms at the initial guess | one: the paper's 1 at iteration 0
+rel_decrease: 1.0e-6      # stop when an accepted step lowers F by less than this fraction
+rel_gradient: 1.0e-8      # ... or when |grad F| falls below this fraction of its initial value
+max_iterations: 100       # ... or after this many iterations (a count)
+backend: superlu          # sparse factorization

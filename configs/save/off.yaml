@@ -1,0 +1,6 @@
+# Output mesh (stages/save.py): <input stem><suffix>.<format> in the run directory
+format: off
+suffix: _dde
+ascii: false
+write_colors: true
+write_normals: true

@@ -1,0 +1,27 @@
+# Primary Hydra config of the DDE repair stage (Lévy 2003, Dual Domain Extrapolation).
+# Every value can be overridden on the command line:  dde-pipeline input=scan.ply fill.min_angle_deg=25
+defaults:
+  - cleanup: default       # configs/cleanup/   Open3D mesh repair
+  - holes: default         # configs/holes/     which boundary loops are holes to fill
+  - charts: auto           # configs/charts/    auto | global | per_hole
+  - fill: default          # configs/fill/      parameter-space triangulation (steps 3-4)
+  - optimize: sqp          # configs/optimize/  MES minimization (step 5)
+  - metrics: default       # configs/metrics/
+  - save: ply              # configs/save/      output format
+  - _self_
+
+input: ???                 # the mesh to repair: PLY, OBJ, OFF or STL
+output_dir: outputs/${stem:${oc.select:input,null}}/${now:%Y-%m-%d_%H-%M-%S}  # run directory
+debug: false               # print tracebacks with errors
+
+# the stage chain, in the order in which the data flows (stages/<name>.py)
+stages: [load, cleanup, holes, charts, dde, merge, metrics, save]
+
+hydra:
+  run:
+    dir: ${output_dir}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${stem:${oc.select:input,null}}
+  job:
+    chdir: false

@@ -1,0 +1,172 @@
+"""Stage *charts*: cut the mesh into charts that DDE can parameterize.
+
+A chart is a connected, genus-0 set of faces (a topological disc, possibly with
+holes) whose boundary holds the holes it fills.  Strategies (``charts.strategy``):
+
+* ``global``: a whole component that is a disc with holes, as in the paper;
+* ``per_hole``: the faces within ``ring_width_edges`` face rings (a count of edges)
+  around each hole, shrunk (down to ``min_ring_width_edges``) or grown (up to
+  ``max_ring_width_edges``) until the chart is a disc with holes; holes whose rings
+  overlap share one chart;
+* ``auto``: ``global`` for components that are discs with holes (genus 0 with at least
+  one border loop, which bounds the chart), ``per_hole`` for closed or higher-genus
+  components and for components whose every loop is a hole; a hole that fails in its global chart is
+  retried in a per-hole chart when ``retry_per_hole`` is true.
+
+Pinched vertices inside a chart are split, one copy per fan, so that the chart is a
+manifold disc; the copies are merged back by the *merge* stage.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from dde.topology import (boundary_loops, face_components, ring_faces, split_pinched_vertices,
+                          vertex_face_incidence, edge_face_counts)
+from .state import Chart, MeshState
+
+STRATEGIES = ("auto", "global", "per_hole")
+
+
+def extract_chart(state: MeshState, face_mask: np.ndarray, hole_ids: list[int]):
+    """Local arrays of the chart made of ``face_mask``; ``None`` unless it is a connected
+    genus-0 disc with holes whose boundary contains every listed hole.
+
+    Returns ``(faces, vertices, F_local, hole_loops)`` or ``(None, reason)``.
+    """
+    faces = np.nonzero(face_mask)[0]
+    Fg = state.F[faces]
+    used, inv = np.unique(Fg.reshape(-1), return_inverse=True)
+    Fl = inv.reshape(-1, 3)
+    F2, origin = split_pinched_vertices(Fl, used.size)
+    vertices = used[origin]
+    nv = vertices.size
+    ncomp, _ = face_components(F2, nv)
+    if ncomp != 1:
+        return None, f"chart has {ncomp} components"
+    loops = boundary_loops(F2, nv)
+    counts = edge_face_counts(F2)
+    chi = nv - counts["edges"] + F2.shape[0]
+    if chi != 2 - len(loops):
+        return None, f"chart is not a disc with holes (genus {(2 - len(loops) - chi) / 2:g})"
+    # local half-edge of each hole: global face -> local face
+    gl = np.full(state.F.shape[0], -1, dtype=np.int64)
+    gl[faces] = np.arange(faces.size)
+    he_to_loop = np.full(3 * F2.shape[0], -1, dtype=np.int64)
+    for li, L in enumerate(loops):  # one iteration per loop
+        he_to_loop[L.halfedges] = li
+    hole_loops = []
+    for hid in hole_ids:
+        h = int(state.loops[hid].halfedges[0])
+        lf = gl[h // 3]
+        li = he_to_loop[3 * lf + h % 3] if lf >= 0 else -1
+        if li < 0:
+            return None, f"hole {hid} is not on the chart's boundary"
+        hole_loops.append(loops[li].vertices)
+    return (faces, vertices, F2, hole_loops), ""
+
+
+def global_charts(state: MeshState, comp: int, hole_ids: list[int], next_id: int):
+    """One chart for the whole component.  When every loop of the component is a hole,
+    the longest one must stay the chart's outer boundary and is reported as failed."""
+    failures: dict = {}
+    comp_loops = [L for L in state.loops if L.component == comp]
+    if all(L.kind == "hole" for L in comp_loops):
+        outer = max(comp_loops, key=lambda L: (L.perimeter, -L.id)).id
+        failures[outer] = "outer boundary of the global chart (use charts=auto or charts=per_hole)"
+        hole_ids = [h for h in hole_ids if h != outer]
+    mask = state.face_component == comp
+    got, reason = extract_chart(state, mask, hole_ids)
+    if got is None:
+        return [], {**failures, **{h: reason for h in hole_ids}}
+    faces, vertices, Fl, hl = got
+    return [Chart(id=next_id, strategy="global", faces=faces, vertices=vertices, F=Fl,
+                  holes=list(hole_ids), hole_loops=hl)], failures
+
+
+def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], next_id: int):
+    """Per-hole charts for the given holes, trying the ring widths in order.
+
+    Returns ``(charts, failures)`` with ``failures`` mapping hole id to a reason.
+    """
+    n = state.V.shape[0]
+    VF = vertex_face_incidence(state.F, n)
+    todo = list(hole_ids)
+    charts: list[Chart] = []
+    reasons: dict = {}
+    for w in widths:  # a handful of widths
+        if not todo:
+            break
+        masks = np.stack([ring_faces(state.F, n, state.loops[h].vertices, w, VF)
+                          & (state.face_component == state.loops[h].component) for h in todo])
+        M = sp.csr_matrix(masks.astype(np.float64))
+        overlap = (M @ M.T).tocsr()
+        ng, glab = connected_components(overlap, directed=False)
+        nxt = []
+        for g in range(ng):  # one iteration per group of holes
+            members = [todo[i] for i in np.nonzero(glab == g)[0]]
+            mask = masks[glab == g].any(axis=0)
+            got, reason = extract_chart(state, mask, members)
+            if got is None:
+                nxt += members
+                for h in members:
+                    reasons[h] = f"ring width {w}: {reason}"
+                continue
+            faces, vertices, Fl, hl = got
+            charts.append(Chart(id=next_id + len(charts), strategy="per_hole", faces=faces,
+                                vertices=vertices, F=Fl, holes=members, hole_loops=hl, ring_width=w))
+            for h in members:
+                reasons.pop(h, None)
+        todo = nxt
+    return charts, {h: reasons.get(h, "no valid chart") for h in todo}
+
+
+def ring_widths(cfg, below: int | None = None) -> list[int]:
+    """The widths to try: the configured one, then smaller, then larger."""
+    w0 = int(cfg.ring_width_edges) if below is None else int(below) - 1
+    lo, hi = int(cfg.min_ring_width_edges), int(cfg.max_ring_width_edges)
+    down = list(range(min(w0, hi), lo - 1, -1))
+    up = list(range(max(w0, lo) + 1, hi + 1)) if below is None else []
+    return [w for w in down + up if w >= 1]
+
+
+def component_is_disc_with_holes(state: MeshState, comp: int) -> bool:
+    """Genus 0 with at least one border (a loop left open, which bounds the chart):
+    a component whose every loop is a hole is treated as closed."""
+    if not any(L.component == comp and L.kind == "border" for L in state.loops):
+        return False
+    got, _ = extract_chart(state, state.face_component == comp, [])
+    return got is not None
+
+
+def run(state: MeshState, cfg) -> MeshState:
+    strategy = str(cfg.strategy)
+    if strategy not in STRATEGIES:
+        from dde.errors import ConfigError
+        raise ConfigError(f"charts.strategy must be one of {STRATEGIES}, got {strategy!r}")
+    _, state.face_component = face_components(state.F, state.V.shape[0])
+    holes_by_comp: dict = {}
+    for L in state.loops:
+        if L.kind == "hole":
+            holes_by_comp.setdefault(L.component, []).append(L.id)
+    charts: list[Chart] = []
+    failures: dict = {}
+    for comp, hids in sorted(holes_by_comp.items()):  # one iteration per component
+        use_global = strategy == "global" or (strategy == "auto" and component_is_disc_with_holes(state, comp))
+        if use_global:
+            c, f = global_charts(state, comp, hids, len(charts))
+            if f and strategy == "auto" and cfg.retry_per_hole:
+                c2, f = per_hole_charts(state, list(f), ring_widths(cfg), len(charts) + len(c))
+                c += c2
+        else:
+            c, f = per_hole_charts(state, hids, ring_widths(cfg), len(charts))
+        charts += c
+        failures.update(f)
+    for h, reason in failures.items():
+        state.loops[h].reason = f"no chart: {reason}"
+    state.charts = charts
+    state.report["charts"] = [
+        {"id": c.id, "strategy": c.strategy, "faces": int(c.faces.size), "vertices": int(c.vertices.size),
+         "holes": list(c.holes), "ring_width_edges": c.ring_width} for c in charts]
+    return state

@@ -1,0 +1,97 @@
+"""Stage *cleanup*: make the scan an oriented, edge-manifold triangle mesh (Open3D).
+
+Steps, each counted in the report:
+merge (near-)duplicated vertices, remove degenerate and duplicated triangles,
+non-manifold edges, tiny components and unreferenced vertices, then orient the
+triangles consistently.  Thresholds are in the config with their units.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from dde.errors import EmptyMeshError, TopologyError
+from dde.topology import edge_face_counts, orient_faces, unique_faces
+from .io import from_o3d, to_o3d
+from .state import MeshState
+
+
+def run(state: MeshState, cfg) -> MeshState:
+    V0, F0 = state.V, state.F
+    mesh = to_o3d(state.V, state.F, state.colors, state.normals)
+    counts: dict = {}
+
+    def step(name, fn):
+        nv, nf = len(mesh.vertices), len(mesh.triangles)
+        fn()
+        counts[name] = {"vertices_removed": nv - len(mesh.vertices), "faces_removed": nf - len(mesh.triangles)}
+
+    diag = state.diag
+    if cfg.merge_distance_rel_diag and cfg.merge_distance_rel_diag > 0:
+        step("merge_close_vertices", lambda: mesh.merge_close_vertices(cfg.merge_distance_rel_diag * diag))
+    if cfg.remove_duplicated_vertices:
+        step("duplicated_vertices", mesh.remove_duplicated_vertices)
+    if cfg.remove_degenerate_triangles:
+        step("degenerate_triangles", mesh.remove_degenerate_triangles)
+    if cfg.remove_duplicated_triangles:
+        step("duplicated_triangles", mesh.remove_duplicated_triangles)
+
+        def any_orientation():  # Open3D keeps (a,b,c) and (a,c,b) as distinct faces
+            keep = unique_faces(np.asarray(mesh.triangles))
+            mesh.remove_triangles_by_mask(~keep)
+        step("duplicated_triangles_any_orientation", any_orientation)
+    if cfg.remove_non_manifold_edges:
+        step("non_manifold_edges", mesh.remove_non_manifold_edges)
+    if cfg.orient:
+        def orient():
+            removed = 0
+            flipped = 0
+            for _ in range(int(cfg.max_orient_rounds)):  # rounds, each vectorized
+                F = np.asarray(mesh.triangles).astype(np.int64)
+                F2, conflicts = orient_faces(F, len(mesh.vertices))
+                flipped += int(np.sum(np.any(F2 != F, axis=1)))
+                mesh.triangles = type(mesh.triangles)(F2.astype(np.int32))
+                if conflicts.shape[0] == 0:
+                    break
+                # a non-orientable fold: drop the smaller face of every conflicting pair
+                V = np.asarray(mesh.vertices)
+                q = V[F2]
+                area = 0.5 * np.linalg.norm(np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), axis=1)
+                a, b = conflicts[:, 0], conflicts[:, 1]
+                drop = np.where(area[a] <= area[b], a, b)
+                mask = np.zeros(F2.shape[0], dtype=bool)
+                mask[drop] = True
+                removed += int(mask.sum())
+                mesh.remove_triangles_by_mask(mask)
+            counts["orientation"] = {"faces_flipped": flipped, "faces_removed_non_orientable": removed}
+        step("orient", orient)
+    if cfg.min_component_faces > 0 or cfg.min_component_area_rel > 0:
+        def tiny():
+            labels, nfaces, areas = mesh.cluster_connected_triangles()
+            labels = np.asarray(labels)
+            nfaces = np.asarray(nfaces)
+            areas = np.asarray(areas)
+            total = float(areas.sum()) if areas.size else 0.0
+            small = (nfaces < cfg.min_component_faces) | (areas < cfg.min_component_area_rel * total)
+            if small.all() and small.size:  # never remove everything: keep the largest
+                small[np.argmax(nfaces)] = False
+            mesh.remove_triangles_by_mask(small[labels])
+            counts["tiny_components_found"] = int(small.sum())
+        step("tiny_components", tiny)
+    step("unreferenced_vertices", mesh.remove_unreferenced_vertices)
+    V, F, colors, normals = from_o3d(mesh)
+    if F.shape[0] == 0:
+        raise EmptyMeshError("no faces are left after cleanup", str(state.path))
+    ec = edge_face_counts(F)
+    if ec["non_manifold_edges"] or ec["misoriented_edges"]:
+        raise TopologyError(f"cleanup left {ec['non_manifold_edges']} non-manifold and "
+                            f"{ec['misoriented_edges']} misoriented edges (enable cleanup.orient and "
+                            "cleanup.remove_non_manifold_edges)", str(state.path))
+    state.V, state.F, state.colors, state.normals = V, F, colors, normals
+    state.report["cleanup"] = {
+        "counts": counts,
+        "vertices": int(V.shape[0]),
+        "faces": int(F.shape[0]),
+        "vertices_removed": int(V0.shape[0] - V.shape[0]),
+        "faces_removed": int(F0.shape[0] - F.shape[0]),
+    }
+    return state

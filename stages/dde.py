@@ -1,0 +1,79 @@
+"""Stage *dde*: fill every chart's holes with Dual Domain Extrapolation.
+
+Per chart: LSCM (§2.1), constrained Delaunay triangulation of each hole in parameter
+space refined to the local average triangle area (steps 3-4), then minimization of
+the §2.3 MES energy over the new vertices (step 5); see :mod:`dde.fill`.
+
+A hole that fails in its chart (LSCM flips, an outline that overlaps the chart in
+parameter space, ...) is retried in a smaller per-hole chart when
+``charts.retry_per_hole`` is true; a hole that fails everywhere is reported with its
+reason and left open, and the other holes are still filled.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from dde.errors import DDEError
+from dde.fill import FillOptions, HoleFill, edge_keys, fill_holes_in_chart, new_chord_keys
+from dde.optimize import Convergence
+from .charts import per_hole_charts, ring_widths
+from .state import MeshState
+
+
+def fill_options(cfg) -> FillOptions:
+    f, o = cfg.fill, cfg.optimize
+    return FillOptions(
+        area_reference=str(f.area_reference), local_rings=int(f.local_rings),
+        area_scale=float(f.area_scale), min_angle_deg=float(f.min_angle_deg),
+        max_new_vertices=int(f.max_new_vertices), method=str(o.method), weighting=str(o.weighting),
+        sqp_first_norms=str(o.sqp_first_norms), backend=str(o.backend),
+        convergence=Convergence(rel_decrease=float(o.rel_decrease), rel_gradient=float(o.rel_gradient),
+                                max_iterations=int(o.max_iterations)))
+
+
+def run(state: MeshState, cfg) -> MeshState:
+    opts = fill_options(cfg)
+    queue = deque(state.charts)
+    done_charts = []
+    state.fills = []
+    reasons: dict = {}
+    keys = edge_keys(state.F)  # edges that a new chord must not duplicate
+    while queue:  # one iteration per chart (retries included)
+        chart = queue.popleft()
+        done_charts.append(chart)
+        Vc = state.V[chart.vertices]
+        att = state.colors[chart.vertices] if state.colors is not None else None
+        try:
+            UV, results = fill_holes_in_chart(Vc, chart.F, chart.hole_loops, attributes=att, options=opts,
+                                              vertex_ids=chart.vertices, existing_edges=keys)
+            chart.UV = UV
+        except DDEError as exc:
+            results = [None] * len(chart.holes)
+            for h in chart.holes:
+                reasons[h] = f"chart {chart.id} ({chart.strategy}): {type(exc).__name__}: {exc.message}"
+        failed = []
+        for hid, r in zip(chart.holes, results):
+            if isinstance(r, HoleFill):
+                state.fills.append((chart, hid, r))
+                keys = np.union1d(keys, new_chord_keys(r.faces, chart.vertices.size, chart.vertices))
+                state.loops[hid].chart = chart.id
+                reasons.pop(hid, None)
+            else:
+                if r is not None:
+                    reasons[hid] = f"chart {chart.id} ({chart.strategy}): {r.reason}"
+                failed.append(hid)
+        if failed and cfg.charts.retry_per_hole:
+            below = chart.ring_width if chart.strategy == "per_hole" else None
+            widths = ring_widths(cfg.charts, below=below)
+            if widths:
+                next_id = len(done_charts) + len(queue)
+                new, fails = per_hole_charts(state, failed, widths, next_id)
+                queue.extend(new)
+                for h, why in fails.items():
+                    reasons.setdefault(h, f"no smaller chart: {why}")
+    state.charts = done_charts
+    for h, why in reasons.items():
+        state.loops[h].reason = why
+    return state

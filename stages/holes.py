@@ -1,0 +1,70 @@
+"""Stage *holes*: find the boundary loops and decide which to fill.
+
+Loops are traced by :func:`dde.topology.boundary_loops`, which is robust to pinched
+vertices.  Each loop is a *hole* (to fill) or a *border* (left open), by this
+policy, applied in order:
+
+1. ``fill_all: true`` makes every loop a hole;
+2. a loop with more than ``max_hole_edges`` edges (a count) is a border;
+3. a loop longer than ``max_hole_perimeter_rel_diag`` (relative to the bounding-box
+   diagonal) is a border;
+4. ``longest_loop_is_border``: the longest loop of each open component is its border
+   when ``true``; never when ``false``; with ``auto`` only when it is long compared with
+   the component's area: ``L² / (4π A) >= border_isoperimetric_min`` (1 for a flat disc
+   bounded by the loop, about 0.5 for a hemisphere, and below 0.02 for the holes of a
+   closed scan such as the Stanford bunny).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from dde.topology import boundary_loops, face_components
+from .state import Loop, MeshState
+
+
+def classify(state: MeshState, cfg) -> list[Loop]:
+    V, F = state.V, state.F
+    n = V.shape[0]
+    raw = boundary_loops(F, n)
+    ncomp, lab = face_components(F, n)
+    q = V[F]
+    area = 0.5 * np.linalg.norm(np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), axis=1)
+    comp_area = np.bincount(lab, weights=area, minlength=ncomp)
+    diag = state.diag
+    loops: list[Loop] = []
+    for i, bl in enumerate(raw):  # one iteration per loop
+        v = bl.vertices
+        per = float(np.linalg.norm(V[v] - V[np.roll(v, -1)], axis=1).sum())
+        loops.append(Loop(id=i, vertices=v, halfedges=bl.halfedges, component=int(lab[bl.halfedges[0] // 3]), perimeter=per))
+    if cfg.fill_all:
+        return loops
+    for L in loops:
+        if cfg.max_hole_edges is not None and L.edges > cfg.max_hole_edges:
+            L.kind, L.reason = "border", f"more than max_hole_edges={cfg.max_hole_edges} edges"
+        elif cfg.max_hole_perimeter_rel_diag is not None and L.perimeter > cfg.max_hole_perimeter_rel_diag * diag:
+            L.kind, L.reason = "border", (f"perimeter {L.perimeter / diag:.3g} × diagonal exceeds "
+                                          f"max_hole_perimeter_rel_diag={cfg.max_hole_perimeter_rel_diag}")
+    mode = str(cfg.longest_loop_is_border).lower()
+    if mode in ("true", "auto"):
+        by_comp: dict = {}
+        for L in loops:
+            if L.component not in by_comp or L.perimeter > by_comp[L.component].perimeter:
+                by_comp[L.component] = L
+        for c, L in by_comp.items():
+            ratio = L.perimeter**2 / (4.0 * np.pi * max(comp_area[c], 1e-300))
+            if mode == "true":
+                L.kind, L.reason = "border", "longest loop of its component"
+            elif ratio >= cfg.border_isoperimetric_min and L.kind == "hole":
+                L.kind, L.reason = "border", (f"longest loop of its component, L²/(4πA) = {ratio:.3g} "
+                                              f">= border_isoperimetric_min={cfg.border_isoperimetric_min}")
+    return loops
+
+
+def run(state: MeshState, cfg) -> MeshState:
+    state.loops = classify(state, cfg)
+    diag = state.diag
+    state.report["loops"] = [
+        {"id": L.id, "edges": L.edges, "perimeter": L.perimeter, "perimeter_rel_diag": L.perimeter / diag,
+         "component": L.component, "kind": L.kind, "reason": L.reason}
+        for L in state.loops]
+    return state

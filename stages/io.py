@@ -1,0 +1,166 @@
+"""Reading and writing meshes and reports, with Open3D, atomically.
+
+Input files are only ever opened for reading.  Every output is written to a
+temporary file in the destination folder and then renamed over the final name, so
+a reader never sees a half-written file.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from dde.errors import (EmptyMeshError, InputError, InvalidMeshError, MeshFileNotFoundError,
+                        OutputError, UnsupportedFormatError)
+
+READ_FORMATS = (".ply", ".obj", ".off", ".stl")
+WRITE_FORMATS = ("ply", "obj", "off", "stl")
+
+
+def sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _o3d():
+    try:
+        import open3d as o3d
+    except ImportError as exc:  # libusb missing is the usual cause on Debian
+        msg = str(exc)
+        hint = " (install the system library: apt-get install libusb-1.0-0)" if "libusb" in msg else ""
+        raise InputError(f"cannot import open3d: {msg}{hint}") from None
+    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+    return o3d
+
+
+def read_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Read a triangle mesh with Open3D.
+
+    Returns ``(V, F, colors, normals)`` as float64/int64 arrays (colours and normals
+    ``None`` when absent).  Raises a subclass of :class:`~dde.errors.InputError` naming
+    the file for a missing file, an unsupported extension, an unreadable or empty
+    file, a mesh without faces, non-finite coordinates or out-of-range indices.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise MeshFileNotFoundError("no such file", str(p))
+    if not p.is_file():
+        raise MeshFileNotFoundError("not a regular file", str(p))
+    ext = p.suffix.lower()
+    if ext not in READ_FORMATS:
+        raise UnsupportedFormatError(
+            f"unsupported extension {ext or '(none)'!r}; readable: {', '.join(READ_FORMATS)}", str(p))
+    if p.stat().st_size == 0:
+        raise EmptyMeshError("the file is empty", str(p))
+    o3d = _o3d()
+    try:
+        mesh = o3d.io.read_triangle_mesh(str(p), enable_post_processing=False, print_progress=False)
+    except Exception as exc:
+        raise InputError(f"cannot read mesh: {exc}", str(p)) from None
+    V = np.asarray(mesh.vertices, dtype=np.float64)
+    F = np.asarray(mesh.triangles, dtype=np.int64)
+    if V.shape[0] == 0:
+        raise EmptyMeshError("no vertices could be read (empty or unreadable file)", str(p))
+    if F.shape[0] == 0:
+        raise EmptyMeshError(f"the mesh has {V.shape[0]} vertices but no faces", str(p))
+    bad = ~np.isfinite(V).all(axis=1)
+    if bad.any():
+        raise InvalidMeshError(f"{int(bad.sum())} vertices have NaN or Inf coordinates "
+                               f"(first: vertex {int(np.argmax(bad))})", str(p))
+    if F.min() < 0 or F.max() >= V.shape[0]:
+        nb = int(np.sum((F < 0) | (F >= V.shape[0])))
+        raise InvalidMeshError(f"{nb} face indices are out of range [0, {V.shape[0] - 1}]", str(p))
+    colors = np.asarray(mesh.vertex_colors, dtype=np.float64) if mesh.has_vertex_colors() else None
+    normals = np.asarray(mesh.vertex_normals, dtype=np.float64) if mesh.has_vertex_normals() else None
+    return V, F, colors, normals
+
+
+def to_o3d(V, F, colors=None, normals=None):
+    o3d = _o3d()
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.ascontiguousarray(V, dtype=np.float64)),
+                                  o3d.utility.Vector3iVector(np.ascontiguousarray(F, dtype=np.int32)))
+    if colors is not None:
+        m.vertex_colors = o3d.utility.Vector3dVector(np.ascontiguousarray(colors, dtype=np.float64))
+    if normals is not None:
+        m.vertex_normals = o3d.utility.Vector3dVector(np.ascontiguousarray(normals, dtype=np.float64))
+    return m
+
+
+def from_o3d(mesh):
+    V = np.asarray(mesh.vertices, dtype=np.float64).copy()
+    F = np.asarray(mesh.triangles, dtype=np.int64).copy()
+    colors = np.asarray(mesh.vertex_colors, dtype=np.float64).copy() if mesh.has_vertex_colors() else None
+    normals = np.asarray(mesh.vertex_normals, dtype=np.float64).copy() if mesh.has_vertex_normals() else None
+    return V, F, colors, normals
+
+
+def _atomic_target(dest: Path) -> Path:
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{dest.stem}.", suffix=dest.suffix,
+                               dir=dest.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+def write_mesh(dest: str | os.PathLike, V, F, colors=None, normals=None, *, ascii: bool = False) -> Path:
+    """Write a mesh atomically with Open3D; the format follows the extension."""
+    dest = Path(dest)
+    fmt = dest.suffix.lower().lstrip(".")
+    if fmt not in WRITE_FORMATS:
+        raise OutputError(f"unsupported output format {fmt!r}; one of {WRITE_FORMATS}", str(dest))
+    o3d = _o3d()
+    mesh = to_o3d(V, F, colors, normals)
+    tmp = _atomic_target(dest)
+    try:
+        ok = o3d.io.write_triangle_mesh(str(tmp), mesh, write_ascii=ascii, compressed=False,
+                                        write_vertex_normals=normals is not None,
+                                        write_vertex_colors=colors is not None,
+                                        write_triangle_uvs=False, print_progress=False)
+        if not ok:
+            raise OutputError("Open3D could not write the mesh", str(dest))
+        os.replace(tmp, dest)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return dest
+
+
+def _jsonable(o):
+    if isinstance(o, dict):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _jsonable(o.tolist())
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating, float)):
+        f = float(o)
+        return f if np.isfinite(f) else None
+    if isinstance(o, (np.bool_,)):
+        return bool(o)
+    if isinstance(o, Path):
+        return str(o)
+    return o
+
+
+def write_json(dest: str | os.PathLike, data: dict) -> Path:
+    """Write JSON atomically (non-finite floats become null)."""
+    dest = Path(dest)
+    tmp = _atomic_target(dest)
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            json.dump(_jsonable(data), f, indent=2, sort_keys=False, allow_nan=False)
+            f.write("\n")
+        os.replace(tmp, dest)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return dest

@@ -1,0 +1,30 @@
+"""Stage *load*: read the input mesh (PLY, OBJ, OFF, STL) with Open3D."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .io import read_mesh, sha256
+from .state import MeshState
+from dde.topology import topology_summary
+
+
+def run(state: MeshState | None, cfg, *, path: str) -> MeshState:
+    p = Path(path)
+    V, F, colors, normals = read_mesh(p)
+    st = MeshState(path=p, V=V, F=F, colors=colors, normals=normals)
+    try:
+        topo = topology_summary(F, V.shape[0]).as_dict()
+    except Exception:  # a malformed input is cleaned next; its loops are counted then
+        topo = {}
+    st.report["input"] = {
+        "path": str(p),
+        "sha256": sha256(p),
+        "vertices": int(V.shape[0]),
+        "faces": int(F.shape[0]),
+        "boundary_loops": topo.get("boundary_loops"),
+        "has_colors": colors is not None,
+        "has_normals": normals is not None,
+        "topology": topo,
+        "bbox_diagonal": st.diag,
+    }
+    return st

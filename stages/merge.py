@@ -1,0 +1,67 @@
+"""Stage *merge*: put the new vertices and faces of every chart back into the mesh.
+
+Old vertices keep their index and their exact position; new vertices are appended
+in the order of the fills.  Pinched-vertex copies of a chart map back to their one
+global vertex.  The result is checked: edge-manifold, consistently oriented, and
+every filled hole closed.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from dde.errors import TopologyError
+from dde.topology import edge_face_counts, twins
+from .state import MeshState
+
+
+def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals (unit length; zero where undefined)."""
+    q = V[F]
+    fn = np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0])
+    N = np.zeros_like(V)
+    for k in range(3):  # three coordinates
+        N[:, k] = np.bincount(F.reshape(-1), weights=np.repeat(fn[:, k], 3), minlength=V.shape[0])
+    nrm = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.divide(N, nrm, out=np.zeros_like(N), where=nrm > 0)
+
+
+def run(state: MeshState, cfg) -> MeshState:
+    n0, m0 = state.V.shape[0], state.F.shape[0]
+    Vs, Fs, Cs = [state.V], [state.F], []
+    base = n0
+    for chart, hid, fill in state.fills:  # one iteration per filled hole
+        nc = chart.vertices.size
+        k = fill.points.shape[0]
+        gmap = np.concatenate([chart.vertices, base + np.arange(k)])
+        Fs.append(gmap[fill.faces])
+        Vs.append(fill.points)
+        if state.colors is not None:
+            Cs.append(np.clip(fill.attributes[:, :3], 0.0, 1.0) if fill.attributes is not None
+                      else np.full((k, 3), 0.5))
+        base += k
+    V = np.vstack(Vs)
+    F = np.vstack(Fs).astype(np.int64)
+    if state.colors is not None:
+        state.colors = np.vstack([state.colors] + Cs)
+    if state.normals is not None:
+        N = vertex_normals(V, F)
+        N[:n0] = state.normals
+        # the normals of the filled holes' rims change with their new fans
+        rim = np.unique(np.concatenate([state.loops[h].vertices for _, h, _ in state.fills])) \
+            if state.fills else np.zeros(0, np.int64)
+        N[rim] = vertex_normals(V, F)[rim]
+        state.normals = N
+    ec = edge_face_counts(F)
+    if ec["non_manifold_edges"] or ec["misoriented_edges"]:
+        raise TopologyError(f"merge produced {ec['non_manifold_edges']} non-manifold and "
+                            f"{ec['misoriented_edges']} misoriented edges", str(state.path))
+    tw = twins(F, V.shape[0])
+    for _, hid, _ in state.fills:
+        L = state.loops[hid]
+        if np.any(tw[L.halfedges] < 0):
+            raise TopologyError(f"hole {hid} is not closed after the merge", str(state.path))
+        L.filled = True
+    state.n_old_vertices, state.V, state.F = n0, V, F
+    state.new_faces = np.zeros(F.shape[0], dtype=bool)
+    state.new_faces[m0:] = True
+    return state

@@ -1,0 +1,110 @@
+"""Run the stage chain that ``pipeline.yaml`` lists, timing every stage.
+
+:func:`run_pipeline` is the one entry point used by the CLI and the tests: it takes a
+composed config and a run directory, runs the stages in order, and always writes
+``report.json`` (with ``status: failed`` and the error when a stage raises).
+"""
+from __future__ import annotations
+
+import platform
+import sys
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from dde.errors import ConfigError, DDEError
+from . import charts, cleanup, dde as dde_stage, holes, load, merge, metrics, save
+from .io import write_json
+from .state import MeshState
+
+STAGES = {
+    "load": lambda st, cfg, ctx: load.run(st, cfg.get("load"), path=ctx["input"]),
+    "cleanup": lambda st, cfg, ctx: cleanup.run(st, cfg.cleanup),
+    "holes": lambda st, cfg, ctx: holes.run(st, cfg.holes),
+    "charts": lambda st, cfg, ctx: charts.run(st, cfg.charts),
+    "dde": lambda st, cfg, ctx: dde_stage.run(st, cfg),
+    "merge": lambda st, cfg, ctx: merge.run(st, cfg.get("merge")),
+    "metrics": lambda st, cfg, ctx: metrics.run(st, cfg.get("metrics")),
+    "save": lambda st, cfg, ctx: save.run(st, cfg.save, out_dir=ctx["out_dir"]),
+}
+
+
+def versions() -> dict:
+    import importlib.metadata as md
+    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    for pkg in ("dde-pipeline", "numpy", "scipy", "open3d", "libigl", "triangle", "hydra-core",
+                "omegaconf", "pymeshlab"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+def hole_reports(state: MeshState) -> list:
+    fills = {hid: (chart, f) for chart, hid, f in state.fills}
+    out = []
+    for L in state.loops:
+        if L.kind != "hole":
+            continue
+        rec = {"id": L.id, "boundary_edges": L.edges, "perimeter": L.perimeter, "filled": L.filled,
+               "chart": L.chart}
+        if L.id in fills and L.filled:
+            chart, f = fills[L.id]
+            rec.update({"chart_strategy": chart.strategy, "new_vertices": int(f.points.shape[0]),
+                        "new_faces": int(f.faces.shape[0]), "target_area_uv": f.target_area,
+                        "optimizer": f.optimizer.summary()})
+        else:
+            rec["reason"] = L.reason or "not filled"
+        out.append(rec)
+    return out
+
+
+def run_pipeline(cfg: DictConfig, out_dir: str | Path) -> dict:
+    """Run the configured stages on ``cfg.input``, writing into ``out_dir``.
+
+    Returns the report (also written to ``out_dir/report.json``).  Raises the
+    :class:`~dde.errors.DDEError` of a failed stage after writing a failed report.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    report: dict = {"status": "running", "stages": [], "versions": versions()}
+    try:
+        report["config"] = OmegaConf.to_container(cfg, resolve=True)
+    except Exception:
+        report["config"] = OmegaConf.to_container(cfg, resolve=False)
+    report["config"]["output_dir"] = str(out_dir)
+    state = None
+    t_all = time.perf_counter()
+    try:
+        inp = OmegaConf.select(cfg, "input", throw_on_missing=False)
+        if inp is None or inp == "???" or OmegaConf.is_missing(cfg, "input"):
+            raise ConfigError("no input mesh given: run `dde-pipeline input=<mesh>`")
+        ctx = {"input": str(inp), "out_dir": out_dir}
+        for name in cfg.stages:  # one iteration per stage
+            if name not in STAGES:
+                raise ConfigError(f"unknown stage {name!r} in `stages`; known: {', '.join(STAGES)}")
+            t0 = time.perf_counter()
+            state = STAGES[name](state, cfg, ctx)
+            report["stages"].append({"name": name, "seconds": time.perf_counter() - t0})
+            report.update({k: v for k, v in state.report.items() if k not in ("stages",)})
+        report["holes"] = hole_reports(state)
+        report["status"] = "ok"
+    except DDEError as exc:
+        report["status"] = "failed"
+        report["error"] = {"type": type(exc).__name__, "message": exc.message, "path": exc.path}
+        if state is not None:
+            report.update({k: v for k, v in state.report.items() if k not in ("stages",)})
+        raise
+    except Exception as exc:
+        report["status"] = "failed"
+        report["error"] = {"type": type(exc).__name__, "message": str(exc), "internal": True,
+                           "traceback": traceback.format_exc()}
+        raise
+    finally:
+        report["seconds_total"] = time.perf_counter() - t_all
+        write_json(out_dir / "report.json", report)
+    return report

@@ -1,0 +1,78 @@
+"""The state that flows through the stages."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class Loop:
+    """A boundary loop of the cleaned mesh and what the pipeline decided for it."""
+
+    id: int
+    vertices: np.ndarray      # (L,) global vertex ids, faces on the left
+    halfedges: np.ndarray     # (L,) global half-edge ids (3*face + corner)
+    component: int            # edge-connected component of its faces
+    perimeter: float          # 3D length, in mesh units
+    kind: str = "hole"        # "hole" (to fill) or "border" (left open)
+    reason: str = ""          # why it is a border, or why it was not filled
+    chart: int | None = None  # chart that filled it
+    filled: bool = False
+
+    @property
+    def edges(self) -> int:
+        return int(self.vertices.size)
+
+
+@dataclass
+class Chart:
+    """A topological disc (possibly with holes) cut out of the mesh for DDE.
+
+    ``vertices[i]`` is the global vertex of local vertex ``i`` (a pinched global vertex
+    may appear several times, once per fan); ``F`` is in local ids.
+    """
+
+    id: int
+    strategy: str             # "global" or "per_hole"
+    faces: np.ndarray         # (m_c,) global face ids
+    vertices: np.ndarray      # (n_c,) global vertex of each local vertex
+    F: np.ndarray             # (m_c, 3) local faces
+    holes: list               # loop ids filled in this chart
+    hole_loops: list          # local vertex loops, same order as ``holes``
+    ring_width: int | None = None
+    UV: np.ndarray | None = None
+
+
+@dataclass
+class MeshState:
+    """A mesh plus everything the stages learned about it."""
+
+    path: Path
+    V: np.ndarray                          # (n, 3) float64
+    F: np.ndarray                          # (m, 3) int64
+    colors: np.ndarray | None = None       # (n, 3) float64 in [0, 1]
+    normals: np.ndarray | None = None      # (n, 3) float64
+    loops: list = field(default_factory=list)
+    charts: list = field(default_factory=list)
+    fills: list = field(default_factory=list)  # (chart, HoleFill) pairs, set by the dde stage
+    n_old_vertices: int | None = None      # vertices before the merge (old ones keep their ids)
+    new_faces: np.ndarray | None = None    # (m,) bool, after merge: face is new
+    face_component: np.ndarray | None = None  # (m,) int, set by the charts stage
+    outputs: dict = field(default_factory=dict)
+    report: dict = field(default_factory=dict)
+
+    @property
+    def diag(self) -> float:
+        """Length of the bounding-box diagonal, in mesh units."""
+        if self.V.shape[0] == 0:
+            return 0.0
+        return float(np.linalg.norm(self.V.max(0) - self.V.min(0)))
+
+    @property
+    def mean_edge_length(self) -> float:
+        if self.F.shape[0] == 0:
+            return 0.0
+        q = self.V[self.F]
+        return float(np.mean(np.linalg.norm(q - q[:, [1, 2, 0]], axis=2)))
