@@ -1,0 +1,18 @@
+"""Every config group composes, and every option of the pipeline can be overridden."""
+import pytest
+
+from conftest import ROOT, compose
+
+
+@pytest.mark.parametrize("group", sorted(p.name for p in (ROOT / "configs").iterdir() if p.is_dir()))
+def test_every_option_of_every_group_composes(group):
+    for opt in sorted((ROOT / "configs" / group).glob("*.yaml")):
+        cfg = compose(["input=x.ply", f"{group}={opt.stem}"])
+        assert group in cfg
+
+
+def test_defaults_and_overrides():
+    cfg = compose(["input=a.ply", "fill.min_angle_deg=25", "charts=per_hole", "optimize.max_iterations=3"])
+    assert cfg.fill.min_angle_deg == 25 and cfg.charts.strategy == "per_hole"
+    assert cfg.optimize.max_iterations == 3
+    assert list(cfg.stages) == ["load", "cleanup", "holes", "charts", "dde", "merge", "metrics", "save"]

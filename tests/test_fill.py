@@ -1,0 +1,100 @@
+"""Hole filling in one chart: exact on a plane, close on a sphere, better than harmonic."""
+import numpy as np
+import pytest
+
+from conftest import cut, disc
+from dde.errors import TriangulationError
+from dde.fill import FillOptions, HoleFill, fill_holes_in_chart
+from dde.topology import boundary_loops, is_edge_manifold
+from dde.triangulate import triangulate_polygon
+
+
+def _holed_disc(r_hole=0.35, max_area=0.002):
+    UV, F = disc(1.0, max_area)
+    keep = np.linalg.norm(UV[F].mean(1), axis=1) > r_hole
+    UV, F, _ = cut(UV, F, keep)
+    return UV, F
+
+
+def _mean_edge(V, F):
+    q = V[F]
+    return float(np.mean(np.linalg.norm(q - q[:, [1, 2, 0]], axis=2)))
+
+
+def test_hole_in_plane_is_filled_exactly_in_the_plane():
+    UV, F = _holed_disc()
+    V = np.c_[UV, np.zeros(len(UV))] @ np.array([[1, 0, 0], [0, 0.6, 0.8], [0, -0.8, 0.6]]).T
+    hole = boundary_loops(F, len(V))[1].vertices
+    _, (r,) = fill_holes_in_chart(V, F, [hole])
+    assert isinstance(r, HoleFill) and r.points.shape[0] > 50
+    normal = np.array([0, 0.8, 0.6])  # the third column of the rotation
+    assert np.max(np.abs(r.points @ normal)) < 1e-12
+    # closed and manifold once merged
+    Fm = np.vstack([F, r.faces])
+    assert is_edge_manifold(Fm)
+    assert len(boundary_loops(Fm, len(V) + r.points.shape[0])) == 1
+
+
+def test_hole_in_sphere_is_filled_close_to_the_sphere():
+    import open3d as o3d
+
+    m = o3d.geometry.TriangleMesh.create_sphere(radius=1.0, resolution=40)
+    V = np.asarray(m.vertices)
+    F = np.asarray(m.triangles).astype(np.int64)
+    c = V[F].mean(1)
+    keep = c @ np.array([0.0, 0.6, 0.8]) < np.cos(0.45)  # a cap of 0.45 rad removed
+    V, F, _ = cut(V, F, keep)
+    V = V / np.linalg.norm(V, axis=1, keepdims=True)
+    centre = np.array([0.0, 0.6, 0.8])
+    ring = (V[F] @ centre > np.cos(0.9)).all(1)  # the chart: a ring around the hole
+    Vc, Fc, _ = cut(V, F, ring)
+    loops = boundary_loops(Fc, len(Vc))
+    hole = min(loops, key=lambda L: np.linalg.norm(Vc[L.vertices].mean(0) - centre)).vertices
+    _, (r,) = fill_holes_in_chart(Vc, Fc, [hole])
+    h = _mean_edge(Vc, Fc)
+    err = np.abs(np.linalg.norm(r.points, axis=1) - 1.0)
+    err0 = np.abs(np.linalg.norm(r.initial_points, axis=1) - 1.0)
+    assert np.max(err) < 0.1 * h, (np.max(err), h)
+    assert np.max(err) < 0.5 * np.max(err0)  # the MES fill beats the harmonic guess
+
+
+def test_smooth_height_field_fill_improves_on_harmonic_guess():
+    UV, F = _holed_disc()
+    z = lambda p: 0.3 * np.sin(1.5 * p[:, 0]) * np.cos(p[:, 1]) + 0.2 * p[:, 0] ** 2
+    V = np.c_[UV, z(UV)]
+    hole = boundary_loops(F, len(V))[1].vertices
+    _, (r,) = fill_holes_in_chart(V, F, [hole])
+    e0 = np.max(np.abs(r.initial_points[:, 2] - z(r.initial_points)))
+    e1 = np.max(np.abs(r.points[:, 2] - z(r.points)))
+    assert e1 < e0 / 5  # NOTES.md prototype: about 11x better
+    assert r.optimizer.energy_final < r.optimizer.energy_initial
+    assert np.all(np.diff(r.optimizer.energy_trace) <= 0)
+
+
+def test_triangulation_keeps_boundary_and_respects_area():
+    th = np.linspace(0, 2 * np.pi, 30, endpoint=False)[::-1]  # clockwise, like a hole
+    P = np.c_[np.cos(th), np.sin(th)]
+    t = triangulate_polygon(P, 0.01)
+    assert t.points.shape[0] > 0
+    Q = np.vstack([P, t.points])
+    q = Q[t.faces]
+    area = 0.5 * ((q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1]) - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0]))
+    assert np.all(area > 0)
+    # triangles that do not touch the outline are refined to the target area; those on it
+    # cannot be split further because the outline keeps its vertices (Triangle's -Y)
+    inner = (t.faces >= P.shape[0]).all(1)
+    assert inner.sum() > 10 and np.max(area[inner]) <= 0.01 + 1e-12
+    assert np.all(np.linalg.norm(t.points, axis=1) < 1 - 1e-9)  # no Steiner point on the boundary
+    assert area.sum() == pytest.approx(abs(0.5 * np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1])))
+
+
+def test_self_intersecting_outline_is_refused():
+    P = np.array([[0, 0], [2, 2], [2, 0], [0, 1]], float)  # a bow-tie
+    with pytest.raises(TriangulationError, match="intersects itself"):
+        triangulate_polygon(P, 0.1)
+
+
+def test_resource_guard_refuses_huge_holes():
+    th = np.linspace(0, 2 * np.pi, 30, endpoint=False)
+    with pytest.raises(TriangulationError, match="max_new_vertices"):
+        triangulate_polygon(np.c_[np.cos(th), np.sin(th)], 1e-6, max_new_vertices=1000)

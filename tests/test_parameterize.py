@@ -1,0 +1,45 @@
+"""LSCM with natural boundaries (§2.1) and the conformal-distortion metric."""
+import numpy as np
+import pytest
+
+from conftest import disc, grid
+from dde.errors import ParameterizationError
+from dde.metrics import conformal_distortion
+from dde.parameterize import check_parameterization, lscm, signed_areas
+
+
+def test_lscm_of_planar_patch_is_conformal():
+    UV0, F = disc(1.0, 0.01)
+    rng = np.random.default_rng(0)
+    R, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    V = np.c_[UV0, np.zeros(len(UV0))] @ R.T * 3.0 + 1.0  # a plane in general position
+    UV = lscm(V, F)
+    d = conformal_distortion(V, UV, F)
+    assert np.max(d) == pytest.approx(1.0, abs=1e-6)  # libigl's solve is accurate to ~1e-8
+    assert np.all(signed_areas(UV, F) > 0)
+
+
+def test_lscm_is_scaled_to_3d_units():
+    UV0, F = grid(6, 5, 0.3, 0.3)
+    V = np.c_[UV0, np.zeros(len(UV0))]
+    UV = lscm(V, F)
+    s = np.sqrt(np.sum(np.abs(signed_areas(UV, F))) / np.sum(np.abs(signed_areas(UV0, F))))
+    assert s == pytest.approx(1.0, rel=1e-9)
+
+
+def test_distortion_of_known_stretch():
+    UV, F = grid(4, 4)
+    V = np.c_[2.0 * UV[:, 0], 0.5 * UV[:, 1], np.zeros(len(UV))]
+    assert np.allclose(conformal_distortion(V, UV, F), 4.0)
+
+
+def test_flipped_and_nan_parameterizations_are_rejected():
+    UV, F = grid(3, 3)
+    bad = UV.copy()
+    bad[4] = [5.0, 5.0]  # folds the centre vertex over its neighbours
+    with pytest.raises(ParameterizationError, match="flipped"):
+        check_parameterization(bad, F)
+    nan = UV.copy()
+    nan[0] = np.nan
+    with pytest.raises(ParameterizationError, match="non-finite"):
+        check_parameterization(nan, F)

@@ -1,0 +1,121 @@
+"""The whole stage chain on real scans."""
+import json
+
+import numpy as np
+import pytest
+
+from conftest import DATA, run, shared
+from dde.topology import boundary_loops, is_edge_manifold
+from stages.io import read_mesh
+
+
+def _check_old_vertices_kept(inp, out_mesh):
+    V0, F0, _, _ = read_mesh(inp)
+    V1, F1, _, _ = read_mesh(out_mesh)
+    used = np.unique(F0)
+    return V0[used], V1
+
+
+def test_demo_scan_all_five_holes_filled(demo_scan, tmp_path):
+    rep = run(demo_scan, tmp_path)
+    assert rep["status"] == "ok"
+    assert [h["filled"] for h in rep["holes"]] == [True] * 5
+    assert rep["output"]["boundary_loops"] == 0 and rep["output"]["edge_manifold"] is True
+    V, F, _, _ = read_mesh(rep["output"]["path"])
+    assert is_edge_manifold(F) and boundary_loops(F, len(V)) == []
+    old, new = _check_old_vertices_kept(demo_scan, rep["output"]["path"])
+    assert np.array_equal(new[: len(old)], old)  # old vertices keep their exact position
+    on_disk = json.loads((tmp_path / "report.json").read_text())
+    for key in ("input", "output", "cleanup", "holes", "metrics", "stages", "versions", "config"):
+        assert key in on_disk
+    h = on_disk["holes"][0]
+    assert {"id", "boundary_edges", "perimeter", "filled", "chart", "new_vertices", "new_faces"} <= set(h)
+    assert {"method", "iterations", "energy_initial", "energy_final", "seconds"} <= set(h["optimizer"])
+    m = on_disk["metrics"]
+    assert m["mes_energy"]["after"] < m["mes_energy"]["before"]
+    assert 1.0 <= m["conformal_distortion"]["mean"] < 2.0
+    assert [s["name"] for s in on_disk["stages"]] == ["load", "cleanup", "holes", "charts", "dde", "merge",
+                                                       "metrics", "save"]
+
+
+def test_two_runs_give_byte_identical_meshes(demo_scan, tmp_path):
+    a = run(demo_scan, tmp_path / "a")
+    b = run(demo_scan, tmp_path / "b")
+    pa, pb = a["output"]["path"], b["output"]["path"]
+    assert open(pa, "rb").read() == open(pb, "rb").read()
+    assert a["output"]["sha256"] == b["output"]["sha256"]
+
+
+def test_input_file_is_not_modified(demo_scan, tmp_path):
+    before = demo_scan.read_bytes()
+    run(demo_scan, tmp_path)
+    assert demo_scan.read_bytes() == before
+    assert not list(tmp_path.glob(".*.ply"))  # no temporary file left behind
+
+
+def test_global_chart_strategy_on_scan_with_border(tmp_path):
+    rep = run(shared("scan_patch_many_holes.ply"), tmp_path, ["charts=global"])
+    assert rep["status"] == "ok"
+    assert any(c["strategy"] == "global" for c in rep["charts"])
+
+
+def test_scan_patch_interior_holes_filled_outer_border_left_open(tmp_path):
+    rep = run(shared("scan_patch_many_holes.ply"), tmp_path)
+    loops = rep["loops"]
+    border = [L for L in loops if L["kind"] == "border"]
+    assert len(border) == 1 and border[0]["edges"] == 228
+    holes = rep["holes"]
+    assert len(holes) == 31
+    filled = sum(h["filled"] for h in holes)
+    assert filled >= 30, [(h["id"], h.get("reason")) for h in holes if not h["filled"]]
+    assert rep["output"]["edge_manifold"] is True
+    # the border stays: the output still has the 228-edge loop, plus the unfilled holes
+    V, F, _, _ = read_mesh(rep["output"]["path"])
+    out_loops = boundary_loops(F, len(V))
+    assert out_loops[0].vertices.size == 228
+    assert len(out_loops) == 1 + len(holes) - filled
+
+
+def test_bunny_zipper_res2_is_cleaned_then_its_bunny_holes_filled(tmp_path):
+    """res2 has 150 non-manifold edges and 87 duplicated faces.  Its five bunny holes
+    are found by matching them with the holes of the full-resolution bunny_zipper."""
+    rep = run(shared("bunny_zipper_res2.ply"), tmp_path)
+    assert rep["status"] == "ok"
+    c = rep["cleanup"]["counts"]
+    assert c["non_manifold_edges"]["faces_removed"] > 0
+    assert c["duplicated_triangles"]["faces_removed"] + c["duplicated_triangles_any_orientation"]["faces_removed"] == 87
+    assert rep["output"]["edge_manifold"] is True
+    Vz, Fz, _, _ = read_mesh(shared("bunny_zipper.ply"))
+    centres_z = [Vz[L.vertices].mean(0) for L in boundary_loops(Fz, len(Vz))]
+    assert len(centres_z) == 5
+    V, F, _, _ = read_mesh(rep["input"]["path"])
+    diag = rep["input"]["bbox_diagonal"]
+    out_V, _, _, _ = read_mesh(rep["output"]["path"])
+    holes = {h["id"]: h for h in rep["holes"]}
+    loops = {L["id"]: L for L in rep["loops"]}
+    # loop centres of the cleaned res2 mesh, from the output's old vertices
+    from stages import cleanup, holes as holes_stage, load
+    from conftest import compose
+    cfg = compose(["input=x"])
+    st = holes_stage.run(cleanup.run(load.run(None, None, path=rep["input"]["path"]), cfg.cleanup), cfg.holes)
+    centres = np.array([st.V[L.vertices].mean(0) for L in st.loops])
+    for cz in centres_z:
+        i = int(np.argmin(np.linalg.norm(centres - cz, axis=1)))
+        assert np.linalg.norm(centres[i] - cz) < 0.01 * diag
+        assert holes[i]["filled"], holes[i]
+
+
+def test_bunny_zipper_full_resolution(tmp_path):
+    rep = run(shared("bunny_zipper.ply"), tmp_path)
+    assert sum(h["filled"] for h in rep["holes"]) == 5
+    assert rep["output"]["boundary_loops"] == 0
+
+
+@pytest.mark.parametrize("name", ["drill_vrip.ply", "face_scan.off", "demosthenes_bust.obj",
+                                  "kitten_genus1.off", "bunny10k_textured/bunny10k_textured.obj"])
+def test_other_real_scans_end_with_a_valid_mesh(name, tmp_path):
+    rep = run(shared(name), tmp_path)
+    assert rep["status"] == "ok"
+    assert rep["output"]["edge_manifold"] is True
+    for h in rep["holes"]:
+        assert h["filled"] or h["reason"]

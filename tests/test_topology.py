@@ -1,0 +1,88 @@
+"""Boundary loops, pinched vertices, orientation and components on real scans."""
+import numpy as np
+import pytest
+
+from conftest import DATA, grid, shared
+from dde.topology import (boundary_loops, count_pinched_vertices, edge_face_counts, orient_faces,
+                          split_pinched_vertices, topology_summary)
+from stages.io import read_mesh
+
+
+def _clean(path):
+    V, F, _, _ = read_mesh(path)
+    used = np.unique(F)
+    m = -np.ones(len(V), np.int64)
+    m[used] = np.arange(used.size)
+    return V[used], m[F]
+
+
+def test_demo_scan_has_five_holes(demo_scan):
+    V, F = _clean(demo_scan)
+    loops = boundary_loops(F, len(V))
+    assert [L.vertices.size for L in loops] == [22, 17, 16, 12, 6]
+    t = topology_summary(F, len(V))
+    assert (t.components, t.boundary_loops, t.genus, t.euler_characteristic) == (1, 5, 0, -3)
+
+
+def test_loops_are_closed_chains_of_boundary_halfedges(demo_scan):
+    V, F = _clean(demo_scan)
+    src = F.reshape(-1)
+    dst = F[:, [1, 2, 0]].reshape(-1)
+    for L in boundary_loops(F, len(V)):
+        h = L.halfedges
+        assert np.array_equal(dst[h], src[np.roll(h, -1)])
+
+
+def test_pinched_vertices_neither_split_nor_merge_loops():
+    """MANIFEST: 32 loops, 6 pinched vertices (libigl's boundary_loop_all over-counts)."""
+    V, F = _clean(shared("scan_patch_many_holes.ply"))
+    loops = boundary_loops(F, len(V))
+    assert len(loops) == 32
+    assert loops[0].vertices.size == 228
+    assert count_pinched_vertices(F, len(V)) == 6
+    t = topology_summary(F, len(V))
+    assert t.genus == 0 and t.euler_characteristic == -36
+
+
+def test_drill_loops_with_pinched_vertices():
+    V, F = _clean(shared("drill_vrip.ply"))
+    assert [L.vertices.size for L in boundary_loops(F, len(V))] == [28, 22, 8, 3, 3, 3]
+    assert count_pinched_vertices(F, len(V)) == 3
+
+
+def test_split_pinched_vertices_makes_vertex_manifold_disc():
+    # two triangles sharing only vertex 0: a bow-tie
+    F = np.array([[0, 1, 2], [0, 3, 4]])
+    F2, origin = split_pinched_vertices(F, 5)
+    assert origin.size == 6 and origin[5] == 0
+    assert count_pinched_vertices(F2, 6) == 0
+    assert len(boundary_loops(F, 5)) == 2  # two triangles, two loops, even through the pinch
+
+
+def test_orient_faces_restores_random_flips(demo_scan):
+    V, F = _clean(demo_scan)
+    rng = np.random.default_rng(0)
+    flip = rng.random(len(F)) < 0.3
+    Fb = np.where(flip[:, None], F[:, [0, 2, 1]], F)
+    assert edge_face_counts(Fb)["misoriented_edges"] > 0
+    F2, conflicts = orient_faces(Fb, len(V))
+    assert conflicts.shape[0] == 0
+    assert np.array_equal(F2, F) or np.array_equal(F2, F[:, [0, 2, 1]])
+
+
+def test_orient_faces_reports_a_moebius_strip():
+    n = 12  # a strip of 2n triangles closed with a half twist
+    top, bot = np.arange(n), np.arange(n, 2 * n)
+    F = []
+    for i in range(n - 1):  # test construction only
+        F += [[top[i], bot[i], top[i + 1]], [top[i + 1], bot[i], bot[i + 1]]]
+    F += [[top[n - 1], bot[n - 1], bot[0]], [bot[0], bot[n - 1], top[0]]]
+    F = np.array(F)
+    _, conflicts = orient_faces(F, 2 * n)
+    assert conflicts.shape[0] >= 1
+
+
+def test_grid_has_one_loop_and_no_pinch():
+    UV, F = grid(5, 4)
+    L = boundary_loops(F, len(UV))
+    assert len(L) == 1 and L[0].vertices.size == 2 * (4 + 3)
