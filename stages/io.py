@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -40,6 +41,31 @@ def _o3d():
     return o3d
 
 
+class _CaptureStderr:
+    """Capture what C++ readers print on file descriptor 2 (RPly, tinyobj, ...), so that
+    a parse failure becomes part of one typed error instead of stray lines."""
+
+    def __enter__(self):
+        self.text = ""
+        try:
+            sys.stderr.flush()
+            self._saved = os.dup(2)
+            self._tmp = tempfile.TemporaryFile(mode="w+b")
+            os.dup2(self._tmp.fileno(), 2)
+        except (OSError, ValueError):  # no real fd 2 (embedded interpreters): do nothing
+            self._saved = None
+        return self
+
+    def __exit__(self, *exc):
+        if self._saved is not None:
+            os.dup2(self._saved, 2)
+            os.close(self._saved)
+            self._tmp.seek(0)
+            self.text = self._tmp.read().decode("utf-8", "replace").strip()
+            self._tmp.close()
+        return False
+
+
 def read_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Read a triangle mesh with Open3D.
 
@@ -61,9 +87,13 @@ def read_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarr
         raise EmptyMeshError("the file is empty", str(p))
     o3d = _o3d()
     try:
-        mesh = o3d.io.read_triangle_mesh(str(p), enable_post_processing=False, print_progress=False)
+        with _CaptureStderr() as cap:
+            mesh = o3d.io.read_triangle_mesh(str(p), enable_post_processing=False, print_progress=False)
     except Exception as exc:
         raise InputError(f"cannot read mesh: {exc}", str(p)) from None
+    reader_error = " ".join(l.strip() for l in cap.text.splitlines() if l.strip())
+    if reader_error and ("error" in reader_error.lower() or "fail" in reader_error.lower()):
+        raise InputError(f"cannot parse the file ({reader_error[:300]})", str(p))
     V = np.asarray(mesh.vertices, dtype=np.float64)
     F = np.asarray(mesh.triangles, dtype=np.int64)
     if V.shape[0] == 0:
