@@ -76,7 +76,9 @@ def unique_edges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     src, dst = halfedges(F)
     a = np.minimum(src, dst)
     b = np.maximum(src, dst)
-    E, inv, counts = np.unique(np.stack([a, b], 1), axis=0, return_inverse=True, return_counts=True)
+    n = int(b.max()) + 1 if b.size else 1
+    key, inv, counts = np.unique(a * n + b, return_inverse=True, return_counts=True)  # 1-D keys: fast
+    E = np.stack([key // n, key % n], 1)
     return E, counts, inv.reshape(-1)
 
 
@@ -233,11 +235,12 @@ def face_components(F: np.ndarray, n_vertices: int | None = None) -> tuple[int, 
         return 0, np.zeros(0, dtype=np.int64)
     E, counts, he_edge = unique_edges(F)
     f = np.arange(3 * m) // 3
-    # faces sharing an edge: connect every half-edge's face to the edge node
-    g = sp.csr_matrix((np.ones(3 * m), (f, he_edge)), shape=(m, E.shape[0]))
-    adj = (g @ g.T).tocsr()
-    n, lab = connected_components(adj, directed=False)
-    return int(n), lab.astype(np.int64)
+    # bipartite graph: every face joined to the nodes of its three edges
+    g = sp.csr_matrix((np.ones(3 * m), (f, m + he_edge)), shape=(m + E.shape[0], m + E.shape[0]))
+    n, lab = connected_components(g, directed=False)
+    lab = lab[:m]
+    _, lab = np.unique(lab, return_inverse=True)  # number the face components 0..k-1
+    return int(lab.max()) + 1, lab.astype(np.int64)
 
 
 def vertex_fans(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
@@ -376,7 +379,9 @@ def unique_faces(F: np.ndarray) -> np.ndarray:
     F = np.asarray(F, dtype=np.int64)
     if F.shape[0] == 0:
         return np.zeros(0, dtype=bool)
-    _, first = np.unique(np.sort(F, axis=1), axis=0, return_index=True)
+    S = np.sort(F, axis=1)
+    n = int(S.max()) + 1
+    _, first = np.unique((S[:, 0] * n + S[:, 1]) * n + S[:, 2], return_index=True)
     keep = np.zeros(F.shape[0], dtype=bool)
     keep[first] = True
     return keep
