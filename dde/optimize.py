@@ -1,5 +1,8 @@
 """Minimization of the discrete MES energy over the free vertices (paper, step 5, §2.3).
 
+§2.3 names three strategies (after Nocedal and Wright) and Table 1 compares them;
+all three are here, on one interface (:func:`minimize_mes`):
+
 ``method="sqp"`` is the paper's SQP iteration: at iteration k the norms ``|J_T w2|``
 and ``|J_T' w2|`` are frozen, which turns F into a quadratic form ``Σ_c X_cᵀ Q X_c``
 with one sparse SPD matrix ``Q`` shared by x, y and z (see
@@ -9,16 +12,46 @@ approximation of ∇²F: the step solves ``2 Q_ff d = -∇F_f`` with the exact g
 search.  With the exact gradient the fixed point is a true stationary point of F, the
 same minimum that Newton and BFGS reach; minimizing the frozen quadratic itself would
 stop at a point where ∇F ≠ 0 (it ignores the projection in ∂(a/|a|)/∂a).  Every
-accepted step lowers F.
+accepted step lowers F.  It converges linearly.
 
 The norms are frozen at the current positions, starting from the initial guess (the
 paper initializes them to 1 at the first iteration, which discards the initial
 guess; ``sqp_first_norms="one"`` restores that behaviour).
 
+``method="newton"`` is Newton's method with the exact analytic Hessian
+(:meth:`dde.energy.MESEnergy.edge_hessian_blocks`; the paper's came from Maple)
+restricted to the 3k coordinates of the free vertices, so x, y and z are coupled in
+one ``(3k, 3k)`` system solved with SuperLU.  An iteration tries the exact Newton step
+first; it is kept when the factorization succeeds, the step is a descent direction
+(equivalently ``dᵀ H d > 0``) and the Armijo line search accepts it.  Otherwise the
+Hessian is made positive semi-definite edge by edge (the negative eigenvalues of
+every 12×12 edge block are clamped to 0) and Levenberg-Marquardt damping
+``μ·mean|diag H|·I`` is added, μ growing tenfold until a step is accepted and
+shrinking tenfold after each success.  An exact step that needed backtracking means
+the quadratic model is poor here, so the next iteration starts from the projected
+one; after a full exact step or a projected step, the exact one is tried again.
+Near the minimum the exact Hessian is positive definite, full steps are accepted
+and the convergence is quadratic (from the harmonic guess of a hole fill, a handful
+of iterations, all exact).  A relative diagonal shift ``1e-12·mean|diag H|`` guards
+the factorization against singularity; it does not move the stationary point, since
+the gradient is exact.
+
+``method="bfgs"`` is scipy's L-BFGS-B (limited-memory BFGS, no bounds) on the
+flattened free coordinates with the analytic gradient; its own line search
+guarantees a sufficient decrease at every iteration.  scipy's stopping tests are
+switched off and the shared test below is applied in the callback.
+
 All methods share one convergence test (:class:`Convergence`): stop when the relative
 energy decrease of an accepted step falls below ``rel_decrease``, or the gradient norm
 over the free vertices falls below ``rel_gradient`` times its initial value, or after
-``max_iterations`` iterations.
+``max_iterations`` iterations.  When no step lowers F any more (round-off near the
+minimum), the method stops with ``stop_reason="no_descent"``, converged when the
+gradient is below ``1e-6`` times its initial value.
+
+What this does not handle: F is not convex, and from a crude initial guess with
+folded triangles none of the methods is guaranteed to reach the minimum of the
+harmonic guess; Newton then takes many damped iterations (the pipeline starts from
+the harmonic guess, where it takes a handful).
 """
 from __future__ import annotations
 
@@ -26,12 +59,14 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.optimize as so
+import scipy.sparse as sp
 
 from .energy import MESEnergy, as_mask
 from .errors import OptimizationError
 from .linalg import factorize
 
-METHODS = ("sqp",)
+METHODS = ("sqp", "newton", "bfgs")
 
 
 @dataclass(frozen=True)
@@ -56,6 +91,9 @@ class OptimizeResult:
     converged: bool = False
     stop_reason: str = ""
     seconds: float = 0.0
+    # per accepted step, the model that produced it: "sqp", "exact" or "projected"
+    # (Newton), "lbfgs"
+    step_kinds: list = field(default_factory=list)
 
     def summary(self) -> dict:
         return {
@@ -72,42 +110,68 @@ class OptimizeResult:
         }
 
 
-def _sqp(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
-         first_norms: str, backend: str, max_backtracks: int = 12):
-    fidx = np.nonzero(free)[0]
-    E0 = energy.value(X)
-    g0 = float(np.linalg.norm(energy.gradient(X)[fidx]))
-    trace = [E0]
-    E = E0
-    it = 0
-    reason = "max_iterations"
-    converged = False
-    if g0 == 0.0 or fidx.size == 0:
-        return X, 0, E0, trace, g0, g0, True, "stationary"
-    gnorm = g0
+def _energy_floor(energy: MESEnergy) -> float:
     # F is a sum of ω_e ||â-b̂||² with ||â-b̂||² <= 4, so Σω is its natural scale
-    floor = 1e-15 * float(np.sum(energy.weight))
-    if E0 <= floor:
-        return X, 0, E0, trace, g0, g0, True, "energy_zero"
+    return 1e-15 * float(np.sum(energy.weight))
+
+
+def _start(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray):
+    """F, ∇F and |∇F_f| at the initial guess, and the early exit when it is a minimum
+    already (``None`` otherwise)."""
+    E0 = energy.value(X)
     G = energy.gradient(X)
+    g0 = float(np.linalg.norm(G[fidx]))
+    done = None
+    if g0 == 0.0 or fidx.size == 0:
+        done = (X, 0, E0, [E0], [], g0, g0, True, "stationary")
+    elif E0 <= _energy_floor(energy):
+        done = (X, 0, E0, [E0], [], g0, g0, True, "energy_zero")
+    return E0, G, g0, done
+
+
+def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergence,
+             candidates, max_backtracks: int = 12):
+    """The loop shared by SQP and Newton: steps, Armijo backtracking, stopping test.
+
+    ``candidates(X, G, it)`` yields ``(kind, step)`` pairs, ``step`` a ``(k, 3)`` array
+    over ``fidx``, to try in turn until the line search accepts one; it is told
+    whether a candidate was accepted through ``send``: the accepted step length, or
+    ``False``.  Steps that are not descent directions are skipped.
+    """
+    E0, G, g0, done = _start(energy, X, fidx)
+    if done is not None:
+        return done
+    trace, kinds = [E0], []
+    floor = _energy_floor(energy)
+    E, gnorm, it = E0, g0, 0
+    reason, converged = "max_iterations", False
     while it < conv.max_iterations:
-        Q = energy.sqp_matrix(None if (it == 0 and first_norms == "one") else X)
-        solve = factorize(2.0 * Q[fidx][:, fidx], backend=backend)
         gf = G[fidx]
-        step = -solve(gf)  # three right-hand sides, one factorization
-        slope = float(np.sum(gf * step))
-        if slope >= 0:  # cannot happen with an SPD model; guard against round-off
-            step, slope = -gf, -float(np.sum(gf * gf))
-        t = 1.0
         accepted = False
-        for _ in range(max_backtracks):  # Armijo backtracking
-            Xn = X.copy()
-            Xn[fidx] = X[fidx] + t * step
-            En = energy.value(Xn)
-            if np.isfinite(En) and En <= E + 1e-4 * t * slope:
-                accepted = True
-                break
-            t *= 0.5
+        gen = candidates(X, G, it)
+        try:
+            kind, step = next(gen)
+            while True:
+                slope = float(np.sum(gf * step))
+                if slope < 0:
+                    t = 1.0
+                    for _ in range(max_backtracks):  # Armijo backtracking
+                        Xn = X.copy()
+                        Xn[fidx] = X[fidx] + t * step
+                        En = energy.value(Xn)
+                        if np.isfinite(En) and En <= E + 1e-4 * t * slope:
+                            accepted = True
+                            break
+                        t *= 0.5
+                if accepted:
+                    try:
+                        gen.send(t)
+                    except StopIteration:
+                        pass
+                    break
+                kind, step = gen.send(False)
+        except StopIteration:
+            pass
         it += 1
         if not accepted:
             reason = "no_descent"
@@ -116,6 +180,7 @@ def _sqp(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
         rel = (E - En) / max(abs(E), 1e-300)
         X, E = Xn, En
         trace.append(E)
+        kinds.append(kind)
         G = energy.gradient(X)
         gnorm = float(np.linalg.norm(G[fidx]))
         if E <= floor:
@@ -127,7 +192,149 @@ def _sqp(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
         if rel < conv.rel_decrease:
             reason, converged = "rel_decrease", True
             break
-    return X, it, E0, trace, g0, gnorm, converged, reason
+    return X, it, E0, trace, kinds, g0, gnorm, converged, reason
+
+
+def _sqp(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
+         first_norms: str, backend: str, max_backtracks: int = 12):
+    fidx = np.nonzero(free)[0]
+
+    def candidates(X, G, it):
+        Q = energy.sqp_matrix(None if (it == 0 and first_norms == "one") else X)
+        solve = factorize(2.0 * Q[fidx][:, fidx], backend=backend)
+        gf = G[fidx]
+        step = -solve(gf)  # three right-hand sides, one factorization
+        if float(np.sum(gf * step)) >= 0:  # cannot happen with an SPD model; round-off guard
+            step = -gf
+        yield "sqp", step
+
+    return _descent(energy, X, fidx, conv, candidates, max_backtracks)
+
+
+def _free_dofs(fidx: np.ndarray) -> np.ndarray:
+    """Indices ``3*v + c`` of the free vertices' coordinates, in the order of ``X[fidx]``."""
+    return (3 * fidx[:, None] + np.arange(3)[None]).reshape(-1)
+
+
+def _psd_project(blocks: np.ndarray) -> np.ndarray:
+    """Clamp the negative eigenvalues of every symmetric ``(12, 12)`` block to 0."""
+    w, U = np.linalg.eigh(blocks)
+    return np.einsum("eij,ej,ekj->eik", U, np.maximum(w, 0.0), U)
+
+
+def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
+            backend: str, max_backtracks: int = 12, regularization: float = 1e-12,
+            max_damping_tries: int = 8):
+    fidx = np.nonzero(free)[0]
+    dof = _free_dofs(fidx)
+    eye = sp.identity(dof.size, format="csc")
+    # mu: LM damping of the projected model, relative to mean|diag H|;
+    # exact_ok: the last exact step was accepted without backtracking (or a projected
+    # step was accepted), so the exact Hessian is tried first at the next iteration
+    state = {"mu": 1e-4, "exact_ok": True}
+
+    def restrict(X, blocks):  # the (3k, 3k) free-free block of the sparse Hessian
+        return sp.csc_matrix(energy.hessian(X, blocks)[dof][:, dof])
+
+    def newton_step(H, shift, g):
+        try:
+            return -factorize(H + shift * eye, backend=backend)(g)
+        except OptimizationError:  # singular: the caller falls back or damps more
+            return None
+
+    def candidates(X, G, it):
+        g = G[fidx].reshape(-1)  # ordered 3*v + c, like dof
+        blocks = energy.edge_hessian_blocks(X)
+        H = restrict(X, blocks)
+        scale = float(np.mean(np.abs(H.diagonal()))) or 1.0
+        # 1. the exact Newton step; it is a descent direction iff dᵀHd > 0
+        if state["exact_ok"]:
+            step = newton_step(H, regularization * scale, g)
+            if step is not None and float(g @ step) < 0:
+                t = yield "exact", step.reshape(-1, 3)
+                if t:
+                    state["exact_ok"] = t == 1.0
+                    return
+        # 2. per-edge PSD projection with Levenberg-Marquardt damping
+        Hp = restrict(X, _psd_project(blocks))
+        mu = state["mu"]
+        for _ in range(max_damping_tries):
+            step = newton_step(Hp, (mu + regularization) * scale, g)
+            if step is not None:
+                t = yield "projected", step.reshape(-1, 3)
+                if t:
+                    state["mu"] = max(mu / 10.0, 1e-8)
+                    state["exact_ok"] = True
+                    return
+            mu *= 10.0
+        state["mu"] = mu
+
+    return _descent(energy, X, fidx, conv, candidates, max_backtracks)
+
+
+class _Stop(Exception):
+    """Raised by the L-BFGS-B callback when the shared convergence test is met."""
+
+
+def _bfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
+          memory: int = 10):
+    fidx = np.nonzero(free)[0]
+    E0, _, g0, done = _start(energy, X, fidx)
+    if done is not None:
+        return done
+    trace, kinds = [E0], []
+    floor = _energy_floor(energy)
+    base = X.copy()
+    cache = {}  # the last evaluation, so the callback does not recompute it
+
+    def fun(x):
+        Xn = base.copy()
+        Xn[fidx] = x.reshape(-1, 3)
+        E = energy.value(Xn)
+        g = energy.gradient(Xn)[fidx].reshape(-1)
+        cache["x"], cache["E"], cache["g"] = x.copy(), E, g
+        return E, g
+
+    st = {"it": 0, "E": E0, "x": X[fidx].reshape(-1).copy(), "g": g0,
+          "reason": "max_iterations", "converged": False}
+
+    def callback(xk):  # called once per L-BFGS-B iteration with the accepted iterate
+        x = np.array(xk, dtype=np.float64)
+        if "x" in cache and np.array_equal(cache["x"], x):
+            E, g = cache["E"], cache["g"]
+        else:
+            E, g = fun(x)
+        rel = (st["E"] - E) / max(abs(st["E"]), 1e-300)
+        st["it"] += 1
+        st["E"], st["x"], st["g"] = E, x.copy(), float(np.linalg.norm(g))
+        trace.append(E)
+        kinds.append("lbfgs")
+        if E <= floor:
+            st["reason"], st["converged"] = "energy_zero", True
+        elif st["g"] <= conv.rel_gradient * g0:
+            st["reason"], st["converged"] = "rel_gradient", True
+        elif rel < conv.rel_decrease:
+            st["reason"], st["converged"] = "rel_decrease", True
+        elif st["it"] >= conv.max_iterations:
+            st["reason"], st["converged"] = "max_iterations", False
+        else:
+            return
+        raise _Stop
+
+    # scipy's own tests off (ftol, gtol = 0): the shared rule decides in the callback
+    try:
+        so.minimize(fun, st["x"].copy(), jac=True, method="L-BFGS-B", callback=callback,
+                    options={"maxiter": conv.max_iterations + 1, "ftol": 0.0, "gtol": 0.0,
+                             "maxfun": 50 * (conv.max_iterations + 1), "maxcor": memory})
+    except _Stop:
+        pass
+    if st["reason"] == "max_iterations" and st["it"] < conv.max_iterations:
+        # scipy stopped by itself: its line search found no lower energy (round-off)
+        st["reason"] = "no_descent"
+        st["converged"] = st["g"] <= 1e-6 * g0
+    Xo = base.copy()
+    Xo[fidx] = st["x"].reshape(-1, 3)
+    return Xo, st["it"], E0, trace, kinds, g0, st["g"], st["converged"], st["reason"]
 
 
 def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray, *,
@@ -142,12 +349,17 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     UV : (n, 2) float array, the parameterization (fixed during the optimization).
     F : (m, 3) int array, faces counter-clockwise in ``UV``.
     free : indices or ``(n,)`` mask of the vertices to optimize.
-    method : ``"sqp"``.
+    method : ``"sqp"``, ``"newton"`` or ``"bfgs"`` (see the module docstring).
     weighting : ``"paper"`` or ``"consistent"``, see :mod:`dde.energy`.
+    convergence : the shared stopping rule.
+    sqp_first_norms : ``"current"`` or ``"one"``, SQP only.
+    backend : sparse factorization of :func:`dde.linalg.factorize` (SQP, Newton).
 
     Returns
     -------
-    OptimizeResult, with ``X`` bit-identical to ``X0`` on the fixed vertices.
+    OptimizeResult, with ``X`` bit-identical to ``X0`` on the fixed vertices;
+    ``energy_trace`` holds F at the initial guess and after every accepted iteration
+    (non-increasing).
 
     Raises
     ------
@@ -161,12 +373,17 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     n = X.shape[0]
     free = as_mask(free, n)
     energy = MESEnergy.build(UV, F, weighting=weighting, free=free)
-    X, it, E0, trace, g0, g1, conv, reason = _sqp(
-        energy, X, free, convergence, sqp_first_norms, backend)
+    if method == "sqp":
+        out = _sqp(energy, X, free, convergence, sqp_first_norms, backend)
+    elif method == "newton":
+        out = _newton(energy, X, free, convergence, backend)
+    else:
+        out = _bfgs(energy, X, free, convergence)
+    X, it, E0, trace, kinds, g0, g1, conv, reason = out
     if not np.all(np.isfinite(X)):
         raise OptimizationError(f"{method} produced non-finite positions")
     X[~free] = X0[~free]
     return OptimizeResult(X=X, method=method, iterations=it, energy_initial=E0,
                           energy_final=trace[-1], energy_trace=trace, gradient_initial=g0,
                           gradient_final=g1, converged=conv, stop_reason=reason,
-                          seconds=time.perf_counter() - t0)
+                          seconds=time.perf_counter() - t0, step_kinds=kinds)

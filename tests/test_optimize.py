@@ -1,0 +1,205 @@
+"""Tests of dde/optimize.py: Newton, L-BFGS and SQP on the §2.3 MES energy (Lévy 2003).
+
+The case: a disc of radius 1 triangulated with Triangle in parameter space, a hole
+of radius 0.35 cut out of it, lifted by a smooth height field; the hole is filled by
+:func:`dde.fill.fill_holes_in_chart` (206 new vertices).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import triangle
+import yaml
+
+from dde.energy import MESEnergy
+from dde.fill import FillOptions, fill_holes_in_chart
+from dde.optimize import METHODS, Convergence, _free_dofs, _psd_project, minimize_mes
+from dde.topology import boundary_loops
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "optimize"
+# tight enough that each method's own stopping error is far below the tolerances below
+TIGHT = {
+    "newton": Convergence(rel_decrease=1e-14, rel_gradient=1e-10, max_iterations=50),
+    "bfgs": Convergence(rel_decrease=1e-14, rel_gradient=1e-10, max_iterations=5000),
+    # SQP converges linearly: 2000 iterations (a few seconds) do not reach 1e-10
+    "sqp": Convergence(rel_decrease=1e-14, rel_gradient=1e-10, max_iterations=2000),
+}
+
+
+def _height(x, y):
+    return 0.3 * np.sin(1.5 * x) * np.cos(y) + 0.2 * x ** 2
+
+
+def _disc_with_hole():
+    N = 96
+    t = np.linspace(0.0, 2.0 * np.pi, N, endpoint=False)
+    P = np.c_[np.cos(t), np.sin(t)]
+    S = np.c_[np.arange(N), (np.arange(N) + 1) % N]
+    T = triangle.triangulate({"vertices": P, "segments": S}, "pqa0.002Q")
+    UV, F = T["vertices"], T["triangles"].astype(np.int64)
+    F = F[np.linalg.norm(UV[F].mean(axis=1), axis=1) > 0.35]  # cut the hole
+    used = np.unique(F)
+    remap = np.full(UV.shape[0], -1, dtype=np.int64)
+    remap[used] = np.arange(used.size)
+    UV, F = UV[used], remap[F]
+    V = np.c_[UV, _height(UV[:, 0], UV[:, 1])]
+    return V, F
+
+
+@pytest.fixture(scope="module")
+def case():
+    V, F = _disc_with_hole()
+    loops = boundary_loops(F, V.shape[0])
+    assert len(loops) == 2  # the disc's outline, then the hole
+    fills = {}
+    for m in METHODS:
+        _, res = fill_holes_in_chart(V, F, [loops[1].vertices],
+                                     options=FillOptions(method=m, convergence=TIGHT[m]))
+        fills[m] = res[0]
+    diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    return V, F, fills, diag
+
+
+def _local_system(V, fill):
+    """The system that fill_holes_in_chart optimized: X0 (harmonic guess), UV, F, free."""
+    nl = fill.local_vertices.size
+    X0 = np.vstack([V[fill.local_vertices], fill.initial_points])
+    free = np.zeros(X0.shape[0], dtype=bool)
+    free[nl:] = True
+    return X0, fill.local_uv, fill.local_faces, free
+
+
+def test_case_is_the_intended_one(case):
+    V, F, fills, _ = case
+    assert fills["newton"].points.shape == (206, 3)
+    for m in METHODS:
+        assert fills[m].optimizer.method == m
+        assert np.array_equal(fills[m].initial_points, fills["newton"].initial_points)
+
+
+def test_newton_and_bfgs_reach_the_same_minimum(case):
+    _, _, fills, diag = case
+    n, b = fills["newton"], fills["bfgs"]
+    assert n.optimizer.converged and b.optimizer.converged
+    En, Eb = n.optimizer.energy_final, b.optimizer.energy_final
+    assert abs(En - Eb) <= 1e-6 * abs(En)          # measured 1.4e-12
+    assert np.abs(n.points - b.points).max() <= 1e-6 * diag  # measured 9e-9
+    assert En < n.optimizer.energy_initial / 4       # 24.48 -> 5.5065
+
+
+def test_sqp_approaches_the_same_minimum(case):
+    # SQP is linear: after 2000 iterations its energy is 1.9e-8 (relative) above
+    # Newton's and its positions are 1.4e-6 of the bounding-box diagonal away, so the
+    # position tolerance here is 2e-6, not the 1e-6 asserted between Newton and BFGS.
+    _, _, fills, diag = case
+    n, s = fills["newton"], fills["sqp"]
+    En, Es = n.optimizer.energy_final, s.optimizer.energy_final
+    assert Es >= En - 1e-12 * abs(En)  # Newton's is the minimum
+    assert abs(En - Es) <= 1e-6 * abs(En)
+    assert np.abs(n.points - s.points).max() <= 2e-6 * diag
+
+
+def test_newton_converges_quadratically_from_the_harmonic_guess(case):
+    V, _, fills, _ = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    conv = Convergence(rel_decrease=0.0, rel_gradient=1e-8, max_iterations=50)
+    r = minimize_mes(X0, UV, F, free, method="newton", convergence=conv)
+    assert r.converged and r.stop_reason == "rel_gradient"
+    assert r.iterations <= 8  # measured 6, every step a full exact Newton step
+    assert r.step_kinds[-3:] == ["exact"] * 3
+    # quadratic: each of the last steps squares the relative gradient, roughly
+    grads = []
+    for k in range(1, r.iterations + 1):
+        rk = minimize_mes(X0, UV, F, free, method="newton",
+                          convergence=Convergence(0.0, 0.0, k))
+        grads.append(rk.gradient_final / rk.gradient_initial)
+    assert grads[-1] <= 1e-8
+    assert grads[-1] <= 10.0 * grads[-2] ** 2 and grads[-2] <= 10.0 * grads[-3] ** 2
+
+
+def test_free_hessian_matches_finite_differences(case):
+    """The (3k, 3k) matrix Newton solves with is the derivative of the free gradient."""
+    V, _, fills, _ = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    energy = MESEnergy.build(UV, F, free=free)
+    fidx = np.nonzero(free)[0]
+    dof = _free_dofs(fidx)
+    H = energy.hessian(X0)[dof][:, dof].toarray()
+    assert np.allclose(H, H.T, rtol=0, atol=1e-10 * np.abs(H).max())
+    rng = np.random.default_rng(1)
+    h = 1e-6
+    for col in rng.choice(dof.size, size=12, replace=False):
+        v, c = fidx[col // 3], col % 3
+        Xp, Xm = X0.copy(), X0.copy()
+        Xp[v, c] += h
+        Xm[v, c] -= h
+        fd = (energy.gradient(Xp)[fidx] - energy.gradient(Xm)[fidx]).reshape(-1) / (2 * h)
+        assert np.abs(fd - H[:, col]).max() <= 1e-6 * np.abs(H[:, col]).max()
+
+
+def test_psd_projection_of_edge_blocks(case):
+    V, _, fills, _ = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    B = MESEnergy.build(UV, F, free=free).edge_hessian_blocks(X0)
+    P = _psd_project(B)
+    assert np.linalg.eigvalsh(B).min() < 0  # the exact blocks are indefinite here
+    scale = np.abs(B).max()
+    assert np.linalg.eigvalsh(P).min() >= -1e-10 * scale
+    assert np.allclose(P, np.swapaxes(P, 1, 2), rtol=0, atol=1e-12 * scale)
+    S = np.einsum("eij,ekj->eik", B, B)  # PSD blocks are left unchanged
+    assert np.allclose(_psd_project(S), S, rtol=0, atol=1e-9 * np.abs(S).max())
+
+
+def test_energy_traces_are_non_increasing(case):
+    _, _, fills, _ = case
+    for m in METHODS:
+        o = fills[m].optimizer
+        trace = np.asarray(o.energy_trace)
+        assert trace.size == o.iterations + 1
+        assert trace[0] == o.energy_initial and trace[-1] == o.energy_final
+        assert np.all(np.diff(trace) <= 0.0), m
+        assert len(o.step_kinds) == o.iterations
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_fixed_vertices_are_bit_identical(case, method):
+    V, _, fills, _ = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    X0 = X0 + 1e-3 * np.random.default_rng(2).standard_normal(X0.shape)  # not round numbers
+    r = minimize_mes(X0, UV, F, np.nonzero(free)[0], method=method,
+                     convergence=Convergence(max_iterations=5))
+    assert np.array_equal(r.X[~free], X0[~free])
+    assert r.energy_final < r.energy_initial
+    assert 1 <= r.iterations <= 5 and r.seconds >= 0.0
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_stationary_start_stops_at_once(method):
+    UV = np.array([[0.0, 0], [1, 0], [0, 1], [1, 1], [0.4, 0.45]])
+    F = np.array([[0, 1, 4], [1, 3, 4], [3, 2, 4], [2, 0, 4]])
+    X0 = np.c_[UV @ np.array([[1.0, 0.2], [0.3, 1.0]]), UV[:, 0] * 0.5]  # affine image
+    r = minimize_mes(X0, UV, F, [4], method=method)
+    assert r.converged and r.iterations == 0
+    assert np.array_equal(r.X, X0)
+
+
+def test_unknown_method_is_refused():
+    with pytest.raises(ValueError, match="method must be one of"):
+        minimize_mes(np.zeros((3, 3)), np.zeros((3, 2)), np.array([[0, 1, 2]]), [0],
+                     method="gauss-newton")
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_config_presets_share_the_keys(method):
+    ref = yaml.safe_load((CONFIGS / "sqp.yaml").read_text())
+    cfg = yaml.safe_load((CONFIGS / f"{method}.yaml").read_text())
+    assert set(cfg) == set(ref)
+    assert cfg["method"] == method
+    conv = Convergence(rel_decrease=float(cfg["rel_decrease"]),
+                       rel_gradient=float(cfg["rel_gradient"]),
+                       max_iterations=int(cfg["max_iterations"]))
+    assert 0 < conv.rel_decrease < 1 and 0 < conv.rel_gradient < 1 and conv.max_iterations > 0
+    for line in (CONFIGS / f"{method}.yaml").read_text().splitlines()[1:]:
+        assert "#" in line, f"uncommented key in {method}.yaml: {line}"
