@@ -5,7 +5,7 @@ defaults:
   - holes: default         # configs/holes/     which boundary loops are holes to fill
   - charts: auto           # configs/charts/    auto | global | per_hole
   - fill: default          # configs/fill/      parameter-space triangulation (steps 3-4)
-  - optimize: sqp          # configs/optimize/  MES minimization (step 5)
+  - optimize: newton       # configs/optimize/  MES minimization (step 5): newton | bfgs | sqp
   - metrics: default       # configs/metrics/
   - save: ply              # configs/save/      output format
   - _self_
