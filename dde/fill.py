@@ -20,8 +20,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import DDEError, TriangulationError
+from .errors import DDEError, ParameterizationError, TriangulationError
 from .laplacian import harmonic_interpolation
+from .metrics import triangle_min_angles
 from .optimize import Convergence, OptimizeResult, minimize_mes
 from .parameterize import check_parameterization, lscm, signed_areas
 from .topology import ring_faces
@@ -38,9 +39,12 @@ class FillOptions:
     min_angle_deg: float = 20.0        # Triangle's quality bound, degrees
     max_new_vertices: int = 200_000    # resource guard per hole, a count of vertices
     max_chord_splits: int = 8          # rounds of splitting chords that duplicate existing edges
+    projection_fallback: bool = True   # retry a hole that fails with the chart's LSCM on a planar projection
+    min_new_angle_deg: float = 0.5     # guard: a fill whose new 3D triangles have a smaller angle (degrees) fails
     method: str = "sqp"
     weighting: str = "paper"
     sqp_first_norms: str = "current"
+    warm_start_sqp_iterations: int = 0   # Newton/BFGS: SQP iterations first (a count)
     convergence: Convergence = field(default_factory=Convergence)
     backend: str = "superlu"
 
@@ -65,7 +69,7 @@ class HoleFill:
     local_vertices: np.ndarray  # (nl,) chart ids of its old vertices; new ones follow
     local_faces: np.ndarray     # (ml, 3) into [old local vertices, new vertices]
     local_uv: np.ndarray        # (nl + k, 2) the parameterization used
-    inverted: bool = False      # the chart's UV was inverted for this hole (see _fill_one)
+    parameterization: str = "lscm"  # "lscm", "lscm_inverted" (see invert_uv) or "projection"
 
 
 @dataclass
@@ -169,8 +173,8 @@ def _bad_edges(tri, loop, ids, keys) -> np.ndarray:
     of the new faces may have at most two faces in all: a hole edge has one old face,
     an edge already in the mesh (``keys``) has two.  A chord that duplicates an existing
     edge, or two chart copies of one pinched vertex both joined to the same new vertex,
-    break that.  Returns ``(c, 2)`` pairs of triangulation vertex indices (polygon
-    vertices first, then the new points).
+    break that.  Returns ``(c, 2)`` pairs of triangulation vertex indices (hole
+    positions first, then the new points).
     """
     L = loop.size
     T = tri.faces
@@ -179,26 +183,121 @@ def _bad_edges(tri, loop, ids, keys) -> np.ndarray:
     a = T.reshape(-1)
     b = T[:, [1, 2, 0]].reshape(-1)
     ga, gb = gid[a], gid[b]
-    k = np.minimum(ga, gb) * (1 << 31) + np.maximum(ga, gb)
+    key = lambda x, y: np.minimum(x, y) * (1 << 31) + np.maximum(x, y)
+    k = key(ga, gb)
+    hole_edges = np.unique(key(ids[loop], ids[np.roll(loop, -1)]))
+    segment = np.isin(k, hole_edges)
     uk, inv, cnt = np.unique(k, return_inverse=True, return_counts=True)
     pos = np.minimum(np.searchsorted(keys, uk), max(keys.size - 1, 0))
     exists = (keys[pos] == uk) if keys.size else np.zeros(uk.size, dtype=bool)
-    gap = np.abs(a - b)
-    segment = (a < L) & (b < L) & ((gap == 1) | (gap == L - 1))
-    seg_key = np.zeros(uk.size, dtype=bool)
-    seg_key[inv[segment]] = True
-    existing = np.where(exists, np.where(seg_key, 1, 2), 0)
+    useg = np.isin(uk, hole_edges)
+    existing = np.where(useg, 1, np.where(exists, 2, 0))
     bad = (cnt + existing > 2)[inv] | (ga == gb)
-    bad &= ~segment
+    bad &= ~segment | (cnt[inv] > 1)
     pairs = np.unique(np.sort(np.stack([a[bad], b[bad]], 1), axis=1), axis=0)
     return pairs
 
 
+def split_at_repeated_vertices(g: np.ndarray) -> list[np.ndarray]:
+    """Split a boundary loop that passes through one mesh vertex several times (a
+    figure-eight at a pinched vertex) into simple loops.
+
+    ``g`` holds the mesh vertex of each loop position; returns lists of positions,
+    each visiting every vertex once.  A loop that never repeats comes back whole.
+    """
+    out, stack = [], [list(range(g.size))]
+    while stack:  # one iteration per sub-loop; only for the rare self-touching holes
+        pos = stack.pop()
+        seen: dict = {}
+        for t, p in enumerate(pos):
+            if g[p] in seen:
+                i = seen[g[p]]
+                stack += [pos[i:t], pos[:i] + pos[t:]]
+                break
+            seen[g[p]] = t
+        else:
+            out.append(np.array(pos, dtype=np.int64))
+    return out
+
+
+def _triangulate_hole(P, loop, ids, keys, target, opt: FillOptions):
+    """Triangulate a hole outline (splitting it first at repeated vertices), splitting
+    chords that would duplicate existing edges.  Faces index hole positions, then the
+    new points."""
+    from .triangulate import PolygonTriangulation
+
+    parts = split_at_repeated_vertices(ids[loop])
+    if any(p.size < 3 for p in parts):
+        raise TriangulationError("the hole's loop contains a slit (two boundary edges between the "
+                                 "same two vertices)")
+    extra = [np.zeros((0, 2)) for _ in parts]
+    for _ in range(opt.max_chord_splits + 1):  # a few rounds, usually one
+        pts, faces, base = [], [], loop.size
+        for p, ex in zip(parts, extra):  # one iteration per simple sub-loop
+            t = triangulate_polygon(P[p], target, min_angle_deg=opt.min_angle_deg,
+                                    max_new_vertices=opt.max_new_vertices, interior_points=ex)
+            idx = np.concatenate([p, base + np.arange(t.points.shape[0])])
+            faces.append(idx[t.faces])
+            pts.append(t.points)
+            base += t.points.shape[0]
+        tri = PolygonTriangulation(points=np.vstack(pts), faces=np.vstack(faces))
+        bad = _bad_edges(tri, loop, ids, keys)
+        if bad.shape[0] == 0:
+            return tri
+        Q = np.vstack([P, tri.points])
+        mids = 0.5 * (Q[bad[:, 0]] + Q[bad[:, 1]])
+        off = loop.size
+        for s, p in enumerate(parts):  # give each sub-loop its points and the midpoints inside it
+            k = pts[s].shape[0]
+            inside = points_in_polygon(mids, P[p])
+            extra[s] = np.vstack([Q[off:off + k], mids[inside]])
+            off += k
+    raise TriangulationError("could not avoid new edges that would be non-manifold "
+                             "(chords duplicating existing edges)")
+
+
+def planar_projection(V: np.ndarray, F: np.ndarray, loop: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Parameterization by orthogonal projection onto the least-squares plane of a hole's
+    boundary, oriented so that ``faces`` (a mask of the faces around the hole) are
+    counter-clockwise.  A fallback for small holes whose chart LSCM cannot be used; it
+    is conformal only where the surface is nearly parallel to the plane, so the caller
+    checks it for flips on the faces it uses (:func:`check_parameterization`)."""
+    P = V[loop]
+    c = P.mean(axis=0)
+    _, _, Wt = np.linalg.svd(P - c, full_matrices=False)
+    UV = (V - c) @ Wt[:2].T
+    if np.sum(signed_areas(UV, F[faces])) < 0:
+        UV[:, 1] = -UV[:, 1]
+    return UV
+
+
 def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys) -> HoleFill:
+    """Fill one hole with the chart's LSCM; on failure, with a planar projection."""
+    try:
+        return _fill_in_uv(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind="lscm")
+    except (TriangulationError, ParameterizationError) as exc:
+        if not opt.projection_fallback:
+            raise
+        first = exc
+    n = V.shape[0]
+    near = ring_faces(F, n, loop, 1)
+    UVp = planar_projection(V, F, loop, near)
+    try:
+        check_parameterization(UVp, F[near], what="planar projection")
+        return _fill_in_uv(V, F, UVp, np.abs(signed_areas(UVp, F)), h, loop, attributes, opt, ids, keys,
+                           kind="projection", region=near)
+    except (TriangulationError, ParameterizationError) as exc:
+        raise TriangulationError(f"{first.message}; with a planar projection: {exc.message}") from None
+
+
+def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *, kind: str,
+                region: np.ndarray | None = None) -> HoleFill:
+    """Steps 3-5 for one hole in the parameterization ``UV``.  ``region`` (a face mask)
+    limits the overlap test and the area reference to the faces around the hole, for a
+    parameterization that is only valid there."""
     n = V.shape[0]
     P = UV[loop]
-    inverted = False
-    if polygon_signed_area(P) > 0:
+    if kind == "lscm" and polygon_signed_area(P) > 0:
         # the hole is the outer boundary of the chart in parameter space: invert
         UV = invert_uv(UV, F, loop)
         try:
@@ -207,33 +306,31 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys) -> 
             raise TriangulationError(f"the hole is the outer boundary of its chart and {exc.message}") from None
         A = np.abs(signed_areas(UV, F))
         P = UV[loop]
-        inverted = True
+        kind = "lscm_inverted"
         if polygon_signed_area(P) > 0:
             raise TriangulationError("the hole is the outer boundary of its chart, also after inversion")
+    if polygon_signed_area(P) > 0:
+        raise TriangulationError("the hole's outline is counter-clockwise in parameter space")
     # global overlap: no other chart vertex may lie inside the hole's outline
     lo, hi = P.min(0), P.max(0)
-    cand = np.nonzero(np.all((UV >= lo) & (UV <= hi), axis=1))[0]
+    inside_box = np.all((UV >= lo) & (UV <= hi), axis=1)
+    if region is not None:
+        near_v = np.zeros(n, dtype=bool)
+        near_v[F[region].reshape(-1)] = True
+        inside_box &= near_v
+    cand = np.nonzero(inside_box)[0]
     cand = cand[~np.isin(ids[cand], ids[loop])]  # pinched copies of hole vertices sit on the outline
     if cand.size and np.any(points_in_polygon(UV[cand], P)):
         raise TriangulationError("the hole's outline overlaps the chart in parameter space")
+    if region is not None:
+        A = np.where(region, A, np.nan)
     if opt.area_reference == "chart":
-        ref = float(np.mean(A))
+        ref = float(np.nanmean(A))
     else:
-        fm = ring_faces(F, n, loop, opt.local_rings)
-        ref = float(np.mean(A[fm])) if fm.any() else float(np.mean(A))
+        fm = ring_faces(F, n, loop, opt.local_rings) & np.isfinite(A)
+        ref = float(np.mean(A[fm])) if fm.any() else float(np.nanmean(A))
     target = opt.area_scale * ref
-    extra = np.zeros((0, 2))
-    for _ in range(opt.max_chord_splits + 1):  # a few rounds, usually one
-        tri = triangulate_polygon(P, target, min_angle_deg=opt.min_angle_deg,
-                                  max_new_vertices=opt.max_new_vertices, interior_points=extra)
-        bad = _bad_edges(tri, loop, ids, keys)
-        if bad.shape[0] == 0:
-            break
-        Q = np.vstack([P, tri.points])
-        extra = np.vstack([tri.points, 0.5 * (Q[bad[:, 0]] + Q[bad[:, 1]])])
-    else:
-        raise TriangulationError("could not avoid new edges that would be non-manifold "
-                                 "(chords duplicating existing edges)")
+    tri = _triangulate_hole(P, loop, ids, keys, target, opt)
     L = loop.size
     k = tri.points.shape[0]
     # chart ids of the polygon's vertices, then the new vertices numbered n, n+1, ...
@@ -243,9 +340,9 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys) -> 
     ring = ring_faces(F, n, loop, 1)
     oldF = F[ring]
     vids = np.unique(np.concatenate([oldF.reshape(-1), loop]))
-    ids = np.concatenate([vids, n + np.arange(k)])
+    lids = np.concatenate([vids, n + np.arange(k)])
     local = np.full(n + k, -1, dtype=np.int64)
-    local[ids] = np.arange(ids.size)
+    local[lids] = np.arange(lids.size)
     nl = vids.size
     UVl = np.vstack([UV[vids], tri.points])
     Xl = np.vstack([V[vids], np.zeros((k, 3))])
@@ -264,7 +361,11 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys) -> 
     X_init = Xl[nl:].copy()
     res = minimize_mes(Xl, UVl, Fl, free, method=opt.method, weighting=opt.weighting,
                        convergence=opt.convergence, sqp_first_norms=opt.sqp_first_norms,
-                       backend=opt.backend)
+                       backend=opt.backend, warm_start_sqp_iterations=opt.warm_start_sqp_iterations)
+    ang = triangle_min_angles(res.X, Fl_new)
+    if ang.size and not np.min(ang) >= opt.min_new_angle_deg:
+        raise TriangulationError(f"the minimized surface has degenerate triangles (min angle "
+                                 f"{np.min(ang):.2g}° < min_new_angle_deg={opt.min_new_angle_deg})")
     return HoleFill(hole=h, points=res.X[nl:], uv=tri.points, faces=newF, attributes=att_new,
                     optimizer=res, initial_points=X_init, target_area=target,
-                    local_vertices=vids, local_faces=Fl, local_uv=UVl, inverted=inverted)
+                    local_vertices=vids, local_faces=Fl, local_uv=UVl, parameterization=kind)

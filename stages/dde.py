@@ -27,8 +27,11 @@ def fill_options(cfg) -> FillOptions:
     return FillOptions(
         area_reference=str(f.area_reference), local_rings=int(f.local_rings),
         area_scale=float(f.area_scale), min_angle_deg=float(f.min_angle_deg),
-        max_new_vertices=int(f.max_new_vertices), method=str(o.method), weighting=str(o.weighting),
+        max_new_vertices=int(f.max_new_vertices), projection_fallback=bool(f.projection_fallback),
+        min_new_angle_deg=float(f.min_new_angle_deg),
+        method=str(o.method), weighting=str(o.weighting),
         sqp_first_norms=str(o.sqp_first_norms), backend=str(o.backend),
+        warm_start_sqp_iterations=int(o.get("warm_start_sqp_iterations", 0)),
         convergence=Convergence(rel_decrease=float(o.rel_decrease), rel_gradient=float(o.rel_gradient),
                                 max_iterations=int(o.max_iterations)))
 

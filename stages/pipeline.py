@@ -54,7 +54,8 @@ def hole_reports(state: MeshState) -> list:
                "chart": L.chart}
         if L.id in fills and L.filled:
             chart, f = fills[L.id]
-            rec.update({"chart_strategy": chart.strategy, "new_vertices": int(f.points.shape[0]),
+            rec.update({"chart_strategy": chart.strategy, "parameterization": f.parameterization,
+                        "new_vertices": int(f.points.shape[0]),
                         "new_faces": int(f.faces.shape[0]), "target_area_uv": f.target_area,
                         "optimizer": f.optimizer.summary()})
         else:

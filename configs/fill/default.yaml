@@ -4,3 +4,5 @@ local_rings: 3          # a count of face rings, for area_reference=local
 area_scale: 1.0         # max new-triangle area = area_scale x the reference mean area (paper: 1)
 min_angle_deg: 20.0     # Triangle's minimum-angle bound in degrees (0: none)
 max_new_vertices: 200000  # resource guard: holes needing more new vertices (a count) are skipped
+projection_fallback: true  # retry a hole whose chart LSCM fails on a planar projection of its ring
+min_new_angle_deg: 0.5     # guard: a hole whose optimized new triangles have a smaller angle (degrees) is reported as failed
