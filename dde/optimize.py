@@ -340,7 +340,7 @@ def _bfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
 def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray, *,
                  method: str = "sqp", weighting: str = "paper",
                  convergence: Convergence = Convergence(), sqp_first_norms: str = "current",
-                 backend: str = "superlu") -> OptimizeResult:
+                 backend: str = "superlu", warm_start_sqp_iterations: int = 0) -> OptimizeResult:
     """Minimize F(x) of §2.3 over the free vertices; the others stay exactly in place.
 
     Parameters
@@ -354,6 +354,10 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     convergence : the shared stopping rule.
     sqp_first_norms : ``"current"`` or ``"one"``, SQP only.
     backend : sparse factorization of :func:`dde.linalg.factorize` (SQP, Newton).
+    warm_start_sqp_iterations : for Newton and BFGS, first run up to this many SQP
+        iterations (a count).  F is not convex: from the harmonic guess of a large hole,
+        Newton and BFGS can fall into a basin with collapsed triangles that SQP's
+        conservative model avoids (measured on the base of ``demosthenes_bust.obj``).
 
     Returns
     -------
@@ -373,6 +377,12 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     n = X.shape[0]
     free = as_mask(free, n)
     energy = MESEnergy.build(UV, F, weighting=weighting, free=free)
+    warm = None
+    if method != "sqp" and warm_start_sqp_iterations > 0:
+        wc = Convergence(rel_decrease=convergence.rel_decrease, rel_gradient=convergence.rel_gradient,
+                         max_iterations=int(warm_start_sqp_iterations))
+        warm = _sqp(energy, X, free, wc, sqp_first_norms, backend)
+        X = warm[0]
     if method == "sqp":
         out = _sqp(energy, X, free, convergence, sqp_first_norms, backend)
     elif method == "newton":
@@ -380,6 +390,10 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     else:
         out = _bfgs(energy, X, free, convergence)
     X, it, E0, trace, kinds, g0, g1, conv, reason = out
+    if warm is not None:  # one trace from the harmonic guess; gradients relative to it
+        it, E0, g0 = it + warm[1], warm[2], warm[5]
+        trace = list(warm[3]) + list(trace[1:])
+        kinds = list(warm[4]) + list(kinds)
     if not np.all(np.isfinite(X)):
         raise OptimizationError(f"{method} produced non-finite positions")
     X[~free] = X0[~free]

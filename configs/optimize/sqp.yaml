@@ -6,3 +6,4 @@ rel_decrease: 1.0e-6      # stop when an accepted step lowers F by less than thi
 rel_gradient: 1.0e-8      # ... or when |grad F| falls below this fraction of its initial value
 max_iterations: 100       # ... or after this many iterations (a count)
 backend: superlu          # sparse factorization
+warm_start_sqp_iterations: 0   # newton/bfgs only: SQP iterations run first (a count)
