@@ -22,7 +22,9 @@ import numpy as np
 
 from .errors import DDEError, ParameterizationError, TriangulationError
 from .laplacian import harmonic_interpolation
+from .fairness import smooth_parameterization
 from .metrics import triangle_min_angles
+from .skinny import interpolate_points, mes_reoptimizer, remove_skinny_triangles
 from .optimize import Convergence, OptimizeResult, minimize_mes
 from .parameterize import check_parameterization, lscm, signed_areas
 from .topology import ring_faces
@@ -41,6 +43,11 @@ class FillOptions:
     max_chord_splits: int = 8          # rounds of splitting chords that duplicate existing edges
     projection_fallback: bool = True   # retry a hole that fails with the chart's LSCM on a planar projection
     min_new_angle_deg: float = 0.5     # guard: a fill whose new 3D triangles have a smaller angle (degrees) fails
+    skinny_max_rounds: int = 4         # paper step 6: rounds of refinement (a count; 0 disables)
+    skinny_score: str = "area"         # "area": A_3D / target area; "ratio": the paper's A_3D / A_uv
+    skinny_round_iterations: int = 5   # SQP iterations after each round (a count); then one full minimization
+    inner_fairness: bool = False       # §2.4: smooth the hole's triangulation in UV, re-minimize
+    inner_fairness_iterations: int = 50  # damped umbrella iterations (a count)
     method: str = "sqp"
     weighting: str = "paper"
     sqp_first_norms: str = "current"
@@ -62,14 +69,21 @@ class HoleFill:
     uv: np.ndarray           # (k, 2) their parameter-space positions
     faces: np.ndarray        # (t, 3)
     attributes: np.ndarray | None  # (k, d) harmonic interpolation of the chart's attributes
-    optimizer: OptimizeResult
-    initial_points: np.ndarray  # (k, 3) the harmonic initial guess
+    optimizer: OptimizeResult   # step 5 on the first triangulation (steps 6 / §2.4 in ``refinements``)
+    initial_points: np.ndarray  # (k, 3) the harmonic guess on the final triangulation
     target_area: float
     # the local system that was optimized: old faces along the hole plus the new faces
     local_vertices: np.ndarray  # (nl,) chart ids of its old vertices; new ones follow
     local_faces: np.ndarray     # (ml, 3) into [old local vertices, new vertices]
     local_uv: np.ndarray        # (nl + k, 2) the parameterization used
     parameterization: str = "lscm"  # "lscm", "lscm_inverted" (see invert_uv) or "projection"
+    skinny: dict | None = None      # what step 6 did, when it ran
+    refinements: list = field(default_factory=list)  # re-minimizations after steps 6 and §2.4
+
+    @property
+    def energy_final(self) -> float:
+        """The MES energy of the final fill (after the last re-minimization)."""
+        return self.refinements[-1]["energy_final"] if self.refinements else self.optimizer.energy_final
 
 
 @dataclass
@@ -220,10 +234,10 @@ def split_at_repeated_vertices(g: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def _triangulate_hole(P, loop, ids, keys, target, opt: FillOptions):
+def _triangulate_hole(P, loop, ids, keys, target, opt: FillOptions, interior=None):
     """Triangulate a hole outline (splitting it first at repeated vertices), splitting
     chords that would duplicate existing edges.  Faces index hole positions, then the
-    new points."""
+    new points; ``interior`` points (single-part holes only) come first among them."""
     from .triangulate import PolygonTriangulation
 
     parts = split_at_repeated_vertices(ids[loop])
@@ -231,6 +245,8 @@ def _triangulate_hole(P, loop, ids, keys, target, opt: FillOptions):
         raise TriangulationError("the hole's loop contains a slit (two boundary edges between the "
                                  "same two vertices)")
     extra = [np.zeros((0, 2)) for _ in parts]
+    if interior is not None:
+        extra[0] = np.asarray(interior, dtype=np.float64)
     for _ in range(opt.max_chord_splits + 1):  # a few rounds, usually one
         pts, faces, base = [], [], loop.size
         for p, ex in zip(parts, extra):  # one iteration per simple sub-loop
@@ -331,41 +347,110 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         ref = float(np.mean(A[fm])) if fm.any() else float(np.nanmean(A))
     target = opt.area_scale * ref
     tri = _triangulate_hole(P, loop, ids, keys, target, opt)
-    L = loop.size
-    k = tri.points.shape[0]
-    # chart ids of the polygon's vertices, then the new vertices numbered n, n+1, ...
-    newF = np.concatenate([loop, n + np.arange(k)])[tri.faces]
     # The §2.3 stencils that hold a new vertex lie in the new faces and the old faces
     # along the hole, so the optimization runs on that small local system only.
     ring = ring_faces(F, n, loop, 1)
     oldF = F[ring]
     vids = np.unique(np.concatenate([oldF.reshape(-1), loop]))
-    lids = np.concatenate([vids, n + np.arange(k)])
-    local = np.full(n + k, -1, dtype=np.int64)
-    local[lids] = np.arange(lids.size)
     nl = vids.size
-    UVl = np.vstack([UV[vids], tri.points])
-    Xl = np.vstack([V[vids], np.zeros((k, 3))])
-    Fl_new = local[newF]
-    Fl = np.vstack([local[oldF], Fl_new])
-    free = np.zeros(nl + k, dtype=bool)
-    free[nl:] = True
-    # harmonic initial guess in parameter space, on the hole's own triangulation
-    vals = Xl
-    if attributes is not None:
-        vals = np.c_[Xl, np.vstack([attributes[vids], np.zeros((k, attributes.shape[1]))])]
-    if k:
-        vals = harmonic_interpolation(UVl, Fl_new, vals, free)
-    Xl[nl:] = vals[nl:, :3]
-    att_new = vals[nl:, 3:] if attributes is not None else None
-    X_init = Xl[nl:].copy()
-    res = minimize_mes(Xl, UVl, Fl, free, method=opt.method, weighting=opt.weighting,
-                       convergence=opt.convergence, sqp_first_norms=opt.sqp_first_norms,
-                       backend=opt.backend, warm_start_sqp_iterations=opt.warm_start_sqp_iterations)
-    ang = triangle_min_angles(res.X, Fl_new)
+    local = np.full(n, -1, dtype=np.int64)
+    local[vids] = np.arange(nl)
+    Fl_old = local[oldF]
+    poly_local = local[loop]
+    min_kw = dict(method=opt.method, weighting=opt.weighting, convergence=opt.convergence,
+                  sqp_first_norms=opt.sqp_first_norms, backend=opt.backend,
+                  warm_start_sqp_iterations=opt.warm_start_sqp_iterations)
+
+    def system(points_uv, faces_poly):
+        """UV, faces and free mask of the local system for one triangulation of the hole."""
+        k = points_uv.shape[0]
+        Fn = np.concatenate([poly_local, nl + np.arange(k)])[faces_poly]
+        free = np.zeros(nl + k, dtype=bool)
+        free[nl:] = True
+        return np.vstack([UV[vids], points_uv]), Fn, free
+
+    def harmonic(UVl, Fn, free, extra=None):
+        vals = np.vstack([V[vids], np.zeros((int(free.sum()), 3))])
+        if extra is not None:
+            vals = np.c_[vals, np.vstack([extra[vids], np.zeros((int(free.sum()), extra.shape[1]))])]
+        return harmonic_interpolation(UVl, Fn, vals, free) if free.any() else vals
+
+    UVl, Fn, free = system(tri.points, tri.faces)
+    Xl = harmonic(UVl, Fn, free)[:, :3]
+    res = minimize_mes(Xl, UVl, np.vstack([Fl_old, Fn]), free, **min_kw)
+    pts_uv, faces_poly, X_pts = tri.points, tri.faces, res.X[nl:]
+    skinny = None
+    # paper step 6: refine where the new triangles came out large in 3D
+    refinements: list = []
+    ratio_target = _initial_area_ratio(V, F, A, loop, opt.local_rings)
+    if (opt.skinny_max_rounds > 0 and X_pts.size and np.isfinite(ratio_target)
+            and len(split_at_repeated_vertices(ids[loop])) == 1):
+        # paper step 6: refine where the new triangles came out large in 3D
+        # rounds re-optimize cheaply (a few SQP iterations); the final mesh gets a full minimization
+        quick = dict(min_kw, method="sqp", warm_start_sqp_iterations=0,
+                     convergence=Convergence(rel_decrease=opt.convergence.rel_decrease,
+                                             rel_gradient=opt.convergence.rel_gradient,
+                                             max_iterations=opt.skinny_round_iterations))
+        reopt = mes_reoptimizer(UV[vids], V[vids], Fl_old, poly_local, **quick)
+        sk = remove_skinny_triangles(
+            P, pts_uv, faces_poly, X_pts, V[loop], ratio_target,
+            reference_area=target if opt.skinny_score == "area" else None, reoptimize=reopt,
+            max_rounds=opt.skinny_max_rounds, max_new_vertices=opt.max_new_vertices,
+            min_angle_deg=opt.min_angle_deg)
+        tri2 = type(tri)(points=sk.points_uv, faces=sk.faces)
+        X2 = sk.X_points
+        if sk.total_inserted and _bad_edges(tri2, loop, ids, keys).shape[0]:
+            # the re-triangulation made chords that duplicate mesh edges: split them as in step 3
+            try:
+                tri2 = _triangulate_hole(P, loop, ids, keys, abs(polygon_signed_area(P)), opt,
+                                         interior=sk.points_uv)
+                k2 = sk.points_uv.shape[0]
+                Xi = interpolate_points(tri2.points[k2:], np.vstack([P, sk.points_uv]),
+                                        np.vstack([V[loop], sk.X_points]), sk.faces)
+                X2 = reopt(tri2.points, tri2.faces, np.vstack([sk.X_points, Xi]))
+            except DDEError:
+                tri2 = None
+        kept = bool(sk.total_inserted) and tri2 is not None
+        if kept:
+            pts_uv, faces_poly, X_pts = tri2.points, tri2.faces, X2
+        skinny = {"rounds": sk.rounds, "inserted": sk.total_inserted, "kept": kept,
+                  "score_initial": sk.score_initial, "score_final": sk.score_final,
+                  "target": sk.target, "stop_reason": sk.stop_reason}
+        if kept:
+            UVl, Fn, free = system(pts_uv, faces_poly)
+            r1 = minimize_mes(np.vstack([V[vids], X_pts]), UVl, np.vstack([Fl_old, Fn]), free, **min_kw)
+            X_pts = r1.X[nl:]
+            refinements.append({"step": "skinny_removal", **r1.summary()})
+    if opt.inner_fairness and X_pts.size:
+        # §2.4 inner fairness: smooth the triangulation in parameter space, re-minimize
+        UVl, Fn, free = system(pts_uv, faces_poly)
+        UVs = smooth_parameterization(UVl, Fn, free, iterations=opt.inner_fairness_iterations)
+        r2 = minimize_mes(np.vstack([V[vids], X_pts]), UVs, np.vstack([Fl_old, Fn]), free, **min_kw)
+        pts_uv, X_pts = UVs[nl:], r2.X[nl:]
+        refinements.append({"step": "inner_fairness", **r2.summary()})
+    UVl, Fn, free = system(pts_uv, faces_poly)
+    guess = harmonic(UVl, Fn, free, attributes)
+    X_init = guess[nl:, :3]
+    att_new = guess[nl:, 3:] if attributes is not None else None
+    ang = triangle_min_angles(np.vstack([V[vids], X_pts]), Fn)
     if ang.size and not np.min(ang) >= opt.min_new_angle_deg:
         raise TriangulationError(f"the minimized surface has degenerate triangles (min angle "
                                  f"{np.min(ang):.2g}° < min_new_angle_deg={opt.min_new_angle_deg})")
-    return HoleFill(hole=h, points=res.X[nl:], uv=tri.points, faces=newF, attributes=att_new,
+    k = pts_uv.shape[0]
+    newF = np.concatenate([loop, n + np.arange(k)])[faces_poly]
+    return HoleFill(hole=h, points=X_pts, uv=pts_uv, faces=newF, attributes=att_new,
                     optimizer=res, initial_points=X_init, target_area=target,
-                    local_vertices=vids, local_faces=Fl, local_uv=UVl, parameterization=kind)
+                    local_vertices=vids, local_faces=np.vstack([Fl_old, Fn]), local_uv=UVl,
+                    parameterization=kind, skinny=skinny, refinements=refinements)
+
+
+def _initial_area_ratio(V, F, A, loop, rings) -> float:
+    """Mean 3D-area / parameter-space-area ratio of the initial triangles around a hole
+    (paper step 6's target); NaN when no finite ratio is available."""
+    near = ring_faces(F, V.shape[0], loop, rings)
+    q = V[F[near]]
+    a3 = 0.5 * np.linalg.norm(np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = a3 / A[near]
+    r = r[np.isfinite(r)]
+    return float(np.mean(r)) if r.size else float("nan")

@@ -32,7 +32,7 @@ def run(state: MeshState, cfg) -> MeshState:
     cat = lambda xs: np.concatenate(xs) if xs else np.zeros(0)
     new_F = state.F[state.new_faces] if state.new_faces is not None else np.zeros((0, 3), np.int64)
     e0 = sum(f.optimizer.energy_initial for _, _, f in state.fills)
-    e1 = sum(f.optimizer.energy_final for _, _, f in state.fills)
+    e1 = sum(f.energy_final for _, _, f in state.fills)
     topo = topology_summary(state.F, state.V.shape[0]).as_dict()
     state.report["metrics"] = {
         "conformal_distortion": summarize(cat(dist_all)),

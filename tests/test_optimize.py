@@ -56,7 +56,7 @@ def case():
     fills = {}
     for m in METHODS:
         _, res = fill_holes_in_chart(V, F, [loops[1].vertices],
-                                     options=FillOptions(method=m, convergence=TIGHT[m]))
+                                     options=FillOptions(method=m, convergence=TIGHT[m], skinny_max_rounds=0))
         fills[m] = res[0]
     diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
     return V, F, fills, diag

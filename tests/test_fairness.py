@@ -1,0 +1,80 @@
+"""Inner fairness (§2.4): uniform Laplacian smoothing in uv, then MES again."""
+import numpy as np
+import pytest
+
+from _hole_case import filled_hole, height_error
+from dde.fairness import signed_areas, smooth_parameterization
+from dde.fill import FillOptions
+from dde.metrics import triangle_min_angles
+from dde.optimize import minimize_mes
+from dde.triangulate import triangulate_polygon
+
+
+@pytest.mark.parametrize("iterations", [20, None])
+def test_smoothing_improves_uv_angles_and_the_surface_stays(iterations):
+    # no quality bound in the fill: Triangle leaves slivers, smoothing has work to do
+    c = filled_hole(0.0, FillOptions(min_angle_deg=0.0, skinny_max_rounds=0))
+    r, nl = c.fill, c.n_old_local
+    free = np.zeros(len(r.local_uv), bool)
+    free[nl:] = True
+    UV2 = smooth_parameterization(r.local_uv, r.local_faces, free, iterations=iterations)
+    assert np.array_equal(UV2[~free], r.local_uv[~free])  # locked
+    Fn = r.local_faces[c.n_old_faces:]
+    assert np.all(signed_areas(UV2, r.local_faces) > 0)  # no flip
+    a0 = triangle_min_angles(r.local_uv, Fn)
+    a1 = triangle_min_angles(UV2, Fn)
+    # measured: min 1.8° -> 17°, p5 32° -> 37.5°, std 8.6° -> 6.1°
+    assert a1.min() > a0.min() + 10
+    assert np.percentile(a1, 5) > np.percentile(a0, 5) + 3
+    assert a1.std() < 0.8 * a0.std()
+    # §2.4 step 3: MES again with the smoothed uv; the vertices slide, the shape stays
+    X0 = np.vstack([c.V[r.local_vertices], r.points])
+    res = minimize_mes(X0, UV2, r.local_faces, free, method="newton")
+    assert res.converged
+    Xn = res.X[nl:]
+    diag = float(np.linalg.norm(np.ptp(c.V, axis=0)))
+    e0, e1 = height_error(r.points), height_error(Xn)  # measured 8.8e-4 -> 6.4e-4
+    assert e1 < 1e-3 * diag and e1 < e0 + 1e-4 * diag
+    slide = np.linalg.norm(Xn - r.points, axis=1).max()
+    assert slide > 10 * e1  # the vertices really moved along the surface
+
+
+def test_flip_guard_on_a_non_convex_outline():
+    """A star with deep spikes: the uniform harmonic (Tutte) map folds there; the
+    guarded smoothing never does."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from dde.fairness import umbrella_adjacency
+
+    m = 12
+    th = np.linspace(0, 2 * np.pi, 2 * m, endpoint=False)
+    rad = np.where(np.arange(2 * m) % 2 == 0, 1.0, 0.15)
+    P = np.c_[rad * np.cos(th), rad * np.sin(th)]
+    t = triangulate_polygon(P, 0.0005, min_angle_deg=20)
+    UV = np.vstack([P, t.points])
+    F = t.faces
+    n, L = len(UV), len(P)
+    free = np.arange(L, n)
+    # the oracle: the unguarded direct solve flips faces
+    A = umbrella_adjacency(F, n)
+    Lap = sp.diags(np.asarray(A.sum(1)).ravel()) - A
+    tutte = UV.copy()
+    tutte[free] = spla.spsolve(sp.csc_matrix(Lap[free][:, free]), A[free][:, :L] @ UV[:L])
+    assert np.any(signed_areas(tutte, F) <= 0)
+    for it in (None, 200):
+        out = smooth_parameterization(UV, F, free, iterations=it, step=1.0)
+        assert np.all(signed_areas(out, F) > 0)
+        assert np.array_equal(out[:L], P)
+        assert np.linalg.norm(out - UV) > 0  # it did move
+
+
+def test_bad_arguments():
+    th = np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    P = np.c_[np.cos(th), np.sin(th)]
+    t = triangulate_polygon(P, 0.05)
+    UV = np.vstack([P, t.points])
+    with pytest.raises(ValueError):
+        smooth_parameterization(UV, t.faces, np.arange(8, len(UV)), weights="cotan")
+    out = smooth_parameterization(UV, t.faces, np.zeros(len(UV), bool))
+    assert np.array_equal(out, UV)
