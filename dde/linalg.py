@@ -1,28 +1,119 @@
 """Sparse linear solves: factorize once, solve many right-hand sides.
 
-The default backend is scipy's SuperLU (always available).  Other backends can be
-added behind :func:`factorize`; the choice is made by measurement (see the README).
+Backends of :func:`factorize`:
+
+``"superlu"``
+    scipy's SuperLU (``scipy.sparse.linalg.splu``), always available.  An LU
+    factorization: it also solves symmetric indefinite (and non-symmetric) systems.
+``"cholespy"``
+    ``cholespy.CholeskySolverD`` (PyPI ``cholespy``, wheels with CHOLMOD inside).
+``"cholmod"``
+    ``sksparse.cholmod.cholesky`` (PyPI ``scikit-sparse``, built from source against
+    the system SuiteSparse: ``apt-get install libsuitesparse-dev``).
+``"auto"``
+    the first of :data:`AUTO_ORDER` whose package imports, so SuperLU when neither
+    optional package is installed.
+
+The two Cholesky backends need a symmetric positive-definite matrix and read only its
+lower triangle (the matrix is assumed symmetric, not checked).  A matrix that is not
+positive definite, singular ones included, raises :class:`OptimizationError`, where
+SuperLU may still factorize it: that is what sends Newton's exact step to its PSD
+fallback in :mod:`dde.optimize`.  The optional packages are imported only when their
+backend is first used.
+
+The order of :data:`AUTO_ORDER` was chosen by measurement, on the cotangent Laplacian of
+a 35k-vertex scan and on the SQP matrix and Newton Hessian of a 4k-vertex hole fill: see
+``scripts/bench_solvers.py``, ``benchmarks/solvers.md`` and the README.
 """
 from __future__ import annotations
 
+import contextlib
+import importlib
+import os
+import sys
+from functools import lru_cache
 from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from .errors import OptimizationError
+from .errors import ConfigError, OptimizationError
 
-BACKENDS = ("superlu",)
+BACKENDS = ("superlu", "cholespy", "cholmod", "auto")
+# fastest first, as measured by scripts/bench_solvers.py (benchmarks/solvers.md)
+AUTO_ORDER = ("cholmod", "cholespy", "superlu")
+# the module each optional backend imports, and how to install it
+_PACKAGES = {
+    "cholespy": ("cholespy", "pip install cholespy"),
+    "cholmod": ("sksparse.cholmod",
+                "apt-get install libsuitesparse-dev, then pip install 'scikit-sparse<0.5' "
+                "(0.5.0 needs SuiteSparse 7; Debian 12 ships 5.12)"),
+}
+
+Solve = Callable[[np.ndarray], np.ndarray]
 
 
-def factorize(A: sp.spmatrix, *, backend: str = "superlu") -> Callable[[np.ndarray], np.ndarray]:
-    """Factorize a square sparse matrix and return ``solve(b)`` for ``(n,)`` or ``(n, k)`` b.
+class MissingBackendError(ConfigError, ImportError):
+    """An optional sparse backend was asked for by name and its package does not import.
 
-    Raises :class:`OptimizationError` when the matrix is singular.
+    A :class:`ConfigError` (the CLI prints it on one line) and an ImportError; deliberately
+    not an :class:`OptimizationError`, which the optimizers catch to try a fallback step.
     """
+
+
+@lru_cache(maxsize=None)
+def _import(backend: str):
+    """The module of an optional backend, or the ImportError met importing it."""
+    try:
+        return importlib.import_module(_PACKAGES[backend][0])
+    except ImportError as exc:  # not installed, or built against a missing library
+        return exc
+
+
+def is_available(backend: str) -> bool:
+    """True when ``backend`` can be used here (``"superlu"`` and ``"auto"`` always can)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown sparse backend {backend!r}; one of {BACKENDS}")
+    return backend in ("superlu", "auto") or not isinstance(_import(backend), ImportError)
+
+
+def available_backends() -> tuple[str, ...]:
+    """The concrete backends usable here, in the order of :data:`BACKENDS`."""
+    return tuple(b for b in BACKENDS if b != "auto" and is_available(b))
+
+
+def resolve_backend(backend: str) -> str:
+    """The concrete backend ``backend`` stands for (``"auto"``: first available of AUTO_ORDER)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown sparse backend {backend!r}; one of {BACKENDS}")
+    if backend == "auto":
+        return next(b for b in AUTO_ORDER if is_available(b))
+    return backend
+
+
+def _module(backend: str):
+    mod = _import(backend)
+    if isinstance(mod, ImportError):
+        raise MissingBackendError(f"sparse backend {backend!r} needs the optional package "
+                          f"{_PACKAGES[backend][0].split('.')[0]!r}, which does not import "
+                          f"({mod}); install it with: {_PACKAGES[backend][1]}, or use "
+                          f"backend='superlu' or 'auto'") from None
+    return mod
+
+
+def _checked(x: np.ndarray) -> np.ndarray:
+    if not np.all(np.isfinite(x)):
+        raise OptimizationError("sparse solve returned non-finite values")
+    return x
+
+
+def _check_square(A: sp.spmatrix) -> None:
+    if A.ndim != 2 or A.shape[0] != A.shape[1]:
+        raise ValueError(f"factorize needs a square matrix, got shape {A.shape}")
+
+
+def _superlu(A) -> Solve:
     A = sp.csc_matrix(A)
     try:
         lu = sla.splu(A)
@@ -30,9 +121,107 @@ def factorize(A: sp.spmatrix, *, backend: str = "superlu") -> Callable[[np.ndarr
         raise OptimizationError(f"sparse factorization failed: {exc}") from None
 
     def solve(b: np.ndarray) -> np.ndarray:
-        x = lu.solve(np.asarray(b, dtype=np.float64))
-        if not np.all(np.isfinite(x)):
-            raise OptimizationError("sparse solve returned non-finite values")
-        return x
+        return _checked(lu.solve(np.asarray(b, dtype=np.float64)))
 
     return solve
+
+
+def _cholmod(A) -> Solve:
+    cholmod = _module("cholmod")
+    A = sp.csc_matrix(A, dtype=np.float64)
+    try:
+        # supernodal is always LL': its simplicial "auto" choice for sparse factors is LDL',
+        # which factorizes indefinite matrices without complaint
+        factor = cholmod.cholesky(A, mode="supernodal")
+    except cholmod.CholmodError as exc:  # CholmodNotPositiveDefiniteError included
+        raise OptimizationError(f"Cholesky factorization (cholmod) failed: {exc}") from None
+
+    def solve(b: np.ndarray) -> np.ndarray:
+        return _checked(np.asarray(factor(np.asarray(b, dtype=np.float64))))
+
+    return solve
+
+
+@contextlib.contextmanager
+def _c_stdout_silenced():
+    """Send the C library's stdout to /dev/null for the duration of the block.
+
+    cholespy's CHOLMOD prints "CHOLMOD warning: not positive definite" with printf before
+    it raises; Newton meets indefinite Hessians on purpose, so this would flood the log.
+    Process-wide while it lasts (a factorization); a no-op when fd 1 cannot be redirected.
+    """
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None)
+        sys.stdout.flush()
+        libc.fflush(None)
+        saved = os.dup(1)
+    except (OSError, AttributeError, ValueError):
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        libc.fflush(None)
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _cholespy(A) -> Solve:
+    cholespy = _module("cholespy")
+    n = A.shape[0]
+    A = sp.tril(sp.csr_matrix(A, dtype=np.float64), format="csr")  # CHOLMOD reads the lower half
+    indptr = np.ascontiguousarray(A.indptr, dtype=np.int32)
+    indices = np.ascontiguousarray(A.indices, dtype=np.int32)
+    data = np.ascontiguousarray(A.data, dtype=np.float64)
+    try:
+        with _c_stdout_silenced():
+            chol = cholespy.CholeskySolverD(n, indptr, indices, data, cholespy.MatrixType.CSR)
+    except (ValueError, RuntimeError) as exc:  # "Matrix is not positive definite!"
+        raise OptimizationError(f"Cholesky factorization (cholespy) failed: {exc}") from None
+
+    def solve(b: np.ndarray) -> np.ndarray:
+        b = np.ascontiguousarray(b, dtype=np.float64)
+        if b.ndim not in (1, 2) or b.shape[0] != n:
+            raise ValueError(f"right-hand side of shape {b.shape} for a {n}×{n} matrix")
+        x = np.empty_like(b)
+        chol.solve(b, x)  # in place into x; b is not modified
+        return _checked(x)
+
+    return solve
+
+
+_FACTORIZERS = {"superlu": _superlu, "cholmod": _cholmod, "cholespy": _cholespy}
+
+
+def factorize(A: sp.spmatrix, *, backend: str = "superlu") -> Solve:
+    """Factorize a square sparse matrix and return ``solve(b)`` for ``(n,)`` or ``(n, k)`` b.
+
+    Parameters
+    ----------
+    A : (n, n) sparse matrix; symmetric positive definite for ``"cholespy"``,
+        ``"cholmod"`` and ``"auto"`` when it resolves to one of them.
+    backend : one of :data:`BACKENDS` (see the module docstring).
+
+    Returns
+    -------
+    solve : callable, ``(n,)`` or ``(n, k)`` float array -> solution of the same shape.
+
+    Raises
+    ------
+    OptimizationError
+        when the matrix is singular, or not positive definite for a Cholesky backend,
+        and when a solve returns non-finite values.
+    MissingBackendError
+        (an ImportError and a ConfigError) when ``backend`` names an optional package
+        that does not import; never for ``"auto"``.
+    ValueError
+        for an unknown backend or a non-square matrix.
+    """
+    name = resolve_backend(backend)
+    _check_square(A)
+    return _FACTORIZERS[name](A)

@@ -5,5 +5,5 @@ sqp_first_norms: current  # SQP only, unused by newton (current: norms frozen at
 rel_decrease: 1.0e-6      # stop when an accepted step lowers F by less than this fraction (dimensionless)
 rel_gradient: 1.0e-8      # ... or when |grad F| over the free vertices falls below this fraction of its initial value (dimensionless)
 max_iterations: 50        # ... or after this many Newton iterations (a count; a hole fill from the harmonic guess takes about 6)
-backend: superlu          # sparse factorization of the Newton systems (dde.linalg.factorize)
+backend: cholespy         # sparse factorization: cholespy (default, a wheel) | superlu | cholmod (extra) | auto (fastest installed: not reproducible across machines)
 warm_start_sqp_iterations: 10  # newton/bfgs: run this many SQP iterations first (a count); 0: start from the harmonic guess

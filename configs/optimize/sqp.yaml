@@ -5,5 +5,5 @@ sqp_first_norms: current  # current: freeze the norms at the initial guess | one
 rel_decrease: 1.0e-6      # stop when an accepted step lowers F by less than this fraction
 rel_gradient: 1.0e-8      # ... or when |grad F| falls below this fraction of its initial value
 max_iterations: 100       # ... or after this many iterations (a count)
-backend: superlu          # sparse factorization
+backend: cholespy         # sparse factorization: cholespy (default, a wheel) | superlu | cholmod (extra) | auto (fastest installed: not reproducible across machines)
 warm_start_sqp_iterations: 0   # newton/bfgs only: SQP iterations run first (a count)

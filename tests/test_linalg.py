@@ -1,0 +1,132 @@
+"""Tests of dde/linalg.py: every sparse backend solves SPD systems and agrees with SuperLU.
+
+Backends whose optional package is not installed are skipped with the reason
+(``pytest.importorskip``).  No timing assertions: see ``scripts/bench_solvers.py``.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from dde import linalg
+from dde.errors import ConfigError, OptimizationError
+from dde.linalg import BACKENDS, MissingBackendError, factorize
+
+MODULES = {"cholespy": "cholespy", "cholmod": "sksparse.cholmod"}
+
+
+def _require(backend: str) -> None:
+    if backend in MODULES:
+        pytest.importorskip(MODULES[backend], reason=f"backend {backend!r} is optional")
+
+
+def _spd(n: int = 400, seed: int = 0) -> sp.csr_matrix:
+    """A random sparse SPD matrix with a condition number far from 1."""
+    rng = np.random.default_rng(seed)
+    R = sp.random(n, n, density=0.01, random_state=rng, format="csr")
+    return (R @ R.T + sp.diags(rng.uniform(1e-3, 1.0, n))).tocsr()
+
+
+def _rel_residual(A, x, b) -> float:
+    return float(np.linalg.norm(A @ x - b) / np.linalg.norm(b))
+
+
+def test_backends_list_names_every_backend():
+    assert set(BACKENDS) == {"superlu", "cholespy", "cholmod", "auto"}
+    assert "superlu" in linalg.available_backends()
+    assert linalg.resolve_backend("auto") in linalg.available_backends()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_backend_solves_spd_system_and_agrees_with_superlu(backend):
+    _require(backend)
+    A = _spd()
+    rng = np.random.default_rng(1)
+    b1 = rng.standard_normal(A.shape[0])
+    b3 = rng.standard_normal((A.shape[0], 3))
+    ref = factorize(A, backend="superlu")
+    solve = factorize(A, backend=backend)
+    x1, x3 = solve(b1), solve(b3)
+    assert x1.shape == b1.shape and x3.shape == b3.shape
+    assert _rel_residual(A, x1, b1) < 1e-10
+    assert _rel_residual(A, x3, b3) < 1e-10
+    np.testing.assert_allclose(x1, ref(b1), rtol=1e-8, atol=1e-10 * np.abs(x1).max())
+    np.testing.assert_allclose(x3, ref(b3), rtol=1e-8, atol=1e-10 * np.abs(x3).max())
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_backend_leaves_the_right_hand_side_alone_and_accepts_any_layout(backend):
+    _require(backend)
+    A = _spd(200, seed=2).tocoo()  # not CSR/CSC: the backend converts
+    b = np.asfortranarray(np.random.default_rng(3).standard_normal((200, 3)))
+    b0 = b.copy()
+    x = factorize(A, backend=backend)(b)
+    assert np.array_equal(b, b0)
+    assert _rel_residual(A.tocsr(), x, b) < 1e-10
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_singular_matrix_raises_optimization_error(backend):
+    _require(backend)
+    n = 50
+    d = np.ones(n)
+    d[17] = 0.0  # one zero row and column
+    with pytest.raises(OptimizationError):
+        factorize(sp.diags(d).tocsr(), backend=backend)(np.ones(n))
+
+
+@pytest.mark.parametrize("backend", ["cholespy", "cholmod"])
+def test_cholesky_backend_rejects_indefinite_matrix(backend, capfd):
+    """Newton's exact Hessian may be indefinite: the factorization must raise
+    OptimizationError, so that dde.optimize falls back to the PSD projection,
+    and must not print CHOLMOD's warning."""
+    _require(backend)
+    A = (_spd(100, seed=4) - 5.0 * sp.identity(100)).tocsr()
+    with pytest.raises(OptimizationError, match="Cholesky"):
+        factorize(A, backend=backend)
+    assert "CHOLMOD" not in capfd.readouterr().out
+
+
+def test_newton_still_converges_with_the_auto_backend():
+    from dde.optimize import Convergence, minimize_mes
+    import triangle
+
+    t = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    T = triangle.triangulate({"vertices": np.c_[np.cos(t), np.sin(t)],
+                              "segments": np.c_[np.arange(48), (np.arange(48) + 1) % 48]}, "pqa0.01Q")
+    UV, F = np.asarray(T["vertices"], float), np.asarray(T["triangles"], np.int64)
+    X = np.c_[UV, 0.3 * np.sin(1.5 * UV[:, 0]) * np.cos(UV[:, 1])]
+    free = np.linalg.norm(UV, axis=1) < 0.5
+    X0 = X.copy()
+    X0[free, 2] = 0.0
+    conv = Convergence(rel_decrease=1e-14, rel_gradient=1e-10, max_iterations=50)
+    ref = minimize_mes(X0, UV, F, free, method="newton", convergence=conv, backend="superlu")
+    out = minimize_mes(X0, UV, F, free, method="newton", convergence=conv, backend="auto")
+    assert out.converged
+    assert out.energy_final <= ref.energy_final * (1 + 1e-8) + 1e-12
+    np.testing.assert_allclose(out.X, ref.X, atol=1e-6)
+
+
+def test_missing_backend_raises_a_clear_error(monkeypatch):
+    def missing(backend):
+        return ImportError(f"No module named {MODULES[backend]!r}")
+
+    monkeypatch.setattr(linalg, "_import", missing)
+    A = _spd(20)
+    for backend in MODULES:
+        assert not linalg.is_available(backend)
+        with pytest.raises(MissingBackendError, match="pip install") as info:
+            factorize(A, backend=backend)
+        assert isinstance(info.value, ImportError) and isinstance(info.value, ConfigError)
+        assert not isinstance(info.value, OptimizationError)  # never swallowed by a fallback
+    assert linalg.resolve_backend("auto") == "superlu"  # auto falls back
+    x = factorize(A, backend="auto")(np.ones(20))
+    assert _rel_residual(A, x, np.ones(20)) < 1e-10
+
+
+def test_unknown_backend_and_non_square_matrix_are_value_errors():
+    with pytest.raises(ValueError, match="unknown sparse backend"):
+        factorize(sp.identity(3), backend="pardiso")
+    with pytest.raises(ValueError, match="square"):
+        factorize(sp.csr_matrix((3, 4)))
