@@ -8,7 +8,12 @@ policy, applied in order:
 2. a loop with more than ``max_hole_edges`` edges (a count) is a border;
 3. a loop longer than ``max_hole_perimeter_rel_diag`` (relative to the bounding-box
    diagonal) is a border;
-4. ``longest_loop_is_border``: the longest loop of each open component is its border
+4. ``tube_end_max_alignment``: a loop is a border when the faces within two rings of it
+   are nearly parallel to the loop's least-squares plane normal, the open end of a tube
+   (the area-weighted mean ``|n_face · n_loop|`` is below the threshold; it is about
+   0.8-1 around the holes of the scans in ``../shared/data`` and 0.07-0.26 at the ends
+   of ``drill_vrip.ply``): DDE would continue the tube instead of closing it;
+5. ``longest_loop_is_border``: the longest loop of each open component is its border
    when ``true``; never when ``false``; with ``auto`` only when it is long compared with
    the component's area: ``L² / (4π A) >= border_isoperimetric_min`` (1 for a flat disc
    bounded by the loop, about 0.5 for a hemisphere, and below 0.02 for the holes of a
@@ -18,8 +23,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from dde.topology import boundary_loops, face_components
+from dde.topology import boundary_loops, face_components, ring_faces
 from .state import Loop, MeshState
+
+
+def loop_alignment(V: np.ndarray, F: np.ndarray, loop: np.ndarray, rings: int = 2) -> float:
+    """Area-weighted mean ``|n_face · n_loop|`` over the faces within ``rings`` of a loop,
+    ``n_loop`` the normal of the loop's least-squares plane: near 1 for a hole in a
+    surface, near 0 at the open end of a tube."""
+    P = V[loop]
+    _, _, Wt = np.linalg.svd(P - P.mean(axis=0), full_matrices=False)
+    q = V[F[ring_faces(F, V.shape[0], loop, rings)]]
+    fn = np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0])
+    a = np.linalg.norm(fn, axis=1)
+    if a.sum() <= 0:
+        return 1.0
+    return float(np.sum(np.abs(fn @ Wt[2])) / a.sum())
 
 
 def classify(state: MeshState, cfg) -> list[Loop]:
@@ -38,12 +57,16 @@ def classify(state: MeshState, cfg) -> list[Loop]:
         loops.append(Loop(id=i, vertices=v, halfedges=bl.halfedges, component=int(lab[bl.halfedges[0] // 3]), perimeter=per))
     if cfg.fill_all:
         return loops
+    tube = float(cfg.get("tube_end_max_alignment", 0.0) or 0.0)
     for L in loops:
         if cfg.max_hole_edges is not None and L.edges > cfg.max_hole_edges:
             L.kind, L.reason = "border", f"more than max_hole_edges={cfg.max_hole_edges} edges"
         elif cfg.max_hole_perimeter_rel_diag is not None and L.perimeter > cfg.max_hole_perimeter_rel_diag * diag:
             L.kind, L.reason = "border", (f"perimeter {L.perimeter / diag:.3g} × diagonal exceeds "
                                           f"max_hole_perimeter_rel_diag={cfg.max_hole_perimeter_rel_diag}")
+        elif tube > 0 and (al := loop_alignment(V, F, L.vertices)) < tube:
+            L.kind, L.reason = "border", (f"open end of a tube: alignment {al:.2f} of the surrounding "
+                                          f"faces with the loop's normal < tube_end_max_alignment={tube}")
     mode = str(cfg.longest_loop_is_border).lower()
     if mode in ("true", "auto"):
         by_comp: dict = {}
