@@ -134,17 +134,26 @@ def triangulate_polygon(P: np.ndarray, max_area: float, *, min_angle_deg: float 
         raise TriangulationError(f"hole outline intersects itself in parameter space ({nx} crossings)")
     seg = np.stack([np.arange(L), (np.arange(L) + 1) % L], 1)
     pts = P if interior_points is None or len(interior_points) == 0 else np.vstack([P, interior_points])
-    opts = "pYzQ" + (f"q{min_angle_deg:.6g}" if min_angle_deg > 0 else "") + f"a{max_area:.17g}"
+    # Triangle's switch parser reads no exponent ("a8e-05" would mean 8), so the polygon is
+    # moved to a unit frame where the area is written in plain fixed-point digits.
+    c = 0.5 * (P.min(axis=0) + P.max(axis=0))
+    scale = float(np.max(P.max(axis=0) - P.min(axis=0)))
+    pts_n = (pts - c) / scale
+    area_n = max_area / scale**2
+    opts = "pYzQ" + (f"q{min_angle_deg:.6f}" if min_angle_deg > 0 else "") + f"a{area_n:.17f}"
+    if area_n < 1e-15:
+        raise TriangulationError(f"target area {max_area!r} is too small for the hole's size")
     try:
-        out = tr.triangulate({"vertices": pts, "segments": seg}, opts)
+        out = tr.triangulate({"vertices": pts_n, "segments": seg}, opts)
     except Exception as exc:  # Triangle aborts with a message for bad input
         raise TriangulationError(f"Triangle failed: {exc}") from None
     if "triangles" not in out or len(out["triangles"]) == 0:
         raise TriangulationError("Triangle returned no triangles")
-    Vout = np.asarray(out["vertices"], dtype=np.float64)
+    Vn = np.asarray(out["vertices"], dtype=np.float64)
     T = np.asarray(out["triangles"], dtype=np.int64)
-    if Vout.shape[0] < pts.shape[0] or not np.array_equal(Vout[:pts.shape[0]], pts):
+    if Vn.shape[0] < pts.shape[0] or not np.array_equal(Vn[:pts.shape[0]], pts_n):
         raise TriangulationError("Triangle changed or dropped boundary vertices (duplicate points?)")
+    Vout = np.vstack([pts, Vn[pts.shape[0]:] * scale + c])  # input points exactly as given
     new = Vout[L:]
     if new.size:
         ins = points_in_polygon(new, P)

@@ -98,3 +98,12 @@ def test_resource_guard_refuses_huge_holes():
     th = np.linspace(0, 2 * np.pi, 30, endpoint=False)
     with pytest.raises(TriangulationError, match="max_new_vertices"):
         triangulate_polygon(np.c_[np.cos(th), np.sin(th)], 1e-6, max_new_vertices=1000)
+
+
+@pytest.mark.parametrize("scale", [1e-4, 1.0, 1e4])
+def test_refinement_does_not_depend_on_units(scale):
+    """Triangle's switches take no exponent: a target area of 8e-05 must not read as 8."""
+    th = np.linspace(0, 2 * np.pi, 30, endpoint=False)[::-1]
+    P = scale * np.c_[np.cos(th), np.sin(th)]
+    t = triangulate_polygon(P, 0.01 * scale**2)
+    assert 100 < t.points.shape[0] < 400
