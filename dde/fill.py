@@ -49,9 +49,10 @@ class FillOptions:
     inner_fairness: bool = False       # §2.4: smooth the hole's triangulation in UV, re-minimize
     inner_fairness_iterations: int = 50  # damped umbrella iterations (a count)
     method: str = "sqp"
-    weighting: str = "paper"
+    weighting: str = "consistent"
     sqp_first_norms: str = "current"
     warm_start_sqp_iterations: int = 0   # Newton/BFGS: SQP iterations first (a count)
+    dof: str = "normal"                  # "normal" or "xyz" (the paper), see dde.optimize.minimize_mes
     convergence: Convergence = field(default_factory=Convergence)
     backend: str = "superlu"
 
@@ -359,7 +360,7 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     poly_local = local[loop]
     min_kw = dict(method=opt.method, weighting=opt.weighting, convergence=opt.convergence,
                   sqp_first_norms=opt.sqp_first_norms, backend=opt.backend,
-                  warm_start_sqp_iterations=opt.warm_start_sqp_iterations)
+                  warm_start_sqp_iterations=opt.warm_start_sqp_iterations, dof=opt.dof)
 
     def system(points_uv, faces_poly):
         """UV, faces and free mask of the local system for one triangulation of the hole."""

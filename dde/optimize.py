@@ -64,9 +64,12 @@ import scipy.sparse as sp
 
 from .energy import MESEnergy, as_mask
 from .errors import OptimizationError
+from .geometry import vertex_normals
 from .linalg import factorize
 
 METHODS = ("sqp", "newton", "bfgs")
+DOFS = ("xyz", "normal")
+
 
 
 @dataclass(frozen=True)
@@ -115,12 +118,19 @@ def _energy_floor(energy: MESEnergy) -> float:
     return 1e-15 * float(np.sum(energy.weight))
 
 
-def _start(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray):
+def _gnorm(G: np.ndarray, fidx: np.ndarray, d: np.ndarray | None) -> float:
+    """Norm of the gradient over the free variables: the free vertices' coordinates, or
+    their displacements along the directions ``d`` (``dof="normal"``)."""
+    gf = G[fidx]
+    return float(np.linalg.norm(gf if d is None else np.einsum("kc,kc->k", gf, d)))
+
+
+def _start(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, d: np.ndarray | None = None):
     """F, ∇F and |∇F_f| at the initial guess, and the early exit when it is a minimum
     already (``None`` otherwise)."""
     E0 = energy.value(X)
     G = energy.gradient(X)
-    g0 = float(np.linalg.norm(G[fidx]))
+    g0 = _gnorm(G, fidx, d)
     done = None
     if g0 == 0.0 or fidx.size == 0:
         done = (X, 0, E0, [E0], [], g0, g0, True, "stationary")
@@ -130,7 +140,7 @@ def _start(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray):
 
 
 def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergence,
-             candidates, max_backtracks: int = 12):
+             candidates, max_backtracks: int = 12, d: np.ndarray | None = None):
     """The loop shared by SQP and Newton: steps, Armijo backtracking, stopping test.
 
     ``candidates(X, G, it)`` yields ``(kind, step)`` pairs, ``step`` a ``(k, 3)`` array
@@ -138,7 +148,7 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
     whether a candidate was accepted through ``send``: the accepted step length, or
     ``False``.  Steps that are not descent directions are skipped.
     """
-    E0, G, g0, done = _start(energy, X, fidx)
+    E0, G, g0, done = _start(energy, X, fidx, d)
     if done is not None:
         return done
     trace, kinds = [E0], []
@@ -182,7 +192,7 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
         trace.append(E)
         kinds.append(kind)
         G = energy.gradient(X)
-        gnorm = float(np.linalg.norm(G[fidx]))
+        gnorm = _gnorm(G, fidx, d)
         if E <= floor:
             reason, converged = "energy_zero", True
             break
@@ -196,19 +206,24 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
 
 
 def _sqp(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
-         first_norms: str, backend: str, max_backtracks: int = 12):
+         first_norms: str, backend: str, max_backtracks: int = 12, d: np.ndarray | None = None):
     fidx = np.nonzero(free)[0]
 
     def candidates(X, G, it):
         Q = energy.sqp_matrix(None if (it == 0 and first_norms == "one") else X)
-        solve = factorize(2.0 * Q[fidx][:, fidx], backend=backend)
+        Qff = (2.0 * Q[fidx][:, fidx]).tocoo()
         gf = G[fidx]
-        step = -solve(gf)  # three right-hand sides, one factorization
+        if d is None:
+            step = -factorize(Qff, backend=backend)(gf)  # three right-hand sides, one factorization
+        else:  # along d: the model x^T (I3 ⊗ 2Q) x with x = d t is t^T (2Q ∘ d dᵀ) t
+            M = sp.csc_matrix((Qff.data * np.einsum("ec,ec->e", d[Qff.row], d[Qff.col]),
+                               (Qff.row, Qff.col)), shape=Qff.shape)
+            step = -factorize(M, backend=backend)(np.einsum("kc,kc->k", gf, d))[:, None] * d
         if float(np.sum(gf * step)) >= 0:  # cannot happen with an SPD model; round-off guard
-            step = -gf
+            step = -gf if d is None else -np.einsum("kc,kc->k", gf, d)[:, None] * d
         yield "sqp", step
 
-    return _descent(energy, X, fidx, conv, candidates, max_backtracks)
+    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d)
 
 
 def _free_dofs(fidx: np.ndarray) -> np.ndarray:
@@ -222,19 +237,51 @@ def _psd_project(blocks: np.ndarray) -> np.ndarray:
     return np.einsum("eij,ej,ekj->eik", U, np.maximum(w, 0.0), U)
 
 
+def _free_hessian(energy: MESEnergy, blocks: np.ndarray, fmap: np.ndarray, k: int,
+                  d: np.ndarray | None, psd: bool = False) -> sp.csc_matrix:
+    """The Hessian of F restricted to the free variables, assembled directly from the
+    per-edge ``(12, 12)`` blocks (no ``(3n, 3n)`` matrix is built).
+
+    With directions ``d`` (``dof="normal"``) each block is first reduced to ``(4, 4)``,
+    ``R_pq = d_pᵀ B_pq d_q``; with ``psd`` the (reduced) blocks are projected to PSD.
+    ``fmap`` maps a vertex to its free index, -1 for a fixed vertex.
+    """
+    st = energy.stencils
+    fi = fmap[st]  # (E, 4)
+    E = st.shape[0]
+    if d is None:
+        B = _psd_project(blocks) if psd else blocks
+        ids = np.where(fi[:, :, None] >= 0, 3 * fi[:, :, None] + np.arange(3), -1).reshape(E, 12)
+        n = 3 * k
+    else:
+        dd = np.where((fi >= 0)[:, :, None], d[np.maximum(fi, 0)], 0.0)  # (E, 4, 3)
+        B = np.einsum("epi,epiqj,eqj->epq", dd, blocks.reshape(E, 4, 3, 4, 3), dd)
+        if psd:
+            B = _psd_project(B)
+        ids = fi
+        n = k
+    m = ids.shape[1]
+    rows = np.repeat(ids, m, axis=1).reshape(-1)
+    cols = np.tile(ids, (1, m)).reshape(-1)
+    keep = (rows >= 0) & (cols >= 0)
+    return sp.csc_matrix((B.reshape(-1)[keep], (rows[keep], cols[keep])), shape=(n, n))
+
+
 def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
             backend: str, max_backtracks: int = 12, regularization: float = 1e-12,
-            max_damping_tries: int = 8):
+            max_damping_tries: int = 8, d: np.ndarray | None = None):
     fidx = np.nonzero(free)[0]
-    dof = _free_dofs(fidx)
-    eye = sp.identity(dof.size, format="csc")
+    k = fidx.size
+    fmap = np.full(X.shape[0], -1, dtype=np.int64)
+    fmap[fidx] = np.arange(k)
+    eye = sp.identity(3 * k if d is None else k, format="csc")
     # mu: LM damping of the projected model, relative to mean|diag H|;
     # exact_ok: the last exact step was accepted without backtracking (or a projected
     # step was accepted), so the exact Hessian is tried first at the next iteration
     state = {"mu": 1e-4, "exact_ok": True}
 
-    def restrict(X, blocks):  # the (3k, 3k) free-free block of the sparse Hessian
-        return sp.csc_matrix(energy.hessian(X, blocks)[dof][:, dof])
+    def expand(step):  # a step in the free variables as (k, 3) displacements
+        return step.reshape(-1, 3) if d is None else step[:, None] * d
 
     def newton_step(H, shift, g):
         try:
@@ -243,25 +290,25 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
             return None
 
     def candidates(X, G, it):
-        g = G[fidx].reshape(-1)  # ordered 3*v + c, like dof
+        g = G[fidx].reshape(-1) if d is None else np.einsum("kc,kc->k", G[fidx], d)
         blocks = energy.edge_hessian_blocks(X)
-        H = restrict(X, blocks)
+        H = _free_hessian(energy, blocks, fmap, k, d)
         scale = float(np.mean(np.abs(H.diagonal()))) or 1.0
         # 1. the exact Newton step; it is a descent direction iff dᵀHd > 0
         if state["exact_ok"]:
             step = newton_step(H, regularization * scale, g)
             if step is not None and float(g @ step) < 0:
-                t = yield "exact", step.reshape(-1, 3)
+                t = yield "exact", expand(step)
                 if t:
                     state["exact_ok"] = t == 1.0
                     return
         # 2. per-edge PSD projection with Levenberg-Marquardt damping
-        Hp = restrict(X, _psd_project(blocks))
+        Hp = _free_hessian(energy, blocks, fmap, k, d, psd=True)
         mu = state["mu"]
         for _ in range(max_damping_tries):
             step = newton_step(Hp, (mu + regularization) * scale, g)
             if step is not None:
-                t = yield "projected", step.reshape(-1, 3)
+                t = yield "projected", expand(step)
                 if t:
                     state["mu"] = max(mu / 10.0, 1e-8)
                     state["exact_ok"] = True
@@ -269,7 +316,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
             mu *= 10.0
         state["mu"] = mu
 
-    return _descent(energy, X, fidx, conv, candidates, max_backtracks)
+    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d)
 
 
 class _Stop(Exception):
@@ -277,9 +324,9 @@ class _Stop(Exception):
 
 
 def _bfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
-          memory: int = 10):
+          memory: int = 10, d: np.ndarray | None = None):
     fidx = np.nonzero(free)[0]
-    E0, _, g0, done = _start(energy, X, fidx)
+    E0, _, g0, done = _start(energy, X, fidx, d)
     if done is not None:
         return done
     trace, kinds = [E0], []
@@ -287,15 +334,20 @@ def _bfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
     base = X.copy()
     cache = {}  # the last evaluation, so the callback does not recompute it
 
+    def place(x):  # free variables -> positions of the free vertices
+        return x.reshape(-1, 3) if d is None else base[fidx] + x[:, None] * d
+
     def fun(x):
         Xn = base.copy()
-        Xn[fidx] = x.reshape(-1, 3)
+        Xn[fidx] = place(x)
         E = energy.value(Xn)
-        g = energy.gradient(Xn)[fidx].reshape(-1)
+        g = energy.gradient(Xn)[fidx]
+        g = g.reshape(-1) if d is None else np.einsum("kc,kc->k", g, d)
         cache["x"], cache["E"], cache["g"] = x.copy(), E, g
         return E, g
 
-    st = {"it": 0, "E": E0, "x": X[fidx].reshape(-1).copy(), "g": g0,
+    x0 = X[fidx].reshape(-1).copy() if d is None else np.zeros(fidx.size)
+    st = {"it": 0, "E": E0, "x": x0, "g": g0,
           "reason": "max_iterations", "converged": False}
 
     def callback(xk):  # called once per L-BFGS-B iteration with the accepted iterate
@@ -333,14 +385,15 @@ def _bfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
         st["reason"] = "no_descent"
         st["converged"] = st["g"] <= 1e-6 * g0
     Xo = base.copy()
-    Xo[fidx] = st["x"].reshape(-1, 3)
+    Xo[fidx] = place(st["x"])
     return Xo, st["it"], E0, trace, kinds, g0, st["g"], st["converged"], st["reason"]
 
 
 def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray, *,
                  method: str = "sqp", weighting: str = "paper",
                  convergence: Convergence = Convergence(), sqp_first_norms: str = "current",
-                 backend: str = "superlu", warm_start_sqp_iterations: int = 0) -> OptimizeResult:
+                 backend: str = "superlu", warm_start_sqp_iterations: int = 0,
+                 dof: str = "xyz") -> OptimizeResult:
     """Minimize F(x) of §2.3 over the free vertices; the others stay exactly in place.
 
     Parameters
@@ -354,6 +407,12 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     convergence : the shared stopping rule.
     sqp_first_norms : ``"current"`` or ``"one"``, SQP only.
     backend : sparse factorization of :func:`dde.linalg.factorize` (SQP, Newton).
+    dof : ``"xyz"``: every free vertex moves in 3D, as in the paper; ``"normal"``: each
+        moves along the unit normal of the initial surface at that vertex (one variable
+        per vertex).  F's minimum over all 3D positions lets vertices slide tangentially
+        and collapse triangles (F depends only on directions, so it does not resist a
+        collapse); along the normals the initial guess's parameter-space distribution is
+        kept, Newton converges in a handful of iterations, and the triangles stay good.
     warm_start_sqp_iterations : for Newton and BFGS, first run up to this many SQP
         iterations (a count).  F is not convex: from the harmonic guess of a large hole,
         Newton and BFGS can fall into a basin with collapsed triangles that SQP's
@@ -377,18 +436,23 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     n = X.shape[0]
     free = as_mask(free, n)
     energy = MESEnergy.build(UV, F, weighting=weighting, free=free)
+    if dof not in DOFS:
+        raise ValueError(f"dof must be one of {DOFS}, got {dof!r}")
+    d = vertex_normals(X, F)[free] if dof == "normal" else None
+    if d is not None and not np.all(np.linalg.norm(d, axis=1) > 0.5):
+        raise OptimizationError("a free vertex has no normal (degenerate initial surface)")
     warm = None
     if method != "sqp" and warm_start_sqp_iterations > 0:
         wc = Convergence(rel_decrease=convergence.rel_decrease, rel_gradient=convergence.rel_gradient,
                          max_iterations=int(warm_start_sqp_iterations))
-        warm = _sqp(energy, X, free, wc, sqp_first_norms, backend)
+        warm = _sqp(energy, X, free, wc, sqp_first_norms, backend, d=d)
         X = warm[0]
     if method == "sqp":
-        out = _sqp(energy, X, free, convergence, sqp_first_norms, backend)
+        out = _sqp(energy, X, free, convergence, sqp_first_norms, backend, d=d)
     elif method == "newton":
-        out = _newton(energy, X, free, convergence, backend)
+        out = _newton(energy, X, free, convergence, backend, d=d)
     else:
-        out = _bfgs(energy, X, free, convergence)
+        out = _bfgs(energy, X, free, convergence, d=d)
     X, it, E0, trace, kinds, g0, g1, conv, reason = out
     if warm is not None:  # one trace from the harmonic guess; gradients relative to it
         it, E0, g0 = it + warm[1], warm[2], warm[5]

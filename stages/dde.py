@@ -34,7 +34,7 @@ def fill_options(cfg) -> FillOptions:
         inner_fairness_iterations=int(f.inner_fairness_iterations),
         method=str(o.method), weighting=str(o.weighting),
         sqp_first_norms=str(o.sqp_first_norms), backend=str(o.backend),
-        warm_start_sqp_iterations=int(o.get("warm_start_sqp_iterations", 0)),
+        warm_start_sqp_iterations=int(o.get("warm_start_sqp_iterations", 0)), dof=str(o.dof),
         convergence=Convergence(rel_decrease=float(o.rel_decrease), rel_gradient=float(o.rel_gradient),
                                 max_iterations=int(o.max_iterations)))
 

@@ -10,19 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 from dde.errors import TopologyError
+from dde.geometry import vertex_normals
 from dde.topology import edge_face_counts, twins
 from .state import MeshState
-
-
-def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals (unit length; zero where undefined)."""
-    q = V[F]
-    fn = np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0])
-    N = np.zeros_like(V)
-    for k in range(3):  # three coordinates
-        N[:, k] = np.bincount(F.reshape(-1), weights=np.repeat(fn[:, k], 3), minlength=V.shape[0])
-    nrm = np.linalg.norm(N, axis=1, keepdims=True)
-    return np.divide(N, nrm, out=np.zeros_like(N), where=nrm > 0)
 
 
 def run(state: MeshState, cfg) -> MeshState:

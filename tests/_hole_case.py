@@ -27,7 +27,7 @@ class Case:
     polygon_local: np.ndarray  # (L,) local ids of the outline vertices
 
 
-def filled_hole(warp: float = 0.0, options: FillOptions = FillOptions(skinny_max_rounds=0)) -> Case:
+def filled_hole(warp: float = 0.0, options: FillOptions = FillOptions(skinny_max_rounds=0, dof="xyz", weighting="paper")) -> Case:
     """Unit disc (80-gon, Triangle ``pqa0.002``), hole of radius 0.35, z = height(x, y).
 
     The chart's UV is ``p |p|^warp``: ``warp=0`` is the planar projection; ``warp>0``

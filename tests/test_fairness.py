@@ -13,7 +13,7 @@ from dde.triangulate import triangulate_polygon
 @pytest.mark.parametrize("iterations", [20, None])
 def test_smoothing_improves_uv_angles_and_the_surface_stays(iterations):
     # no quality bound in the fill: Triangle leaves slivers, smoothing has work to do
-    c = filled_hole(0.0, FillOptions(min_angle_deg=0.0, skinny_max_rounds=0))
+    c = filled_hole(0.0, FillOptions(min_angle_deg=0.0, skinny_max_rounds=0, dof="xyz", weighting="paper"))
     r, nl = c.fill, c.n_old_local
     free = np.zeros(len(r.local_uv), bool)
     free[nl:] = True

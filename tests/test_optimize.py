@@ -2,7 +2,7 @@
 
 The case: a disc of radius 1 triangulated with Triangle in parameter space, a hole
 of radius 0.35 cut out of it, lifted by a smooth height field; the hole is filled by
-:func:`dde.fill.fill_holes_in_chart` (206 new vertices).
+:func:`dde.fill.fill_holes_in_chart` (200 new vertices).
 """
 from __future__ import annotations
 
@@ -48,15 +48,18 @@ def _disc_with_hole():
     return V, F
 
 
-@pytest.fixture(scope="module")
-def case():
+@pytest.fixture(scope="module", params=["xyz", "normal"])
+def case(request):
+    """The same hole filled with each method, for the paper's free 3D vertices (xyz)
+    and for displacements along the normals (the pipeline's default)."""
     V, F = _disc_with_hole()
     loops = boundary_loops(F, V.shape[0])
     assert len(loops) == 2  # the disc's outline, then the hole
     fills = {}
     for m in METHODS:
         _, res = fill_holes_in_chart(V, F, [loops[1].vertices],
-                                     options=FillOptions(method=m, convergence=TIGHT[m], skinny_max_rounds=0))
+                                     options=FillOptions(method=m, convergence=TIGHT[m], skinny_max_rounds=0,
+                                                         dof=request.param))
         fills[m] = res[0]
     diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
     return V, F, fills, diag
@@ -73,7 +76,7 @@ def _local_system(V, fill):
 
 def test_case_is_the_intended_one(case):
     V, F, fills, _ = case
-    assert fills["newton"].points.shape == (206, 3)
+    assert fills["newton"].points.shape == (200, 3)
     for m in METHODS:
         assert fills[m].optimizer.method == m
         assert np.array_equal(fills[m].initial_points, fills["newton"].initial_points)

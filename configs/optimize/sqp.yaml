@@ -1,9 +1,10 @@
 # MES minimization (dde/optimize.py, paper step 5, §2.3)
 method: sqp               # sqp (the paper's SQP: norms frozen per iteration)
-weighting: paper          # paper: 1/(A(T)+A(T')) exactly as §2.3 | consistent: 3|e|^2/(4(A(T)+A(T')))
+weighting: consistent    # consistent: 3|e|^2/(4(A(T)+A(T'))), mesh-independent (benchmarks/mesh_independence.md) | paper: 1/(A(T)+A(T')) exactly as §2.3
 sqp_first_norms: current  # current: freeze the norms at the initial guess | one: the paper's 1 at iteration 0
 rel_decrease: 1.0e-6      # stop when an accepted step lowers F by less than this fraction
 rel_gradient: 1.0e-8      # ... or when |grad F| falls below this fraction of its initial value
 max_iterations: 100       # ... or after this many iterations (a count)
 backend: cholespy         # sparse factorization: cholespy (default, a wheel) | superlu | cholmod (extra) | auto (fastest installed: not reproducible across machines)
 warm_start_sqp_iterations: 0   # newton/bfgs only: SQP iterations run first (a count)
+dof: normal               # normal: each new vertex moves along the normal of the initial surface (1 variable) | xyz: free in 3D, as in the paper (can collapse triangles)
