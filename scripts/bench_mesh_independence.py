@@ -1,0 +1,320 @@
+#!/usr/bin/env python3
+"""Mesh independence of the fill (issue 3 item 6): coarse and refined fills of one hole.
+
+    python scripts/bench_mesh_independence.py [--cases NAME ...] [--scales A B] [--out DIR]
+
+Lévy 2003 (§2.3) claims that "the global shape of the surface is not affected by the
+discretization".  For each real hole, the hole is filled twice, with
+``FillOptions(area_scale=1)`` and ``area_scale=0.25`` (four times as many new
+triangles), for both energy weightings of :mod:`dde.energy` (``paper``: ω = 1/(A+A'),
+``consistent``: ω = 3|e|²/(4(A+A'))), with Newton to relative gradient 1e-8.  The two
+patches share the hole's outline; the table gives their symmetric Hausdorff distance in
+% of the scan's bounding-box diagonal.  Target: < 0.1 %.
+
+Distances are point-to-triangle: every new triangle is sampled on a barycentric grid
+(``--samples`` subdivisions per edge, 45 points per triangle by default, vertices
+included) and each sample's distance to the other patch is the exact distance to the
+nearest of the candidate triangles found through a k-d tree on sample points (an upper
+bound of the true distance, so the Hausdorff figure is conservative).
+
+For reference the table also gives the Hausdorff distance between the two harmonic
+initial guesses, the largest move of the optimizer (fill vs. its harmonic guess), and,
+for a cut hole, the distance from the fill to the surface that was removed.
+
+Cases: the largest natural hole of ``bunny_zipper.ply`` and a 5 % / 10 % geodesic disc cut
+into ``demosthenes_bust.obj`` (see ``bench_optimizers.py``).  Writes
+``benchmarks/mesh_independence.md`` and ``.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import bench_optimizers as bo  # noqa: E402  (cases, local system, shared data folder)
+
+WEIGHTINGS = ("paper", "consistent")
+TARGET_PERCENT = 0.1
+
+CASES = {
+    "bunny_zipper": lambda: bo.natural_hole_case("bunny_zipper", bo.SHARED / "bunny_zipper.ply"),
+    "demosthenes_5": lambda: bo.cut_case("demosthenes_5", bo.SHARED / "demosthenes_bust.obj", 0.05),
+    "demosthenes_10": lambda: bo.cut_case("demosthenes_10", bo.SHARED / "demosthenes_bust.obj", 0.10),
+}
+
+
+# ---------------------------------------------------------------------------- distances
+def closest_points_on_triangles(P, A, B, C):
+    """Closest point to ``P[i]`` on triangle ``(A[i], B[i], C[i])`` (Ericson, Real-Time
+    Collision Detection, §5.1.5), vectorized; all arrays ``(N, 3)``."""
+    ab, ac, ap = B - A, C - A, P - A
+    d1 = np.einsum("ij,ij->i", ab, ap)
+    d2 = np.einsum("ij,ij->i", ac, ap)
+    bp = P - B
+    d3 = np.einsum("ij,ij->i", ab, bp)
+    d4 = np.einsum("ij,ij->i", ac, bp)
+    cp = P - C
+    d5 = np.einsum("ij,ij->i", ab, cp)
+    d6 = np.einsum("ij,ij->i", ac, cp)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den = va + vb + vc
+        v = vb / den
+        w = vc / den
+        out = A + v[:, None] * ab + w[:, None] * ac  # interior
+        # edge regions
+        t_ab = d1 / (d1 - d3)
+        t_ac = d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+    m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+    out[m] = A[m] + t_ab[m, None] * ab[m]
+    m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+    out[m] = A[m] + t_ac[m, None] * ac[m]
+    m = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
+    out[m] = B[m] + t_bc[m, None] * (C[m] - B[m])
+    # vertex regions (tested last, they take precedence)
+    m = (d6 >= 0) & (d5 <= d6)
+    out[m] = C[m]
+    m = (d3 >= 0) & (d4 <= d3)
+    out[m] = B[m]
+    m = (d1 <= 0) & (d2 <= 0)
+    out[m] = A[m]
+    return out
+
+
+def sample_triangles(V, F, n: int = 8):
+    """Points on a barycentric grid of ``n`` subdivisions per edge of every triangle,
+    ``(m × (n+1)(n+2)/2, 3)``, and the triangle of each point."""
+    i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+    keep = i + j <= n
+    b = np.c_[i[keep], j[keep], n - i[keep] - j[keep]] / n  # (s, 3)
+    q = V[F]  # (m, 3, 3)
+    pts = np.einsum("sk,mkc->msc", b, q).reshape(-1, 3)
+    tri = np.repeat(np.arange(F.shape[0]), b.shape[0])
+    return pts, tri
+
+
+def distances_to_mesh(P, V, F, *, samples: int = 8, candidates: int = 8):
+    """Distance from every point of ``P`` to the triangle mesh ``(V, F)``: the exact
+    point-to-triangle distance to the triangles of the ``candidates`` nearest samples
+    of the mesh (an upper bound of the true distance)."""
+    from scipy.spatial import cKDTree
+
+    S, tri = sample_triangles(V, F, samples)
+    _, idx = cKDTree(S).query(P, k=candidates)
+    best = np.full(P.shape[0], np.inf)
+    for c in range(candidates):  # a handful of candidates per point
+        t = F[tri[idx[:, c]]]
+        cp = closest_points_on_triangles(P, V[t[:, 0]], V[t[:, 1]], V[t[:, 2]])
+        best = np.minimum(best, np.linalg.norm(P - cp, axis=1))
+    return best
+
+
+def hausdorff(VA, FA, VB, FB, *, samples: int = 8) -> dict:
+    """Symmetric Hausdorff distance between two triangle meshes, with the one-sided
+    maxima and the mean distance, in mesh units."""
+    PA, _ = sample_triangles(VA, FA, samples)
+    PB, _ = sample_triangles(VB, FB, samples)
+    dab = distances_to_mesh(PA, VB, FB, samples=samples)
+    dba = distances_to_mesh(PB, VA, FA, samples=samples)
+    return {"hausdorff": float(max(dab.max(), dba.max())), "a_to_b": float(dab.max()),
+            "b_to_a": float(dba.max()), "mean": float(0.5 * (dab.mean() + dba.mean()))}
+
+
+# ---------------------------------------------------------------------------- fills
+def fill_patch(case: "bo.Case", UV, area_scale: float, weighting: str, method: str = "newton") -> dict:
+    """Fill the case's hole: steps 3-4 and the harmonic guess by
+    :func:`dde.fill.fill_holes_in_chart` (zero optimizer iterations), then
+    :func:`dde.optimize.minimize_mes` on its local system to relative gradient 1e-8.
+    (Calling the optimizer directly keeps a fill whose triangles degenerate, so that it
+    can be measured; the pipeline would refuse it.)
+
+    Returns the new triangles as a mesh ``(V, F)``, the harmonic guess ``V0`` on the same
+    faces, the optimizer's result and the smallest angle of the new triangles.
+    """
+    from dde.metrics import triangle_min_angles
+    from dde.optimize import Convergence, minimize_mes
+
+    sysm = bo.local_system(case, UV, area_scale=area_scale, weighting=weighting)
+    conv = Convergence(rel_decrease=bo.REL_DECREASE, rel_gradient=bo.REL_GRADIENT,
+                       max_iterations=bo.CAPS[method])
+    res = minimize_mes(sysm.X0, sysm.UV, sysm.F, sysm.free, method=method, weighting=weighting,
+                       convergence=conv, dof=bo.RUN["dof"], backend=bo.RUN["backend"])
+    hf = sysm.fill
+    nl = int((~sysm.free).sum())
+    V = np.vstack([case.V, res.X[nl:]])
+    V0 = np.vstack([case.V, sysm.X0[nl:]])
+    used = np.unique(hf.faces)
+    m = np.full(V.shape[0], -1, dtype=np.int64)
+    m[used] = np.arange(used.size)
+    F = m[hf.faces]
+    move = np.linalg.norm(res.X[nl:] - sysm.X0[nl:], axis=1)
+    return {"V": V[used], "V0": V0[used], "F": F, "free": int(sysm.free.sum()), "opt": res,
+            "min_angle_deg": float(triangle_min_angles(V[used], F).min()),
+            "move": float(move.max()) if move.size else 0.0}
+
+
+def removed_surface(case: "bo.Case"):
+    """The faces cut out of the scan (a cut case), scaled like the chart."""
+    r = case.removed
+    if not r:
+        return None
+    V, F, kept = r["original_V"], r["original_F"], r["kept_ids"]
+    keep = np.zeros(V.shape[0], dtype=bool)
+    keep[kept] = True
+    # faces that are not in the cut mesh: at least one vertex removed, or removed as an island
+    inside = ~keep[F].all(axis=1)
+    return case.scale * V, F[inside]
+
+
+def bench_case(case: "bo.Case", scales, samples: int) -> dict:
+    from dde.parameterize import lscm
+
+    UV = lscm(case.V, case.F)
+    rec = {"case": case.name, "source": case.source, "how": case.how, "diag": case.diag,
+           "area_scales": list(scales), "weightings": {}}
+    gt = removed_surface(case)
+    for w in WEIGHTINGS:  # two weightings
+        t0 = time.perf_counter()
+        a, b = (fill_patch(case, UV, s, w) for s in scales)
+        h = hausdorff(a["V"], a["F"], b["V"], b["F"], samples=samples)
+        h0 = hausdorff(a["V0"], a["F"], b["V0"], b["F"], samples=samples)
+        wr = {
+            "new_vertices": [x["free"] for x in (a, b)],
+            "new_faces": [int(x["F"].shape[0]) for x in (a, b)],
+            "newton": [{"iterations": x["opt"].iterations, "converged": bool(x["opt"].converged),
+                        "stop_reason": x["opt"].stop_reason,
+                        "rel_gradient": x["opt"].gradient_final / max(x["opt"].gradient_initial, 1e-300),
+                        "energy_initial": x["opt"].energy_initial, "energy_final": x["opt"].energy_final}
+                       for x in (a, b)],
+            "min_angle_deg": [x["min_angle_deg"] for x in (a, b)],
+            "hausdorff_pct": 100 * h["hausdorff"] / case.diag,
+            "one_sided_pct": [100 * h["a_to_b"] / case.diag, 100 * h["b_to_a"] / case.diag],
+            "mean_pct": 100 * h["mean"] / case.diag,
+            "harmonic_hausdorff_pct": 100 * h0["hausdorff"] / case.diag,
+            "max_move_pct": [100 * x["move"] / case.diag for x in (a, b)],
+            "seconds": 0.0,
+        }
+        if gt is not None:
+            wr["to_removed_surface_pct"] = [100 * hausdorff(x["V"], x["F"], gt[0], gt[1], samples=samples)["hausdorff"]
+                                            / case.diag for x in (a, b)]
+        wr["seconds"] = time.perf_counter() - t0
+        wr["meets_target"] = bool(wr["hausdorff_pct"] < TARGET_PERCENT)
+        rec["weightings"][w] = wr
+    return rec
+
+
+def markdown(recs, meta) -> str:
+    s0, s1 = meta["scales"]
+    lines = ["# Mesh independence of the fill: coarse vs refined patch", "",
+             f"Produced by `{meta['command']}` on {meta['platform']}, {meta['date']}.  Each hole is filled "
+             f"with area_scale {s0:g} and {s1:g} (Newton to relative gradient 1e-8); distances are "
+             f"symmetric Hausdorff, point-to-triangle, in % of the bounding-box diagonal.  Target < {TARGET_PERCENT:g} %.",
+             "", "| case | weighting | new vertices (coarse / fine) | Newton iters (conv.) | Hausdorff coarse-fine | "
+             "mean distance | harmonic guesses' Hausdorff | max optimizer move | fill to removed surface (coarse / fine) | "
+             "min angle of new triangles (coarse / fine) | target met |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in recs:
+        for w, x in r["weightings"].items():
+            nw = " / ".join(f"{n['iterations']}{'' if n['converged'] else '*'}" for n in x["newton"])
+            gt = " / ".join(f"{v:.3f} %" for v in x["to_removed_surface_pct"]) if "to_removed_surface_pct" in x else "n/a"
+            lines.append(f"| {r['case']} | {w} | {x['new_vertices'][0]:,} / {x['new_vertices'][1]:,} | {nw} | "
+                         f"**{x['hausdorff_pct']:.3f} %** | {x['mean_pct']:.3f} % | {x['harmonic_hausdorff_pct']:.3f} % | "
+                         f"{max(x['max_move_pct']):.2f} % | {gt} | "
+                         + " / ".join(f"{v:.2g}°" for v in x["min_angle_deg"])
+                         + f" | {'yes' if x['meets_target'] else '**no**'} |")
+    lines += ["", "`*`: Newton did not reach the relative gradient 1e-8 (cap 50 iterations).  \"max optimizer move\": the largest "
+              "distance between a new vertex and its harmonic initial guess (the size of what the "
+              "optimizer changes; the mesh dependence should be small next to it).", "", "Cases:", ""]
+    for r in recs:
+        lines.append(f"- **{r['case']}** (`{r['source']}`): {r['how']}.")
+    lines += ["", "## Notes", "",
+              "- Charts are scaled to a bounding-box diagonal of 100 (see `bench_optimizers.NORMALIZED_DIAG`: "
+              "Triangle does not parse `a8.26e-05`, so unscaled small target areas are not refined at all).",
+              "- The optimizer is called directly on the fill's local system, so a fill whose triangles "
+              "degenerate is measured instead of refused (the current `dde.fill` rejects min angles "
+              "below `min_new_angle_deg`).",
+              "- \"fill to removed surface\": Hausdorff distance to the faces that were cut out (cut holes "
+              "only); it is the error against the scan, for scale.",
+              "", "## Recommendation", "", meta["recommendation"], ""]
+    return "\n".join(lines)
+
+
+def recommend(recs) -> str:
+    worst = {w: max(r["weightings"][w]["hausdorff_pct"] for r in recs) for w in WEIGHTINGS}
+    ok = [w for w in WEIGHTINGS if worst[w] < TARGET_PERCENT]
+    txt = ", ".join(f"`{w}` worst {worst[w]:.3f} %" for w in WEIGHTINGS)
+    if ok == ["consistent"]:
+        return (f"Over these holes: {txt}.  Only `consistent` meets the {TARGET_PERCENT:g} % bound: make it "
+                "the default weighting (keep `paper` selectable, as the energy printed in §2.3).")
+    if ok == ["paper"]:
+        return f"Over these holes: {txt}.  Only `paper` meets the bound: keep it the default."
+    if len(ok) == 2:
+        better = min(worst, key=worst.get)
+        return (f"Over these holes: {txt}.  Both meet the bound; `{better}` is the less mesh-dependent.")
+    better = min(worst, key=worst.get)
+    per = "; ".join(f"{r['case']}: paper {r['weightings']['paper']['hausdorff_pct']:.3f} %, consistent "
+                    f"{r['weightings']['consistent']['hausdorff_pct']:.3f} %" for r in recs)
+    conv = sum(not n["converged"] for r in recs for w in WEIGHTINGS for n in r["weightings"][w]["newton"])
+    return (f"Over these holes: {txt} ({per}).  Neither meets the bound.  `{better}` has the smaller "
+            f"worst case, so it is the better default on these numbers; but {conv} of the "
+            f"{2 * len(WEIGHTINGS) * len(recs)} fills did not converge and the refined fills have "
+            "nearly degenerate triangles (vertices slide tangentially) with either weighting; the "
+            "weighting fixes neither.")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--scales", nargs=2, type=float, default=[1.0, 0.25], metavar=("COARSE", "FINE"),
+                    help="the two FillOptions.area_scale values (default 1 0.25)")
+    ap.add_argument("--samples", type=int, default=8, help="barycentric subdivisions per triangle edge (default 8)")
+    ap.add_argument("--dof", default=bo.RUN["dof"], choices=("normal", "xyz"),
+                    help="free variables: normal displacements (the pipeline's default) or xyz (the paper)")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks"), help="folder for mesh_independence.{md,json}")
+    ap.add_argument("--report-only", action="store_true",
+                    help="rewrite mesh_independence.md from the .json in --out, without running")
+    args = ap.parse_args(argv)
+    bo.RUN["dof"] = args.dof
+    if args.report_only:
+        d = json.loads((Path(args.out) / "mesh_independence.json").read_text())
+        d["meta"]["recommendation"] = recommend(d["cases"])
+        (Path(args.out) / "mesh_independence.md").write_text(markdown(d["cases"], d["meta"]))
+        return 0
+    if not bo.SHARED.exists():
+        print(f"{bo.SHARED} is not available", file=sys.stderr)
+        return 2
+    recs = []
+    for name in args.cases:  # one iteration per case
+        case = CASES[name]()
+        print(f"[{name}] {case.how}", flush=True)
+        recs.append(bench_case(case, args.scales, args.samples))
+    meta = {"command": "python scripts/bench_mesh_independence.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+            "platform": platform.platform(), "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
+            "scales": args.scales, "samples": args.samples, "target_percent": TARGET_PERCENT,
+            "recommendation": recommend(recs)}
+    md = markdown(recs, meta)
+    print()
+    print(md)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "mesh_independence.md").write_text(md)
+    (out / "mesh_independence.json").write_text(json.dumps({"meta": meta, "cases": recs}, indent=2, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

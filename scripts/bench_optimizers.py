@@ -1,0 +1,533 @@
+#!/usr/bin/env python3
+"""Table 1 of Lévy 2003 on real scans: LSCM, then Newton, BFGS and SQP on one hole.
+
+    python scripts/bench_optimizers.py [--cases NAME ...] [--repeat N] [--out DIR]
+
+For every case the chart and its hole loop are built once, LSCM runs once per repeat
+(timed), the hole is triangulated in parameter space and started from the harmonic
+guess once (:func:`dde.fill.fill_holes_in_chart` with zero optimizer iterations), and
+the three optimizers of :func:`dde.optimize.minimize_mes` then run on that same local
+system from that same guess, with one convergence test: relative gradient 1e-8,
+relative decrease 1e-15 (off in practice), caps newton 50 / bfgs 5000 / sqp 2000.
+
+The floor is the time of ONE sparse factorization (:func:`dde.linalg.factorize`) of the
+free-vertex system at the harmonic guess; two are measured:
+
+* ``floor_newton``: the exact Hessian on the 3k free coordinates (the matrix a Newton
+  iteration factorizes) -- the floor the ratios are taken against;
+* ``floor_sqp``: the SQP matrix ``2 Q_ff`` (k x k, shared by x, y, z), for information.
+
+Cases (Table 1's columns):
+
+* ``bunny_zipper``: the largest natural hole of ``bunny_zipper.ply`` in its per-hole
+  chart (the pipeline's stages load -> cleanup -> holes -> charts with charts=per_hole);
+* ``face_scan``, ``demosthenes``: a geodesic disc of radius 5 % of the bounding-box
+  diagonal removed around the vertex farthest from the open border, in its per-hole
+  chart (a global chart of a bust is unusable: LSCM from the base border shrinks the
+  crown by 1e5-1e7 in area);
+* ``demosthenes_big``: a 15 % disc cut into ``demosthenes_bust.obj``, refined with
+  area_scale 0.15 to 3,000-5,000 free vertices, the size of the paper's "woman" (3357)
+  and "statue" (4109).
+
+So "initial vertices" counts the chart's vertices (a few hundred), not the whole
+model's as in the paper, and the LSCM times are not comparable with the paper's.
+Every chart is scaled to a bounding-box diagonal of 100 (see ``NORMALIZED_DIAG``).
+
+Timings are the best of ``--repeat`` runs, measured in the same process; compare the
+ratios, the machine is noisy.  Writes ``benchmarks/optimizers.md`` and ``.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+SHARED = Path(os.environ.get("DDE_SHARED_DATA", ROOT.parent / "shared" / "data"))  # as tests/conftest.py
+
+METHODS = ("newton", "bfgs", "sqp")
+CAPS = {"newton": 50, "bfgs": 5000, "sqp": 2000}
+REL_GRADIENT = 1e-8
+REL_DECREASE = 1e-15
+
+# Lévy 2003, Table 1: free vertices, initial vertices, LSCM s, (iters, s) per method
+PAPER = {
+    "chair": {"initial": 3102, "lscm": 1.5, "free": 1246, "newton": (3, 1.5), "bfgs": (4, 1.2), "sqp": (5, 2.8)},
+    "jigsaw": {"initial": 13078, "lscm": 8.8, "free": 1871, "newton": (3, 1.8), "bfgs": (3, 1.1), "sqp": (5, 5.1)},
+    "woman": {"initial": 21778, "lscm": 17.0, "free": 3357, "newton": (4, 9.2), "bfgs": (5, 8.1), "sqp": (8, 17.0)},
+    "statue": {"initial": 18842, "lscm": 15.2, "free": 4109, "newton": (2, 16.0), "bfgs": (4, 12.0), "sqp": (5, 31.0)},
+}
+
+# Every chart is scaled so that the scan's bounding-box diagonal is 100 units.  The fill
+# is scale-covariant, but dde/triangulate.py passes the target area to Triangle as
+# f"a{max_area:.17g}", and Triangle's switch parser reads no exponent: an area below
+# 1e-4 ("8.26e-05") is read as 8.26 and the hole is not refined at all.  bunny_zipper
+# (diagonal 0.25) has target areas near 1e-7, so without the scaling its holes get only
+# the vertices of the quality refinement.
+NORMALIZED_DIAG = 100.0
+
+LONG_RUN = 5.0  # seconds: such a run's timing is not noise-dominated, so it runs once
+
+# targets of the issue
+TARGET_NEWTON_ITERS = 6
+TARGET_SPEEDUP = 50.0
+TARGET_FLOOR_RATIO = 10.0
+
+
+# ---------------------------------------------------------------------------- cases
+@dataclass
+class Case:
+    """One hole in one chart: the arrays DDE needs, plus where they came from."""
+
+    name: str
+    source: str              # file name in ../shared/data
+    how: str                 # one line: how the chart and the hole were obtained
+    V: np.ndarray            # (n, 3) chart vertices
+    F: np.ndarray            # (m, 3) chart faces, a disc with holes
+    loop: np.ndarray         # (L,) the hole, a boundary loop of (V, F)
+    diag: float              # bbox diagonal of the whole scan, mesh units
+    area_scale: float = 1.0
+    removed: dict = field(default_factory=dict)  # for cut holes: the removed vertices/faces
+    # chart ids in the whole (cut) mesh and its edges, for the fill's chord test
+    vertex_ids: np.ndarray | None = None
+    existing_edges: np.ndarray | None = None
+    scale: float = 1.0       # V = scale × the scan's coordinates (see NORMALIZED_DIAG)
+
+
+def _compact(V, F):
+    used, inv = np.unique(F.reshape(-1), return_inverse=True)
+    return V[used], inv.reshape(-1, 3), used
+
+
+def _edge_graph(V, F):
+    import scipy.sparse as sp
+    a = F.reshape(-1)
+    b = F[:, [1, 2, 0]].reshape(-1)
+    w = np.linalg.norm(V[a] - V[b], axis=1)
+    n = V.shape[0]
+    G = sp.coo_matrix((w, (a, b)), shape=(n, n)).tocsr()
+    return G.maximum(G.T)
+
+
+def cut_geodesic_disc(V, F, radius_rel: float, *, seed: int | None = None):
+    """Remove the faces within a geodesic radius of a vertex far from the border.
+
+    Distances are Dijkstra distances along the edges (an upper bound of the geodesic
+    distance).  A face is removed when one of its vertices is closer than
+    ``radius_rel × bbox diagonal`` to the seed, which is by default the vertex
+    farthest from every boundary vertex.  The removed faces must form one
+    edge-connected disc and the cut mesh a surface whose new boundary is one simple
+    loop; otherwise :class:`ValueError` (try another radius).
+
+    Returns ``(V2, F2, loop, info)``: the cut mesh (compacted), the new hole's loop in
+    its numbering and a dict with the seed, the radius and the removed counts.
+    """
+    from scipy.sparse.csgraph import dijkstra
+    from dde.topology import boundary_loops, face_components, count_pinched_vertices
+
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    G = _edge_graph(V, F)
+    border = np.unique(np.concatenate([L.vertices for L in boundary_loops(F, V.shape[0])]))
+    if seed is None:
+        d_border = dijkstra(G, indices=border, min_only=True)
+        d_border[~np.isfinite(d_border)] = -1
+        seed = int(np.argmax(d_border))
+    r = radius_rel * diag
+    d = dijkstra(G, indices=seed, limit=1.5 * r)
+    inside = d < r
+    gone = inside[F].any(axis=1)
+    nc, lab = face_components(F[gone], V.shape[0])
+    if nc != 1:
+        raise ValueError(f"removed region has {nc} components")
+    keep = ~gone
+    # islands of kept faces enclosed by the cut would make extra loops: drop them too
+    nck, labk = face_components(F[keep], V.shape[0])
+    if nck > 1:
+        big = np.argmax(np.bincount(labk))
+        idx = np.nonzero(keep)[0]
+        keep[idx[labk != big]] = False
+    V2, F2, used = _compact(V, F[keep])
+    before = {tuple(np.sort(L.vertices)) for L in boundary_loops(F, V.shape[0])}
+    loops = boundary_loops(F2, V2.shape[0])
+    new = [L for L in loops if tuple(np.sort(used[L.vertices])) not in before]
+    if len(new) != 1 or len(loops) != len(before) + 1:
+        raise ValueError(f"the cut made {len(new)} new loops ({len(loops)} in all)")
+    if count_pinched_vertices(F2, V2.shape[0]) or np.unique(new[0].vertices).size != new[0].vertices.size:
+        raise ValueError("the cut made a pinched vertex")
+    info = {"seed_vertex": seed, "radius_rel_diag": radius_rel, "removed_faces": int((~keep).sum()),
+            "removed_vertices": int(V.shape[0] - V2.shape[0]), "hole_edges": int(new[0].vertices.size),
+            "kept_vertex_ids": used}
+    return V2, F2, new[0].vertices, info
+
+
+def _compose(overrides):
+    sys.path.insert(0, str(ROOT / "tests"))
+    from conftest import compose
+    return compose(overrides)
+
+
+def chart_case(name: str, state, hid: int, cfg, how: str, area_scale: float = 1.0,
+               removed: dict | None = None) -> Case:
+    """The per-hole chart of loop ``hid`` of ``state`` (stages.charts, charts=per_hole)."""
+    from stages import charts
+    from dde.fill import edge_keys
+
+    state = charts.run(state, cfg.charts)
+    chart = next((c for c in state.charts if hid in c.holes), None)
+    if chart is None:
+        raise RuntimeError(f"{name}: no per-hole chart for hole {hid}: {state.loops[hid].reason}")
+    loop = chart.hole_loops[chart.holes.index(hid)]
+    scale = NORMALIZED_DIAG / state.diag
+    return Case(name=name, source=state.path.name,
+                how=f"{how}; per-hole chart, ring width {chart.ring_width} edges",
+                V=scale * state.V[chart.vertices], F=chart.F, loop=loop, diag=NORMALIZED_DIAG,
+                area_scale=area_scale, removed=removed or {}, vertex_ids=chart.vertices,
+                existing_edges=edge_keys(state.F), scale=scale)
+
+
+def natural_hole_case(name: str, path: Path, area_scale: float = 1.0) -> Case:
+    """The largest natural hole of a scan, via the pipeline's stages
+    load -> cleanup -> holes -> charts (charts=per_hole)."""
+    from stages import cleanup, holes, load
+
+    cfg = _compose([f"input={path}", "charts=per_hole"])
+    st = load.run(None, cfg.get("load"), path=str(path))
+    st = cleanup.run(st, cfg.cleanup)
+    st = holes.run(st, cfg.holes)
+    hid = max((L for L in st.loops if L.kind == "hole"), key=lambda L: L.edges).id
+    for L in st.loops:  # only this hole is filled; the others stay boundaries of the chart
+        if L.id != hid:
+            L.kind = "border"
+    return chart_case(name, st, hid, cfg, f"largest natural hole ({st.loops[hid].edges} edges)", area_scale)
+
+
+def cut_case(name: str, path: Path, radius_rel: float, area_scale: float = 1.0) -> Case:
+    """A geodesic disc cut into a scan (see :func:`cut_geodesic_disc`), in its per-hole
+    chart.  A global chart of these busts is no use: LSCM from the base border shrinks
+    the top of the head by a factor of 1e5-1e7 in area, and the hole's outline comes out
+    with crossings or without room for a single new vertex."""
+    from stages import cleanup, load
+    from stages.state import Loop
+    from dde.topology import boundary_loops, face_components
+
+    cfg = _compose([f"input={path}", "charts=per_hole"])
+    st = load.run(None, cfg.get("load"), path=str(path))
+    st = cleanup.run(st, cfg.cleanup)
+    diag = st.diag
+    V2, F2, loop, info = cut_geodesic_disc(st.V, st.F, radius_rel)
+    kept = info.pop("kept_vertex_ids")
+    info.update(original_V=st.V, original_F=st.F, kept_ids=kept)
+    st.V, st.F = V2, F2
+    st.colors = st.colors[kept] if st.colors is not None else None
+    st.normals = st.normals[kept] if st.normals is not None else None
+    _, lab = face_components(F2, V2.shape[0])
+    st.loops = []
+    key = tuple(np.sort(loop))
+    hid = -1
+    for i, bl in enumerate(boundary_loops(F2, V2.shape[0])):
+        v = bl.vertices
+        per = float(np.linalg.norm(V2[v] - V2[np.roll(v, -1)], axis=1).sum())
+        is_hole = tuple(np.sort(v)) == key
+        hid = i if is_hole else hid
+        st.loops.append(Loop(id=i, vertices=v, halfedges=bl.halfedges, component=int(lab[bl.halfedges[0] // 3]),
+                             perimeter=per, kind="hole" if is_hole else "border"))
+    how = (f"geodesic disc r = {100 * radius_rel:g} % of the diagonal {diag:.4g} cut at vertex "
+           f"{info['seed_vertex']} ({info['removed_faces']} faces removed, {info['hole_edges']}-edge hole)")
+    return chart_case(name, st, hid, cfg, how, area_scale, removed=info)
+
+
+CASES = {
+    "bunny_zipper": lambda: natural_hole_case("bunny_zipper", SHARED / "bunny_zipper.ply"),
+    "face_scan": lambda: cut_case("face_scan", SHARED / "face_scan.off", 0.05),
+    "demosthenes": lambda: cut_case("demosthenes", SHARED / "demosthenes_bust.obj", 0.05),
+    "demosthenes_big": lambda: cut_case("demosthenes_big", SHARED / "demosthenes_bust.obj", 0.15, area_scale=0.15),
+}
+
+
+# ---------------------------------------------------------------------------- system
+@dataclass
+class LocalSystem:
+    """The hole's local optimization problem, as :func:`dde.fill._fill_one` builds it."""
+
+    X0: np.ndarray     # (nl + k, 3) old vertices then the harmonic guess
+    UV: np.ndarray     # (nl + k, 2)
+    F: np.ndarray      # (ml, 3)
+    free: np.ndarray   # (nl + k,) bool
+    fill: object       # the HoleFill (zero optimizer iterations)
+    seconds_triangulate: float
+
+
+# the pipeline's defaults (configs/optimize/newton.yaml); --dof and --backend change them
+RUN = {"dof": "normal", "backend": "cholespy"}
+
+
+def local_system(case: Case, UV: np.ndarray, *, area_scale: float | None = None,
+                 weighting: str = "paper") -> LocalSystem:
+    from dde.fill import FillOptions, HoleFill, fill_holes_in_chart
+    from dde.optimize import Convergence
+
+    opts = FillOptions(area_scale=case.area_scale if area_scale is None else area_scale,
+                       method="newton", weighting=weighting, convergence=Convergence(max_iterations=0),
+                       skinny_max_rounds=0)
+    t0 = time.perf_counter()
+    _, res = fill_holes_in_chart(case.V, case.F, [case.loop], UV=UV, options=opts,
+                                 vertex_ids=case.vertex_ids, existing_edges=case.existing_edges)
+    dt = time.perf_counter() - t0
+    hf = res[0]
+    if not isinstance(hf, HoleFill):
+        raise RuntimeError(f"{case.name}: the fill failed: {hf.reason}")
+    nl = hf.local_vertices.size
+    X0 = np.vstack([case.V[hf.local_vertices], hf.initial_points])
+    free = np.zeros(X0.shape[0], dtype=bool)
+    free[nl:] = True
+    return LocalSystem(X0=X0, UV=hf.local_uv, F=hf.local_faces, free=free, fill=hf, seconds_triangulate=dt)
+
+
+def best_time(fn, repeat: int):
+    best, out = np.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def floors(sysm: LocalSystem, weighting: str, repeat: int) -> dict:
+    """Best time of one factorization of 2 Q_ff and of the Newton Hessian H_ff (3k x 3k, or
+    k x k along the normals with dof=normal), with the pipeline's backend."""
+    import scipy.sparse as sp
+    from dde.energy import MESEnergy
+    from dde.linalg import factorize
+
+    fidx = np.nonzero(sysm.free)[0]
+    en = MESEnergy.build(sysm.UV, sysm.F, weighting=weighting, free=sysm.free)
+    Q = 2.0 * en.sqp_matrix(sysm.X0)
+    Qff = sp.csc_matrix(Q[fidx][:, fidx])
+    dof = (3 * fidx[:, None] + np.arange(3)[None]).reshape(-1)
+    H = sp.csc_matrix(en.hessian(sysm.X0)[dof][:, dof])
+    if RUN["dof"] == "normal":  # the systems Newton and SQP factorize: one variable per vertex
+        from dde.geometry import vertex_normals
+        d = vertex_normals(sysm.X0, sysm.F)[fidx]
+        k = fidx.size
+        D = sp.csc_matrix((d.reshape(-1), (np.arange(3 * k), np.repeat(np.arange(k), 3))), shape=(3 * k, k))
+        H = sp.csc_matrix(D.T @ H @ D)
+        Qc = Qff.tocoo()
+        Qff = sp.csc_matrix((Qc.data * np.einsum("ec,ec->e", d[Qc.row], d[Qc.col]), (Qc.row, Qc.col)),
+                            shape=Qff.shape)
+    scale = float(np.mean(np.abs(H.diagonal()))) or 1.0
+    H = sp.csc_matrix(H + 1e-12 * scale * sp.identity(H.shape[0], format="csc"))
+    t_q, _ = best_time(lambda: factorize(Qff, backend=RUN["backend"]), repeat)
+    t_h, _ = best_time(lambda: factorize(H, backend=RUN["backend"]), repeat)
+    return {"floor_sqp": t_q, "floor_newton": t_h, "sqp_nnz": int(Qff.nnz), "newton_nnz": int(H.nnz),
+            "sqp_n": int(Qff.shape[0]), "newton_n": int(H.shape[0])}
+
+
+def run_methods(sysm: LocalSystem, weighting: str, repeat: int, methods=METHODS) -> dict:
+    from dde.optimize import Convergence, minimize_mes
+
+    out = {}
+    for m in methods:
+        conv = Convergence(rel_decrease=REL_DECREASE, rel_gradient=REL_GRADIENT, max_iterations=CAPS[m])
+        runs = []
+        for _ in range(repeat):  # a run longer than LONG_RUN seconds is not repeated
+            runs.append(minimize_mes(sysm.X0, sysm.UV, sysm.F, sysm.free, method=m, weighting=weighting,
+                                     convergence=conv, dof=RUN["dof"], backend=RUN["backend"]))
+            if runs[-1].seconds > LONG_RUN:
+                break
+        r = min(runs, key=lambda r: r.seconds)
+        out[m] = {"iterations": r.iterations, "seconds": r.seconds,
+                  "seconds_all": [x.seconds for x in runs], "converged": bool(r.converged),
+                  "stop_reason": r.stop_reason, "energy_initial": r.energy_initial,
+                  "energy_final": r.energy_final,
+                  "rel_gradient": r.gradient_final / r.gradient_initial if r.gradient_initial else 0.0,
+                  "step_kinds": sorted(set(r.step_kinds)), "X": r.X}
+    return out
+
+
+def nearest_paper(k: int) -> str:
+    return min(PAPER, key=lambda n: abs(np.log(PAPER[n]["free"] / max(k, 1))))
+
+
+def bench_case(case: Case, repeat: int, weighting: str = "paper") -> dict:
+    from dde.parameterize import lscm
+
+    t_lscm, UV = best_time(lambda: lscm(case.V, case.F), repeat)
+    sysm = local_system(case, UV, weighting=weighting)
+    k = int(sysm.free.sum())
+    fl = floors(sysm, weighting, repeat)
+    res = run_methods(sysm, weighting, repeat)
+    Xs = {m: res[m].pop("X") for m in METHODS}
+    agree = {f"{a}_vs_{b}": float(np.abs(Xs[a] - Xs[b]).max() / case.diag)
+             for a, b in (("newton", "bfgs"), ("newton", "sqp"))}
+    ref = nearest_paper(k)
+    rec = {"case": case.name, "source": case.source, "how": case.how,
+           "initial_vertices": int(case.V.shape[0]), "initial_faces": int(case.F.shape[0]),
+           "lscm_seconds": t_lscm, "free_vertices": k, "new_faces": int(sysm.fill.faces.shape[0]),
+           "local_vertices": int(sysm.X0.shape[0]), "local_faces": int(sysm.F.shape[0]),
+           "triangulate_seconds": sysm.seconds_triangulate, "weighting": weighting, **fl,
+           "methods": res, "max_position_difference_rel_diag": agree,
+           "paper_reference": ref, "paper_reference_free": PAPER[ref]["free"]}
+    for m in METHODS:
+        r = res[m]
+        r["ratio_floor_newton"] = r["seconds"] / fl["floor_newton"]
+        r["ratio_floor_sqp"] = r["seconds"] / fl["floor_sqp"]
+        r["paper_seconds"] = PAPER[ref][m][1]
+        r["speedup_vs_paper"] = PAPER[ref][m][1] / r["seconds"]
+    rec["lscm_speedup_vs_paper"] = PAPER[ref]["lscm"] / t_lscm
+    return rec
+
+
+# ---------------------------------------------------------------------------- report
+def _fmt_t(s: float) -> str:
+    return f"{s * 1e3:.1f} ms" if s < 1 else f"{s:.2f} s"
+
+
+def _size_note(k: int, ref: str) -> str:
+    q = k / PAPER[ref]["free"]
+    return "comparable" if 0.5 <= q <= 2 else f"{q:.2g}x the paper's size: not comparable"
+
+
+def table(recs: list[dict]) -> str:
+    cols = [r["case"] for r in recs]
+    rows = []
+
+    def row(label, vals):
+        rows.append("| " + label + " | " + " | ".join(vals) + " |")
+
+    row("# initial vertices (chart)", [f"{r['initial_vertices']:,}" for r in recs])
+    row("LSCM time", [_fmt_t(r["lscm_seconds"]) for r in recs])
+    row("# free vertices", [f"{r['free_vertices']:,}" for r in recs])
+    for m in METHODS:
+        row(f"# {m} iters", [f"{r['methods'][m]['iterations']}"
+                              + ("" if r["methods"][m]["stop_reason"] == "rel_gradient"
+                                 else f" (not conv.: {r['methods'][m]['stop_reason']})")
+                             + f" [{r['methods'][m]['rel_gradient']:.1e}]" for r in recs])
+        row(f"{m} time", [_fmt_t(r["methods"][m]["seconds"]) for r in recs])
+    row("floor: 1 factorization of H_ff (3k x 3k)", [_fmt_t(r["floor_newton"]) for r in recs])
+    row("(1 factorization of 2Q_ff, k x k)", [_fmt_t(r["floor_sqp"]) for r in recs])
+    for m in METHODS:
+        row(f"{m} / floor", [f"{r['methods'][m]['ratio_floor_newton']:.1f}x" for r in recs])
+    row("paper model nearest in size", [f"{r['paper_reference']} ({r['paper_reference_free']}; "
+                                        f"{_size_note(r['free_vertices'], r['paper_reference'])})" for r in recs])
+    for m in METHODS:
+        row(f"{m} speed-up vs paper", [f"{r['methods'][m]['speedup_vs_paper']:.0f}x "
+                                       f"({r['methods'][m]['paper_seconds']:g} s)" for r in recs])
+    head = "| | " + " | ".join(cols) + " |\n|---|" + "---|" * len(cols)
+    return head + "\n" + "\n".join(rows)
+
+
+def targets(recs: list[dict]) -> list[dict]:
+    out = []
+    for r in recs:
+        n = r["methods"]["newton"]
+        out.append({"case": r["case"], "target": f"Newton converges in <= {TARGET_NEWTON_ITERS} iterations to rel. gradient 1e-8",
+                    "measured": f"{n['iterations']} iterations, rel. gradient {n['rel_gradient']:.1e} ({n['stop_reason']})",
+                    "met": bool(n["converged"] and n["stop_reason"] == "rel_gradient"
+                                and n["iterations"] <= TARGET_NEWTON_ITERS)})
+        comparable = _size_note(r["free_vertices"], r["paper_reference"]) == "comparable"
+        for m in METHODS:
+            s = r["methods"][m]["speedup_vs_paper"]
+            out.append({"case": r["case"], "target": f"{m} >= {TARGET_SPEEDUP:g}x faster than the paper "
+                        f"({r['paper_reference']}, {r['methods'][m]['paper_seconds']:g} s)",
+                        "measured": f"{s:.0f}x" + ("" if comparable else " (sizes not comparable)")
+                        + ("" if r["methods"][m]["stop_reason"] == "rel_gradient" else ", NOT converged to 1e-8"),
+                        "met": bool(s >= TARGET_SPEEDUP and r["methods"][m]["stop_reason"] == "rel_gradient")})
+        out.append({"case": r["case"], "target": f"Newton time <= {TARGET_FLOOR_RATIO:g}x one factorization of H_ff",
+                    "measured": f"{n['ratio_floor_newton']:.1f}x", "met": bool(n["ratio_floor_newton"] <= TARGET_FLOOR_RATIO)})
+    return out
+
+
+def markdown(recs: list[dict], tg: list[dict], meta: dict) -> str:
+    lines = ["# Optimizers on real holes: Table 1 of Lévy 2003, reproduced", "",
+             f"Produced by `{meta['command']}` on {meta['platform']} ({meta['cpus']} CPUs), "
+             f"{meta['date']}; best of {meta['repeat']} runs (once for a run over {LONG_RUN:g} s), "
+             f"weighting `{meta['weighting']}`.", "",
+             "Convergence test shared by the three methods: relative gradient "
+             f"{REL_GRADIENT:g} (|grad F_f| / its value at the harmonic guess), relative decrease "
+             f"{REL_DECREASE:g}, caps newton {CAPS['newton']}, bfgs {CAPS['bfgs']}, sqp {CAPS['sqp']}. "
+             "The bracket after the iteration count is the relative gradient reached.", "",
+             "The floor is the time of one `dde.linalg.factorize` of the Newton Hessian restricted "
+             "to the 3k free coordinates, at the harmonic guess; `2Q_ff` (the SQP matrix, k x k, "
+             "one matrix for x, y and z) is shown for information.  Method times are "
+             "`OptimizeResult.seconds` (energy build included).", "",
+             table(recs), "", "Cases:", ""]
+    for r in recs:
+        lines.append(f"- **{r['case']}** (`{r['source']}`): {r['how']}; local system "
+                     f"{r['local_vertices']:,} vertices / {r['local_faces']:,} faces; the three minima agree to "
+                     + ", ".join(f"{k.replace('_vs_', ' vs ')} {v:.1e}" for k, v in r["max_position_difference_rel_diag"].items())
+                     + " of the diagonal (max vertex distance).")
+    lines += ["", "## Targets", "", "| case | target | measured | met |", "|---|---|---|---|"]
+    for t in tg:
+        lines.append(f"| {t['case']} | {t['target']} | {t['measured']} | {'yes' if t['met'] else '**no**'} |")
+    lines += ["", "## Notes", "",
+              "- Charts are per-hole (ring width 3), so *initial vertices* and *LSCM time* are the chart's, "
+              "not a whole model's as in the paper; only the optimizer rows compare.",
+              f"- Every chart is scaled to a bounding-box diagonal of {NORMALIZED_DIAG:g}: `dde/triangulate.py` "
+              "writes Triangle's area switch as `a{max_area:.17g}`, and Triangle reads no exponent, so a "
+              "target area below 1e-4 (e.g. `a8.26e-05`) is read as 8.26 and the hole is not refined. "
+              "Unscaled, bunny_zipper's largest hole gets 37 new vertices instead of 242.",
+              "- The floor is one factorization at the harmonic guess, with the same SuperLU as the methods.",
+              "- `not conv.`: the method stopped above relative gradient 1e-8: at its cap "
+              "(`max_iterations`), or on a step that lowered F by less than 1e-15 relatively "
+              "(`rel_decrease`) or not at all (`no_descent`)."]
+    lines += ["", "Paper (Table 1, 2003 hardware): woman 3357 free: Newton 4 it 9.2 s, BFGS 5 it 8.1 s, "
+              "SQP 8 it 17 s; chair 1246: 1.5 / 1.2 / 2.8 s; statue 4109: 16 / 12 / 31 s; "
+              "jigsaw 1871: 1.8 / 1.1 / 5.1 s.  A speed-up is against the paper model nearest in "
+              "free-vertex count; for a case much smaller than every paper model it overstates the gain.", ""]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--repeat", type=int, default=3, help="runs per timing; the best is kept (default 3)")
+    ap.add_argument("--weighting", default="paper", choices=("paper", "consistent"))
+    ap.add_argument("--dof", default=RUN["dof"], choices=("normal", "xyz"),
+                    help="free variables: normal displacements (the pipeline's default) or xyz (the paper)")
+    ap.add_argument("--backend", default=RUN["backend"], help="sparse factorization (dde.linalg)")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks"), help="folder for optimizers.{md,json}")
+    ap.add_argument("--report-only", action="store_true",
+                    help="rewrite optimizers.md from the optimizers.json in --out, without running")
+    args = ap.parse_args(argv)
+    RUN.update(dof=args.dof, backend=args.backend)
+    if args.report_only:
+        d = json.loads((Path(args.out) / "optimizers.json").read_text())
+        (Path(args.out) / "optimizers.md").write_text(markdown(d["cases"], d["targets"], d["meta"]))
+        return 0
+    if not SHARED.exists():
+        print(f"{SHARED} is not available", file=sys.stderr)
+        return 2
+    import open3d  # noqa: F401  (import cost is not a stage cost)
+    recs = []
+    for name in args.cases:  # one iteration per case
+        case = CASES[name]()
+        print(f"[{name}] {case.how}", flush=True)
+        recs.append(bench_case(case, args.repeat, args.weighting))
+    tg = targets(recs)
+    meta = {"command": "python scripts/bench_optimizers.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+            "platform": platform.platform(), "cpus": os.cpu_count(), "python": sys.version.split()[0],
+            "date": time.strftime("%Y-%m-%d %H:%M"), "repeat": args.repeat, "weighting": args.weighting,
+            "dof": args.dof, "backend": args.backend,
+            "convergence": {"rel_gradient": REL_GRADIENT, "rel_decrease": REL_DECREASE, "caps": CAPS}}
+    md = markdown(recs, tg, meta)
+    print()
+    print(md)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "optimizers.md").write_text(md)
+    (out / "optimizers.json").write_text(json.dumps({"meta": meta, "paper_table1": PAPER, "cases": recs,
+                                                     "targets": tg}, indent=2, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

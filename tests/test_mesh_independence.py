@@ -1,0 +1,82 @@
+"""Mesh independence of the fill (Lévy 2003, §1.2: "the global shape of the surface is
+not affected by the discretization"), on real holes.
+
+Each hole is filled at two refinement levels (``area_scale`` 1 and 0.25: four times as
+many new vertices), Newton to relative gradient 1e-8 with the pipeline's defaults
+(displacements along the normals), and the symmetric Hausdorff distance between the
+two patches (point-to-triangle, in % of the bbox diagonal) is measured; the issue's
+bound is 0.1 %.  ``scripts/bench_mesh_independence.py`` measured (see
+benchmarks/mesh_independence.md):
+
+* bunny_zipper's largest hole: paper 0.128 %, consistent 0.062 %;
+* a 5 % disc cut into demosthenes_bust: paper 0.53 %, consistent 0.21 %.
+
+So ``weighting: consistent`` is the default, it meets the bound on bunny_zipper, and the
+demosthenes case is an expected failure of the bound with a regression guard.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, shared
+
+TARGET_PERCENT = 0.1
+
+
+def _measure(case):
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import bench_mesh_independence as mi
+    from dde.parameterize import lscm
+
+    UV = lscm(case.V, case.F)
+    out = {}
+    for w in ("paper", "consistent"):
+        a, b = (mi.fill_patch(case, UV, s, w) for s in (1.0, 0.25))
+        h = mi.hausdorff(a["V"], a["F"], b["V"], b["F"], samples=6)
+        out[w] = {"coarse": a, "fine": b, "hausdorff_pct": 100 * h["hausdorff"] / case.diag}
+    return out
+
+
+@pytest.fixture(scope="module")
+def bunny():
+    shared("bunny_zipper.ply")
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import bench_optimizers as bo
+    return _measure(bo.natural_hole_case("bunny_zipper", bo.SHARED / "bunny_zipper.ply"))
+
+
+@pytest.fixture(scope="module")
+def demosthenes():
+    path = shared("demosthenes_bust.obj")
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import bench_optimizers as bo
+    return _measure(bo.cut_case("demosthenes_5", path, 0.05))
+
+
+def test_both_levels_converge_and_really_refine(bunny, demosthenes):
+    for res in (bunny, demosthenes):
+        for p in res.values():
+            assert p["fine"]["free"] > 3 * p["coarse"]["free"]
+            for x in (p["coarse"], p["fine"]):
+                assert x["opt"].converged and x["opt"].energy_final < x["opt"].energy_initial
+
+
+def test_bunny_hole_meets_the_bound_with_the_default_weighting(bunny):
+    assert bunny["consistent"]["hausdorff_pct"] < TARGET_PERCENT
+
+
+def test_consistent_weighting_is_less_mesh_dependent(bunny, demosthenes):
+    """The reason for the default: the paper's 1/(A+A') weight grows like 1/h² where the
+    new triangles shrink next to the old ones, and biases the fill."""
+    for res in (bunny, demosthenes):
+        assert res["consistent"]["hausdorff_pct"] < res["paper"]["hausdorff_pct"]
+    assert demosthenes["consistent"]["hausdorff_pct"] < 0.3  # regression guard (0.21 % measured)
+
+
+@pytest.mark.xfail(reason="issue 3 item 6: on the demosthenes cut the two levels differ by 0.21 % "
+                          "(consistent) of the diagonal, above the 0.1 % bound", strict=False)
+def test_demosthenes_cut_meets_the_bound(demosthenes):
+    assert demosthenes["consistent"]["hausdorff_pct"] < TARGET_PERCENT
