@@ -490,7 +490,8 @@ def main(argv=None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--repeat", type=int, default=3, help="runs per timing; the best is kept (default 3)")
-    ap.add_argument("--weighting", default="paper", choices=("paper", "consistent"))
+    ap.add_argument("--weighting", default="consistent", choices=("paper", "consistent"),
+                    help="the MES weighting (default: the pipeline's, consistent)")
     ap.add_argument("--dof", default=RUN["dof"], choices=("normal", "xyz"),
                     help="free variables: normal displacements (the pipeline's default) or xyz (the paper)")
     ap.add_argument("--backend", default=RUN["backend"], help="sparse factorization (dde.linalg)")

@@ -119,3 +119,27 @@ def test_other_real_scans_end_with_a_valid_mesh(name, tmp_path):
     assert rep["output"]["edge_manifold"] is True
     for h in rep["holes"]:
         assert h["filled"] or h["reason"]
+
+
+def test_step6_raises_the_minimum_angle_without_moving_the_surface(tmp_path):
+    """Paper step 6 on the real holes of bunny_zipper: the new triangles' minimum angle
+    goes up (measured 5.7° -> 6.6°) and the surface stays where it was."""
+    import sys
+
+    from conftest import ROOT
+    from dde.metrics import triangle_min_angles
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from bench_mesh_independence import hausdorff
+
+    path = shared("bunny_zipper.ply")
+    out = {}
+    for r in (0, 4):
+        rep = run(path, tmp_path / str(r), [f"fill.skinny_max_rounds={r}"])
+        V, F, _, _ = read_mesh(rep["output"]["path"])
+        m0 = rep["cleanup"]["faces"]
+        out[r] = (V, F[m0:], triangle_min_angles(V, F[m0:]), rep["input"]["bbox_diagonal"])
+    (V0, F0, a0, diag), (V1, F1, a1, _) = out[0], out[4]
+    assert F1.shape[0] > F0.shape[0]  # step 6 inserted vertices
+    assert a1.min() > a0.min() and np.percentile(a1, 5) >= np.percentile(a0, 5)
+    h = hausdorff(V0, F0, V1, F1, samples=4)
+    assert h["hausdorff"] < 2e-3 * diag  # measured 0.11 %: the level of the mesh dependence
