@@ -206,3 +206,27 @@ def test_config_presets_share_the_keys(method):
     assert 0 < conv.rel_decrease < 1 and 0 < conv.rel_gradient < 1 and conv.max_iterations > 0
     for line in (CONFIGS / f"{method}.yaml").read_text().splitlines()[1:]:
         assert "#" in line, f"uncommented key in {method}.yaml: {line}"
+
+
+def test_three_methods_reach_the_same_minimum_on_a_real_chart(demo_scan):
+    """The largest hole of the demo scan (a real Stanford scan) in its per-hole chart."""
+    from conftest import compose
+    from stages import charts, cleanup, holes, load
+
+    cfg = compose([f"input={demo_scan}", "charts=per_hole"])
+    st = charts.run(holes.run(cleanup.run(load.run(None, None, path=str(demo_scan)), cfg.cleanup),
+                              cfg.holes), cfg.charts)
+    chart = next(c for c in st.charts if 0 in c.holes)
+    loop = chart.hole_loops[chart.holes.index(0)]
+    V = st.V[chart.vertices]
+    diag = st.diag
+    fills = {}
+    for m in METHODS:
+        _, (r,) = fill_holes_in_chart(V, chart.F, [loop], vertex_ids=chart.vertices,
+                                      options=FillOptions(method=m, convergence=TIGHT[m], skinny_max_rounds=0))
+        fills[m] = r
+    E = {m: f.optimizer.energy_final for m, f in fills.items()}
+    for m in ("bfgs", "sqp"):
+        assert E[m] == pytest.approx(E["newton"], rel=1e-6)
+        assert np.max(np.linalg.norm(fills[m].points - fills["newton"].points, axis=1)) < 1e-6 * diag
+    assert fills["newton"].optimizer.iterations <= 6
