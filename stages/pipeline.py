@@ -65,6 +65,29 @@ def hole_reports(state: MeshState) -> list:
     return out
 
 
+def repair_arrays(V, F, cfg: DictConfig, *, colors=None, normals=None, name: str = "<arrays>"):
+    """Run the in-memory stages (cleanup, holes, charts, dde, merge, metrics) on arrays.
+
+    No file is read or written.  ``cfg`` is a composed pipeline config (see
+    ``tests/conftest.py:compose``).  Returns ``(state, report)``; ``state.V``, ``state.F``
+    are the repaired mesh (old vertices first, unchanged), ``state.new_faces`` marks the
+    new faces.  Raises :class:`~dde.errors.DDEError` like the CLI.
+    """
+    import numpy as np
+
+    state = MeshState(path=Path(name), V=np.asarray(V, dtype=np.float64), F=np.asarray(F, dtype=np.int64),
+                      colors=colors, normals=normals)
+    ctx = {"input": name, "out_dir": None}
+    report: dict = {"stages": []}
+    for stage in [s for s in cfg.stages if s not in ("load", "save")]:  # one iteration per stage
+        t0 = time.perf_counter()
+        state = STAGES[stage](state, cfg, ctx)
+        report["stages"].append({"name": stage, "seconds": time.perf_counter() - t0})
+    report.update(state.report)
+    report["holes"] = hole_reports(state)
+    return state, report
+
+
 def run_pipeline(cfg: DictConfig, out_dir: str | Path) -> dict:
     """Run the configured stages on ``cfg.input``, writing into ``out_dir``.
 
