@@ -180,12 +180,9 @@ class MESEnergy:
             out[:, k] = np.bincount(idx, weights=c[:, k], minlength=self.n_vertices)
         return out
 
-    def edge_hessian_blocks(self, X: np.ndarray) -> np.ndarray:
-        """Exact Hessian of every edge term with respect to its 4 stencil vertices.
-
-        Returns an ``(E, 12, 12)`` array, rows and columns ordered ``(vertex p, coord c)``
-        as ``3*p + c`` over the stencil ``(i, j, k, l)``.
-        """
+    def _hessian_parts(self, X: np.ndarray):
+        """Second derivatives of every edge term with respect to ``a_e`` and ``b_e``:
+        ``(Haa, Hab, Hbb)``, each ``(E, 3, 3)``, for ``f = 2 - 2 â·b̂``."""
         a, b, na, nb = self._ab(X)
         ah = a / na[:, None]
         bh = b / nb[:, None]
@@ -193,7 +190,7 @@ class MESEnergy:
         dot = np.einsum("ec,ec->e", ah, bh)
         Pa = I - ah[:, :, None] * ah[:, None, :]
         Pb = I - bh[:, :, None] * bh[:, None, :]
-        # f = 2 - 2 â·b̂ ; ∂f/∂a = -2 Pa b̂/|a|
+        # ∂f/∂a = -2 Pa b̂/|a|
         Haa = (2.0 / na**2)[:, None, None] * (
             bh[:, :, None] * ah[:, None, :] + ah[:, :, None] * bh[:, None, :]
             + dot[:, None, None] * (I - 3.0 * ah[:, :, None] * ah[:, None, :]))
@@ -201,6 +198,15 @@ class MESEnergy:
             ah[:, :, None] * bh[:, None, :] + bh[:, :, None] * ah[:, None, :]
             + dot[:, None, None] * (I - 3.0 * bh[:, :, None] * bh[:, None, :]))
         Hab = -(2.0 / (na * nb))[:, None, None] * np.einsum("eij,ejk->eik", Pa, Pb)
+        return Haa, Hab, Hbb
+
+    def edge_hessian_blocks(self, X: np.ndarray) -> np.ndarray:
+        """Exact Hessian of every edge term with respect to its 4 stencil vertices.
+
+        Returns an ``(E, 12, 12)`` array, rows and columns ordered ``(vertex p, coord c)``
+        as ``3*p + c`` over the stencil ``(i, j, k, l)``.
+        """
+        Haa, Hab, Hbb = self._hessian_parts(X)
         w = self.weight[:, None, None, None, None]
         al, be = self.alpha, self.beta
         blocks = (al[:, :, None, None, None] * al[:, None, :, None, None] * Haa[:, None, None]
@@ -210,6 +216,25 @@ class MESEnergy:
                   + be[:, :, None, None, None] * be[:, None, :, None, None] * Hbb[:, None, None])
         blocks = w * blocks  # (E, 4, 4, 3, 3)
         return blocks.transpose(0, 1, 3, 2, 4).reshape(-1, 12, 12)
+
+    def reduced_hessian_blocks(self, X: np.ndarray, D: np.ndarray) -> np.ndarray:
+        """Hessian blocks for displacements along one direction per stencil vertex.
+
+        ``D`` is ``(E, 4, 3)``: the direction of each stencil vertex (zero for a fixed
+        one).  Returns ``(E, 4, 4)`` with ``R_pq = D_pᵀ B_pq D_q`` (``B`` the blocks of
+        :meth:`edge_hessian_blocks`), without forming the 12×12 blocks.
+        """
+        Haa, Hab, Hbb = self._hessian_parts(X)
+        Dt = np.swapaxes(D, 1, 2)
+
+        def q(H):  # D_pᵀ H D_q as two batched matrix products (einsum is much slower)
+            return D @ (H @ Dt)
+        Raa, Rab, Rbb = q(Haa), q(Hab), q(Hbb)
+        al, be = self.alpha, self.beta
+        R = (al[:, :, None] * al[:, None, :] * Raa + al[:, :, None] * be[:, None, :] * Rab
+             + be[:, :, None] * al[:, None, :] * np.swapaxes(Rab, 1, 2)
+             + be[:, :, None] * be[:, None, :] * Rbb)
+        return self.weight[:, None, None] * R
 
     def hessian(self, X: np.ndarray, blocks: np.ndarray | None = None) -> sp.csr_matrix:
         """Exact sparse Hessian, ``(3n, 3n)``, variables ordered ``3*v + c``."""

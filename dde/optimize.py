@@ -237,34 +237,38 @@ def _psd_project(blocks: np.ndarray) -> np.ndarray:
     return np.einsum("eij,ej,ekj->eik", U, np.maximum(w, 0.0), U)
 
 
-def _free_hessian(energy: MESEnergy, blocks: np.ndarray, fmap: np.ndarray, k: int,
-                  d: np.ndarray | None, psd: bool = False) -> sp.csc_matrix:
-    """The Hessian of F restricted to the free variables, assembled directly from the
-    per-edge ``(12, 12)`` blocks (no ``(3n, 3n)`` matrix is built).
+class _FreeHessian:
+    """Assembles the Hessian of F restricted to the free variables from per-edge blocks.
 
-    With directions ``d`` (``dof="normal"``) each block is first reduced to ``(4, 4)``,
-    ``R_pq = d_pᵀ B_pq d_q``; with ``psd`` the (reduced) blocks are projected to PSD.
-    ``fmap`` maps a vertex to its free index, -1 for a fixed vertex.
+    The sparsity pattern is the same at every iteration, so it is computed once: the
+    entries of the blocks that couple two free variables are summed into a CSR matrix
+    with one ``bincount`` (no ``(3n, 3n)`` matrix, no COO conversion per iteration).
+    Blocks are the ``(E, 12, 12)`` ones of :meth:`MESEnergy.edge_hessian_blocks`, or with
+    ``dof="normal"`` the ``(E, 4, 4)`` ones of :meth:`MESEnergy.reduced_hessian_blocks`.
     """
-    st = energy.stencils
-    fi = fmap[st]  # (E, 4)
-    E = st.shape[0]
-    if d is None:
+
+    def __init__(self, stencils: np.ndarray, fmap: np.ndarray, k: int, reduced: bool):
+        fi = fmap[stencils]  # (E, 4): free index of each stencil vertex, -1 if fixed
+        E = stencils.shape[0]
+        if reduced:
+            ids, self.n = fi, k
+        else:
+            ids = np.where(fi[:, :, None] >= 0, 3 * fi[:, :, None] + np.arange(3), -1).reshape(E, 12)
+            self.n = 3 * k
+        m = ids.shape[1]
+        rows = np.repeat(ids, m, axis=1).reshape(-1)
+        cols = np.tile(ids, (1, m)).reshape(-1)
+        self.keep = np.nonzero((rows >= 0) & (cols >= 0))[0]
+        key = rows[self.keep] * self.n + cols[self.keep]
+        ukey, self.inv = np.unique(key, return_inverse=True)  # sorted row-major: CSR order
+        self.indices = (ukey % self.n).astype(np.int32)
+        self.indptr = np.r_[0, np.cumsum(np.bincount(ukey // self.n, minlength=self.n))].astype(np.int32)
+        self.nnz = ukey.size
+
+    def __call__(self, blocks: np.ndarray, psd: bool = False) -> sp.csr_matrix:
         B = _psd_project(blocks) if psd else blocks
-        ids = np.where(fi[:, :, None] >= 0, 3 * fi[:, :, None] + np.arange(3), -1).reshape(E, 12)
-        n = 3 * k
-    else:
-        dd = np.where((fi >= 0)[:, :, None], d[np.maximum(fi, 0)], 0.0)  # (E, 4, 3)
-        B = np.einsum("epi,epiqj,eqj->epq", dd, blocks.reshape(E, 4, 3, 4, 3), dd)
-        if psd:
-            B = _psd_project(B)
-        ids = fi
-        n = k
-    m = ids.shape[1]
-    rows = np.repeat(ids, m, axis=1).reshape(-1)
-    cols = np.tile(ids, (1, m)).reshape(-1)
-    keep = (rows >= 0) & (cols >= 0)
-    return sp.csc_matrix((B.reshape(-1)[keep], (rows[keep], cols[keep])), shape=(n, n))
+        data = np.bincount(self.inv, weights=B.reshape(-1)[self.keep], minlength=self.nnz)
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
 
 
 def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
@@ -275,6 +279,10 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
     fmap = np.full(X.shape[0], -1, dtype=np.int64)
     fmap[fidx] = np.arange(k)
     eye = sp.identity(3 * k if d is None else k, format="csc")
+    if d is not None:  # the direction of every stencil vertex, zero for a fixed one
+        fi = fmap[energy.stencils]
+        Dst = np.where((fi >= 0)[:, :, None], d[np.maximum(fi, 0)], 0.0)
+    assemble = _FreeHessian(energy.stencils, fmap, k, reduced=d is not None)
     # mu: LM damping of the projected model, relative to mean|diag H|;
     # exact_ok: the last exact step was accepted without backtracking (or a projected
     # step was accepted), so the exact Hessian is tried first at the next iteration
@@ -291,8 +299,11 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
 
     def candidates(X, G, it):
         g = G[fidx].reshape(-1) if d is None else np.einsum("kc,kc->k", G[fidx], d)
-        blocks = energy.edge_hessian_blocks(X)
-        H = _free_hessian(energy, blocks, fmap, k, d)
+        if d is None:
+            blocks = energy.edge_hessian_blocks(X)
+        else:
+            blocks = energy.reduced_hessian_blocks(X, Dst)
+        H = assemble(blocks)
         scale = float(np.mean(np.abs(H.diagonal()))) or 1.0
         # 1. the exact Newton step; it is a descent direction iff dᵀHd > 0
         if state["exact_ok"]:
@@ -303,7 +314,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
                     state["exact_ok"] = t == 1.0
                     return
         # 2. per-edge PSD projection with Levenberg-Marquardt damping
-        Hp = _free_hessian(energy, blocks, fmap, k, d, psd=True)
+        Hp = assemble(blocks, psd=True)
         mu = state["mu"]
         for _ in range(max_damping_tries):
             step = newton_step(Hp, (mu + regularization) * scale, g)

@@ -105,3 +105,13 @@ def test_energy_scales_like_inverse_h_squared_under_refinement():
         cons.append(mes_energy(V, UV, F, weighting="consistent"))
     assert vals[1] / vals[0] == pytest.approx(4.0, rel=0.1) and vals[2] / vals[1] == pytest.approx(4.0, rel=0.1)
     assert cons[2] / cons[1] == pytest.approx(1.0, rel=0.1)
+
+
+def test_reduced_hessian_blocks_are_the_projected_blocks():
+    V, UV, F = _field(6)
+    e = MESEnergy.build(UV, F)
+    rng = np.random.default_rng(0)
+    D = rng.normal(size=(e.stencils.shape[0], 4, 3))
+    B = e.edge_hessian_blocks(V).reshape(-1, 4, 3, 4, 3)
+    expected = np.einsum("epi,epiqj,eqj->epq", D, B, D)
+    assert np.allclose(e.reduced_hessian_blocks(V, D), expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
