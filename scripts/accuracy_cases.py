@@ -1,0 +1,350 @@
+#!/usr/bin/env python3
+"""Ground-truth hole-filling cases (issue 4 item 1): cut holes and virtual scans.
+
+    python scripts/accuracy_cases.py [--meshes NAME ...] [--radii R ...] [-k K] [--virtual NAME ...]
+                                     [--views V] [--out DIR]
+
+Two kinds of :class:`Case`, both with an exact ground truth:
+
+``cut`` (:func:`cut_cases`)
+    A geodesic disc removed from a real mesh: every face with a vertex closer than
+    ``radius_rel`` × the bbox diagonal to the seed (Dijkstra distance along the edges,
+    the removal rule of ``bench_optimizers.cut_geodesic_disc``) plus the kept islands
+    it would enclose.  Meshes (:data:`MESHES`): the closed ``maxplanck_closed.obj``,
+    ``screwdriver.ply``, ``kitten_genus1.off`` and, away from their own holes and
+    borders, ``bunny_zipper.ply``, ``face_scan.off`` and ``demosthenes_bust.obj``.
+    Radii 2 %, 5 % and 10 % of the diagonal, ``k`` seeds (default 3) per mesh and
+    radius.
+
+    Seeds, deterministic: start at the vertex farthest from the centroid, then
+    farthest-point sampling on the Dijkstra distance.  A candidate is eligible when
+    it is farther than ``radius + margin`` (``margin_rel`` × diagonal, default 2 %)
+    from every existing boundary vertex and from the mesh's excluded region
+    (:data:`MESHES`: maxplanck's synthetic planar neck cap, the lowest 10 % of its
+    height along y -- the cap is only planar to a few degrees, so the generic
+    planarity test below does not catch it).  The cut is REJECTED (and the next
+    farthest eligible vertex tried, the rejection recorded in ``rejections``) when
+    the removed patch is not a topological disc (one edge-connected component, Euler
+    characteristic 1, one boundary loop, no pinched vertex), when the holed mesh does
+    not have exactly one new boundary loop without a repeated vertex and without a
+    pinched vertex, or when the patch is planar (all removed faces' normals within 1°
+    of their mean).  Rejected seeds and their ``radius / 2`` neighbourhood are not
+    tried again.
+
+``virtual_scan`` (:func:`virtual_cases`)
+    A multi-view virtual range scan of a closed mesh (``scripts/virtual_scan.py``,
+    subset mode): the scan is the subset of the ground-truth faces seen by some view,
+    its holes are all its boundary loops, the ground-truth patch is the unseen faces.
+
+Every case carries the holed mesh (``V_holed``, ``F_holed``, vertices in the order of
+the complete mesh, compacted), its hole loops (in ``V_holed``'s numbering), the
+removed patch as a mesh (``gt_V``, ``gt_F``), the complete mesh (``full_V``,
+``full_F``), ``kept_vertex_ids`` (``V_holed[i] == full_V[kept_vertex_ids[i]]``
+except for the scan noise) and the bbox diagonal of the complete mesh.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import bench_optimizers as bo  # noqa: E402  (SHARED, _edge_graph, _compact)
+
+RADII = (0.02, 0.05, 0.10)
+K_SEEDS = 3
+MARGIN_REL = 0.02
+PLANAR_DEG = 1.0
+
+# short name -> file in ../shared/data and the region a seed's disc must stay away from
+MESHES = {
+    "maxplanck": {"file": "maxplanck_closed.obj", "exclude_low": (1, 0.10)},  # (axis, fraction of the height)
+    "screwdriver": {"file": "screwdriver.ply"},
+    "kitten": {"file": "kitten_genus1.off"},
+    "bunny_zipper": {"file": "bunny_zipper.ply"},
+    "face_scan": {"file": "face_scan.off"},
+    "demosthenes": {"file": "demosthenes_bust.obj"},
+}
+# virtual scans: closed meshes only, so that every loop of the scan is a hole
+VIRTUAL = ("maxplanck", "screwdriver", "kitten")
+
+
+@dataclass
+class Case:
+    name: str
+    mesh: str
+    radius_rel: float | None
+    V_holed: np.ndarray
+    F_holed: np.ndarray
+    holes: list                 # hole loops, (L,) arrays in V_holed's numbering
+    gt_V: np.ndarray            # the removed patch(es) as a mesh
+    gt_F: np.ndarray
+    diag: float                 # bbox diagonal of the complete mesh
+    kind: str = "cut"           # "cut" | "virtual_scan"
+    full_V: np.ndarray | None = None   # the complete ground-truth mesh
+    full_F: np.ndarray | None = None
+    kept_vertex_ids: np.ndarray | None = None
+    seed_vertex: int | None = None
+    info: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        return {**{k: v for k, v in self.info.items() if np.isscalar(v)}, "name": self.name, "mesh": self.mesh, "kind": self.kind, "radius_rel": self.radius_rel,
+                "seed_vertex": self.seed_vertex, "vertices": int(self.V_holed.shape[0]),
+                "faces": int(self.F_holed.shape[0]), "holes": len(self.holes),
+                "hole_edges": [int(h.size) for h in self.holes], "gt_faces": int(self.gt_F.shape[0]),
+                "diag": self.diag}
+
+
+# ---------------------------------------------------------------------------- loading
+_MESH_CACHE: dict = {}
+
+
+def load_mesh(name: str):
+    """``(V, F)`` of a mesh of :data:`MESHES` (or a path), unreferenced vertices dropped;
+    must be edge-manifold and oriented (they are, see MANIFEST.md)."""
+    from dde.topology import edge_face_counts
+    from stages.io import read_mesh
+
+    if name in _MESH_CACHE:
+        return _MESH_CACHE[name]
+    p = bo.SHARED / MESHES[name]["file"] if name in MESHES else Path(name)
+    V, F, _, _ = read_mesh(p)
+    V, F, _ = bo._compact(V, F)
+    ec = edge_face_counts(F)
+    if ec["non_manifold_edges"] or ec["misoriented_edges"]:
+        raise ValueError(f"{p}: not an oriented edge-manifold mesh ({ec})")
+    _MESH_CACHE[name] = (V, F)
+    return V, F
+
+
+# ---------------------------------------------------------------------------- cutting
+def _unit_normals(V, F):
+    q = V[F]
+    n = np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+
+def _loop_key(v) -> tuple:
+    return tuple(np.sort(np.asarray(v)))
+
+
+def cut_disc(V, F, seed: int, radius: float, *, G=None, loops_before=None):
+    """Cut the geodesic disc of ``radius`` (mesh units) around vertex ``seed``.
+
+    Same removal rule as ``bench_optimizers.cut_geodesic_disc`` (which cannot be used
+    here: it needs an existing boundary to pick its seed, and it returns no removed
+    faces).  Returns ``(removed_mask, V2, F2, loop, kept_ids)`` or raises
+    :class:`ValueError` with the reason of the rejection: ``patch not a disc: ...``,
+    ``loops: ...``, ``pinched``, ``planar``.
+    """
+    from scipy.sparse.csgraph import dijkstra
+    from dde.topology import boundary_loops, count_pinched_vertices, face_components
+
+    n = V.shape[0]
+    G = bo._edge_graph(V, F) if G is None else G
+    d = dijkstra(G, indices=seed, limit=1.5 * radius)
+    gone = (d < radius)[F].any(axis=1)
+    keep = ~gone
+    nck, labk = face_components(F[keep], n)
+    if nck > 1:  # kept islands enclosed by the cut: removed too
+        idx = np.nonzero(keep)[0]
+        keep[idx[labk != np.argmax(np.bincount(labk))]] = False
+    removed = ~keep
+    # the patch: one component, chi = 1, one boundary loop, no pinched vertex
+    P = F[removed]
+    ncp, _ = face_components(P, n)
+    pv = np.unique(P)
+    from dde.topology import unique_edges
+    chi = pv.size - unique_edges(P)[0].shape[0] + P.shape[0]
+    if ncp != 1 or chi != 1:
+        raise ValueError(f"patch not a disc: {ncp} components, chi {chi}")
+    ploops = boundary_loops(P, n)
+    if len(ploops) != 1 or count_pinched_vertices(P, n):
+        raise ValueError(f"patch not a disc: {len(ploops)} boundary loops")
+    N = _unit_normals(V, P)
+    m = N.mean(0)
+    m /= np.linalg.norm(m)
+    if np.all(N @ m >= np.cos(np.radians(PLANAR_DEG))):
+        raise ValueError("planar")
+    V2, F2, kept = bo._compact(V, F[keep])
+    before = {_loop_key(L.vertices) for L in boundary_loops(F, n)} if loops_before is None else loops_before
+    loops = boundary_loops(F2, V2.shape[0])
+    new = [L for L in loops if _loop_key(kept[L.vertices]) not in before]
+    if len(new) != 1 or len(loops) != len(before) + 1:
+        raise ValueError(f"loops: the cut made {len(new)} new loops ({len(loops)} in all)")
+    loop = new[0].vertices
+    if np.unique(loop).size != loop.size or count_pinched_vertices(F2, V2.shape[0]):
+        raise ValueError("pinched: the hole loop repeats a vertex")
+    if _loop_key(kept[loop]) != _loop_key(ploops[0].vertices):
+        raise ValueError("loops: the patch boundary is not the hole loop")
+    return removed, V2, F2, loop, kept
+
+
+def _excluded_vertices(name: str, V, F) -> np.ndarray:
+    """Vertices a disc must stay away from: the boundary and the mesh's excluded region."""
+    from dde.topology import boundary_loops
+
+    ex = np.zeros(V.shape[0], dtype=bool)
+    for L in boundary_loops(F, V.shape[0]):
+        ex[L.vertices] = True
+    spec = MESHES.get(name, {}).get("exclude_low")
+    if spec is not None:
+        ax, frac = spec
+        lo, hi = V[:, ax].min(), V[:, ax].max()
+        ex |= V[:, ax] < lo + frac * (hi - lo)
+    return ex
+
+
+def cut_cases(name: str, radii=RADII, k: int = K_SEEDS, *, margin_rel: float = MARGIN_REL,
+              max_tries: int | None = None, mesh=None) -> tuple[list[Case], list[dict]]:
+    """``k`` cut cases per radius of mesh ``name`` (or of the arrays ``mesh=(V, F)``, an
+    oriented edge-manifold mesh, named ``name``); returns ``(cases, rejections)``."""
+    from scipy.sparse.csgraph import dijkstra
+    from dde.topology import boundary_loops
+
+    V, F = load_mesh(name) if mesh is None else (np.asarray(mesh[0], np.float64), np.asarray(mesh[1], np.int64))
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    G = bo._edge_graph(V, F)
+    ex = _excluded_vertices(name, V, F)
+    d_ex = dijkstra(G, indices=np.nonzero(ex)[0], min_only=True) if ex.any() else np.full(V.shape[0], np.inf)
+    loops_before = {_loop_key(L.vertices) for L in boundary_loops(F, V.shape[0])}
+    start = int(np.argmax(np.linalg.norm(V - V.mean(0), axis=1)))
+    d_start = dijkstra(G, indices=start)
+    cases, rejections = [], []
+    for r_rel in radii:
+        r = r_rel * diag
+        eligible = d_ex > r + margin_rel * diag
+        eligible &= np.isfinite(d_start)  # the start vertex's component
+        dmin = d_start.copy()
+        if eligible[start]:
+            dmin[start] = np.inf  # the start vertex itself is the first seed
+        got, tries = 0, 0
+        limit = max_tries or 10 * k
+        while got < k and tries < limit and eligible.any():  # one iteration per tried seed
+            tries += 1
+            seed = int(np.argmax(np.where(eligible, dmin, -np.inf)))
+            try:
+                removed, V2, F2, loop, kept = cut_disc(V, F, seed, r, G=G, loops_before=loops_before)
+            except ValueError as exc:
+                rejections.append({"mesh": name, "radius_rel": r_rel, "seed_vertex": seed, "reason": str(exc)})
+                near = dijkstra(G, indices=seed, limit=0.5 * r)
+                eligible &= ~np.isfinite(near)
+                continue
+            P = F[removed]
+            gV, gF, _ = bo._compact(V, P)
+            cases.append(Case(name=f"{name}_r{round(100 * r_rel):02d}_s{got}", mesh=name, radius_rel=r_rel,
+                              V_holed=V2, F_holed=F2, holes=[loop], gt_V=gV, gt_F=gF, diag=diag, kind="cut",
+                              full_V=V, full_F=F, kept_vertex_ids=kept, seed_vertex=seed,
+                              info={"removed_faces": int(removed.sum()), "hole_edges": int(loop.size),
+                                    "tries": tries}))
+            got += 1
+            ds = dijkstra(G, indices=seed)
+            dmin = np.minimum(np.where(np.isinf(dmin), d_start, dmin), ds)
+            eligible[seed] = False
+        if got < k:
+            rejections.append({"mesh": name, "radius_rel": r_rel, "seed_vertex": None,
+                               "reason": f"only {got} of {k} seeds found in {tries} tries"})
+    return cases, rejections
+
+
+# ---------------------------------------------------------------------------- virtual scans
+def virtual_cases(names=VIRTUAL, views: int = 3, *, noise_rel: float = 0.0, **scan_kw) -> list[Case]:
+    """One subset-mode virtual-scan case per mesh (see ``scripts/virtual_scan.py``)."""
+    import virtual_scan as vs
+
+    out = []
+    for name in names:  # one scan per mesh
+        V, F = load_mesh(name)
+        s = vs.virtual_scan(V, F, views, noise_rel=noise_rel, **scan_kw)
+        diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+        tag = f"_n{noise_rel:g}" if noise_rel else ""
+        out.append(Case(name=f"{name}_scan{views}{tag}", mesh=name, radius_rel=None, V_holed=s.V, F_holed=s.F,
+                        holes=s.holes, gt_V=s.gt_V, gt_F=s.gt_F, diag=diag, kind="virtual_scan", full_V=V,
+                        full_F=F, kept_vertex_ids=s.kept_vertex_ids,
+                        info={k: v for k, v in s.info.items() if k != "cleanup"} | s.info["cleanup"]))
+    return out
+
+
+# ---------------------------------------------------------------------------- API
+LAST_REJECTIONS: list = []
+
+
+def make_cases(names=None, radii=RADII, k: int = K_SEEDS, *, virtual=None, views: int = 3,
+               noise_rel: float = 0.0) -> list[Case]:
+    """Cut cases of the meshes ``names`` (default all of :data:`MESHES`), ``k`` per radius,
+    then virtual-scan cases of ``virtual`` (default :data:`VIRTUAL` when ``names`` is
+    None, none otherwise).  A name ``"scan:<mesh>"`` in ``names`` asks for a virtual
+    scan of that mesh.  The rejections are in :data:`LAST_REJECTIONS`."""
+    if names is None:
+        names = list(MESHES)
+        virtual = VIRTUAL if virtual is None else virtual
+    names = list(names)
+    virtual = list(virtual or []) + [n.split(":", 1)[1] for n in names if n.startswith("scan:")]
+    names = [n for n in names if not n.startswith("scan:")]
+    cases, rej = [], []
+    for n in names:  # one mesh at a time
+        c, r = cut_cases(n, radii, k)
+        cases += c
+        rej += r
+    if virtual:
+        cases += virtual_cases(virtual, views, noise_rel=noise_rel)
+    LAST_REJECTIONS[:] = rej
+    return cases
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 epilog="meshes: " + ", ".join(MESHES) + "; see the module docstring")
+    ap.add_argument("--meshes", nargs="*", default=None, help="cut-case meshes (default: all)")
+    ap.add_argument("--radii", type=float, nargs="*", default=list(RADII), help="fractions of the diagonal")
+    ap.add_argument("-k", type=int, default=K_SEEDS, help="seeds per mesh and radius")
+    ap.add_argument("--virtual", nargs="*", default=None, help=f"virtual-scan meshes (default {list(VIRTUAL)})")
+    ap.add_argument("--views", type=int, default=3)
+    ap.add_argument("--noise", type=float, default=0.0, help="scan noise sigma, fraction of the diagonal")
+    ap.add_argument("--out", type=Path, help="write every case's holed mesh and GT patch (PLY) and cases.json")
+    a = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    names = list(MESHES) if a.meshes is None else a.meshes
+    virtual = list(VIRTUAL) if a.virtual is None else a.virtual
+    timing = {}
+    cases = []
+    rej = []
+    for n in names:
+        t = time.perf_counter()
+        cases += make_cases([n], a.radii, a.k)
+        rej += LAST_REJECTIONS
+        timing[n] = time.perf_counter() - t
+    for n in virtual:
+        t = time.perf_counter()
+        cases += virtual_cases([n], a.views, noise_rel=a.noise)
+        timing[f"scan:{n}"] = time.perf_counter() - t
+    for c in cases:
+        s = c.summary()
+        print(f"{s['name']:28s} {s['kind']:12s} holes {s['holes']:3d} edges {str(s['hole_edges'][:6]):28s} "
+              f"gt faces {s['gt_faces']}")
+    print(f"{len(cases)} cases, {len(rej)} rejections, {time.perf_counter() - t0:.1f} s")
+    for r in rej:
+        print("  rejected:", r)
+    print("seconds per mesh:", {k: round(v, 2) for k, v in timing.items()})
+    if a.out:
+        from stages.io import write_mesh
+        a.out.mkdir(parents=True, exist_ok=True)
+        for c in cases:
+            write_mesh(a.out / f"{c.name}.ply", c.V_holed, c.F_holed)
+            write_mesh(a.out / f"{c.name}_gt.ply", c.gt_V, c.gt_F)
+        (a.out / "cases.json").write_text(json.dumps({"cases": [c.summary() for c in cases], "rejections": rej,
+                                                      "seconds": timing}, indent=1, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

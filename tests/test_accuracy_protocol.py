@@ -1,0 +1,199 @@
+"""Ground-truth protocol (issue 4): cut cases, virtual scans and the accuracy metrics."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, DATA, grid, shared
+
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import accuracy_cases as ac  # noqa: E402
+import accuracy_metrics as am  # noqa: E402
+import virtual_scan as vs  # noqa: E402
+from dde.topology import boundary_loops, count_pinched_vertices, edge_face_counts, face_components  # noqa: E402
+
+
+def sphere(resolution: int = 20):
+    import open3d as o3d
+
+    m = o3d.geometry.TriangleMesh.create_sphere(radius=1.0, resolution=resolution)
+    return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.triangles, dtype=np.int64)
+
+
+def area(V, F):
+    q = V[F]
+    return 0.5 * np.linalg.norm(np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), axis=1).sum()
+
+
+def check_cut_case(c: ac.Case):
+    assert c.kind == "cut" and len(c.holes) == 1
+    loop = c.holes[0]
+    assert np.unique(loop).size == loop.size  # simple loop
+    new = [L for L in boundary_loops(c.F_holed, c.V_holed.shape[0])
+           if set(L.vertices.tolist()) == set(loop.tolist())]
+    assert len(new) == 1
+    assert count_pinched_vertices(c.F_holed, c.V_holed.shape[0]) == 0
+    # the GT patch is a topological disc bounded by the hole
+    nc, _ = face_components(c.gt_F, c.gt_V.shape[0])
+    gl = boundary_loops(c.gt_F, c.gt_V.shape[0])
+    assert nc == 1 and len(gl) == 1 and gl[0].vertices.size == loop.size
+    # holed mesh + patch reassemble into the original
+    assert c.F_holed.shape[0] + c.gt_F.shape[0] == c.full_F.shape[0]
+    assert np.isclose(area(c.V_holed, c.F_holed) + area(c.gt_V, c.gt_F), area(c.full_V, c.full_F), rtol=1e-12)
+    np.testing.assert_array_equal(c.V_holed, c.full_V[c.kept_vertex_ids])
+    held = np.sort(c.kept_vertex_ids[c.F_holed], axis=1)
+    full = {tuple(f) for f in np.sort(c.full_F, axis=1)}
+    assert all(tuple(f) in full for f in held)
+
+
+def test_cut_sphere_is_one_simple_loop_and_reassembles():
+    V, F = sphere()
+    cases, rej = ac.cut_cases("sphere", [0.05, 0.10], 3, mesh=(V, F))
+    assert len(cases) == 6 and not rej
+    for c in cases:
+        check_cut_case(c)
+    assert len({c.seed_vertex for c in cases if c.radius_rel == 0.05}) == 3  # distinct seeds
+    again, _ = ac.cut_cases("sphere", [0.05], 3, mesh=(V, F))  # deterministic
+    assert [c.seed_vertex for c in again] == [c.seed_vertex for c in cases if c.radius_rel == 0.05]
+
+
+def test_planar_cut_is_rejected_and_recorded():
+    UV, F = grid(15, 15)
+    V = np.c_[UV, np.zeros(len(UV))]
+    cases, rej = ac.cut_cases("plane", [0.1], 1, mesh=(V, F), max_tries=3)
+    assert not cases
+    assert any(r["reason"] == "planar" for r in rej)
+    assert rej[-1]["seed_vertex"] is None  # "only 0 of 1 seeds found"
+
+
+def test_cut_real_mesh_away_from_its_border():
+    shared("face_scan.off")
+    cases = ac.make_cases(["face_scan"], [0.05], 2)
+    assert len(cases) == 2
+    V, F = ac.load_mesh("face_scan")
+    border = boundary_loops(F, V.shape[0])[0].vertices
+    for c in cases:
+        check_cut_case(c)
+        assert len(boundary_loops(c.F_holed, c.V_holed.shape[0])) == 2  # the border + the hole
+        d = np.linalg.norm(V[border] - V[c.seed_vertex], axis=1).min()
+        assert d > 0.05 * c.diag
+
+
+def test_maxplanck_cuts_avoid_the_neck_cap():
+    shared("maxplanck_closed.obj")
+    cases = ac.make_cases(["maxplanck"], [0.10], 3)
+    assert len(cases) == 3
+    for c in cases:
+        check_cut_case(c)
+        lo, hi = c.full_V[:, 1].min(), c.full_V[:, 1].max()
+        assert c.gt_V[:, 1].min() > lo + 0.10 * (hi - lo)
+
+
+def test_metrics_on_a_perfect_fill():
+    V, F = sphere()
+    c = ac.cut_cases("sphere", [0.10], 1, mesh=(V, F))[0][0]
+    Vo, Fo, n = am.perfect_fill(c)
+    r = am.measure(c, Vo, Fo, n_old=n, seconds=0.0)
+    assert r["valid"] and r["closed_at_holes"] and r["edge_manifold"] and r["oriented"]
+    assert r["moved_old_vertices"] == 0 and r["old_faces_missing"] == 0 and r["self_intersections"] == 0
+    assert r["new_faces"] == c.gt_F.shape[0]
+    for k in ("gt_to_fill_rms_permille", "gt_to_fill_max_permille", "fill_to_gt_rms_permille",
+              "fill_to_gt_max_permille", "hausdorff_permille"):
+        assert r[k] < 1e-3, k
+    assert r["normal_deviation_mean_deg"] < 1e-3
+    assert r["min_angle_deg"] > 0
+    # without n_old or the mask: the old prefix is found and the new faces are the same
+    r2 = am.measure(c, Vo, Fo)
+    assert r2["new_faces"] == r["new_faces"] and r2["valid"]
+
+
+def test_metrics_see_bad_fills():
+    V, F = sphere()
+    c = ac.cut_cases("sphere", [0.10], 1, mesh=(V, F))[0][0]
+    Vo, Fo, n = am.perfect_fill(c)
+    # no fill at all: the hole stays open
+    r = am.measure(c, c.V_holed, c.F_holed)
+    assert not r["valid"] and r["hole_boundary_edges_left"] == c.holes[0].size and r["new_faces"] == 0
+    # a flipped fill: not oriented, normals off by ~180°
+    Ff = Fo.copy()
+    Ff[c.F_holed.shape[0]:] = Ff[c.F_holed.shape[0]:, ::-1]
+    r = am.measure(c, Vo, Ff, n_old=n)
+    assert not r["oriented"] and not r["valid"] and r["normal_deviation_mean_deg"] > 170
+    # a moved old vertex and a fill pushed outwards
+    Vm = Vo.copy()
+    Vm[0] += 0.01
+    Vm[n:] *= 1.05
+    r = am.measure(c, Vm, Fo, n_old=n)
+    assert r["moved_old_vertices"] == 1 and not r["valid"]
+    assert r["fill_to_gt_max_permille"] > 10
+    # a reordered output: old vertices matched by nearest neighbour
+    perm = np.random.default_rng(0).permutation(Vo.shape[0])
+    inv = np.argsort(perm)
+    r = am.measure(c, Vo[perm], inv[Fo])
+    assert r["old_vertex_match"] == "nearest" and r["valid"] and r["new_faces"] == c.gt_F.shape[0]
+
+
+def check_scan(s: vs.VirtualScan):
+    assert len(s.holes) > 0
+    ec = edge_face_counts(s.F)
+    assert ec["non_manifold_edges"] == 0 and ec["misoriented_edges"] == 0
+    assert count_pinched_vertices(s.F, s.V.shape[0]) == 0
+    # the scan is a subset of the input faces, its ground truth the rest
+    np.testing.assert_array_equal(s.kept_vertex_ids[s.F], s.full_F[s.seen_faces])
+    assert s.F.shape[0] + s.gt_F.shape[0] == s.full_F.shape[0]
+    assert s.hit_faces.sum() > 0.5 * s.full_F.shape[0]
+    for h in s.holes:
+        assert np.unique(h).size == h.size
+
+
+def test_virtual_scan_of_a_sphere():
+    V, F = sphere(30)
+    s = vs.virtual_scan(V, F, 3, width=256)
+    check_scan(s)
+    assert s.gt_F.shape[0] > 0
+    assert s.gt_V[:, 1].mean() < 0  # the bottom is never seen (cameras 20° above)
+    np.testing.assert_array_equal(s.V, V[s.kept_vertex_ids])
+
+
+def test_virtual_scan_of_the_demo_bunny_and_its_case():
+    from stages.io import read_mesh
+
+    V, F, _, _ = read_mesh(DATA / "bunny_5k_holes.ply")
+    s = vs.virtual_scan(V, F, 3, noise_rel=1e-3)
+    check_scan(s)
+    assert len(s.holes) > 5  # more than the 5 natural holes
+    disp = np.linalg.norm(s.V - V[s.kept_vertex_ids], axis=1)
+    assert 0 < np.median(disp) < 0.01 * np.linalg.norm(V.max(0) - V.min(0))
+
+
+def test_virtual_scan_case_and_perfect_fill():
+    V, F = sphere(30)
+    ac._MESH_CACHE["sphere30"] = (V, F)
+    try:
+        c = ac.virtual_cases(["sphere30"], 3, width=256)[0]
+    finally:
+        ac._MESH_CACHE.pop("sphere30")
+    assert c.kind == "virtual_scan" and c.radius_rel is None and c.holes
+    Vo, Fo, n = am.perfect_fill(c)
+    r = am.measure(c, Vo, Fo, n_old=n)
+    assert r["valid"] and r["hausdorff_permille"] < 1e-3
+
+
+def test_range_grid_mode():
+    V, F = sphere(30)
+    per, (Vg, Fg) = vs.range_scan(V, F, 2, width=64)
+    assert len(per) == 2 and Fg.shape[0] == sum(p[1].shape[0] for p in per) > 0
+    d, _ = am._closest_on(V, F)(Vg)
+    assert d.max() < 1e-5  # every range point lies on the scanned surface
+    assert edge_face_counts(per[0][1])["non_manifold_edges"] == 0
+
+
+@pytest.mark.parametrize("script", ["accuracy_cases.py", "virtual_scan.py", "accuracy_metrics.py"])
+def test_cli_help(script):
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / script), "--help"], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0 and "usage" in out.stdout
