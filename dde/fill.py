@@ -77,7 +77,7 @@ class HoleFill:
     local_vertices: np.ndarray  # (nl,) chart ids of its old vertices; new ones follow
     local_faces: np.ndarray     # (ml, 3) into [old local vertices, new vertices]
     local_uv: np.ndarray        # (nl + k, 2) the parameterization used
-    parameterization: str = "lscm"  # "lscm", "lscm_inverted" (see invert_uv) or "projection"
+    parameterization: str = "lscm"  # "lscm", "lscm_inverted" (invert_uv), "projection" or "tutte"
     skinny: dict | None = None      # what step 6 did, when it ran
     refinements: list = field(default_factory=list)  # re-minimizations after steps 6 and §2.4
 
@@ -143,7 +143,7 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
         try:
             r = _fill_one(V, F, UV, A, h, loop, attributes, options, ids, keys)
             results.append(r)
-            keys = np.union1d(keys, new_chord_keys(r.faces, n, ids))  # later holes must not reuse them
+            keys = merge_edge_keys(keys, new_chord_keys(r.faces, n, ids))  # later holes must not reuse them
         except DDEError as exc:
             results.append(HoleFailure(hole=h, reason=f"{type(exc).__name__}: {exc.message}"))
     return UV, results
@@ -169,6 +169,26 @@ def invert_uv(UV: np.ndarray, F: np.ndarray, loop: np.ndarray) -> np.ndarray:
     z = (UV[:, 0] - c[0]) + 1j * (UV[:, 1] - c[1])
     w = 1.0 / z
     return np.c_[w.real, w.imag]
+
+
+def merge_edge_keys(keys: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """``np.union1d(keys, new)``, in ``O(len(keys))`` instead of a sort of both.
+
+    ``keys`` is the sorted :func:`edge_keys` of a whole mesh (millions of entries) and
+    ``new`` the few chords of one fill, so the few missing keys are inserted at their
+    ``searchsorted`` positions (one copy) instead of re-sorting everything, which made
+    the dde stage quadratic in the mesh size over many holes.  The result is the same
+    array as ``np.union1d``; an unsorted ``keys`` takes ``np.union1d`` itself.
+    """
+    keys = np.asarray(keys)
+    new = np.asarray(new)
+    if keys.ndim != 1 or new.ndim != 1 or keys.dtype != new.dtype or keys.size == 0 \
+            or not bool(np.all(keys[1:] > keys[:-1])):
+        return np.union1d(keys, new)
+    new = np.unique(new)
+    pos = np.searchsorted(keys, new)
+    present = keys[np.minimum(pos, keys.size - 1)] == new
+    return np.insert(keys, pos[~present], new[~present])
 
 
 def new_chord_keys(faces: np.ndarray, n: int, ids: np.ndarray) -> np.ndarray:
@@ -288,8 +308,63 @@ def planar_projection(V: np.ndarray, F: np.ndarray, loop: np.ndarray, faces: np.
     return UV
 
 
+def tutte_disc_map(V: np.ndarray, F: np.ndarray, hole: np.ndarray | None = None) -> np.ndarray:
+    """A flip-free parameterization of a chart by Tutte's embedding of the chart with
+    every inner boundary loop capped by a fan.
+
+    The longest boundary loop (3D length) other than ``hole`` goes onto the unit circle
+    by arc length; every
+    other loop is closed with a fan around a virtual centre vertex, which makes the chart
+    a disc; uniform (umbrella) weights then give an embedding without flips (Tutte's
+    theorem), so every hole's outline is a simple polygon.  It is not conformal: a
+    fallback for holes whose LSCM outline overlaps itself (rings around strongly curved,
+    non-planar holes, as in virtual scans).  Returns ``(n, 2)`` for the chart's vertices.
+    """
+    from .topology import boundary_loops
+
+    n = V.shape[0]
+    loops = boundary_loops(F, n)
+    if not loops:
+        raise ParameterizationError("chart has no boundary")
+    hk = None if hole is None else set(np.asarray(hole).tolist())
+    lengths = [(-1.0 if hk is not None and set(L.vertices.tolist()) == hk else
+                float(np.linalg.norm(V[L.vertices] - V[np.roll(L.vertices, -1)], axis=1).sum())) for L in loops]
+    if max(lengths) < 0:
+        raise ParameterizationError("the hole is the chart's only boundary")
+    outer = loops[int(np.argmax(lengths))].vertices
+    caps, nc = [], n
+    for L in loops:  # one iteration per inner loop: a fan around a new centre vertex
+        if L.vertices is outer:
+            continue
+        v = L.vertices
+        caps.append(np.stack([np.roll(v, -1), v, np.full(v.size, nc)], 1))
+        nc += 1
+    Fc = np.vstack([F] + caps) if caps else F
+    seg = np.linalg.norm(V[outer] - V[np.roll(outer, -1)], axis=1)
+    t = 2 * np.pi * np.r_[0.0, np.cumsum(seg)[:-1]] / max(seg.sum(), 1e-300)
+    import scipy.sparse as sp
+    a = Fc.reshape(-1)
+    b = Fc[:, [1, 2, 0]].reshape(-1)
+    W = sp.csr_matrix((np.ones(a.size), (a, b)), shape=(nc, nc))
+    W = ((W + W.T) > 0).astype(np.float64)
+    L = sp.diags(np.asarray(W.sum(axis=1)).ravel()) - W
+    fixed = np.zeros(nc, dtype=bool)
+    fixed[outer] = True
+    free = np.nonzero(~fixed)[0]
+    UV = np.zeros((nc, 2))
+    UV[outer] = np.c_[np.cos(t), np.sin(t)]
+    from .linalg import factorize
+    rhs = -(L[free][:, outer] @ UV[outer])
+    UV[free] = factorize(L[free][:, free])(rhs)
+    UV = UV[:n]
+    if np.sum(signed_areas(UV, F)) < 0:
+        UV[:, 1] = -UV[:, 1]
+    return UV
+
+
 def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys) -> HoleFill:
-    """Fill one hole with the chart's LSCM; on failure, with a planar projection."""
+    """Fill one hole with the chart's LSCM; on failure with a planar projection of the
+    hole's ring, then with Tutte's embedding of the capped chart."""
     try:
         return _fill_in_uv(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind="lscm")
     except (TriangulationError, ParameterizationError) as exc:
@@ -304,7 +379,15 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys) -> 
         return _fill_in_uv(V, F, UVp, np.abs(signed_areas(UVp, F)), h, loop, attributes, opt, ids, keys,
                            kind="projection", region=near)
     except (TriangulationError, ParameterizationError) as exc:
-        raise TriangulationError(f"{first.message}; with a planar projection: {exc.message}") from None
+        second = exc
+    try:
+        UVt = tutte_disc_map(V, F, loop)
+        check_parameterization(UVt, F, what="Tutte embedding")
+        return _fill_in_uv(V, F, UVt, np.abs(signed_areas(UVt, F)), h, loop, attributes, opt, ids, keys,
+                           kind="tutte")
+    except (TriangulationError, ParameterizationError) as exc:
+        raise TriangulationError(f"{first.message}; with a planar projection: {second.message}; "
+                                 f"with a Tutte embedding: {exc.message}") from None
 
 
 def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *, kind: str,

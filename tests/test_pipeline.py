@@ -143,3 +143,22 @@ def test_step6_raises_the_minimum_angle_without_moving_the_surface(tmp_path):
     assert a1.min() > a0.min() and np.percentile(a1, 5) >= np.percentile(a0, 5)
     h = hausdorff(V0, F0, V1, F1, samples=4)
     assert h["hausdorff"] < 2e-3 * diag  # measured 0.11 %: the level of the mesh dependence
+
+
+def test_virtual_scan_holes_are_filled(tmp_path):
+    """A 3-view virtual scan of the kitten (self-occlusion holes, the paper's Figure 1
+    situation): rings around its large holes overlap in LSCM, and the Tutte fallback
+    fills them; the output is closed."""
+    import sys
+
+    from conftest import ROOT
+    sys.path.insert(0, str(ROOT / "scripts"))
+    shared("kitten_genus1.off")
+    import accuracy_cases as ac
+    from bench_accuracy import dde_fill
+
+    (case,) = ac.make_cases([], virtual=["kitten"])
+    V, F, new, _, err = dde_fill(case.V_holed, case.F_holed, case.holes)
+    assert err is None, err
+    assert is_edge_manifold(F) and boundary_loops(F, len(V)) == []
+    assert np.array_equal(V[: len(case.V_holed)], case.V_holed)

@@ -1,0 +1,275 @@
+#!/usr/bin/env python3
+"""Hole filling against ground truth, DDE beside the peer tools, on the same holes.
+
+    python scripts/bench_accuracy.py [--meshes NAME ...] [--radii R ...] [-k K]
+                                     [--virtual NAME ...] [--methods M ...] [--timeout S]
+
+Cases (``scripts/accuracy_cases.py``): geodesic discs cut into complete real meshes at
+2 %, 5 % and 10 % of the bounding-box diagonal, and multi-view virtual scans, each with
+its exact ground truth.  Every case is filled by DDE (the pipeline's own stages, with the
+default config, filling exactly the case's holes) and by every peer of
+``scripts/peers.py`` that imports here (``pip install .[bench]``), then measured by
+``scripts/accuracy_metrics.py``: RMS and Hausdorff distances from the ground truth to the
+fill and back (‰ of the diagonal), mean normal deviation, minimum angle of the new
+triangles, self-intersections, validity, and the time of the fill call.
+
+Writes ``benchmarks/accuracy.md`` (medians per mesh and radius, the targets next to the
+measured values, versions) and ``benchmarks/accuracy.json`` (every case and method).
+Nothing is tuned to flatter DDE: a method that fails or leaves a hole open is counted as
+such, and its distances are not in the medians.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+sys.path.insert(0, str(ROOT / "tests"))
+
+import accuracy_cases as ac  # noqa: E402
+import accuracy_metrics as am  # noqa: E402
+import peers  # noqa: E402
+
+
+_CONFIGS: dict = {}
+
+
+def _config(overrides: tuple):
+    """The composed pipeline config, once per set of overrides (composing takes ~0.6 s)."""
+    from conftest import compose
+
+    if overrides not in _CONFIGS:
+        _CONFIGS[overrides] = compose(["input=bench"] + list(overrides))
+    return _CONFIGS[overrides]
+
+
+def dde_fill(V, F, holes, overrides=()):
+    """Fill exactly ``holes`` with the pipeline's stages (default config).
+
+    Returns ``(V_out, F_out, new_face_mask, seconds, error)``; ``seconds`` is the time of
+    the charts, dde and merge stages (the fill itself, not loading or measuring).
+    """
+    from dde.errors import DDEError
+    from stages import charts, dde, holes as holes_stage, merge
+    from stages.state import MeshState
+
+    cfg = _config(tuple(overrides))
+    st = MeshState(path=Path("bench"), V=np.asarray(V, float), F=np.asarray(F, np.int64))
+    st = holes_stage.run(st, cfg.holes)
+    want = {tuple(np.sort(h)) for h in holes}
+    for L in st.loops:  # only the case's holes are filled; the rest are borders
+        L.kind = "hole" if tuple(np.sort(L.vertices)) in want else "border"
+    t0 = time.perf_counter()
+    try:
+        st = charts.run(st, cfg.charts)
+        st = dde.run(st, cfg)
+        st = merge.run(st, None)
+    except DDEError as exc:
+        return None, None, None, time.perf_counter() - t0, f"{type(exc).__name__}: {exc.message}"
+    dt = time.perf_counter() - t0
+    unfilled = [L.id for L in st.loops if L.kind == "hole" and not L.filled]
+    err = f"{len(unfilled)} of {len(want)} holes not filled" if unfilled else None
+    return st.V, st.F, st.new_faces, dt, err
+
+
+def run_method(name, case, timeout):
+    if name == "dde":
+        V, F, mask, sec, err = dde_fill(case.V_holed, case.F_holed, case.holes)
+        return V, F, mask, sec, err, ""
+    r = peers.fill(name, case.V_holed, case.F_holed, case.holes, timeout_s=timeout)
+    return r.V, r.F, None, r.seconds, r.error, r.notes
+
+
+def bench(cases, methods, timeout):
+    rows = []
+    for c in cases:  # one iteration per case
+        for m in methods:
+            V, F, mask, sec, err, notes = run_method(m, c, timeout)
+            rec = {"case": c.name, "mesh": c.mesh, "kind": c.kind, "radius_rel": c.radius_rel,
+                   "hole_edges": int(sum(len(h) for h in c.holes)), "holes": len(c.holes),
+                   "method": m, "error": err, "notes": notes, "seconds": sec}
+            if V is not None and F is not None:
+                try:
+                    rec.update(am.measure(c, V, F, new_face_mask=mask, seconds=sec))
+                except Exception as exc:  # a result the metrics cannot read is a failure
+                    rec["error"] = (err + "; " if err else "") + f"measure failed: {exc}"
+            rows.append(rec)
+            print(f"{c.name:28s} {m:20s} rms={rec.get('gt_to_fill_rms_permille', float('nan')):8.3f}‰ "
+                  f"valid={rec.get('valid')} t={sec:.3f}s {('ERROR ' + err) if err else ''}", flush=True)
+    return rows
+
+
+def _median(vals):
+    v = [x for x in vals if x is not None and np.isfinite(x)]
+    return float(np.median(v)) if v else None
+
+
+def summarize(rows, methods):
+    """Medians per (mesh, radius) and method, over the cases where the method succeeded."""
+    groups = {}
+    for r in rows:
+        key = (r["mesh"], r["kind"], r["radius_rel"])
+        groups.setdefault(key, {}).setdefault(r["method"], []).append(r)
+    out = []
+    for (mesh, kind, rad), by in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[0][2] or 0)):
+        row = {"mesh": mesh, "kind": kind, "radius_rel": rad, "methods": {}}
+        for m in methods:
+            rs = by.get(m, [])
+            ok = [r for r in rs if not r.get("error") and r.get("valid") is not None]
+            row["methods"][m] = {
+                "cases": len(rs), "ok": len(ok), "valid": sum(bool(r.get("valid")) for r in ok),
+                "gt_to_fill_rms": _median([r.get("gt_to_fill_rms_permille") for r in ok]),
+                "gt_to_fill_max": _median([r.get("gt_to_fill_max_permille") for r in ok]),
+                "fill_to_gt_rms": _median([r.get("fill_to_gt_rms_permille") for r in ok]),
+                "fill_to_gt_max": _median([r.get("fill_to_gt_max_permille") for r in ok]),
+                "normal_dev": _median([r.get("normal_deviation_mean_deg") for r in ok]),
+                "min_angle": _median([r.get("min_angle_deg") for r in ok]),
+                "self_intersections": int(sum(r.get("self_intersections") or 0 for r in ok)),
+                "seconds": _median([r.get("seconds") for r in rs]),
+            }
+        out.append(row)
+    return out
+
+
+def targets(summary, rows, methods):
+    """The issue's targets, each with its measured value."""
+    peers_ = [m for m in methods if m != "dde"]
+    out = []
+    for g in summary:  # accuracy: DDE's median RMS no worse than the best peer's, at 5 % and 10 %
+        if g["kind"] != "cut" or g["radius_rel"] not in (0.05, 0.10):
+            continue
+        d = g["methods"].get("dde", {}).get("gt_to_fill_rms")
+        best = min(((g["methods"][p]["gt_to_fill_rms"], p) for p in peers_
+                    if g["methods"].get(p, {}).get("gt_to_fill_rms") is not None), default=(None, None))
+        met = d is not None and best[0] is not None and d <= best[0]
+        out.append({"target": f"accuracy {g['mesh']} r={g['radius_rel']:.0%}: DDE median RMS <= best peer",
+                    "measured": f"DDE {d if d is None else round(d, 3)}‰, best peer {best[1]} "
+                                f"{best[0] if best[0] is None else round(best[0], 3)}‰", "met": bool(met)})
+    # speed: DDE within 2x of CGAL on holes of up to 1000 edges
+    for cg in ("cgal_c1", "cgal_c2"):
+        if cg not in methods:
+            continue
+        ratios = []
+        by_case = {}
+        for r in rows:
+            by_case.setdefault(r["case"], {})[r["method"]] = r
+        for cname, by in by_case.items():
+            if "dde" in by and cg in by and by[cg]["hole_edges"] <= 1000 and not by[cg].get("error") \
+                    and not by["dde"].get("error") and by[cg]["seconds"] > 0:
+                ratios.append(by["dde"]["seconds"] / by[cg]["seconds"])
+        med = _median(ratios)
+        out.append({"target": f"speed: DDE time / {cg} time <= 2 (holes up to 1000 edges, median over cases)",
+                    "measured": f"{med if med is None else round(med, 2)} over {len(ratios)} cases",
+                    "met": bool(med is not None and med <= 2.0)})
+    return out
+
+
+def fmt(x, nd=3):
+    return "–" if x is None else (f"{x:.{nd}f}" if abs(x) < 1000 else f"{x:.0f}")
+
+
+def markdown(summary, tg, methods, meta):
+    lines = ["# Hole filling against ground truth: DDE and its peers", "",
+             f"Produced by `{meta['command']}` on {meta['platform']} ({meta['cpus']} CPUs), {meta['date']}.", "",
+             "Distances in ‰ of the bounding-box diagonal, medians over the cases of each row where the "
+             "method returned a result (`ok`); `valid`: closed at the holes, edge-manifold, oriented, no old "
+             "vertex moved. GT→fill: from the removed ground-truth surface to the new faces; fill→GT: back.", ""]
+    lines += ["## Median RMS distance, ground truth → fill (‰)", "",
+              "| mesh | kind | radius | " + " | ".join(methods) + " |",
+              "|---|---|---|" + "---|" * len(methods)]
+    for g in summary:
+        vals = []
+        best = min((g["methods"][m]["gt_to_fill_rms"] for m in methods
+                    if g["methods"][m]["gt_to_fill_rms"] is not None), default=None)
+        for m in methods:
+            x = g["methods"][m]
+            s = fmt(x["gt_to_fill_rms"])
+            if x["gt_to_fill_rms"] is not None and x["gt_to_fill_rms"] == best:
+                s = f"**{s}**"
+            vals.append(f"{s} ({x['valid']}/{x['cases']})")
+        rad = "–" if g["radius_rel"] is None else f"{g['radius_rel']:.0%}"
+        lines.append(f"| {g['mesh']} | {g['kind']} | {rad} | " + " | ".join(vals) + " |")
+    lines += ["", "(in brackets: valid results / cases)", ""]
+    for title, key, nd in [("Median Hausdorff-type maximum, ground truth → fill (‰)", "gt_to_fill_max", 2),
+                           ("Median RMS, fill → ground truth (‰)", "fill_to_gt_rms", 3),
+                           ("Median mean normal deviation (degrees)", "normal_dev", 2),
+                           ("Median minimum angle of the new triangles (degrees)", "min_angle", 1),
+                           ("Median time of the fill call (seconds)", "seconds", 3)]:
+        lines += [f"## {title}", "", "| mesh | kind | radius | " + " | ".join(methods) + " |",
+                  "|---|---|---|" + "---|" * len(methods)]
+        for g in summary:
+            rad = "–" if g["radius_rel"] is None else f"{g['radius_rel']:.0%}"
+            lines.append(f"| {g['mesh']} | {g['kind']} | {rad} | "
+                         + " | ".join(fmt(g["methods"][m][key], nd) for m in methods) + " |")
+        lines.append("")
+    lines += ["## Self-intersections involving new faces (sum over cases)", "",
+              "| mesh | radius | " + " | ".join(methods) + " |", "|---|---|" + "---|" * len(methods)]
+    for g in summary:
+        rad = "–" if g["radius_rel"] is None else f"{g['radius_rel']:.0%}"
+        lines.append(f"| {g['mesh']} | {rad} | " + " | ".join(str(g["methods"][m]["self_intersections"])
+                                                            for m in methods) + " |")
+    lines += ["", "## Targets", "", "| target | measured | met |", "|---|---|---|"]
+    lines += [f"| {t['target']} | {t['measured']} | {'yes' if t['met'] else '**no**'} |" for t in tg]
+    lines += ["", "## Versions", "", "| package | version |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in meta["versions"].items()]
+    lines += ["", "## Peer settings", ""] + [f"- `{k}`: {v}" for k, v in peers.PEERS.items()]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap.add_argument("--meshes", nargs="*", default=None, help="cut meshes (default: all of accuracy_cases)")
+    ap.add_argument("--radii", nargs="+", type=float, default=list(ac.RADII))
+    ap.add_argument("-k", type=int, default=ac.K_SEEDS, help="seeds per mesh and radius")
+    ap.add_argument("--virtual", nargs="*", default=None, help="meshes to virtual-scan (default: accuracy_cases')")
+    ap.add_argument("--methods", nargs="+", default=None, help="dde and peers (default: dde + every available peer)")
+    ap.add_argument("--timeout", type=float, default=120.0, help="seconds per peer fill")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks"))
+    a = ap.parse_args(argv)
+    if not ac.bo.SHARED.exists():
+        print(f"{ac.bo.SHARED} is not available", file=sys.stderr)
+        return 2
+    avail = peers.available()
+    methods = a.methods or (["dde"] + [p for p, why in avail.items() if why is None])
+    for p, why in avail.items():
+        if why is not None:
+            print(f"peer {p} unavailable: {why}", file=sys.stderr)
+    names = a.meshes if a.meshes is not None else None
+    cases = ac.make_cases(names, radii=tuple(a.radii), k=a.k, virtual=a.virtual)
+    print(f"{len(cases)} cases, methods: {', '.join(methods)}", flush=True)
+    rows = bench(cases, methods, a.timeout)
+    summ = summarize(rows, methods)
+    tg = targets(summ, rows, methods)
+    import importlib.metadata as md
+    vers = {"python": sys.version.split()[0]}
+    for pkg in ("dde-pipeline", "numpy", "scipy", "open3d", "libigl", "triangle", "cholespy"):
+        try:
+            vers[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            vers[pkg] = None
+    vers.update({f"peer {k}": v for k, v in peers.versions().items()})
+    meta = {"command": "python scripts/bench_accuracy.py " + " ".join(sys.argv[1:] if argv is None else argv),
+            "platform": platform.platform(), "cpus": __import__("os").cpu_count(),
+            "date": time.strftime("%Y-%m-%d %H:%M"), "versions": vers}
+    md_text = markdown(summ, tg, methods, meta)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "accuracy.md").write_text(md_text)
+    (out / "accuracy.json").write_text(json.dumps({"meta": meta, "summary": summ, "targets": tg, "rows": rows},
+                                                  indent=1, default=float))
+    print()
+    print(md_text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
