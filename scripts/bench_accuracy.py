@@ -140,19 +140,46 @@ def summarize(rows, methods):
 
 
 def targets(summary, rows, methods):
-    """The issue's targets, each with its measured value."""
+    """The issue's targets, each with its measured value.
+
+    Accuracy is compared on paired cases: for each peer, the median RMS of DDE and of the
+    peer over the cases of the group where both gave a valid result; the best peer is the
+    one with the lowest such median.  A peer valid on fewer than half of the group's cases
+    is left out of "best" (and listed), so a peer cannot win by failing the hard holes.
+    """
     peers_ = [m for m in methods if m != "dde"]
+    by = {}
+    for r in rows:
+        by.setdefault((r["mesh"], r["kind"], r["radius_rel"]), {}).setdefault(r["case"], {})[r["method"]] = r
     out = []
-    for g in summary:  # accuracy: DDE's median RMS no worse than the best peer's, at 5 % and 10 %
-        if g["kind"] != "cut" or g["radius_rel"] not in (0.05, 0.10):
+    ok = lambda r: r is not None and not r.get("error") and bool(r.get("valid"))
+    for (mesh, kind, rad), cases in sorted(by.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[0][2] or 0)):
+        if kind != "cut" or rad not in (0.05, 0.10):
             continue
-        d = g["methods"].get("dde", {}).get("gt_to_fill_rms")
-        best = min(((g["methods"][p]["gt_to_fill_rms"], p) for p in peers_
-                    if g["methods"].get(p, {}).get("gt_to_fill_rms") is not None), default=(None, None))
-        met = d is not None and best[0] is not None and d <= best[0]
-        out.append({"target": f"accuracy {g['mesh']} r={g['radius_rel']:.0%}: DDE median RMS <= best peer",
-                    "measured": f"DDE {d if d is None else round(d, 3)}‰, best peer {best[1]} "
-                                f"{best[0] if best[0] is None else round(best[0], 3)}‰", "met": bool(met)})
+        best, skipped = None, []
+        for p in peers_:
+            pairs = [(c["dde"]["gt_to_fill_rms_permille"], c[p]["gt_to_fill_rms_permille"])
+                     for c in cases.values() if ok(c.get("dde")) and ok(c.get(p))]
+            valid_p = sum(ok(c.get(p)) for c in cases.values())
+            if valid_p * 2 < len(cases):
+                skipped.append(f"{p} ({valid_p}/{len(cases)} valid)")
+                continue
+            if not pairs:
+                continue
+            d, q = float(np.median([x for x, _ in pairs])), float(np.median([y for _, y in pairs]))
+            if best is None or q < best[2]:
+                best = (p, d, q, len(pairs))
+        dde_valid = sum(ok(c.get("dde")) for c in cases.values())
+        if best is None:
+            out.append({"target": f"accuracy {mesh} r={rad:.0%}: DDE median RMS <= best peer",
+                        "measured": f"no paired valid case (DDE valid on {dde_valid}/{len(cases)})", "met": False})
+            continue
+        p, d, q, n = best
+        note = f"; not ranked: {', '.join(skipped)}" if skipped else ""
+        out.append({"target": f"accuracy {mesh} r={rad:.0%}: DDE median RMS <= best peer",
+                    "measured": f"DDE {d:.3f}‰ vs {p} {q:.3f}‰ on {n} paired cases "
+                                f"(DDE valid {dde_valid}/{len(cases)}){note}",
+                    "met": bool(d <= q and dde_valid == len(cases))})
     # speed: DDE within 2x of CGAL on holes of up to 1000 edges
     for cg in ("cgal_c1", "cgal_c2"):
         if cg not in methods:
@@ -234,7 +261,15 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", nargs="+", default=None, help="dde and peers (default: dde + every available peer)")
     ap.add_argument("--timeout", type=float, default=120.0, help="seconds per peer fill")
     ap.add_argument("--out", default=str(ROOT / "benchmarks"))
+    ap.add_argument("--report-only", action="store_true", help="rewrite accuracy.md from accuracy.json")
     a = ap.parse_args(argv)
+    if a.report_only:
+        d = json.loads((Path(a.out) / "accuracy.json").read_text())
+        methods = list(d["summary"][0]["methods"]) if d["summary"] else []
+        tg = targets(d["summary"], d["rows"], methods)
+        (Path(a.out) / "accuracy.md").write_text(markdown(d["summary"], tg, methods, d["meta"]))
+        print(markdown(d["summary"], tg, methods, d["meta"]))
+        return 0
     if not ac.bo.SHARED.exists():
         print(f"{ac.bo.SHARED} is not available", file=sys.stderr)
         return 2
