@@ -191,6 +191,7 @@ def merge_edge_keys(keys: np.ndarray, new: np.ndarray) -> np.ndarray:
     return np.insert(keys, pos[~present], new[~present])
 
 
+
 def new_chord_keys(faces: np.ndarray, n: int, ids: np.ndarray) -> np.ndarray:
     """:func:`edge_keys` of the edges of new ``faces`` that join two old vertices
     (ids below ``n``), in the numbering ``ids``."""

@@ -16,7 +16,7 @@ from collections import deque
 import numpy as np
 
 from dde.errors import DDEError
-from dde.fill import FillOptions, HoleFill, edge_keys, fill_holes_in_chart, new_chord_keys
+from dde.fill import FillOptions, HoleFill, edge_keys, fill_holes_in_chart, merge_edge_keys, new_chord_keys
 from dde.optimize import Convergence
 from .charts import per_hole_charts, ring_widths
 from .state import MeshState
@@ -63,7 +63,7 @@ def run(state: MeshState, cfg) -> MeshState:
         for hid, r in zip(chart.holes, results):
             if isinstance(r, HoleFill):
                 state.fills.append((chart, hid, r))
-                keys = np.union1d(keys, new_chord_keys(r.faces, chart.vertices.size, chart.vertices))
+                keys = merge_edge_keys(keys, new_chord_keys(r.faces, chart.vertices.size, chart.vertices))
                 state.loops[hid].chart = chart.id
                 reasons.pop(hid, None)
             else:
