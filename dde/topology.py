@@ -319,14 +319,20 @@ def ring_faces(F: np.ndarray, n_vertices: int, seeds: np.ndarray, rings: int,
     Ring 1 is every face that uses a seed vertex; ring k+1 adds every face that uses
     a vertex of ring k.  Returns a boolean ``(m,)`` mask.
     """
-    VF = vertex_face_incidence(F, n_vertices) if VF is None else VF
-    vmask = np.zeros(n_vertices, dtype=bool)
-    vmask[np.asarray(seeds, dtype=np.int64)] = True
+    VF = vertex_face_incidence(F, n_vertices) if VF is None else VF.tocsr()
+    # Only the CSR rows of the current ring's vertices are read (a face is in the next
+    # ring iff one of its vertices is), so the cost is that of the rings, not of the
+    # whole mesh; same mask as ``(VF.T @ vmask) > 0``.
+    vidx = np.unique(np.asarray(seeds, dtype=np.int64))
     fmask = np.zeros(F.shape[0], dtype=bool)
-    for _ in range(max(int(rings), 0)):
-        fmask = (VF.T @ vmask.astype(np.float64)) > 0
-        vmask = np.zeros(n_vertices, dtype=bool)
-        vmask[F[fmask].reshape(-1)] = True
+    for r in range(max(int(rings), 0)):
+        starts, ends = VF.indptr[vidx], VF.indptr[vidx + 1]
+        cnt = ends - starts
+        pos = np.repeat(ends - np.cumsum(cnt), cnt) + np.arange(int(cnt.sum()))
+        fmask = np.zeros(F.shape[0], dtype=bool)
+        fmask[VF.indices[pos[VF.data[pos] != 0]]] = True
+        if r + 1 < rings:
+            vidx = np.unique(F[fmask].reshape(-1))
     return fmask
 
 

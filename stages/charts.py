@@ -51,15 +51,14 @@ def extract_chart(state: MeshState, face_mask: np.ndarray, hole_ids: list[int]):
     if chi != 2 - len(loops):
         return None, f"chart is not a disc with holes (genus {(2 - len(loops) - chi) / 2:g})"
     # local half-edge of each hole: global face -> local face
-    gl = np.full(state.F.shape[0], -1, dtype=np.int64)
-    gl[faces] = np.arange(faces.size)
     he_to_loop = np.full(3 * F2.shape[0], -1, dtype=np.int64)
     for li, L in enumerate(loops):  # one iteration per loop
         he_to_loop[L.halfedges] = li
     hole_loops = []
     for hid in hole_ids:
         h = int(state.loops[hid].halfedges[0])
-        lf = gl[h // 3]
+        p = int(np.searchsorted(faces, h // 3))  # faces is sorted (np.nonzero)
+        lf = p if p < faces.size and faces[p] == h // 3 else -1
         li = he_to_loop[3 * lf + h % 3] if lf >= 0 else -1
         if li < 0:
             return None, f"hole {hid} is not on the chart's boundary"
@@ -98,15 +97,20 @@ def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], ne
     for w in widths:  # a handful of widths
         if not todo:
             break
-        masks = np.stack([ring_faces(state.F, n, state.loops[h].vertices, w, VF)
-                          & (state.face_component == state.loops[h].component) for h in todo])
-        M = sp.csr_matrix(masks.astype(np.float64))
+        # each hole's ring as face ids: a dense (holes x faces) float matrix would take
+        # 8 bytes x holes x faces (1.6 GB for 100 holes in a 1M-vertex scan)
+        rings = [np.nonzero(ring_faces(state.F, n, state.loops[h].vertices, w, VF)
+                            & (state.face_component == state.loops[h].component))[0] for h in todo]
+        rows = np.repeat(np.arange(len(todo)), [r.size for r in rings])
+        cols = np.concatenate(rings)
+        M = sp.csr_matrix((np.ones(cols.size), (rows, cols)), shape=(len(todo), state.F.shape[0]))
         overlap = (M @ M.T).tocsr()
         ng, glab = connected_components(overlap, directed=False)
         nxt = []
         for g in range(ng):  # one iteration per group of holes
             members = [todo[i] for i in np.nonzero(glab == g)[0]]
-            mask = masks[glab == g].any(axis=0)
+            mask = np.zeros(state.F.shape[0], dtype=bool)
+            mask[np.concatenate([rings[i] for i in np.nonzero(glab == g)[0]])] = True
             got, reason = extract_chart(state, mask, members)
             if got is None:
                 nxt += members

@@ -23,17 +23,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from dde.topology import boundary_loops, face_components, ring_faces
+from dde.topology import boundary_loops, face_components, ring_faces, vertex_face_incidence, vertex_face_incidence
 from .state import Loop, MeshState
 
 
-def loop_alignment(V: np.ndarray, F: np.ndarray, loop: np.ndarray, rings: int = 2) -> float:
+def loop_alignment(V: np.ndarray, F: np.ndarray, loop: np.ndarray, rings: int = 2, VF=None) -> float:
     """Area-weighted mean ``|n_face · n_loop|`` over the faces within ``rings`` of a loop,
     ``n_loop`` the normal of the loop's least-squares plane: near 1 for a hole in a
     surface, near 0 at the open end of a tube."""
     P = V[loop]
     _, _, Wt = np.linalg.svd(P - P.mean(axis=0), full_matrices=False)
-    q = V[F[ring_faces(F, V.shape[0], loop, rings)]]
+    q = V[F[ring_faces(F, V.shape[0], loop, rings, VF)]]
     fn = np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0])
     a = np.linalg.norm(fn, axis=1)
     if a.sum() <= 0:
@@ -58,13 +58,14 @@ def classify(state: MeshState, cfg) -> list[Loop]:
     if cfg.fill_all:
         return loops
     tube = float(cfg.get("tube_end_max_alignment", 0.0) or 0.0)
+    VF = vertex_face_incidence(F, n) if tube > 0 else None  # built once, not once per loop
     for L in loops:
         if cfg.max_hole_edges is not None and L.edges > cfg.max_hole_edges:
             L.kind, L.reason = "border", f"more than max_hole_edges={cfg.max_hole_edges} edges"
         elif cfg.max_hole_perimeter_rel_diag is not None and L.perimeter > cfg.max_hole_perimeter_rel_diag * diag:
             L.kind, L.reason = "border", (f"perimeter {L.perimeter / diag:.3g} × diagonal exceeds "
                                           f"max_hole_perimeter_rel_diag={cfg.max_hole_perimeter_rel_diag}")
-        elif tube > 0 and (al := loop_alignment(V, F, L.vertices)) < tube:
+        elif tube > 0 and (al := loop_alignment(V, F, L.vertices, VF=VF)) < tube:
             L.kind, L.reason = "border", (f"open end of a tube: alignment {al:.2f} of the surrounding "
                                           f"faces with the loop's normal < tube_end_max_alignment={tube}")
     mode = str(cfg.longest_loop_is_border).lower()

@@ -34,12 +34,13 @@ def run(state: MeshState, cfg) -> MeshState:
     if state.colors is not None:
         state.colors = np.vstack([state.colors] + Cs)
     if state.normals is not None:
-        N = vertex_normals(V, F)
+        Nv = vertex_normals(V, F)
+        N = Nv.copy()
         N[:n0] = state.normals
         # the normals of the filled holes' rims change with their new fans
         rim = np.unique(np.concatenate([state.loops[h].vertices for _, h, _ in state.fills])) \
             if state.fills else np.zeros(0, np.int64)
-        N[rim] = vertex_normals(V, F)[rim]
+        N[rim] = Nv[rim]
         state.normals = N
     ec = edge_face_counts(F)
     if ec["non_manifold_edges"] or ec["misoriented_edges"]:
