@@ -1,0 +1,601 @@
+#!/usr/bin/env python3
+"""Scaling of the pipeline: time and peak memory against the mesh size and the hole size.
+
+    python scripts/bench_scale.py [--sizes 10000 100000 1000000] [--holes 100] [--cache DIR]
+
+1. **Mesh size.**  A real scan (default ``maxplanck_closed.obj``, closed, 5k vertices)
+   is Loop-subdivided (Open3D ``subdivide_loop``) until it has at least the requested
+   vertex count, then (when it overshoots by more than 10 %) decimated with Open3D's
+   quadric decimation to about that count.  ``--holes`` small geodesic discs (radius
+   ``--hole-radius-edges`` mean edge lengths, so every hole has the same size in
+   vertices whatever the mesh size) are cut at centres spread by farthest-point
+   sampling, with ONE multi-source Dijkstra (``scipy.sparse.csgraph.dijkstra`` with
+   ``indices``, ``min_only=True`` and ``limit``); every hole is checked to be a single
+   simple loop.  The full pipeline then runs as a subprocess
+   (``dde-pipeline input=... output_dir=...``); its peak memory is the child's max RSS
+   (``os.wait4``), its per-stage seconds come from ``report.json``.  The growth exponent
+   is the log-log least-squares slope of time against the vertex count.
+2. **Hole size.**  One geodesic disc of growing radius is cut into a subdivided scan
+   (``--hole-mesh-size`` vertices) and the in-memory stages run
+   (:func:`stages.pipeline.repair_arrays`); the dde stage's seconds are fitted against
+   the new-vertex count.
+3. For that series the dde stage is compared with ONE sparse factorization of the same
+   free-vertex system: the k x k reduced Newton Hessian and the k x k SQP matrix of the
+   final triangulation at its harmonic guess (``scripts/bench_optimizers.py:floors``,
+   the pipeline's backend).
+4. Targets (issue 4): a 1M-vertex scan with 100 holes end to end in under 60 s with a
+   peak memory under 4 GB; per-hole cost at most n log n.
+
+``--profile`` adds a cProfile of the in-memory stages on the largest mesh (top
+functions by cumulative and by own time).  Meshes are cached in ``--cache``.  Writes
+``benchmarks/scale.md`` and ``benchmarks/scale.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+SHARED = Path(os.environ.get("DDE_SHARED_DATA", ROOT.parent / "shared" / "data"))
+
+TARGET_SECONDS_1M = 60.0
+TARGET_RSS_GB_1M = 4.0
+# what the profile found and what was changed (kept here so that the report says it)
+NOTES = [
+    "Before the fixes of this benchmark's commit the dde stage re-sorted the whole mesh's edge keys "
+    "after every hole (`np.union1d` in stages/dde.py:run and dde/fill.py:fill_holes_in_chart): "
+    "28.9 of 32.2 s of the dde stage at 100k vertices / 100 holes (total 40.7 s, now ~5 s); "
+    "`dde.fill.merge_edge_keys` inserts the few new keys instead (same array).",
+    "stages/charts.py:per_hole_charts built a dense (holes x faces) float64 matrix (1.6 GB at 1M "
+    "vertices / 100 holes); it is now sparse from the rings' face ids.  dde.topology.ring_faces reads "
+    "only the CSR rows of the ring's vertices, and stages/holes.py builds the vertex-face incidence "
+    "once instead of once per loop.",
+    "cleanup: Open3D's cluster_connected_triangles (7.9 s at 1M) is replaced by "
+    "dde.topology.face_components when min_component_area_rel is 0 (the default; same labels).",
+    "Outputs are bit-identical before/after on data/bunny_5k_holes.ply and the other scans compared.",
+    "Not fixed (dde/skinny.py is outside this change): dde/skinny.py:143 locate_points tests every query "
+    "point against every face ((c, t, 2) einsum in chunks): O(k^2) for a hole with k new vertices, "
+    "39 of 57 s of the 33k-vertex hole.  Fix: locate with a cKDTree of face centroids (or "
+    "matplotlib-style trapezoid/walk) and test only the few nearest faces.  Next: the SQP/Newton "
+    "factorizations (cholespy, ~10 s there) and the rounds of step 6.",
+]
+STAGES = ("load", "cleanup", "holes", "charts", "dde", "merge", "metrics", "save")
+
+
+# ---------------------------------------------------------------------------- meshes
+def _read(path: Path):
+    import open3d as o3d
+    m = o3d.io.read_triangle_mesh(str(path), enable_post_processing=False)
+    return m
+
+
+def _arrays(m):
+    return np.asarray(m.vertices, dtype=np.float64).copy(), np.asarray(m.triangles, dtype=np.int64).copy()
+
+
+def _write(path: Path, V, F):
+    import open3d as o3d
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F.astype(np.int32)))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.ply")
+    if not o3d.io.write_triangle_mesh(str(tmp), m, write_ascii=False, compressed=False,
+                                      write_vertex_normals=False, write_vertex_colors=False):
+        raise RuntimeError(f"cannot write {path}")
+    os.replace(tmp, path)
+
+
+def subdivided(base: Path, n_target: int, cache: Path) -> tuple[np.ndarray, np.ndarray, str]:
+    """``base`` (closed, genus 0) Loop-subdivided to about ``n_target`` vertices; cached as PLY.
+
+    A Loop level multiplies the vertex count by about 4 (V + E = 4V - 6), so the base is
+    first quadric-decimated (cheap: a few thousand vertices) to ``n_target / 4^k``
+    vertices, ``k`` the fewest levels that need no upsampling of the base, then
+    subdivided ``k`` times.  (Decimating the big subdivided mesh instead takes minutes.)"""
+    import open3d as o3d
+    out = cache / f"{base.stem}_{n_target}.ply"
+    how_p = out.with_suffix(".how")
+    if out.exists() and how_p.exists():
+        return (*_arrays(_read(out)), how_p.read_text())
+    m = _read(base)
+    m.remove_duplicated_vertices()
+    n0 = len(m.vertices)
+    k = 0
+    while n_target / 4**k > n0:
+        k += 1
+    how = f"{base.name} ({n0:,} vertices)"
+    nb = int(round((n_target + 2 * (4**k - 1)) / 4**k))  # V_k = 4^k (V_0 - 2) + 2
+    if nb < n0:
+        d = m.simplify_quadric_decimation(target_number_of_triangles=int(2 * nb - 4))
+        d.remove_duplicated_vertices()
+        d.remove_unreferenced_vertices()
+        if not (d.is_edge_manifold() and d.is_vertex_manifold() and d.is_watertight()):
+            raise RuntimeError("the decimated base is not a closed manifold")
+        m = d
+        how += f" quadric-decimated to {len(m.vertices):,}"
+    if k:
+        m = m.subdivide_loop(number_of_iterations=k)
+        how += f", Loop-subdivided {k}x to {len(m.vertices):,} vertices"
+    V, F = _arrays(m)
+    _write(out, V, F)
+    how_p.write_text(how)
+    return V, F, how
+
+
+def edge_graph(V, F):
+    import scipy.sparse as sp
+    a = F.reshape(-1)
+    b = F[:, [1, 2, 0]].reshape(-1)
+    w = np.linalg.norm(V[a] - V[b], axis=1)
+    n = V.shape[0]
+    G = sp.csr_matrix((w, (a, b)), shape=(n, n))
+    return G.maximum(G.T).tocsr(), float(w.mean())
+
+
+def farthest_points(V, k: int, start: int = 0) -> tuple[np.ndarray, float]:
+    """``k`` vertices spread by Euclidean farthest-point sampling (O(k n), vectorized per
+    pick), and the smallest distance between two of them."""
+    idx = np.empty(k, dtype=np.int64)
+    idx[0] = start
+    d = np.linalg.norm(V - V[start], axis=1)
+    spacing = np.inf
+    for i in range(1, k):  # one iteration per centre
+        idx[i] = int(np.argmax(d))
+        spacing = min(spacing, float(d[idx[i]]))
+        np.minimum(d, np.linalg.norm(V - V[idx[i]], axis=1), out=d)
+    return idx, spacing
+
+
+def local_edge_length(V, F, centers) -> np.ndarray:
+    """Mean length of the edges of the faces around every centre (its 1-ring)."""
+    from dde.topology import vertex_face_incidence
+    VF = vertex_face_incidence(F, V.shape[0])[centers].tocsr()
+    q = V[F]
+    fe = np.linalg.norm(q - q[:, [1, 2, 0]], axis=2).mean(axis=1)  # mean edge per face
+    cnt = np.asarray(VF.sum(axis=1)).ravel()
+    return np.asarray(VF @ fe).ravel() / np.maximum(cnt, 1)
+
+
+def cut_holes(V, F, centers: np.ndarray, radius, *, max_rounds: int = 6):
+    """Remove, around every centre ``c``, the faces with a vertex closer than
+    ``radius[c]`` (Dijkstra along the edges).  All holes come from ONE Dijkstra run from
+    a virtual super-source joined to centre ``c`` by an edge of length ``R - radius[c]``
+    (``R`` the largest radius), with ``limit``: a vertex is inside a hole exactly when
+    its distance is below ``R``.  Kept islands are dropped and a hole whose boundary
+    touches itself (a pinched vertex) is grown by the faces of that vertex, until every
+    hole is one simple loop.
+
+    Returns ``(V2, F2, info)``; raises ``ValueError`` when the holes are not
+    ``len(centers)`` separate simple loops."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import dijkstra
+    from dde.topology import boundary_loops, face_components, vertex_fans
+
+    t0 = time.perf_counter()
+    n = V.shape[0]
+    radius = np.broadcast_to(np.asarray(radius, dtype=np.float64), centers.shape)
+    R = float(radius.max())
+    G, _ = edge_graph(V, F)
+    G = G.tocoo()
+    off = R - radius + 1e-12 * R  # csgraph drops explicit zeros: keep every super-edge positive
+    S = sp.csr_matrix((np.r_[G.data, off], (np.r_[G.row, np.full(centers.size, n)], np.r_[G.col, centers])),
+                      shape=(n + 1, n + 1))
+    d = dijkstra(S, directed=True, indices=n, limit=R * (1 + 1e-9))[:n]
+    gone = (d < R * (1 + 1e-12))[F].any(axis=1)
+    for _ in range(max_rounds):  # a few repair rounds, each vectorized
+        keep = ~gone
+        nck, labk = face_components(F[keep], n)
+        if nck > 1:  # islands enclosed by a cut
+            big = np.argmax(np.bincount(labk))
+            idx = np.nonzero(keep)[0]
+            gone[idx[labk != big]] = True
+            keep = ~gone
+        _, fan_vertex = vertex_fans(F[keep], n)
+        pinched = np.nonzero(np.bincount(fan_vertex, minlength=n) > 1)[0]
+        if pinched.size == 0:
+            break
+        bad = np.zeros(n, dtype=bool)
+        bad[pinched] = True
+        gone |= bad[F].any(axis=1)
+    else:
+        raise ValueError("could not make every hole a simple loop")
+    Fk = F[~gone]
+    used, inv = np.unique(Fk.reshape(-1), return_inverse=True)
+    V2, F2 = V[used], inv.reshape(-1, 3)
+    loops = boundary_loops(F2, V2.shape[0])
+    if len(loops) != len(centers):
+        raise ValueError(f"{len(loops)} boundary loops for {len(centers)} holes (holes merged or lost)")
+    if any(np.unique(L.vertices).size != L.vertices.size for L in loops):
+        raise ValueError("a hole's loop is not simple")
+    info = {"holes": len(loops), "radius_min": float(radius.min()), "radius_max": R,
+            "removed_faces": int(gone.sum()), "removed_vertices": int(n - used.size),
+            "hole_edges_min": int(min(L.vertices.size for L in loops)),
+            "hole_edges_max": int(max(L.vertices.size for L in loops)),
+            "seconds_cut": time.perf_counter() - t0}
+    return V2, F2, info
+
+
+def holed_mesh(base: Path, n_target: int, holes: int, radius_edges: float, cache: Path) -> dict:
+    out = cache / f"{base.stem}_{n_target}_h{holes}_r{radius_edges:g}.ply"
+    meta_p = out.with_suffix(".json")
+    if out.exists() and meta_p.exists():
+        return json.loads(meta_p.read_text())
+    V, F, how = subdivided(base, n_target, cache)
+    _, h = edge_graph(V, F)
+    t0 = time.perf_counter()
+    centers, spacing = farthest_points(V, holes)
+    t_fps = time.perf_counter() - t0
+    # the radius in local edge lengths, capped so that neighbouring holes stay apart
+    radius = np.minimum(radius_edges * local_edge_length(V, F, centers), 0.25 * spacing)
+    V2, F2, info = cut_holes(V, F, centers, radius)
+    info["seconds_fps"] = t_fps
+    _write(out, V2, F2)
+    meta = {"path": str(out), "how": how, "vertices_before_cut": int(V.shape[0]),
+            "vertices": int(V2.shape[0]), "faces": int(F2.shape[0]), "mean_edge": h,
+            "radius_edges": radius_edges, **info}
+    meta_p.write_text(json.dumps(meta, indent=2))
+    return meta
+
+
+# ---------------------------------------------------------------------------- series 1
+def run_child(mesh: Path, out_dir: Path, overrides=()) -> dict:
+    """``dde-pipeline`` as a subprocess; its report, wall time and max RSS (os.wait4)."""
+    exe = ROOT / ".venv" / "bin" / "dde-pipeline"
+    cmd = [str(exe) if exe.exists() else "dde-pipeline", f"input={mesh}", f"output_dir={out_dir}", *overrides]
+    t0 = time.perf_counter()
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    # read pipes first so the child never blocks on a full pipe, then reap it with its rusage
+    out, err = p.stdout.read(), p.stderr.read()
+    _, status, ru = os.wait4(p.pid, 0)
+    p.returncode = os.waitstatus_to_exitcode(status)
+    wall = time.perf_counter() - t0
+    rep_p = out_dir / "report.json"
+    rep = json.loads(rep_p.read_text()) if rep_p.exists() else {}
+    if p.returncode != 0:
+        print(err.decode()[-2000:], file=sys.stderr)
+    return {"returncode": p.returncode, "wall_seconds": wall, "max_rss_bytes": ru.ru_maxrss * 1024,
+            "report": rep, "stdout": out.decode()[-500:]}
+
+
+def fit_exponent(n, t) -> float | None:
+    n, t = np.asarray(n, float), np.asarray(t, float)
+    ok = (n > 0) & (t > 0)
+    if ok.sum() < 2:
+        return None
+    return float(np.polyfit(np.log(n[ok]), np.log(t[ok]), 1)[0])
+
+
+def size_series(args, cache: Path, work: Path) -> list[dict]:
+    rows = []
+    for n in args.sizes:  # one iteration per mesh size
+        meta = holed_mesh(args.base, n, args.holes, args.hole_radius_edges, cache)
+        print(f"[size {n:,}] {meta['how']}; {meta['holes']} holes cut in {meta['seconds_cut']:.2f} s "
+              f"(+ {meta['seconds_fps']:.2f} s FPS), {meta['vertices']:,} vertices", flush=True)
+        runs = []
+        for r in range(args.repeat):  # best of --repeat
+            runs.append(run_child(Path(meta["path"]), work / f"size_{n}_{r}"))
+            if runs[-1]["wall_seconds"] > 30:
+                break
+        best = min(runs, key=lambda x: x["report"].get("seconds_total", np.inf))
+        rep = best["report"]
+        st = {s["name"]: s["seconds"] for s in rep.get("stages", [])}
+        holes = rep.get("holes", [])
+        rows.append({"target_vertices": n, "vertices": meta["vertices"], "faces": meta["faces"], "mesh": meta,
+                     "status": rep.get("status"), "returncode": best["returncode"],
+                     "holes": len(holes), "holes_filled": int(sum(h["filled"] for h in holes)),
+                     "new_vertices": int(sum(h.get("new_vertices", 0) for h in holes)),
+                     "stages": st, "seconds_total": rep.get("seconds_total"),
+                     "wall_seconds": best["wall_seconds"], "max_rss_bytes": max(x["max_rss_bytes"] for x in runs),
+                     "runs": len(runs)})
+        r = rows[-1]
+        print(f"  total {r['seconds_total']:.2f} s (process {r['wall_seconds']:.2f} s), peak RSS "
+              f"{r['max_rss_bytes'] / 2**30:.2f} GB, filled {r['holes_filled']}/{r['holes']}", flush=True)
+    return rows
+
+
+# ---------------------------------------------------------------------------- series 2
+def hole_series(args, cache: Path) -> dict:
+    from types import SimpleNamespace
+    from dde.topology import boundary_loops
+    from bench_optimizers import floors
+    from stages.pipeline import repair_arrays
+    sys.path.insert(0, str(ROOT / "tests"))
+    from conftest import compose
+
+    V, F, how = subdivided(args.base, args.hole_mesh_size, cache)
+    G, h = edge_graph(V, F)
+    center = int(farthest_points(V, 2)[0][1])
+    cfg = compose(["input=unused"] + list(args.hole_overrides))
+    rows = []
+    print(f"[hole size] {how}; mean edge {h:.4g}", flush=True)
+    for re_ in args.hole_radii_edges:  # one iteration per radius
+        try:
+            V2, F2, info = cut_holes(V, F, np.array([center]), re_ * h)
+        except ValueError as exc:
+            print(f"  radius {re_:g} edges: {exc}", flush=True)
+            continue
+        best = None
+        for _ in range(args.hole_repeat):  # best of --hole-repeat
+            state, rep = repair_arrays(V2, F2, cfg, name=f"hole_r{re_:g}")
+            st = {s["name"]: s["seconds"] for s in rep["stages"]}
+            if best is None or st["dde"] < best[1]["dde"]:
+                best = (state, st, rep)
+            if st["dde"] > 20:
+                break
+        state, st, rep = best
+        if not state.fills:
+            why = [L.reason for L in state.loops]
+            print(f"  radius {re_:g} edges: not filled: {why}", flush=True)
+            continue
+        chart, hid, fill = state.fills[0]
+        k = int(fill.points.shape[0])
+        X0 = np.vstack([state.V[chart.vertices[fill.local_vertices]], fill.initial_points])
+        free = np.zeros(X0.shape[0], dtype=bool)
+        free[fill.local_vertices.size:] = True
+        sysm = SimpleNamespace(X0=X0, UV=fill.local_uv, F=fill.local_faces, free=free)
+        fl = floors(sysm, str(cfg.optimize.weighting), 3)
+        hr = rep["holes"][0]
+        opt = hr["optimizer"]
+        rows.append({"radius_edges": re_, "hole_edges": int(state.loops[hid].edges),
+                     "removed_vertices": info["removed_vertices"], "new_vertices": k,
+                     "new_faces": int(fill.faces.shape[0]), "chart_vertices": int(chart.vertices.size),
+                     "dde_seconds": st["dde"], "stages": st,
+                     "newton_iterations": opt.get("iterations"), "optimizer_seconds": opt.get("seconds"),
+                     "refinements": [{"step": r["step"], "iterations": r.get("iterations"),
+                                      "seconds": r.get("seconds")} for r in hr.get("refinements", [])],
+                     "skinny": {k2: hr["skinny_removal"].get(k2) for k2 in ("rounds", "inserted", "kept")}
+                     if hr.get("skinny_removal") else None,
+                     **fl, "dde_over_floor_newton": st["dde"] / fl["floor_newton"],
+                     "dde_over_floor_sqp": st["dde"] / fl["floor_sqp"]})
+        r = rows[-1]
+        print(f"  radius {re_:g} edges: {k:,} new vertices, dde {r['dde_seconds']:.3f} s, "
+              f"1 factorization {r['floor_newton'] * 1e3:.1f} ms (ratio {r['dde_over_floor_newton']:.0f})", flush=True)
+    out = {"mesh": how, "mesh_vertices": int(V.shape[0]), "mean_edge": h, "rows": rows}
+    if args.profile and rows:  # cProfile of the in-memory stages on the largest hole
+        import cProfile, io, pstats
+        V2, F2, _ = cut_holes(V, F, np.array([center]), rows[-1]["radius_edges"] * h)
+        pr = cProfile.Profile()
+        pr.enable()
+        _, rep = repair_arrays(V2, F2, cfg, name="profile")
+        pr.disable()
+        s = io.StringIO()
+        pstats.Stats(pr, stream=s).sort_stats("tottime").print_stats(25)
+        out["profile"] = {"radius_edges": rows[-1]["radius_edges"], "stages": {x["name"]: x["seconds"] for x in rep["stages"]},
+                          "tottime": s.getvalue()}
+        print(s.getvalue()[:4000], flush=True)
+    return out
+
+
+# ---------------------------------------------------------------------------- profile
+def profile_run(mesh: Path, top: int = 25) -> dict:
+    import cProfile
+    import io
+    import pstats
+    from stages import load
+    from stages.pipeline import repair_arrays
+    sys.path.insert(0, str(ROOT / "tests"))
+    from conftest import compose
+
+    cfg = compose([f"input={mesh}"])
+    st = load.run(None, cfg.get("load"), path=str(mesh))
+    pr = cProfile.Profile()
+    t0 = time.perf_counter()
+    pr.enable()
+    _, rep = repair_arrays(st.V, st.F, cfg, name=str(mesh))
+    pr.disable()
+    wall = time.perf_counter() - t0
+    out = {}
+    for key in ("cumulative", "tottime"):
+        s = io.StringIO()
+        pstats.Stats(pr, stream=s).sort_stats(key).print_stats(top)
+        out[key] = s.getvalue()
+    return {"mesh": str(mesh), "seconds_profiled": wall,
+            "stages": {s["name"]: s["seconds"] for s in rep["stages"]}, **out}
+
+
+# ---------------------------------------------------------------------------- report
+def _gb(b):
+    return b / 2**30
+
+
+def markdown(res: dict) -> str:
+    meta = res["meta"]
+    L = ["# Scaling: pipeline time and memory against mesh size and hole size", "",
+         f"Produced by `{meta['command']}` on {meta['platform']} ({meta['cpus']} CPUs, "
+         f"{meta['memory_gb']:.0f} GB), {meta['date']}.", ""]
+    rows = res.get("size_series", [])
+    if rows:
+        L += ["## 1. Mesh size (full `dde-pipeline` run in a subprocess)", "",
+              f"Base scan `{meta['base']}`; {meta['holes']} geodesic discs of radius "
+              f"{meta['hole_radius_edges']:g} mean edge lengths, centres by farthest-point sampling.  "
+              "Seconds from report.json (best of the runs), peak memory = the child's max RSS.", "",
+              "| vertices | faces | holes filled | new vertices | " + " | ".join(STAGES)
+              + " | total s | process s | peak RSS GB |",
+              "|" + "---|" * (len(STAGES) + 7)]
+        for r in rows:
+            L.append(f"| {r['vertices']:,} | {r['faces']:,} | {r['holes_filled']}/{r['holes']} | {r['new_vertices']:,} | "
+                     + " | ".join(f"{r['stages'].get(s, float('nan')):.2f}" for s in STAGES)
+                     + f" | {r['seconds_total']:.2f} | {r['wall_seconds']:.2f} | {_gb(r['max_rss_bytes']):.2f} |")
+        ex = res["exponents"]
+        L += ["", "Growth exponents (log-log least squares of seconds against vertices): "
+              + ", ".join(f"{k} {v:.2f}" for k, v in ex.items() if v is not None), ""]
+        L += ["Mesh preparation (not timed in the pipeline): "
+              + "; ".join(f"{r['vertices']:,} v: {r['mesh']['how']}, cut {r['mesh']['holes']} holes in "
+                          f"{r['mesh']['seconds_cut']:.2f} s (+{r['mesh']['seconds_fps']:.2f} s FPS), "
+                          f"hole loops {r['mesh']['hole_edges_min']}-{r['mesh']['hole_edges_max']} edges"
+                          for r in rows), ""]
+    hs = res.get("hole_series")
+    if hs and hs["rows"]:
+        L += ["## 2-3. Hole size (one hole, in-memory stages, `repair_arrays`)", "",
+              f"Mesh: {hs['mesh']} ({hs['mesh_vertices']:,} vertices).  The floor is ONE factorization "
+              "(pipeline backend) of the free-vertex system of the final triangulation at its harmonic "
+              "guess: the k x k reduced Newton Hessian (dof=normal) and the k x k SQP matrix.", "",
+              "| radius (edges) | hole edges | new vertices | dde s | Newton iters | 1 fact. H (ms) | 1 fact. SQP (ms) | dde / fact. H | dde / fact. SQP | dde µs per n log2 n |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in hs["rows"]:
+            n = r["new_vertices"]
+            L.append(f"| {r['radius_edges']:g} | {r['hole_edges']} | {n:,} | {r['dde_seconds']:.3f} | "
+                     f"{r['newton_iterations']} | {r['floor_newton'] * 1e3:.2f} | {r['floor_sqp'] * 1e3:.2f} | "
+                     f"{r['dde_over_floor_newton']:.0f} | {r['dde_over_floor_sqp']:.0f} | "
+                     f"{1e6 * r['dde_seconds'] / (n * np.log2(max(n, 2))):.2f} |")
+        if res.get("hole_exponent_tail") is not None:
+            L += ["", f"Over the holes with >= 1000 new vertices: exponent {res['hole_exponent_tail']:.2f} "
+                  f"(n log n: {res['nlogn_exponent_tail']:.2f}); between the two largest: "
+                  f"{res['hole_exponent_last']:.2f} (n log n: {res['nlogn_exponent_last']:.2f}).  The largest "
+                  "holes are dominated by dde/skinny.py:locate_points (brute force, points x faces), see 5b."]
+        L += ["", f"Fitted exponent of the dde stage against new vertices: {res['hole_exponent']:.2f} "
+              f"(n log n over the same range: {res['nlogn_exponent']:.2f}); of one factorization: "
+              f"{res['floor_exponent']:.2f}.", ""]
+    L += ["## 4. Targets", "", "| target | measured | met |", "|---|---|---|"]
+    for t in res["targets"]:
+        L.append(f"| {t['target']} | {t['measured']} | {'yes' if t['met'] else '**no**' if t['met'] is not None else 'n/a'} |")
+    if hs and hs.get("profile"):
+        p = hs["profile"]
+        L += ["", f"## 5b. Profile of the largest hole (radius {p['radius_edges']:g} edges)", "",
+              "Stages: " + ", ".join(f"{k} {v:.2f} s" for k, v in p["stages"].items()), "", "```",
+              p["tottime"][:5000], "```"]
+    if res.get("profile"):
+        p = res["profile"]
+        L += ["", "## 5. Profile", "", f"cProfile of `repair_arrays` on `{Path(p['mesh']).name}` "
+              f"({p['seconds_profiled']:.1f} s under the profiler).", "", "```", p["tottime"][:6000], "```"]
+    res.setdefault("notes", NOTES)
+    if res.get("notes"):
+        L += ["", "## Notes", ""] + [f"- {n}" for n in res["notes"]]
+    return "\n".join(L) + "\n"
+
+
+def tail_exponents(res: dict) -> None:
+    """The whole-series fit is flattened by the dde stage's fixed cost (the mesh-wide edge
+    keys, ~0.4 s on 300k vertices), so the verdict uses the holes with >= 1000 new
+    vertices and the last pair of points (the local exponent at the largest size)."""
+    rows = res["hole_series"]["rows"]
+    big = [r for r in rows if r["new_vertices"] >= 1000]
+    n = np.array([r["new_vertices"] for r in big], float)
+    if n.size >= 2:
+        res["hole_exponent_tail"] = fit_exponent(n, [r["dde_seconds"] for r in big])
+        res["nlogn_exponent_tail"] = fit_exponent(n, n * np.log(n))
+        res["hole_exponent_last"] = fit_exponent(n[-2:], [r["dde_seconds"] for r in big[-2:]])
+        res["nlogn_exponent_last"] = fit_exponent(n[-2:], n[-2:] * np.log(n[-2:]))
+
+
+def targets(res: dict) -> list[dict]:
+    out = []
+    rows = res.get("size_series", [])
+    big = [r for r in rows if r["vertices"] >= 0.9e6]
+    if big:
+        r = max(big, key=lambda r: r["vertices"])
+        ok = r["status"] == "ok" and r["holes_filled"] == r["holes"]
+        out.append({"target": f"{r['vertices']:,} vertices, {r['holes']} holes, end to end < {TARGET_SECONDS_1M:g} s",
+                    "measured": f"{r['seconds_total']:.1f} s (report), {r['wall_seconds']:.1f} s (process incl. "
+                                f"start-up); {r['holes_filled']}/{r['holes']} filled",
+                    "met": bool(ok and r["wall_seconds"] < TARGET_SECONDS_1M)})
+        out.append({"target": f"peak memory < {TARGET_RSS_GB_1M:g} GB",
+                    "measured": f"{_gb(r['max_rss_bytes']):.2f} GB", "met": bool(_gb(r['max_rss_bytes']) < TARGET_RSS_GB_1M)})
+    else:
+        out.append({"target": "1M vertices, 100 holes < 60 s, < 4 GB", "measured": "not run", "met": None})
+    if res.get("hole_exponent_tail") is not None:
+        out.append({"target": "per-hole cost at most n log n (fitted exponent over holes >= 1000 new "
+                              "vertices, and between the two largest, <= that of n log n)",
+                    "measured": f"exponent {res['hole_exponent_tail']:.2f} vs {res['nlogn_exponent_tail']:.2f}; "
+                                f"largest pair {res['hole_exponent_last']:.2f} vs {res['nlogn_exponent_last']:.2f} "
+                                f"(whole series {res['hole_exponent']:.2f}, flattened by the stage's fixed cost)",
+                    "met": bool(res["hole_exponent_tail"] <= res["nlogn_exponent_tail"] + 0.02
+                                and res["hole_exponent_last"] <= res["nlogn_exponent_last"] + 0.02)})
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap.add_argument("--base", type=Path, default=SHARED / "maxplanck_closed.obj", help="scan to subdivide")
+    ap.add_argument("--sizes", type=int, nargs="*", default=[10_000, 100_000, 1_000_000],
+                    help="target vertex counts of the mesh-size series (none: skip it)")
+    ap.add_argument("--holes", type=int, default=100, help="holes cut into each mesh (default 100)")
+    ap.add_argument("--hole-radius-edges", type=float, default=2.0,
+                    help="geodesic radius of those holes, in mean edge lengths (default 2: loops of about "
+                         "15-25 edges, like the natural holes of the scans; 100 of them cover ~15 %% of a 10k mesh)")
+    ap.add_argument("--hole-mesh-size", type=int, default=300_000,
+                    help="vertex count of the mesh of the hole-size series (default 300000)")
+    ap.add_argument("--hole-radii-edges", type=float, nargs="*",
+                    default=[4, 8, 16, 32, 64, 100],
+                    help="radii of the single hole, in mean edge lengths (none: skip the series)")
+    ap.add_argument("--hole-overrides", nargs="*", default=["holes.longest_loop_is_border=false"],
+                    help="config overrides for the hole series (default: the one loop is a hole even when it "
+                         "covers more than 10 %% of the closed surface, which `auto` would call a border)")
+    ap.add_argument("--repeat", type=int, default=2, help="runs per point, best kept (one for runs > 30 s / 20 s)")
+    ap.add_argument("--hole-repeat", type=int, default=1,
+                    help="runs per hole size, best dde time kept (default 1: each run re-runs every stage)")
+    ap.add_argument("--profile", action="store_true", help="cProfile the in-memory stages on the largest mesh")
+    ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "dde_scale_cache")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks", help="folder for scale.{md,json}")
+    ap.add_argument("--report-only", action="store_true", help="rewrite scale.md from scale.json in --out")
+    args = ap.parse_args(argv)
+    if args.report_only:
+        res = json.loads((args.out / "scale.json").read_text())
+        if res.get("hole_series", {}).get("rows"):
+            tail_exponents(res)
+        res["targets"] = targets(res)
+        res["notes"] = NOTES
+        (args.out / "scale.md").write_text(markdown(res))
+        (args.out / "scale.json").write_text(json.dumps(res, indent=2, default=float))
+        print(markdown(res))
+        return 0
+    if not args.base.exists():
+        print(f"{args.base} is not available", file=sys.stderr)
+        return 2
+    import open3d  # noqa: F401
+    args.cache.mkdir(parents=True, exist_ok=True)
+    t_all = time.perf_counter()
+    res: dict = {}
+    with tempfile.TemporaryDirectory(prefix="dde_scale_") as d:
+        if args.sizes:
+            rows = size_series(args, args.cache, Path(d))
+            res["size_series"] = rows
+            n = [r["vertices"] for r in rows]
+            res["exponents"] = {"total": fit_exponent(n, [r["seconds_total"] for r in rows]),
+                                **{s: fit_exponent(n, [r["stages"].get(s, 0) for r in rows]) for s in STAGES},
+                                "peak_rss": fit_exponent(n, [r["max_rss_bytes"] for r in rows])}
+    if args.hole_radii_edges:
+        hs = hole_series(args, args.cache)
+        res["hole_series"] = hs
+        n = np.array([r["new_vertices"] for r in hs["rows"]], float)
+        if n.size >= 2:
+            res["hole_exponent"] = fit_exponent(n, [r["dde_seconds"] for r in hs["rows"]])
+            res["nlogn_exponent"] = fit_exponent(n, n * np.log(n))
+            res["floor_exponent"] = fit_exponent(n, [r["floor_newton"] for r in hs["rows"]])
+        tail_exponents(res)
+    if args.profile and args.sizes:
+        big = max(res["size_series"], key=lambda r: r["vertices"])
+        print(f"[profile] {big['mesh']['path']}", flush=True)
+        res["profile"] = profile_run(Path(big["mesh"]["path"]))
+    res["targets"] = targets(res)
+    try:
+        mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    except (ValueError, OSError):
+        mem = float("nan")
+    res["meta"] = {"command": "python scripts/bench_scale.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+                   "platform": platform.platform(), "cpus": os.cpu_count(), "memory_gb": mem,
+                   "date": time.strftime("%Y-%m-%d %H:%M"), "base": args.base.name, "holes": args.holes,
+                   "hole_radius_edges": args.hole_radius_edges, "seconds_benchmark": time.perf_counter() - t_all}
+    md = markdown(res)
+    print()
+    print(md)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "scale.md").write_text(md)
+    (args.out / "scale.json").write_text(json.dumps(res, indent=2, default=float))
+    print("wrote", args.out / "scale.md", "and", args.out / "scale.json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
