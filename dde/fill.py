@@ -132,16 +132,20 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     n = V.shape[0]
+    lscm_error = None
     if UV is None:
-        UV = lscm(V, F)
-    A = np.abs(signed_areas(UV, F))
+        try:
+            UV = lscm(V, F)
+        except ParameterizationError as exc:  # every hole then starts from the fallbacks
+            lscm_error = exc
+    A = np.abs(signed_areas(UV, F)) if UV is not None else None
     ids = np.arange(n) if vertex_ids is None else np.asarray(vertex_ids, dtype=np.int64)
     keys = edge_keys(F, ids) if existing_edges is None else np.asarray(existing_edges, dtype=np.int64)
     results: list = []
     for h, loop in enumerate(holes):  # one iteration per hole
         loop = np.asarray(loop, dtype=np.int64)
         try:
-            r = _fill_one(V, F, UV, A, h, loop, attributes, options, ids, keys)
+            r = _fill_one(V, F, UV, A, h, loop, attributes, options, ids, keys, lscm_error)
             results.append(r)
             keys = merge_edge_keys(keys, new_chord_keys(r.faces, n, ids))  # later holes must not reuse them
         except DDEError as exc:
@@ -363,15 +367,21 @@ def tutte_disc_map(V: np.ndarray, F: np.ndarray, hole: np.ndarray | None = None)
     return UV
 
 
-def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys) -> HoleFill:
-    """Fill one hole with the chart's LSCM; on failure with a planar projection of the
-    hole's ring, then with Tutte's embedding of the capped chart."""
-    try:
-        return _fill_in_uv(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind="lscm")
-    except (TriangulationError, ParameterizationError) as exc:
-        if not opt.projection_fallback:
-            raise
-        first = exc
+def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
+              lscm_error: DDEError | None = None) -> HoleFill:
+    """Fill one hole with the chart's LSCM; on failure (or when LSCM failed for the
+    whole chart) with a planar projection of the hole's ring, then with Tutte's
+    embedding of the capped chart."""
+    if lscm_error is not None and not opt.projection_fallback:
+        raise lscm_error
+    first = lscm_error
+    if first is None:
+        try:
+            return _fill_in_uv(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind="lscm")
+        except (TriangulationError, ParameterizationError) as exc:
+            if not opt.projection_fallback:
+                raise
+            first = exc
     n = V.shape[0]
     near = ring_faces(F, n, loop, 1)
     UVp = planar_projection(V, F, loop, near)

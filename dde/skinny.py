@@ -165,15 +165,32 @@ def locate_points(Q: np.ndarray, UV: np.ndarray, F: np.ndarray,
     det = M[:, 0, 0] * M[:, 1, 1] - M[:, 0, 1] * M[:, 1, 0]
     inv = np.stack([np.stack([M[:, 1, 1], -M[:, 0, 1]], 1),
                     np.stack([-M[:, 1, 0], M[:, 0, 0]], 1)], 1) / det[:, None, None]
+
+    def bary_of(qi, fi):  # (c, 2) points against (c, m) candidate faces -> (c, m, 3)
+        d = qi[:, None] - a[fi]
+        l12 = np.einsum("cmij,cmj->cmi", inv[fi], d)
+        return np.concatenate([(1.0 - l12.sum(axis=2))[..., None], l12], axis=2)
+
+    # candidates: the faces with the nearest centroids (a k-d tree, O(k log t)); a point
+    # whose candidates do not contain it is checked against every face
+    from scipy.spatial import cKDTree
+    m = min(16, F.shape[0])
+    _, cand = cKDTree(q.mean(axis=1)).query(Q, k=m)
+    cand = cand.reshape(k, m)
+    lam = bary_of(Q, cand)
+    score = lam.min(axis=2)
+    pick = np.argmax(score, axis=1)
+    face[:] = cand[np.arange(k), pick]
+    bary[:] = lam[np.arange(k), pick]
+    miss = np.nonzero(score[np.arange(k), pick] < -1e-9)[0]
     chunk = max(1, budget // max(F.shape[0], 1))
-    for s in range(0, k, chunk):  # chunks of points against all faces
-        d = Q[s:s + chunk][:, None] - a[None]  # (c, t, 2)
-        l12 = np.einsum("tij,ctj->cti", inv, d)
-        l0 = 1.0 - l12.sum(axis=2)
-        lam = np.concatenate([l0[..., None], l12], axis=2)  # (c, t, 3)
+    allf = np.arange(F.shape[0])
+    for s in range(0, miss.size, chunk):  # rare: chunks of points against all faces
+        idx = miss[s:s + chunk]
+        lam = bary_of(Q[idx], np.broadcast_to(allf, (idx.size, allf.size)))
         best = np.argmax(lam.min(axis=2), axis=1)
-        face[s:s + chunk] = best
-        bary[s:s + chunk] = lam[np.arange(best.size), best]
+        face[idx] = best
+        bary[idx] = lam[np.arange(idx.size), best]
     return face, bary
 
 
