@@ -9,8 +9,11 @@ holes) whose boundary holds the holes it fills.  Strategies (``charts.strategy``
   ``max_ring_width_edges``) until the chart is a disc with holes; holes whose rings
   overlap share one chart;
 * ``auto``: ``global`` for components that are discs with holes (genus 0 with at least
-  one border loop, which bounds the chart), ``per_hole`` for closed or higher-genus
-  components and for components whose every loop is a hole; a hole that fails in its global chart is
+  one border loop, which bounds the chart) of at most ``global_max_faces`` faces,
+  ``per_hole`` otherwise: for closed or higher-genus components, for components whose
+  every loop is a hole, and for large ones, whose global LSCM costs a solve over the
+  whole component on every run and shrinks far regions by factors up to 1e5-1e7 in
+  area (measured on demosthenes_bust.obj); a hole that fails in its global chart is
   retried in a per-hole chart when ``retry_per_hole`` is true.
 
 Pinched vertices inside a chart are split, one copy per fan, so that the chart is a
@@ -157,7 +160,9 @@ def run(state: MeshState, cfg) -> MeshState:
     charts: list[Chart] = []
     failures: dict = {}
     for comp, hids in sorted(holes_by_comp.items()):  # one iteration per component
-        use_global = strategy == "global" or (strategy == "auto" and component_is_disc_with_holes(state, comp))
+        small = int(np.sum(state.face_component == comp)) <= int(cfg.get("global_max_faces", 0) or 0)
+        use_global = strategy == "global" or (strategy == "auto" and small
+                                              and component_is_disc_with_holes(state, comp))
         if use_global:
             c, f = global_charts(state, comp, hids, len(charts))
             if f and strategy == "auto" and cfg.retry_per_hole:
