@@ -45,7 +45,13 @@ def run(state: MeshState, cfg) -> MeshState:
     done_charts = []
     state.fills = []
     reasons: dict = {}
-    keys = edge_keys(state.F)  # edges that a new chord must not duplicate
+    # edges that a new chord must not duplicate: a chord joins two hole vertices, so only
+    # the edges at hole vertices matter (not a sort of every edge of a large mesh)
+    at_hole = np.zeros(state.V.shape[0], dtype=bool)
+    for L in state.loops:  # one iteration per loop
+        if L.kind == "hole":
+            at_hole[L.vertices] = True
+    keys = edge_keys(state.F[at_hole[state.F].any(axis=1)])
     while queue:  # one iteration per chart (retries included)
         chart = queue.popleft()
         done_charts.append(chart)
