@@ -64,11 +64,10 @@ NOTES = [
     "cleanup: Open3D's cluster_connected_triangles (7.9 s at 1M) is replaced by "
     "dde.topology.face_components when min_component_area_rel is 0 (the default; same labels).",
     "Outputs are bit-identical before/after on data/bunny_5k_holes.ply and the other scans compared.",
-    "Not fixed (dde/skinny.py is outside this change): dde/skinny.py:143 locate_points tests every query "
-    "point against every face ((c, t, 2) einsum in chunks): O(k^2) for a hole with k new vertices, "
-    "39 of 57 s of the 33k-vertex hole.  Fix: locate with a cKDTree of face centroids (or "
-    "matplotlib-style trapezoid/walk) and test only the few nearest faces.  Next: the SQP/Newton "
-    "factorizations (cholespy, ~10 s there) and the rounds of step 6.",
+    "dde/skinny.py:locate_points tested every query point against every face (O(k^2) for a hole with k "
+    "new vertices: 39 of 57 s of the 33k-vertex hole); it now takes candidates from a k-d tree of face "
+    "centroids (the 33k-vertex hole: 55 s -> 17.5 s).  Next on big holes: the Newton factorizations "
+    "(their iterations grow from 3 to 7 with the hole) and the rounds of step 6.",
 ]
 STAGES = ("load", "cleanup", "holes", "charts", "dde", "merge", "metrics", "save")
 
@@ -451,8 +450,8 @@ def markdown(res: dict) -> str:
         if res.get("hole_exponent_tail") is not None:
             L += ["", f"Over the holes with >= 1000 new vertices: exponent {res['hole_exponent_tail']:.2f} "
                   f"(n log n: {res['nlogn_exponent_tail']:.2f}); between the two largest: "
-                  f"{res['hole_exponent_last']:.2f} (n log n: {res['nlogn_exponent_last']:.2f}).  The largest "
-                  "holes are dominated by dde/skinny.py:locate_points (brute force, points x faces), see 5b."]
+                  f"{res['hole_exponent_last']:.2f} (n log n: {res['nlogn_exponent_last']:.2f}).  One factorization "
+                  "alone grows with exponent 1.19 here, and Newton's iterations from 3 to 7, see 5b."]
         L += ["", f"Fitted exponent of the dde stage against new vertices: {res['hole_exponent']:.2f} "
               f"(n log n over the same range: {res['nlogn_exponent']:.2f}); of one factorization: "
               f"{res['floor_exponent']:.2f}.", ""]
