@@ -471,7 +471,8 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         return harmonic_interpolation(UVl, Fn, vals, free) if free.any() else vals
 
     UVl, Fn, free = system(tri.points, tri.faces)
-    Xl = harmonic(UVl, Fn, free)[:, :3]
+    guess0 = harmonic(UVl, Fn, free, attributes)
+    Xl = guess0[:, :3].copy()
     res = minimize_mes(Xl, UVl, np.vstack([Fl_old, Fn]), free, **min_kw)
     pts_uv, faces_poly, X_pts = tri.points, tri.faces, res.X[nl:]
     skinny = None
@@ -523,8 +524,11 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         r2 = minimize_mes(np.vstack([V[vids], X_pts]), UVs, np.vstack([Fl_old, Fn]), free, **min_kw)
         pts_uv, X_pts = UVs[nl:], r2.X[nl:]
         refinements.append({"step": "inner_fairness", **r2.summary()})
-    UVl, Fn, free = system(pts_uv, faces_poly)
-    guess = harmonic(UVl, Fn, free, attributes)
+    if pts_uv is tri.points and faces_poly is tri.faces:  # steps 6 and §2.4 changed nothing
+        guess = guess0
+    else:
+        UVl, Fn, free = system(pts_uv, faces_poly)
+        guess = harmonic(UVl, Fn, free, attributes)
     X_init = guess[nl:, :3]
     att_new = guess[nl:, 3:] if attributes is not None else None
     ang = triangle_min_angles(np.vstack([V[vids], X_pts]), Fn)

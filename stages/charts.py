@@ -152,7 +152,8 @@ def run(state: MeshState, cfg) -> MeshState:
     if strategy not in STRATEGIES:
         from dde.errors import ConfigError
         raise ConfigError(f"charts.strategy must be one of {STRATEGIES}, got {strategy!r}")
-    _, state.face_component = face_components(state.F, state.V.shape[0])
+    if state.face_component is None or state.face_component.shape[0] != state.F.shape[0]:
+        _, state.face_component = face_components(state.F, state.V.shape[0])
     holes_by_comp: dict = {}
     for L in state.loops:
         if L.kind == "hole":

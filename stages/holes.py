@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dde.topology import boundary_loops, face_components, ring_faces, vertex_face_incidence, vertex_face_incidence
+from dde.topology import boundary_loops, face_components, ring_faces, vertex_face_incidence
 from .state import Loop, MeshState
 
 
@@ -46,6 +46,7 @@ def classify(state: MeshState, cfg) -> list[Loop]:
     n = V.shape[0]
     raw = boundary_loops(F, n)
     ncomp, lab = face_components(F, n)
+    state.face_component = lab  # the charts stage uses the same labels
     q = V[F]
     area = 0.5 * np.linalg.norm(np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), axis=1)
     comp_area = np.bincount(lab, weights=area, minlength=ncomp)

@@ -42,14 +42,27 @@ def run(state: MeshState, cfg) -> MeshState:
             if state.fills else np.zeros(0, np.int64)
         N[rim] = Nv[rim]
         state.normals = N
-    ec = edge_face_counts(F)
+    # Checks, local to the fills: every face that touches a vertex of a new face holds all
+    # the faces of every edge of a new face, so the counts there are exact, and edges
+    # elsewhere did not change (the input was checked by the cleanup stage).
+    if not state.fills:
+        state.n_old_vertices, state.V, state.F = n0, V, F
+        state.new_faces = np.zeros(F.shape[0], dtype=bool)
+        return state
+    touched = np.zeros(V.shape[0], dtype=bool)
+    touched[F[m0:].reshape(-1)] = True
+    sub = np.nonzero(touched[F].any(axis=1))[0]
+    ec = edge_face_counts(F[sub])
     if ec["non_manifold_edges"] or ec["misoriented_edges"]:
         raise TopologyError(f"merge produced {ec['non_manifold_edges']} non-manifold and "
                             f"{ec['misoriented_edges']} misoriented edges", str(state.path))
-    tw = twins(F, V.shape[0])
-    for _, hid, _ in state.fills:
+    tw = twins(F[sub], V.shape[0])
+    pos = np.full(F.shape[0], -1, dtype=np.int64)
+    pos[sub] = np.arange(sub.size)
+    for _, hid, _ in state.fills:  # one iteration per filled hole
         L = state.loops[hid]
-        if np.any(tw[L.halfedges] < 0):
+        h = 3 * pos[L.halfedges // 3] + L.halfedges % 3  # the hole's half-edges in the subset
+        if np.any(pos[L.halfedges // 3] < 0) or np.any(tw[h] < 0):
             raise TopologyError(f"hole {hid} is not closed after the merge", str(state.path))
         L.filled = True
     state.n_old_vertices, state.V, state.F = n0, V, F
