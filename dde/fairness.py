@@ -28,15 +28,9 @@ import scipy.sparse.linalg as spla
 
 from .energy import as_mask
 from .errors import ParameterizationError
+from .parameterize import signed_areas
 
 WEIGHTS = ("uniform",)
-
-
-def signed_areas(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
-    q = UV[F]
-    d1 = q[:, 1] - q[:, 0]
-    d2 = q[:, 2] - q[:, 0]
-    return 0.5 * (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
 
 
 def umbrella_adjacency(F: np.ndarray, n: int) -> sp.csr_matrix:
