@@ -6,11 +6,15 @@ the §2.3 MES energy over the new vertices (step 5); see :mod:`dde.fill`.
 
 A hole that fails in its chart (LSCM flips, an outline that overlaps the chart in
 parameter space, ...) is retried in a smaller per-hole chart when
-``charts.retry_per_hole`` is true; a hole that fails everywhere is reported with its
-reason and left open, and the other holes are still filled.
+``charts.retry_per_hole`` is true.  Only then, for the holes left, the per-hole chart is
+tried once more with the fallback parameterizations of :mod:`dde.fill` (a planar
+projection of the hole's ring, then Tutte's embedding), which are less conformal than
+LSCM.  A hole that fails everywhere is reported with its reason and left open, and the
+other holes are still filled.
 """
 from __future__ import annotations
 
+import dataclasses
 from collections import deque
 
 import numpy as np
@@ -39,27 +43,18 @@ def fill_options(cfg) -> FillOptions:
                                 max_iterations=int(o.max_iterations)))
 
 
-def run(state: MeshState, cfg) -> MeshState:
-    opts = fill_options(cfg)
-    queue = deque(state.charts)
-    done_charts = []
-    state.fills = []
-    reasons: dict = {}
-    # edges that a new chord must not duplicate: a chord joins two hole vertices, so only
-    # the edges at hole vertices matter (not a sort of every edge of a large mesh)
-    at_hole = np.zeros(state.V.shape[0], dtype=bool)
-    for L in state.loops:  # one iteration per loop
-        if L.kind == "hole":
-            at_hole[L.vertices] = True
-    keys = edge_keys(state.F[at_hole[state.F].any(axis=1)])
+def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, retry: bool) -> None:
+    """Fill the holes of the queued charts; failed holes are retried in smaller per-hole
+    charts when ``retry``.  ``reasons`` maps every unfilled hole to why."""
     while queue:  # one iteration per chart (retries included)
         chart = queue.popleft()
-        done_charts.append(chart)
+        chart.id = len(ctx["done"])
+        ctx["done"].append(chart)
         Vc = state.V[chart.vertices]
         att = state.colors[chart.vertices] if state.colors is not None else None
         try:
             UV, results = fill_holes_in_chart(Vc, chart.F, chart.hole_loops, attributes=att, options=opts,
-                                              vertex_ids=chart.vertices, existing_edges=keys)
+                                              vertex_ids=chart.vertices, existing_edges=ctx["keys"])
             chart.UV = UV
         except DDEError as exc:
             results = [None] * len(chart.holes)
@@ -69,23 +64,47 @@ def run(state: MeshState, cfg) -> MeshState:
         for hid, r in zip(chart.holes, results):
             if isinstance(r, HoleFill):
                 state.fills.append((chart, hid, r))
-                keys = merge_edge_keys(keys, new_chord_keys(r.faces, chart.vertices.size, chart.vertices))
+                ctx["keys"] = merge_edge_keys(ctx["keys"], new_chord_keys(r.faces, chart.vertices.size,
+                                                                          chart.vertices))
                 state.loops[hid].chart = chart.id
                 reasons.pop(hid, None)
             else:
                 if r is not None:
                     reasons[hid] = f"chart {chart.id} ({chart.strategy}): {r.reason}"
                 failed.append(hid)
-        if failed and cfg.charts.retry_per_hole:
+        if failed and retry:
             below = chart.ring_width if chart.strategy == "per_hole" else None
             widths = ring_widths(cfg.charts, below=below)
             if widths:
-                next_id = len(done_charts) + len(queue)
-                new, fails = per_hole_charts(state, failed, widths, next_id)
+                new, fails = per_hole_charts(state, failed, widths, len(ctx["done"]) + len(queue))
                 queue.extend(new)
                 for h, why in fails.items():
                     reasons.setdefault(h, f"no smaller chart: {why}")
-    state.charts = done_charts
+
+
+def run(state: MeshState, cfg) -> MeshState:
+    opts = fill_options(cfg)
+    state.fills = []
+    reasons: dict = {}
+    # edges that a new chord must not duplicate: a chord joins two hole vertices, so only
+    # the edges at hole vertices matter (not a sort of every edge of a large mesh)
+    at_hole = np.zeros(state.V.shape[0], dtype=bool)
+    for L in state.loops:  # one iteration per loop
+        if L.kind == "hole":
+            at_hole[L.vertices] = True
+    ctx = {"keys": edge_keys(state.F[at_hole[state.F].any(axis=1)]), "done": []}
+    # pass 1: LSCM charts only, retried in smaller per-hole charts; pass 2: the holes left,
+    # in their per-hole chart, with the fallback parameterizations (planar projection, Tutte)
+    strict = dataclasses.replace(opts, projection_fallback=False)
+    _run_charts(state, cfg, deque(state.charts), strict, reasons, ctx, retry=bool(cfg.charts.retry_per_hole))
+    if opts.projection_fallback and reasons:
+        left = sorted(reasons)
+        new, fails = per_hole_charts(state, left, ring_widths(cfg.charts), len(ctx["done"]))
+        _run_charts(state, cfg, deque(new), opts, reasons, ctx, retry=False)
+    state.charts = ctx["done"]
+    state.report["charts"] = [  # every chart tried, in order (the charts stage's, then retries)
+        {"id": c.id, "strategy": c.strategy, "faces": int(c.faces.size), "vertices": int(c.vertices.size),
+         "holes": list(c.holes), "ring_width_edges": c.ring_width} for c in state.charts]
     for h, why in reasons.items():
         state.loops[h].reason = why
     return state
