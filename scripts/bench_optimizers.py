@@ -411,7 +411,8 @@ def table(recs: list[dict]) -> str:
                                  else f" (not conv.: {r['methods'][m]['stop_reason']})")
                              + f" [{r['methods'][m]['rel_gradient']:.1e}]" for r in recs])
         row(f"{m} time", [_fmt_t(r["methods"][m]["seconds"]) for r in recs])
-    row("floor: 1 factorization of H_ff (3k x 3k)", [_fmt_t(r["floor_newton"]) for r in recs])
+    row("floor: 1 factorization of H_ff (" + ("k x k, along the normals" if RUN["dof"] == "normal" else "3k x 3k") + ")",
+        [_fmt_t(r["floor_newton"]) for r in recs])
     row("(1 factorization of 2Q_ff, k x k)", [_fmt_t(r["floor_sqp"]) for r in recs])
     for m in METHODS:
         row(f"{m} / floor", [f"{r['methods'][m]['ratio_floor_newton']:.1f}x" for r in recs])
@@ -454,9 +455,11 @@ def markdown(recs: list[dict], tg: list[dict], meta: dict) -> str:
              f"{REL_GRADIENT:g} (|grad F_f| / its value at the harmonic guess), relative decrease "
              f"{REL_DECREASE:g}, caps newton {CAPS['newton']}, bfgs {CAPS['bfgs']}, sqp {CAPS['sqp']}. "
              "The bracket after the iteration count is the relative gradient reached.", "",
-             "The floor is the time of one `dde.linalg.factorize` of the Newton Hessian restricted "
-             "to the 3k free coordinates, at the harmonic guess; `2Q_ff` (the SQP matrix, k x k, "
-             "one matrix for x, y and z) is shown for information.  Method times are "
+             "The floor is the time of one `dde.linalg.factorize` (backend " + f"`{meta.get('backend', RUN['backend'])}`"
+             + ") of the Newton Hessian of the free variables at the harmonic guess: " +
+             ("one displacement along the normal per free vertex (k x k, `dof=normal`, the pipeline's default)"
+              if meta.get("dof", RUN["dof"]) == "normal" else "the 3k free coordinates (`dof=xyz`)") +
+             "; `2Q_ff` (the SQP matrix, k x k) is shown for information.  Method times are "
              "`OptimizeResult.seconds` (energy build included).", "",
              table(recs), "", "Cases:", ""]
     for r in recs:
