@@ -216,7 +216,6 @@ def _bad_edges(tri, loop, ids, keys) -> np.ndarray:
     break that.  Returns ``(c, 2)`` pairs of triangulation vertex indices (hole
     positions first, then the new points).
     """
-    L = loop.size
     T = tri.faces
     big = int(ids.max()) + 1 if ids.size else 0
     gid = np.concatenate([ids[loop], big + np.arange(tri.points.shape[0])])

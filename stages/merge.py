@@ -20,7 +20,6 @@ def run(state: MeshState, cfg) -> MeshState:
     Vs, Fs, Cs = [state.V], [state.F], []
     base = n0
     for chart, hid, fill in state.fills:  # one iteration per filled hole
-        nc = chart.vertices.size
         k = fill.points.shape[0]
         gmap = np.concatenate([chart.vertices, base + np.arange(k)])
         Fs.append(gmap[fill.faces])

@@ -23,7 +23,6 @@ def run(state: MeshState, cfg) -> MeshState:
         if chart.UV is not None:
             dist_chart.append(conformal_distortion(state.V[chart.vertices], chart.UV, chart.F))
     for chart, hid, fill in state.fills:  # one iteration per filled hole
-        k = fill.points.shape[0]
         V = np.vstack([state.V[chart.vertices[fill.local_vertices]], fill.points])
         d = conformal_distortion(V, fill.local_uv, fill.local_faces)
         nold = fill.local_faces.shape[0] - fill.faces.shape[0]

@@ -73,8 +73,6 @@ def repair_arrays(V, F, cfg: DictConfig, *, colors=None, normals=None, name: str
     are the repaired mesh (old vertices first, unchanged), ``state.new_faces`` marks the
     new faces.  Raises :class:`~dde.errors.DDEError` like the CLI.
     """
-    import numpy as np
-
     state = MeshState(path=Path(name), V=np.asarray(V, dtype=np.float64), F=np.asarray(F, dtype=np.int64),
                       colors=colors, normals=normals)
     ctx = {"input": name, "out_dir": None}

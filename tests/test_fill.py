@@ -4,7 +4,7 @@ import pytest
 
 from conftest import cut, disc
 from dde.errors import TriangulationError
-from dde.fill import FillOptions, HoleFill, fill_holes_in_chart
+from dde.fill import HoleFill, fill_holes_in_chart
 from dde.topology import boundary_loops, is_edge_manifold
 from dde.triangulate import triangulate_polygon
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 import pytest
 
 from conftest import ROOT, shared

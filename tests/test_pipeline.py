@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import DATA, run, shared
+from conftest import run, shared
 from dde.topology import boundary_loops, is_edge_manifold
 from stages.io import read_mesh
 
@@ -88,11 +88,8 @@ def test_bunny_zipper_res2_is_cleaned_then_its_bunny_holes_filled(tmp_path):
     Vz, Fz, _, _ = read_mesh(shared("bunny_zipper.ply"))
     centres_z = [Vz[L.vertices].mean(0) for L in boundary_loops(Fz, len(Vz))]
     assert len(centres_z) == 5
-    V, F, _, _ = read_mesh(rep["input"]["path"])
     diag = rep["input"]["bbox_diagonal"]
-    out_V, _, _, _ = read_mesh(rep["output"]["path"])
     holes = {h["id"]: h for h in rep["holes"]}
-    loops = {L["id"]: L for L in rep["loops"]}
     # loop centres of the cleaned res2 mesh, from the output's old vertices
     from stages import cleanup, holes as holes_stage, load
     from conftest import compose

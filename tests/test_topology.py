@@ -1,8 +1,7 @@
 """Boundary loops, pinched vertices, orientation and components on real scans."""
 import numpy as np
-import pytest
 
-from conftest import DATA, grid, shared
+from conftest import grid, shared
 from dde.topology import (boundary_loops, count_pinched_vertices, edge_face_counts, orient_faces,
                           split_pinched_vertices, topology_summary)
 from stages.io import read_mesh
