@@ -80,9 +80,12 @@ def dde_fill(V, F, holes, overrides=()):
     return st.V, st.F, st.new_faces, dt, err
 
 
+DDE_OVERRIDES: list = []
+
+
 def run_method(name, case, timeout):
     if name == "dde":
-        V, F, mask, sec, err = dde_fill(case.V_holed, case.F_holed, case.holes)
+        V, F, mask, sec, err = dde_fill(case.V_holed, case.F_holed, case.holes, DDE_OVERRIDES)
         return V, F, mask, sec, err, ""
     r = peers.fill(name, case.V_holed, case.F_holed, case.holes, timeout_s=timeout)
     return r.V, r.F, None, r.seconds, r.error, r.notes
@@ -260,9 +263,11 @@ def main(argv=None) -> int:
     ap.add_argument("--virtual", nargs="*", default=None, help="meshes to virtual-scan (default: accuracy_cases')")
     ap.add_argument("--methods", nargs="+", default=None, help="dde and peers (default: dde + every available peer)")
     ap.add_argument("--timeout", type=float, default=120.0, help="seconds per peer fill")
+    ap.add_argument("--dde-overrides", nargs="*", default=[], help="pipeline overrides for DDE, e.g. charts.ring_width_edges=5")
     ap.add_argument("--out", default=str(ROOT / "benchmarks"))
     ap.add_argument("--report-only", action="store_true", help="rewrite accuracy.md from accuracy.json")
     a = ap.parse_args(argv)
+    DDE_OVERRIDES[:] = a.dde_overrides
     if a.report_only:
         d = json.loads((Path(a.out) / "accuracy.json").read_text())
         methods = list(d["summary"][0]["methods"]) if d["summary"] else []
