@@ -93,7 +93,6 @@ def edge_face_counts(F: np.ndarray) -> dict:
     src, _ = halfedges(F)
     # an edge with 2 faces is well oriented iff its two half-edges start at different vertices
     two = counts == 2
-    first_src = np.full(E.shape[0], -1, dtype=np.int64)
     order = np.argsort(he_edge, kind="stable")
     starts = np.r_[0, np.cumsum(counts)[:-1]]
     first_src = src[order[starts]]
