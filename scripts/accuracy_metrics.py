@@ -120,29 +120,10 @@ def match_old_vertices(V_holed, V_out, n_old=None):
 
 
 def self_intersections(V, F, new_mask) -> dict:
-    """Intersecting triangle pairs involving a new face (on the neighbourhood of the fill)."""
-    import open3d as o3d
+    """Intersecting triangle pairs involving a new face: the pipeline's own metric."""
+    from stages.metrics import self_intersections as si
 
-    if not new_mask.any():
-        return {"self_intersections": 0, "self_intersecting_new_faces": 0}
-    q = V[F]
-    lo, hi = q.min(1), q.max(1)
-    blo, bhi = lo[new_mask].min(0), hi[new_mask].max(0)
-    near = np.all(hi >= blo, axis=1) & np.all(lo <= bhi, axis=1)
-    near |= new_mask
-    idx = np.nonzero(near)[0]
-    sub = F[idx]
-    used, inv = np.unique(sub.reshape(-1), return_inverse=True)
-    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V[used]),
-                                  o3d.utility.Vector3iVector(inv.reshape(-1, 3).astype(np.int32)))
-    pairs = np.asarray(m.get_self_intersecting_triangles()).reshape(-1, 2)
-    if pairs.size == 0:
-        return {"self_intersections": 0, "self_intersecting_new_faces": 0}
-    glob = idx[pairs]
-    inv_new = new_mask[glob]
-    hit = inv_new.any(axis=1)
-    nf = np.unique(glob[inv_new])
-    return {"self_intersections": int(hit.sum()), "self_intersecting_new_faces": int(nf.size)}
+    return si(V, F, new_mask)
 
 
 def measure(case, V_out, F_out, n_old=None, new_face_mask=None, seconds=None, *, samples: int = SAMPLES,

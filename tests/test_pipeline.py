@@ -159,3 +159,16 @@ def test_virtual_scan_holes_are_filled(tmp_path):
     assert err is None, err
     assert is_edge_manifold(F) and boundary_loops(F, len(V)) == []
     assert np.array_equal(V[: len(case.V_holed)], case.V_holed)
+
+
+def test_self_intersections_of_new_faces_are_counted():
+    from stages.metrics import self_intersections
+
+    # an old square (two triangles) and a new triangle that pierces it
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
+                  [0.5, 0.5, -0.5], [0.6, 0.5, 0.5], [0.4, 0.6, 0.5]], float)
+    F = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6]])
+    new = np.array([False, False, True])
+    r = self_intersections(V, F, new)
+    assert r["self_intersections"] >= 1 and r["self_intersecting_new_faces"] == 1
+    assert self_intersections(V, F[:2], np.zeros(2, bool))["self_intersections"] == 0
