@@ -23,6 +23,7 @@ import numpy as np
 from .errors import DDEError, ParameterizationError, TriangulationError
 from .laplacian import harmonic_interpolation
 from .fairness import smooth_parameterization
+from .geometry import face_areas
 from .metrics import triangle_min_angles
 from .skinny import interpolate_points, mes_reoptimizer, remove_skinny_triangles
 from .optimize import Convergence, OptimizeResult, minimize_mes
@@ -546,8 +547,7 @@ def _initial_area_ratio(V, F, A, loop, rings) -> float:
     """Mean 3D-area / parameter-space-area ratio of the initial triangles around a hole
     (paper step 6's target); NaN when no finite ratio is available."""
     near = ring_faces(F, V.shape[0], loop, rings)
-    q = V[F[near]]
-    a3 = 0.5 * np.linalg.norm(np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), axis=1)
+    a3 = face_areas(V, F[near])
     with np.errstate(divide="ignore", invalid="ignore"):
         r = a3 / A[near]
     r = r[np.isfinite(r)]

@@ -10,6 +10,11 @@ def face_normals(X: np.ndarray, F: np.ndarray) -> np.ndarray:
     return np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0])
 
 
+def face_areas(X: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Unsigned triangle areas ``(m,)``, in squared model units."""
+    return 0.5 * np.linalg.norm(face_normals(X, F), axis=1)
+
+
 def vertex_normals(X: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals ``(n, 3)`` (zero where undefined)."""
     fn = face_normals(X, F)

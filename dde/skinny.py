@@ -54,6 +54,8 @@ from typing import Callable
 
 import numpy as np
 
+from .geometry import face_areas
+from .parameterize import signed_areas
 from .triangulate import points_in_polygon, polygon_signed_area, triangulate_polygon
 
 Reoptimize = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
@@ -88,18 +90,8 @@ class SkinnyRemoval:
         return int(sum(self.inserted) + sum(self.steiner))
 
 
-def uv_areas(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Signed parameter-space areas ``(t,)`` (positive: counter-clockwise)."""
-    q = UV[F]
-    d1 = q[:, 1] - q[:, 0]
-    d2 = q[:, 2] - q[:, 0]
-    return 0.5 * (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
-
-
-def areas_3d(X: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Unsigned 3D triangle areas ``(t,)``, in squared model units."""
-    q = X[F]
-    return 0.5 * np.linalg.norm(np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), axis=1)
+uv_areas = signed_areas  # signed parameter-space areas (positive: counter-clockwise)
+areas_3d = face_areas    # unsigned 3D triangle areas, in squared model units
 
 
 def area_ratios(UV: np.ndarray, X: np.ndarray, F: np.ndarray) -> np.ndarray:
