@@ -144,12 +144,20 @@ class MESEnergy:
 
     # -- evaluation -----------------------------------------------------------------
     def _ab(self, X: np.ndarray):
+        """``a_e``, ``b_e`` and their norms at ``X``.  The last evaluation is kept (with
+        a copy of ``X``, compared exactly), since an optimizer asks for the value, the
+        gradient and the Hessian at the same point in turn."""
+        c = self.__dict__.get("_last")
+        if c is not None and c[0].shape == X.shape and np.array_equal(c[0], X):
+            return c[1]
         P = X[self.stencils]  # (E, 4, 3)
         a = np.einsum("ep,epc->ec", self.alpha, P)
         b = np.einsum("ep,epc->ec", self.beta, P)
-        na = np.maximum(np.linalg.norm(a, axis=1), _TINY)
-        nb = np.maximum(np.linalg.norm(b, axis=1), _TINY)
-        return a, b, na, nb
+        na = np.maximum(np.sqrt(np.einsum("ec,ec->e", a, a)), _TINY)
+        nb = np.maximum(np.sqrt(np.einsum("ec,ec->e", b, b)), _TINY)
+        out = (a, b, na, nb)
+        self.__dict__["_last"] = (np.array(X, dtype=np.float64, copy=True), out)
+        return out
 
     def terms(self, X: np.ndarray) -> np.ndarray:
         """Per-edge contributions ``ω_e/(6δ) ||â - b̂||²``, shape ``(E,)``."""
@@ -160,6 +168,29 @@ class MESEnergy:
     def value(self, X: np.ndarray) -> float:
         """F(x) of §2.3 (restricted to the kept edges)."""
         return float(np.sum(self.terms(X)))
+
+    def decrease(self, X: np.ndarray, S: np.ndarray) -> float:
+        """``F(X + S) - F(X)``, computed without the cancellation of the subtraction.
+
+        Near a minimum the decrease of a step is below the round-off of ``F`` itself
+        (about 1e-16 F), so comparing two values of F stalls every line search.  Here
+        the change of every unit vector is formed from ``δa = Σ α_p S_p`` directly:
+        ``â' - â = δa/|a'| - a (2a·δa + |δa|²) / (|a||a'|(|a| + |a'|))``, and
+        ``ΔF = Σ ω (δd)·(2d + δd)`` with ``d = â - b̂``, accurate relative to ΔF.
+        """
+        a, b, na, nb = self._ab(X)
+        Q = S[self.stencils]
+        da = np.einsum("ep,epc->ec", self.alpha, Q)
+        db = np.einsum("ep,epc->ec", self.beta, Q)
+
+        def dunit(x, nx, dx):
+            x2 = x + dx
+            nx2 = np.maximum(np.sqrt(np.einsum("ec,ec->e", x2, x2)), _TINY)
+            num = 2.0 * np.einsum("ec,ec->e", x, dx) + np.einsum("ec,ec->e", dx, dx)
+            return dx / nx2[:, None] - x * (num / (nx * nx2 * (nx + nx2)))[:, None]
+        dd = dunit(a, na, da) - dunit(b, nb, db)
+        d = a / na[:, None] - b / nb[:, None]
+        return float(np.sum(self.weight * np.einsum("ec,ec->e", dd, 2.0 * d + dd)))
 
     def gradient(self, X: np.ndarray) -> np.ndarray:
         """∇F with respect to the 3D positions, shape ``(n, 3)``."""
@@ -217,24 +248,51 @@ class MESEnergy:
         blocks = w * blocks  # (E, 4, 4, 3, 3)
         return blocks.transpose(0, 1, 3, 2, 4).reshape(-1, 12, 12)
 
-    def reduced_hessian_blocks(self, X: np.ndarray, D: np.ndarray) -> np.ndarray:
+    def reduced_setup(self, D: np.ndarray) -> dict:
+        """The parts of :meth:`reduced_hessian_blocks` that depend only on the
+        directions ``D`` (``(E, 4, 3)``): ``D`` and the Gram matrices ``α_p α_q D_p·D_q``,
+        ``α_p β_q D_p·D_q`` and ``β_p β_q D_p·D_q``, each ``(E, 4, 4)``."""
+        G = np.einsum("epc,eqc->epq", D, D)
+        al, be = self.alpha, self.beta
+        return {"D": D, "GAA": al[:, :, None] * al[:, None, :] * G,
+                "GAB": al[:, :, None] * be[:, None, :] * G,
+                "GBB": be[:, :, None] * be[:, None, :] * G}
+
+    def reduced_hessian_blocks(self, X: np.ndarray, D: np.ndarray,
+                               setup: dict | None = None) -> np.ndarray:
         """Hessian blocks for displacements along one direction per stencil vertex.
 
         ``D`` is ``(E, 4, 3)``: the direction of each stencil vertex (zero for a fixed
         one).  Returns ``(E, 4, 4)`` with ``R_pq = D_pᵀ B_pq D_q`` (``B`` the blocks of
-        :meth:`edge_hessian_blocks`), without forming the 12×12 blocks.
-        """
-        Haa, Hab, Hbb = self._hessian_parts(X)
-        Dt = np.swapaxes(D, 1, 2)
+        :meth:`edge_hessian_blocks`), without forming any 3×3 or 12×12 matrix.  With
+        ``A_p = α_p D_p`` and ``B_p = β_p D_p`` (``a = Σ α_p x_p``), ``c = â·b̂``, and the
+        second derivatives of :meth:`_hessian_parts`, ``Hab = -2/(|a||b|) (I - ââᵀ)(I - b̂b̂ᵀ)``:
 
-        def q(H):  # D_pᵀ H D_q as two batched matrix products (einsum is much slower)
-            return D @ (H @ Dt)
-        Raa, Rab, Rbb = q(Haa), q(Hab), q(Hbb)
+            A_pᵀ Haa A_q = 2/|a|² ((A_p·b̂)(A_q·â) + (A_p·â)(A_q·b̂) + c (A_p·A_q - 3 (A_p·â)(A_q·â)))
+            B_pᵀ Hbb B_q = 2/|b|² ((B_p·â)(B_q·b̂) + (B_p·b̂)(B_q·â) + c (B_p·B_q - 3 (B_p·b̂)(B_q·b̂)))
+            A_pᵀ Hab B_q = -2/(|a||b|) (A_p·B_q - (A_p·â)(B_q·â) - (A_p·b̂)(B_q·b̂) + c (A_p·â)(B_q·b̂))
+
+        and ``R = ω (Raa + Rab + Rabᵀ + Rbb)``: elementwise work on ``(E, 4, 4)`` arrays,
+        the Gram matrices ``A_p·A_q`` etc. precomputed once by :meth:`reduced_setup`.
+        """
+        S = self.reduced_setup(D) if setup is None else setup
+        a, b, na, nb = self._ab(X)
+        ah = a / na[:, None]
+        bh = b / nb[:, None]
+        c = np.einsum("ec,ec->e", ah, bh)[:, None, None]
+        u = np.einsum("epc,ec->ep", S["D"], ah)
+        v = np.einsum("epc,ec->ep", S["D"], bh)
         al, be = self.alpha, self.beta
-        R = (al[:, :, None] * al[:, None, :] * Raa + al[:, :, None] * be[:, None, :] * Rab
-             + be[:, :, None] * al[:, None, :] * np.swapaxes(Rab, 1, 2)
-             + be[:, :, None] * be[:, None, :] * Rbb)
-        return self.weight[:, None, None] * R
+        au, av, bu, bv = al * u, al * v, be * u, be * v
+
+        def o(x, y):
+            return x[:, :, None] * y[:, None, :]
+        t = o(av, au)
+        Raa = (2.0 / na**2)[:, None, None] * (t + np.swapaxes(t, 1, 2) + c * (S["GAA"] - 3.0 * o(au, au)))
+        t = o(bu, bv)
+        Rbb = (2.0 / nb**2)[:, None, None] * (t + np.swapaxes(t, 1, 2) + c * (S["GBB"] - 3.0 * o(bv, bv)))
+        Rab = (-2.0 / (na * nb))[:, None, None] * (S["GAB"] - o(au, bu) - o(av, bv) + c * o(au, bv))
+        return self.weight[:, None, None] * (Raa + Rbb + Rab + np.swapaxes(Rab, 1, 2))
 
     def hessian(self, X: np.ndarray, blocks: np.ndarray | None = None) -> sp.csr_matrix:
         """Exact sparse Hessian, ``(3n, 3n)``, variables ordered ``3*v + c``."""
