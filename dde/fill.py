@@ -54,6 +54,8 @@ class FillOptions:
     sqp_first_norms: str = "current"
     warm_start_sqp_iterations: int = 0   # Newton/BFGS: SQP iterations first (a count)
     dof: str = "normal"                  # "normal" or "xyz" (the paper), see dde.optimize.minimize_mes
+    reuse_factorization: bool = True     # Newton/SQP: CG preconditioned by the last factorization
+    bfgs_preconditioner: str = "sqp"     # BFGS: "sqp" or "none" (scipy L-BFGS-B)
     convergence: Convergence = field(default_factory=Convergence)
     backend: str = "superlu"
 
@@ -454,7 +456,9 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     poly_local = local[loop]
     min_kw = dict(method=opt.method, weighting=opt.weighting, convergence=opt.convergence,
                   sqp_first_norms=opt.sqp_first_norms, backend=opt.backend,
-                  warm_start_sqp_iterations=opt.warm_start_sqp_iterations, dof=opt.dof)
+                  warm_start_sqp_iterations=opt.warm_start_sqp_iterations, dof=opt.dof,
+                  reuse_factorization=opt.reuse_factorization,
+                  bfgs_preconditioner=opt.bfgs_preconditioner)
 
     def system(points_uv, faces_poly):
         """UV, faces and free mask of the local system for one triangulation of the hole."""

@@ -8,7 +8,7 @@ and ``|J_T' w2|`` are frozen, which turns F into a quadratic form ``Σ_c X_cᵀ 
 with one sparse SPD matrix ``Q`` shared by x, y and z (see
 :meth:`dde.energy.MESEnergy.sqp_matrix`).  As the paper says, ``2Q`` is used as an
 approximation of ∇²F: the step solves ``2 Q_ff d = -∇F_f`` with the exact gradient
-(one factorization, three right-hand sides), followed by an Armijo backtracking line
+(one k x k matrix, three right-hand sides), followed by an Armijo backtracking line
 search.  With the exact gradient the fixed point is a true stationary point of F, the
 same minimum that Newton and BFGS reach; minimizing the frozen quadratic itself would
 stop at a point where ∇F ≠ 0 (it ignores the projection in ∂(a/|a|)/∂a).  Every
@@ -19,14 +19,14 @@ paper initializes them to 1 at the first iteration, which discards the initial
 guess; ``sqp_first_norms="one"`` restores that behaviour).
 
 ``method="newton"`` is Newton's method with the exact analytic Hessian
-(:meth:`dde.energy.MESEnergy.edge_hessian_blocks`; the paper's came from Maple)
-restricted to the 3k coordinates of the free vertices, so x, y and z are coupled in
-one ``(3k, 3k)`` system solved with SuperLU.  An iteration tries the exact Newton step
-first; it is kept when the factorization succeeds, the step is a descent direction
-(equivalently ``dᵀ H d > 0``) and the Armijo line search accepts it.  Otherwise the
-Hessian is made positive semi-definite edge by edge (the negative eigenvalues of
-every 12×12 edge block are clamped to 0) and Levenberg-Marquardt damping
-``μ·mean|diag H|·I`` is added, μ growing tenfold until a step is accepted and
+(:meth:`dde.energy.MESEnergy.edge_hessian_blocks`, or along the normals
+:meth:`~dde.energy.MESEnergy.reduced_hessian_blocks`; the paper's came from Maple)
+restricted to the free variables, so x, y and z are coupled in one system.  An
+iteration tries the exact Newton step first; it is kept when the solve succeeds, the
+step is a descent direction (equivalently ``dᵀ H d > 0``) and the Armijo line search
+accepts it.  Otherwise the Hessian is made positive semi-definite edge by edge (the
+negative eigenvalues of every edge block are clamped to 0) and Levenberg-Marquardt
+damping ``μ·mean|diag H|·I`` is added, μ growing tenfold until a step is accepted and
 shrinking tenfold after each success.  An exact step that needed backtracking means
 the quadratic model is poor here, so the next iteration starts from the projected
 one; after a full exact step or a projected step, the exact one is tried again.
@@ -36,10 +36,27 @@ of iterations, all exact).  A relative diagonal shift ``1e-12·mean|diag H|`` gu
 the factorization against singularity; it does not move the stationary point, since
 the gradient is exact.
 
-``method="bfgs"`` is scipy's L-BFGS-B (limited-memory BFGS, no bounds) on the
-flattened free coordinates with the analytic gradient; its own line search
-guarantees a sufficient decrease at every iteration.  scipy's stopping tests are
-switched off and the shared test below is applied in the callback.
+Factorize once, solve many (``reuse_factorization``): the Hessians of successive
+Newton iterations, like the SQP matrices, differ little, so after the first
+factorization each system is solved by conjugate gradients preconditioned with the
+last factorization (:class:`_ReusedFactorization`); a fresh factorization is made
+only when they do not converge in 20 iterations or meet negative curvature.  The
+matrix is still the exact Hessian; the Newton system is solved to the forcing term
+``min(1e-2, |g|/|g_0|)``, which keeps the convergence quadratic (inexact Newton,
+Nocedal and Wright §7.1).  On the harmonic guess of a hole fill, one or two
+factorizations serve all iterations.
+
+``method="bfgs"`` is L-BFGS (memory 10; Nocedal and Wright, Alg. 7.4) preconditioned
+by the SQP matrix ``2Q_ff`` at the initial guess, factorized once, on the same line
+search as the others (:func:`_lbfgs`).  Unpreconditioned L-BFGS needs thousands of
+iterations on this energy, whose conditioning grows like ``1/h²``;
+``bfgs_preconditioner="none"`` runs scipy's L-BFGS-B that way, for comparison.
+
+The line search compares energies through :meth:`dde.energy.MESEnergy.decrease`,
+``F(x+s) - F(x)`` formed without cancellation: near the minimum the decrease of a
+step is below the round-off of F (about 1e-16 F), and comparing two values of F
+stalls every method there (measured: L-BFGS and SQP stopped at a relative gradient
+of 1e-6 to 1e-7 before it).
 
 All methods share one convergence test (:class:`Convergence`): stop when the relative
 energy decrease of an accepted step falls below ``rel_decrease``, or the gradient norm
@@ -97,6 +114,10 @@ class OptimizeResult:
     # per accepted step, the model that produced it: "sqp", "exact" or "projected"
     # (Newton), "lbfgs"
     step_kinds: list = field(default_factory=list)
+    # sparse factorizations, and conjugate-gradient iterations (Newton's reused
+    # factorization, see ``reuse_factorization``)
+    factorizations: int = 0
+    cg_iterations: int = 0
 
     def summary(self) -> dict:
         return {
@@ -110,6 +131,8 @@ class OptimizeResult:
             "stop_reason": self.stop_reason,
             "energy_trace": list(self.energy_trace),
             "seconds": self.seconds,
+            "factorizations": self.factorizations,
+            "cg_iterations": self.cg_iterations,
         }
 
 
@@ -166,10 +189,14 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
                 if slope < 0:
                     t = 1.0
                     for _ in range(max_backtracks):  # Armijo backtracking
-                        Xn = X.copy()
-                        Xn[fidx] = X[fidx] + t * step
-                        En = energy.value(Xn)
-                        if np.isfinite(En) and En <= E + 1e-4 * t * slope:
+                        S = np.zeros_like(X)
+                        S[fidx] = t * step
+                        dE = energy.decrease(X, S)  # F(X+S) - F(X), no cancellation
+                        if np.isfinite(dE) and dE <= 1e-4 * t * slope:
+                            Xn = X + S
+                            # F along the iterations as F(x0) plus the accurate decreases:
+                            # non-increasing, within round-off of energy.value(Xn)
+                            En = E + dE
                             accepted = True
                             break
                         t *= 0.5
@@ -187,7 +214,7 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
             reason = "no_descent"
             converged = gnorm <= 1e-6 * g0
             break
-        rel = (E - En) / max(abs(E), 1e-300)
+        rel = -dE / max(abs(E), 1e-300)
         X, E = Xn, En
         trace.append(E)
         kinds.append(kind)
@@ -206,19 +233,29 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
 
 
 def _sqp(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
-         first_norms: str, backend: str, max_backtracks: int = 12, d: np.ndarray | None = None):
+         first_norms: str, backend: str, max_backtracks: int = 12, d: np.ndarray | None = None,
+         stats: dict | None = None, reuse_factorization: bool = True, tol: float = 1e-4):
+    """SQP (see the module docstring).  Every iteration solves ``2Q_ff s = -∇F_f`` with
+    ``Q`` frozen at the current positions; with ``reuse_factorization`` the solve is by
+    conjugate gradients (to ``tol``, relative) preconditioned by the last factorized
+    ``2Q_ff``, which changes little from one iteration to the next."""
     fidx = np.nonzero(free)[0]
+    st = {"factorizations": 0, "cg_iterations": 0} if stats is None else stats
+    st.setdefault("factorizations", 0)
+    st.setdefault("cg_iterations", 0)
+    lin = _ReusedFactorization(backend, st, enabled=reuse_factorization)
+    sqp_matrix = _SQPMatrix(energy, fidx, d)
 
     def candidates(X, G, it):
-        Q = energy.sqp_matrix(None if (it == 0 and first_norms == "one") else X)
-        Qff = (2.0 * Q[fidx][:, fidx]).tocoo()
+        # the k x k matrix 2Q_ff (one for x, y and z), or along d the model
+        # x^T (I3 ⊗ 2Q) x with x = d t, that is t^T (2Q ∘ d dᵀ) t
+        M = sqp_matrix(None if (it == 0 and first_norms == "one") else X)
         gf = G[fidx]
-        if d is None:
-            step = -factorize(Qff, backend=backend)(gf)  # three right-hand sides, one factorization
-        else:  # along d: the model x^T (I3 ⊗ 2Q) x with x = d t is t^T (2Q ∘ d dᵀ) t
-            M = sp.csc_matrix((Qff.data * np.einsum("ec,ec->e", d[Qff.row], d[Qff.col]),
-                               (Qff.row, Qff.col)), shape=Qff.shape)
-            step = -factorize(M, backend=backend)(np.einsum("kc,kc->k", gf, d))[:, None] * d
+        rhs = -gf if d is None else -np.einsum("kc,kc->k", gf, d)
+        x = lin.solve(M, rhs, tol)
+        if x is None:
+            raise OptimizationError("the SQP matrix 2Q_ff could not be factorized")
+        step = x if d is None else x[:, None] * d
         if float(np.sum(gf * step)) >= 0:  # cannot happen with an SPD model; round-off guard
             step = -gf if d is None else -np.einsum("kc,kc->k", gf, d)[:, None] * d
         yield "sqp", step
@@ -264,50 +301,151 @@ class _FreeHessian:
         self.indices = (ukey % self.n).astype(np.int32)
         self.indptr = np.r_[0, np.cumsum(np.bincount(ukey // self.n, minlength=self.n))].astype(np.int32)
         self.nnz = ukey.size
+        # positions of the diagonal entries in the CSR data (every free variable has one)
+        self.diag = np.searchsorted(ukey, np.arange(self.n) * (self.n + 1))
 
     def __call__(self, blocks: np.ndarray, psd: bool = False) -> sp.csr_matrix:
         B = _psd_project(blocks) if psd else blocks
         data = np.bincount(self.inv, weights=B.reshape(-1)[self.keep], minlength=self.nnz)
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
 
+    def shifted(self, H: sp.csr_matrix, shift: float) -> sp.csr_matrix:
+        """``H + shift·I`` for a matrix of this pattern, without a sparse addition."""
+        data = H.data.copy()
+        data[self.diag] += shift
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+
+
+def _pcg(H: sp.csr_matrix, shift: float, b: np.ndarray, precond, tol: float, maxit: int):
+    """Preconditioned conjugate gradients on ``(H + shift·I) x = b`` from ``x = 0``.
+
+    Returns ``(x, iterations)`` once ``|b - (H + shift I) x| <= tol |b|``, or ``None`` when
+    a direction of non-positive curvature is met (``H`` is not positive definite on
+    the Krylov space), the preconditioner is not positive (``rᵀ M r <= 0``), or ``maxit``
+    iterations do not reach ``tol``.  With positive curvature all along, every iterate
+    is a descent direction for the quadratic model (``bᵀ x > 0``).
+    """
+    x = np.zeros_like(b)
+    r = b.copy()
+    bn = float(np.linalg.norm(b))
+    if bn == 0.0:
+        return x, 0
+    z = precond(r)
+    rz = float(r @ z)
+    if not rz > 0.0:
+        return None
+    p = z.copy()
+    for it in range(1, maxit + 1):  # Krylov iterations, not a loop over mesh elements
+        Hp = H @ p + shift * p
+        pHp = float(p @ Hp)
+        if not pHp > 0.0:
+            return None
+        alpha = rz / pHp
+        x += alpha * p
+        r -= alpha * Hp
+        if float(np.linalg.norm(r)) <= tol * bn:
+            return x, it
+        z = precond(r)
+        rz_new = float(r @ z)
+        if not rz_new > 0.0:
+            return None
+        p = z + (rz_new / rz) * p
+        rz = rz_new
+    return None
+
+
+class _ReusedFactorization:
+    """Solves a sequence of SPD-like systems ``A_k x = b`` whose matrices change slowly
+    (Newton's exact Hessians, SQP's ``2Q``): by conjugate gradients preconditioned
+    with the factorization of an earlier ``A_j`` when they converge within ``max_cg``
+    iterations, else by factorizing ``A_k``, which becomes the new preconditioner."""
+
+    def __init__(self, backend: str, stats: dict, enabled: bool = True, max_cg: int = 20):
+        self.backend, self.stats, self.enabled, self.max_cg = backend, stats, enabled, max_cg
+        self.ref = None
+
+    def factorize(self, A, keep: bool = True):
+        """A fresh factorization (counted), or ``None`` when it fails."""
+        try:
+            solve = factorize(A, backend=self.backend)
+        except OptimizationError:  # singular or not SPD: the caller falls back
+            return None
+        self.stats["factorizations"] += 1
+        if keep:
+            self.ref = solve
+        return solve
+
+    def solve(self, A, b: np.ndarray, tol: float):
+        """``x`` with ``|b - A x| <= tol |b|`` (or exactly, by a factorization), or
+        ``None`` when ``A`` cannot be factorized."""
+        if self.enabled and self.ref is not None:
+            cols = [b] if b.ndim == 1 else list(b.T)  # several right-hand sides: one by one
+            outs = []
+            for c in cols:
+                out = _pcg(A, 0.0, c, self.ref, tol, self.max_cg)
+                if out is None:
+                    break
+                self.stats["cg_iterations"] += out[1]
+                outs.append(out[0])
+            else:
+                return outs[0] if b.ndim == 1 else np.stack(outs, axis=1)
+        solve = self.factorize(A)
+        return None if solve is None else solve(b)
+
 
 def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
             backend: str, max_backtracks: int = 12, regularization: float = 1e-12,
-            max_damping_tries: int = 8, d: np.ndarray | None = None):
+            max_damping_tries: int = 8, d: np.ndarray | None = None,
+            stats: dict | None = None, reuse_factorization: bool = True, max_cg: int = 20):
     fidx = np.nonzero(free)[0]
     k = fidx.size
     fmap = np.full(X.shape[0], -1, dtype=np.int64)
     fmap[fidx] = np.arange(k)
-    eye = sp.identity(3 * k if d is None else k, format="csc")
     if d is not None:  # the direction of every stencil vertex, zero for a fixed one
         fi = fmap[energy.stencils]
         Dst = np.where((fi >= 0)[:, :, None], d[np.maximum(fi, 0)], 0.0)
+        setup = energy.reduced_setup(Dst)
     assemble = _FreeHessian(energy.stencils, fmap, k, reduced=d is not None)
     # mu: LM damping of the projected model, relative to mean|diag H|;
     # exact_ok: the last exact step was accepted without backtracking (or a projected
-    # step was accepted), so the exact Hessian is tried first at the next iteration
+    # step was accepted), so the exact Hessian is tried first at the next iteration;
+    # lin keeps the last exact factorization, the preconditioner of the next solves
     state = {"mu": 1e-4, "exact_ok": True}
+    st = {"factorizations": 0, "cg_iterations": 0} if stats is None else stats
+    st.setdefault("factorizations", 0)
+    st.setdefault("cg_iterations", 0)
+    lin = _ReusedFactorization(backend, st, enabled=reuse_factorization, max_cg=max_cg)
+    gref = {"g0": None}
 
     def expand(step):  # a step in the free variables as (k, 3) displacements
         return step.reshape(-1, 3) if d is None else step[:, None] * d
 
-    def newton_step(H, shift, g):
-        try:
-            return -factorize(H + shift * eye, backend=backend)(g)
-        except OptimizationError:  # singular: the caller falls back or damps more
-            return None
+    def direct(H, shift, g):
+        solve = lin.factorize(assemble.shifted(H, shift), keep=False)
+        return None if solve is None else -solve(g)
+
+    def exact_step(H, shift, g):
+        """The Newton step on the exact Hessian, to the forcing tolerance
+        ``η = min(1e-2, |g|/|g_0|)`` (inexact Newton; ``η = O(|g|)`` keeps the
+        convergence quadratic), by :class:`_ReusedFactorization`."""
+        gn = float(np.linalg.norm(g))
+        if gref["g0"] is None:
+            gref["g0"] = gn
+        eta = max(min(1e-2, gn / gref["g0"]), 1e-14)
+        x = lin.solve(assemble.shifted(H, shift), -g, eta)
+        return x
 
     def candidates(X, G, it):
         g = G[fidx].reshape(-1) if d is None else np.einsum("kc,kc->k", G[fidx], d)
         if d is None:
             blocks = energy.edge_hessian_blocks(X)
         else:
-            blocks = energy.reduced_hessian_blocks(X, Dst)
+            blocks = energy.reduced_hessian_blocks(X, Dst, setup)
         H = assemble(blocks)
         scale = float(np.mean(np.abs(H.diagonal()))) or 1.0
         # 1. the exact Newton step; it is a descent direction iff dᵀHd > 0
         if state["exact_ok"]:
-            step = newton_step(H, regularization * scale, g)
+            step = exact_step(H, regularization * scale, g)
             if step is not None and float(g @ step) < 0:
                 t = yield "exact", expand(step)
                 if t:
@@ -317,7 +455,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
         Hp = assemble(blocks, psd=True)
         mu = state["mu"]
         for _ in range(max_damping_tries):
-            step = newton_step(Hp, (mu + regularization) * scale, g)
+            step = direct(Hp, (mu + regularization) * scale, g)
             if step is not None:
                 t = yield "projected", expand(step)
                 if t:
@@ -326,6 +464,96 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
                     return
             mu *= 10.0
         state["mu"] = mu
+
+    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d)
+
+
+class _SQPMatrix:
+    """``2 Q_ff`` of the SQP model (k x k, shared by x, y and z), or along the directions
+    ``d`` the ``(k, k)`` matrix ``2Q_ff ∘ d dᵀ``, assembled from per-edge ``(4, 4)``
+    blocks ``2 ω r_p r_q (d_p·d_q)`` (``r = α/|a| - β/|b|``, a row of the ``R`` of
+    :meth:`MESEnergy.sqp_matrix`) on a sparsity pattern computed once."""
+
+    def __init__(self, energy: MESEnergy, fidx: np.ndarray, d: np.ndarray | None):
+        fmap = np.full(energy.n_vertices, -1, dtype=np.int64)
+        fmap[fidx] = np.arange(fidx.size)
+        self.energy = energy
+        self.assemble = _FreeHessian(energy.stencils, fmap, fidx.size, reduced=True)
+        if d is None:
+            self.G = None
+        else:
+            fi = fmap[energy.stencils]
+            D = np.where((fi >= 0)[:, :, None], d[np.maximum(fi, 0)], 0.0)
+            self.G = np.einsum("epc,eqc->epq", D, D)
+
+    def __call__(self, X: np.ndarray | None) -> sp.csr_matrix:
+        en = self.energy
+        if X is None:  # the paper's first iteration: norms 1
+            r = en.alpha - en.beta
+        else:
+            _, _, na, nb = en._ab(X)
+            r = en.alpha / na[:, None] - en.beta / nb[:, None]
+        B = (2.0 * en.weight)[:, None, None] * r[:, :, None] * r[:, None, :]
+        return self.assemble(B if self.G is None else B * self.G)
+
+
+def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
+           backend: str, memory: int = 10, max_backtracks: int = 12,
+           d: np.ndarray | None = None, stats: dict | None = None):
+    """Preconditioned L-BFGS (Nocedal and Wright, Alg. 7.4) on the shared descent loop.
+
+    The initial inverse Hessian of the two-loop recursion is ``γ M⁻¹`` with ``M = 2Q_ff``,
+    the SQP matrix of §2.3 at the initial guess (SPD; factorized once), and
+    ``γ = sᵀy / yᵀM⁻¹y`` from the last pair.  Without it, L-BFGS on this energy (whose
+    conditioning grows like ``1/h²``) needs thousands of iterations; with it, tens.
+    Pairs with ``sᵀy <= 0`` (F is not convex) are skipped; when the direction is not
+    accepted, the history is cleared and ``-M⁻¹g`` is tried.
+    """
+    fidx = np.nonzero(free)[0]
+    solve_k = factorize(_SQPMatrix(energy, fidx, d)(X), backend=backend)
+
+    def solve(q):  # M⁻¹q; with xyz, M = I3 ⊗ 2Q_ff: one k x k solve, three columns
+        return solve_k(q) if d is not None else solve_k(q.reshape(-1, 3)).reshape(-1)
+    if stats is not None:
+        stats["factorizations"] = stats.get("factorizations", 0) + 1
+    hist: list = []
+    prev: dict = {}
+
+    def flat(A):  # free variables: coordinates, or displacements along d
+        return A[fidx].reshape(-1) if d is None else np.einsum("kc,kc->k", A[fidx], d)
+
+    def expand(step):
+        return step.reshape(-1, 3) if d is None else step[:, None] * d
+
+    def candidates(X, G, it):
+        g = flat(G)
+        if prev:
+            sv = flat(X - prev["X"])
+            y = g - prev["g"]
+            sy = float(sv @ y)
+            if sy > 1e-12 * float(np.linalg.norm(sv) * np.linalg.norm(y)):
+                hist.append((sv, y, 1.0 / sy))
+                if len(hist) > memory:
+                    hist.pop(0)
+        prev["X"], prev["g"] = X, g
+        q = g.copy()
+        alphas = []
+        for sv, y, rho in reversed(hist):  # the two-loop recursion over the m pairs
+            a = rho * float(sv @ q)
+            alphas.append(a)
+            q -= a * y
+        r = solve(q)
+        if hist:
+            sv, y, _ = hist[-1]
+            r *= float(sv @ y) / float(y @ solve(y))
+        for (sv, y, rho), a in zip(hist, reversed(alphas)):
+            b = rho * float(y @ r)
+            r += (a - b) * sv
+        t = yield "lbfgs", expand(-r)
+        if t:
+            return
+        hist.clear()
+        yield "lbfgs", expand(-solve(g))
 
     return _descent(energy, X, fidx, conv, candidates, max_backtracks, d)
 
@@ -404,7 +632,8 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
                  method: str = "sqp", weighting: str = "paper",
                  convergence: Convergence = Convergence(), sqp_first_norms: str = "current",
                  backend: str = "superlu", warm_start_sqp_iterations: int = 0,
-                 dof: str = "xyz") -> OptimizeResult:
+                 dof: str = "xyz", reuse_factorization: bool = True,
+                 bfgs_preconditioner: str = "sqp") -> OptimizeResult:
     """Minimize F(x) of §2.3 over the free vertices; the others stay exactly in place.
 
     Parameters
@@ -424,6 +653,17 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
         and collapse triangles (F depends only on directions, so it does not resist a
         collapse); along the normals the initial guess's parameter-space distribution is
         kept, Newton converges in a handful of iterations, and the triangles stay good.
+    bfgs_preconditioner : BFGS only.  ``"sqp"``: L-BFGS preconditioned with the SQP
+        matrix at the initial guess, on the shared line search (:func:`_lbfgs`);
+        ``"none"``: scipy's L-BFGS-B, unpreconditioned (thousands of iterations on a
+        large hole; kept for comparison).
+    reuse_factorization : Newton and SQP.  After the first factorization, solve every
+        later system (Newton's exact Hessian, SQP's ``2Q_ff``) by conjugate gradients
+        preconditioned with the last factorization, refactorizing only when they do not
+        converge within 20 iterations: the matrices are unchanged and the steps are the
+        same to the solve tolerance (Newton: the forcing term ``min(1e-2, |g|/|g_0|)``;
+        SQP: 1e-4), but most iterations cost a few triangular solves instead of a
+        factorization.  ``False`` factorizes every system.
     warm_start_sqp_iterations : for Newton and BFGS, first run up to this many SQP
         iterations (a count).  F is not convex: from the harmonic guess of a large hole,
         Newton and BFGS can fall into a basin with collapsed triangles that SQP's
@@ -442,6 +682,8 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if bfgs_preconditioner not in ("sqp", "none"):
+        raise ValueError(f"bfgs_preconditioner must be 'sqp' or 'none', got {bfgs_preconditioner!r}")
     t0 = time.perf_counter()
     X = np.array(X0, dtype=np.float64, copy=True)
     n = X.shape[0]
@@ -453,17 +695,24 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     if d is not None and not np.all(np.linalg.norm(d, axis=1) > 0.5):
         raise OptimizationError("a free vertex has no normal (degenerate initial surface)")
     warm = None
+    stats = {"factorizations": 0, "cg_iterations": 0}
     if method != "sqp" and warm_start_sqp_iterations > 0:
         wc = Convergence(rel_decrease=convergence.rel_decrease, rel_gradient=convergence.rel_gradient,
                          max_iterations=int(warm_start_sqp_iterations))
-        warm = _sqp(energy, X, free, wc, sqp_first_norms, backend, d=d)
+        warm = _sqp(energy, X, free, wc, sqp_first_norms, backend, d=d, stats=stats,
+                    reuse_factorization=reuse_factorization)
         X = warm[0]
     if method == "sqp":
-        out = _sqp(energy, X, free, convergence, sqp_first_norms, backend, d=d)
+        out = _sqp(energy, X, free, convergence, sqp_first_norms, backend, d=d, stats=stats,
+                   reuse_factorization=reuse_factorization)
     elif method == "newton":
-        out = _newton(energy, X, free, convergence, backend, d=d)
+        out = _newton(energy, X, free, convergence, backend, d=d, stats=stats,
+                      reuse_factorization=reuse_factorization)
     else:
-        out = _bfgs(energy, X, free, convergence, d=d)
+        if bfgs_preconditioner == "sqp":
+            out = _lbfgs(energy, X, free, convergence, backend, d=d, stats=stats)
+        else:
+            out = _bfgs(energy, X, free, convergence, d=d)
     X, it, E0, trace, kinds, g0, g1, conv, reason = out
     if warm is not None:  # one trace from the harmonic guess; gradients relative to it
         it, E0, g0 = it + warm[1], warm[2], warm[5]
@@ -475,4 +724,6 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     return OptimizeResult(X=X, method=method, iterations=it, energy_initial=E0,
                           energy_final=trace[-1], energy_trace=trace, gradient_initial=g0,
                           gradient_final=g1, converged=conv, stop_reason=reason,
-                          seconds=time.perf_counter() - t0, step_kinds=kinds)
+                          seconds=time.perf_counter() - t0, step_kinds=kinds,
+                          factorizations=stats["factorizations"],
+                          cg_iterations=stats["cg_iterations"])

@@ -39,6 +39,8 @@ def fill_options(cfg) -> FillOptions:
         method=str(o.method), weighting=str(o.weighting),
         sqp_first_norms=str(o.sqp_first_norms), backend=str(o.backend),
         warm_start_sqp_iterations=int(o.get("warm_start_sqp_iterations", 0)), dof=str(o.dof),
+        reuse_factorization=bool(o.get("reuse_factorization", True)),
+        bfgs_preconditioner=str(o.get("bfgs_preconditioner", "sqp")),
         convergence=Convergence(rel_decrease=float(o.rel_decrease), rel_gradient=float(o.rel_gradient),
                                 max_iterations=int(o.max_iterations)))
 

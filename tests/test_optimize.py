@@ -230,3 +230,71 @@ def test_three_methods_reach_the_same_minimum_on_a_real_chart(demo_scan):
         assert E[m] == pytest.approx(E["newton"], rel=1e-6)
         assert np.max(np.linalg.norm(fills[m].points - fills["newton"].points, axis=1)) < 1e-6 * diag
     assert fills["newton"].optimizer.iterations <= 6
+
+
+def test_decrease_is_the_energy_difference_without_cancellation(case, request):
+    """MESEnergy.decrease(X, S) = F(X+S) - F(X): equal to the difference of two values
+    for a large step, and still exact for a step whose decrease is far below the
+    round-off of F (where it must match the second-order Taylor expansion)."""
+    V, _, fills, _ = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    en = MESEnergy.build(UV, F, free=free, weighting=FillOptions().weighting)  # the fixture's
+    rng = np.random.default_rng(3)
+    S = np.zeros_like(X0)
+    S[free] = 1e-2 * rng.standard_normal((int(free.sum()), 3))
+    E0 = en.value(X0)
+    assert en.decrease(X0, S) == pytest.approx(en.value(X0 + S) - E0, rel=1e-9)
+    # at the minimum the decrease of a small step is second order, far below the
+    # round-off of F: the difference of two values is noise there, decrease() is not
+    nl = fills["newton"].local_vertices.size
+    Xs = X0.copy()
+    Xs[nl:] = fills["newton"].points
+    from dde.geometry import vertex_normals
+    d = vertex_normals(X0, F)[free]  # the optimizer's directions (dof="normal")
+    t = 1e-6 * rng.standard_normal(int(free.sum()))
+    S = np.zeros_like(X0)
+    S[free] = t[:, None] * d if request.node.callspec.params["case"] == "normal" else 1e-6 * rng.standard_normal(d.shape)
+    g = en.gradient(Xs)
+    dof = _free_dofs(np.nonzero(free)[0])
+    s = S[free].reshape(-1)
+    H = en.hessian(Xs)[dof][:, dof]
+    q = 0.5 * float(s @ (H @ s))
+    lam = np.sqrt(1e-14 * E0 / abs(q))  # a step whose decrease is 1e-14 F
+    S, s = lam * S, lam * s
+    taylor = float(np.sum(g * S)) + 0.5 * float(s @ (H @ s))
+    assert 0.5e-14 * E0 < abs(taylor) < 2e-14 * E0  # second order: g ≈ 0 at the minimum
+    assert en.decrease(Xs, S) == pytest.approx(taylor, rel=1e-4)
+    naive = en.value(Xs + S) - en.value(Xs)
+    assert abs(naive - taylor) > 1e-3 * abs(taylor)  # why decrease() exists
+
+
+@pytest.mark.parametrize("method", ["newton", "sqp"])
+def test_reused_factorization_takes_the_same_steps(case, method):
+    """Conjugate gradients preconditioned by the last factorization reach the same
+    minimum as a factorization per iteration, with fewer factorizations."""
+    V, _, fills, diag = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    conv = Convergence(rel_decrease=0.0, rel_gradient=1e-9, max_iterations=200)
+    kw = dict(method=method, convergence=conv, dof="normal", backend="superlu")
+    a = minimize_mes(X0, UV, F, free, reuse_factorization=True, **kw)
+    b = minimize_mes(X0, UV, F, free, reuse_factorization=False, **kw)
+    assert a.converged and b.converged
+    assert b.factorizations >= b.iterations and b.cg_iterations == 0
+    assert a.factorizations < b.factorizations and a.cg_iterations > 0
+    assert a.energy_final == pytest.approx(b.energy_final, rel=1e-10)
+    assert np.abs(a.X - b.X).max() <= 1e-8 * diag
+    assert a.iterations <= b.iterations + 1
+
+
+def test_preconditioned_lbfgs_needs_far_fewer_iterations_than_scipys(case):
+    V, _, fills, diag = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    conv = Convergence(rel_decrease=0.0, rel_gradient=1e-8, max_iterations=5000)
+    pre = minimize_mes(X0, UV, F, free, method="bfgs", convergence=conv, dof="normal")
+    raw = minimize_mes(X0, UV, F, free, method="bfgs", convergence=conv, dof="normal",
+                       bfgs_preconditioner="none")
+    newton = minimize_mes(X0, UV, F, free, method="newton", convergence=conv, dof="normal")
+    assert pre.converged and pre.stop_reason == "rel_gradient"
+    assert pre.iterations * 5 <= raw.iterations  # measured 16 vs 300+
+    assert pre.energy_final == pytest.approx(newton.energy_final, rel=1e-9)
+    assert np.abs(pre.X - newton.X).max() <= 1e-6 * diag

@@ -1,5 +1,5 @@
 # MES minimization (dde/optimize.py, paper step 5, §2.3) with Newton's method
-method: newton            # newton: exact analytic Hessian of the free vertices (3k×3k), per-edge PSD projection + Levenberg-Marquardt damping as the fallback, Armijo backtracking
+method: newton            # newton: exact analytic Hessian of the free variables, per-edge PSD projection + Levenberg-Marquardt damping as the fallback, Armijo backtracking
 weighting: consistent    # consistent: 3|e|^2/(4(A(T)+A(T'))), mesh-independent (benchmarks/mesh_independence.md) | paper: 1/(A(T)+A(T')) exactly as §2.3
 sqp_first_norms: current  # SQP only, unused by newton (current: norms frozen at the initial guess | one: the paper's 1 at iteration 0)
 rel_decrease: 1.0e-6      # stop when an accepted step lowers F by less than this fraction (dimensionless)
@@ -8,3 +8,5 @@ max_iterations: 50        # ... or after this many Newton iterations (a count; a
 backend: cholespy         # sparse factorization: cholespy (default, a wheel) | superlu | cholmod (extra) | auto (fastest installed: not reproducible across machines)
 warm_start_sqp_iterations: 0   # newton/bfgs: SQP iterations run first (a count); with dof=xyz, 10 avoids a collapsed-triangle basin
 dof: normal               # normal: each new vertex moves along the normal of the initial surface (1 variable) | xyz: free in 3D, as in the paper (can collapse triangles)
+reuse_factorization: true # newton/sqp: solve later systems by conjugate gradients preconditioned with the last factorization (same steps to the solve tolerance) | false: factorize every system
+bfgs_preconditioner: sqp  # bfgs only: sqp: L-BFGS preconditioned by 2Q_ff at the initial guess | none: scipy L-BFGS-B unpreconditioned (thousands of iterations on large holes)

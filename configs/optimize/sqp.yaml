@@ -8,3 +8,5 @@ max_iterations: 100       # ... or after this many iterations (a count)
 backend: cholespy         # sparse factorization: cholespy (default, a wheel) | superlu | cholmod (extra) | auto (fastest installed: not reproducible across machines)
 warm_start_sqp_iterations: 0   # newton/bfgs only: SQP iterations run first (a count)
 dof: normal               # normal: each new vertex moves along the normal of the initial surface (1 variable) | xyz: free in 3D, as in the paper (can collapse triangles)
+reuse_factorization: true # newton/sqp: solve later systems by conjugate gradients preconditioned with the last factorization (same steps to the solve tolerance) | false: factorize every system
+bfgs_preconditioner: sqp  # bfgs only: sqp: L-BFGS preconditioned by 2Q_ff at the initial guess | none: scipy L-BFGS-B unpreconditioned (thousands of iterations on large holes)
