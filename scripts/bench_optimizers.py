@@ -8,7 +8,9 @@ For every case the chart and its hole loop are built once, LSCM runs once per re
 guess once (:func:`dde.fill.fill_holes_in_chart` with zero optimizer iterations), and
 the three optimizers of :func:`dde.optimize.minimize_mes` then run on that same local
 system from that same guess, with one convergence test: relative gradient 1e-8,
-relative decrease 1e-15 (off in practice), caps newton 50 / bfgs 5000 / sqp 2000.
+relative decrease off (0), caps newton 50 / bfgs 5000 / sqp 2000.  Three variants run
+too, for comparison only: Newton and SQP factorizing every system
+(``reuse_factorization=False``), and scipy's unpreconditioned L-BFGS-B.
 
 The floor is the time of ONE sparse factorization (:func:`dde.linalg.factorize`) of the
 free-vertex system at the harmonic guess; two are measured:
@@ -54,9 +56,16 @@ sys.path.insert(0, str(ROOT))
 SHARED = Path(os.environ.get("DDE_SHARED_DATA", ROOT.parent / "shared" / "data"))  # as tests/conftest.py
 
 METHODS = ("newton", "bfgs", "sqp")
+# for comparison, not targets: each is (method, extra minimize_mes arguments)
+VARIANTS = {"newton_refactor": ("newton", {"reuse_factorization": False}),
+            "bfgs_scipy": ("bfgs", {"bfgs_preconditioner": "none"}),
+            "sqp_refactor": ("sqp", {"reuse_factorization": False})}
+VARIANT_NOTES = {"newton_refactor": "Newton, one factorization per iteration",
+                 "bfgs_scipy": "scipy L-BFGS-B, unpreconditioned",
+                 "sqp_refactor": "SQP, one factorization per iteration"}
 CAPS = {"newton": 50, "bfgs": 5000, "sqp": 2000}
 REL_GRADIENT = 1e-8
-REL_DECREASE = 1e-15
+REL_DECREASE = 0.0  # off: the line search's decrease is exact (MESEnergy.decrease), the gradient decides
 
 # Lévy 2003, Table 1: free vertices, initial vertices, LSCM s, (iters, s) per method
 PAPER = {
@@ -330,25 +339,27 @@ def floors(sysm: LocalSystem, weighting: str, repeat: int) -> dict:
             "sqp_n": int(Qff.shape[0]), "newton_n": int(H.shape[0])}
 
 
-def run_methods(sysm: LocalSystem, weighting: str, repeat: int, methods=METHODS) -> dict:
+def run_methods(sysm: LocalSystem, weighting: str, repeat: int, methods=METHODS + tuple(VARIANTS)) -> dict:
     from dde.optimize import Convergence, minimize_mes
 
     out = {}
-    for m in methods:
+    for name in methods:
+        m, extra = VARIANTS.get(name, (name, {}))
         conv = Convergence(rel_decrease=REL_DECREASE, rel_gradient=REL_GRADIENT, max_iterations=CAPS[m])
         runs = []
         for _ in range(repeat):  # a run longer than LONG_RUN seconds is not repeated
             runs.append(minimize_mes(sysm.X0, sysm.UV, sysm.F, sysm.free, method=m, weighting=weighting,
-                                     convergence=conv, dof=RUN["dof"], backend=RUN["backend"]))
+                                     convergence=conv, dof=RUN["dof"], backend=RUN["backend"], **extra))
             if runs[-1].seconds > LONG_RUN:
                 break
         r = min(runs, key=lambda r: r.seconds)
-        out[m] = {"iterations": r.iterations, "seconds": r.seconds,
-                  "seconds_all": [x.seconds for x in runs], "converged": bool(r.converged),
-                  "stop_reason": r.stop_reason, "energy_initial": r.energy_initial,
-                  "energy_final": r.energy_final,
-                  "rel_gradient": r.gradient_final / r.gradient_initial if r.gradient_initial else 0.0,
-                  "step_kinds": sorted(set(r.step_kinds)), "X": r.X}
+        out[name] = {"iterations": r.iterations, "seconds": r.seconds,
+                     "seconds_all": [x.seconds for x in runs], "converged": bool(r.converged),
+                     "stop_reason": r.stop_reason, "energy_initial": r.energy_initial,
+                     "energy_final": r.energy_final, "factorizations": r.factorizations,
+                     "cg_iterations": r.cg_iterations,
+                     "rel_gradient": r.gradient_final / r.gradient_initial if r.gradient_initial else 0.0,
+                     "step_kinds": sorted(set(r.step_kinds)), "X": r.X}
     return out
 
 
@@ -364,7 +375,7 @@ def bench_case(case: Case, repeat: int, weighting: str = "paper") -> dict:
     k = int(sysm.free.sum())
     fl = floors(sysm, weighting, repeat)
     res = run_methods(sysm, weighting, repeat)
-    Xs = {m: res[m].pop("X") for m in METHODS}
+    Xs = {m: res[m].pop("X") for m in res}
     agree = {f"{a}_vs_{b}": float(np.abs(Xs[a] - Xs[b]).max() / case.diag)
              for a, b in (("newton", "bfgs"), ("newton", "sqp"))}
     ref = nearest_paper(k)
@@ -375,12 +386,12 @@ def bench_case(case: Case, repeat: int, weighting: str = "paper") -> dict:
            "triangulate_seconds": sysm.seconds_triangulate, "weighting": weighting, **fl,
            "methods": res, "max_position_difference_rel_diag": agree,
            "paper_reference": ref, "paper_reference_free": PAPER[ref]["free"]}
-    for m in METHODS:
+    for m in res:
         r = res[m]
         r["ratio_floor_newton"] = r["seconds"] / fl["floor_newton"]
         r["ratio_floor_sqp"] = r["seconds"] / fl["floor_sqp"]
-        r["paper_seconds"] = PAPER[ref][m][1]
-        r["speedup_vs_paper"] = PAPER[ref][m][1] / r["seconds"]
+        r["paper_seconds"] = PAPER[ref][VARIANTS.get(m, (m,))[0]][1]
+        r["speedup_vs_paper"] = r["paper_seconds"] / r["seconds"]
     rec["lscm_speedup_vs_paper"] = PAPER[ref]["lscm"] / t_lscm
     return rec
 
@@ -411,11 +422,19 @@ def table(recs: list[dict]) -> str:
                                  else f" (not conv.: {r['methods'][m]['stop_reason']})")
                              + f" [{r['methods'][m]['rel_gradient']:.1e}]" for r in recs])
         row(f"{m} time", [_fmt_t(r["methods"][m]["seconds"]) for r in recs])
+        row(f"{m}: factorizations / CG iterations",
+            [f"{r['methods'][m]['factorizations']} / {r['methods'][m]['cg_iterations']}" for r in recs])
     row("floor: 1 factorization of H_ff (" + ("k x k, along the normals" if RUN["dof"] == "normal" else "3k x 3k") + ")",
         [_fmt_t(r["floor_newton"]) for r in recs])
     row("(1 factorization of 2Q_ff, k x k)", [_fmt_t(r["floor_sqp"]) for r in recs])
     for m in METHODS:
         row(f"{m} / floor", [f"{r['methods'][m]['ratio_floor_newton']:.1f}x" for r in recs])
+    for v in VARIANTS:
+        if all(v in r["methods"] for r in recs):
+            row(f"({VARIANT_NOTES[v]}: iters, time, / floor)",
+                [f"{r['methods'][v]['iterations']}"
+                 + ("" if r["methods"][v]["stop_reason"] == "rel_gradient" else f" (not conv.: {r['methods'][v]['stop_reason']})")
+                 + f", {_fmt_t(r['methods'][v]['seconds'])}, {r['methods'][v]['ratio_floor_newton']:.1f}x" for r in recs])
     row("paper model nearest in size", [f"{r['paper_reference']} ({r['paper_reference_free']}; "
                                         f"{_size_note(r['free_vertices'], r['paper_reference'])})" for r in recs])
     for m in METHODS:
@@ -453,7 +472,7 @@ def markdown(recs: list[dict], tg: list[dict], meta: dict) -> str:
              f"weighting `{meta['weighting']}`.", "",
              "Convergence test shared by the three methods: relative gradient "
              f"{REL_GRADIENT:g} (|grad F_f| / its value at the harmonic guess), relative decrease "
-             f"{REL_DECREASE:g}, caps newton {CAPS['newton']}, bfgs {CAPS['bfgs']}, sqp {CAPS['sqp']}. "
+             f"{REL_DECREASE:g} (off: the line search measures decreases exactly), caps newton {CAPS['newton']}, bfgs {CAPS['bfgs']}, sqp {CAPS['sqp']}. "
              "The bracket after the iteration count is the relative gradient reached.", "",
              "The floor is the time of one `dde.linalg.factorize` (backend " + f"`{meta.get('backend', RUN['backend'])}`"
              + ") of the Newton Hessian of the free variables at the harmonic guess: " +
@@ -477,10 +496,15 @@ def markdown(recs: list[dict], tg: list[dict], meta: dict) -> str:
               "writes Triangle's area switch as `a{max_area:.17g}`, and Triangle reads no exponent, so a "
               "target area below 1e-4 (e.g. `a8.26e-05`) is read as 8.26 and the hole is not refined. "
               "Unscaled, bunny_zipper's largest hole gets 37 new vertices instead of 242.",
-              "- The floor is one factorization at the harmonic guess, with the same SuperLU as the methods.",
+              "- The floor is one factorization at the harmonic guess, with the same backend as the methods.",
               "- `not conv.`: the method stopped above relative gradient 1e-8: at its cap "
-              "(`max_iterations`), or on a step that lowered F by less than 1e-15 relatively "
-              "(`rel_decrease`) or not at all (`no_descent`)."]
+              "(`max_iterations`), or on a step that lowered F not at all (`no_descent`).",
+              "- Factorize once, solve many: Newton and SQP solve each system after the first by conjugate "
+              "gradients preconditioned with the last factorization (`reuse_factorization`, the default), "
+              "refactorizing only when 20 iterations do not reach the tolerance; the *refactor* rows are "
+              "the same methods with one factorization per system.  BFGS is L-BFGS preconditioned by "
+              "`2Q_ff` at the harmonic guess (one factorization); the *scipy* row is scipy's L-BFGS-B "
+              "without a preconditioner."]
     lines += ["", "Paper (Table 1, 2003 hardware): woman 3357 free: Newton 4 it 9.2 s, BFGS 5 it 8.1 s, "
               "SQP 8 it 17 s; chair 1246: 1.5 / 1.2 / 2.8 s; statue 4109: 16 / 12 / 31 s; "
               "jigsaw 1871: 1.8 / 1.1 / 5.1 s.  A speed-up is against the paper model nearest in "
