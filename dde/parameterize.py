@@ -49,7 +49,8 @@ def farthest_boundary_pair(V: np.ndarray, loop: np.ndarray) -> tuple[int, int]:
     return int(loop[a]), int(loop[b])
 
 
-def lscm(V: np.ndarray, F: np.ndarray, *, pinned: tuple[int, int] | None = None) -> np.ndarray:
+def lscm(V: np.ndarray, F: np.ndarray, *, pinned: tuple[int, int] | None = None,
+         checked_faces: int | None = None) -> np.ndarray:
     """LSCM parameterization with natural boundaries, scaled to 3D units.
 
     Parameters
@@ -60,6 +61,8 @@ def lscm(V: np.ndarray, F: np.ndarray, *, pinned: tuple[int, int] | None = None)
     pinned : two vertex indices to pin; default: two far-apart vertices of the longest
         boundary loop.  They are pinned at their 3D distance, so parameter-space lengths
         are comparable with 3D lengths.
+    checked_faces : check only the first this many faces for flips (the others are
+        helpers, such as caps, that the caller drops); default all.
 
     Returns
     -------
@@ -93,7 +96,8 @@ def lscm(V: np.ndarray, F: np.ndarray, *, pinned: tuple[int, int] | None = None)
     UV = np.asarray(out[0] if isinstance(out, tuple) else out, dtype=np.float64)
     if UV.shape != (V.shape[0], 2):
         raise ParameterizationError(f"LSCM returned shape {UV.shape}")
-    if np.all(np.isfinite(UV)) and np.sum(signed_areas(UV, F)) < 0:
+    Fc = F if checked_faces is None else F[:checked_faces]
+    if np.all(np.isfinite(UV)) and np.sum(signed_areas(UV, Fc)) < 0:
         UV[:, 1] = -UV[:, 1]  # mirror into counter-clockwise
-    check_parameterization(UV, F)
+    check_parameterization(UV, Fc)
     return UV

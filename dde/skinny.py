@@ -56,7 +56,11 @@ import numpy as np
 
 from .geometry import face_areas
 from .parameterize import signed_areas
-from .triangulate import points_in_polygon, polygon_signed_area, triangulate_polygon
+from .triangulate import points_in_polygon, polygon_signed_area, triangulate_band, triangulate_polygon
+
+
+def _polygon_area(P: np.ndarray) -> float:
+    return abs(polygon_signed_area(P))
 
 Reoptimize = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
@@ -211,27 +215,65 @@ def _dedupe(cand: np.ndarray, existing: np.ndarray, tol: np.ndarray) -> np.ndarr
     return keep
 
 
-def _candidates(P, Q, F, bad, s, L):
+class _Region:
+    """Where points may go: inside the hole polygon ``P``, or, for a band (border
+    extrapolation), between ``P`` (the old border) and the new border made of the first
+    ``m`` points (inside ``P`` when ``new_inside``)."""
+
+    def __init__(self, P: np.ndarray, band: tuple | None):
+        self.P, self.band = P, band
+
+    def outline(self, Q: np.ndarray) -> np.ndarray | None:
+        if self.band is None:
+            return None
+        L = self.P.shape[0]
+        return Q[L:L + int(self.band[0])]
+
+    def contains(self, X: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        inP = points_in_polygon(X, self.P)
+        if self.band is None:
+            return inP
+        inN = points_in_polygon(X, self.outline(Q))
+        return (inP & ~inN) if self.band[1] else (inN & ~inP)
+
+    def distance(self, X: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        d = distance_to_polygon(X, self.P)
+        if self.band is not None:
+            d = np.minimum(d, distance_to_polygon(X, self.outline(Q)))
+        return d
+
+    def boundary_edge(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        L = self.P.shape[0]
+        gap = np.abs(a - b)
+        on = (a < L) & (b < L) & ((gap == 1) | (gap == L - 1))
+        if self.band is not None:
+            m = int(self.band[0])
+            ia, ib = a - L, b - L
+            g2 = np.abs(ia - ib)
+            on |= (ia >= 0) & (ia < m) & (ib >= 0) & (ib < m) & ((g2 == 1) | (g2 == m - 1))
+        return on
+
+
+def _candidates(P, Q, F, bad, s, L, region: "_Region | None" = None):
     """Points to insert in the bad faces ``bad`` (worst first), the count of bad faces
     that got none, and the worst score among the faces that got one."""
+    region = _Region(P, None) if region is None else region
     bad = bad[np.argsort(-s[bad], kind="stable")]  # worst first
     fb = F[bad]
     q = Q[fb]
     cc, R = circumcenters(q)
     cen = q.mean(axis=1)
     ok = np.all(np.isfinite(cc), axis=1)
-    ok[ok] = points_in_polygon(cc[ok], P)
-    ok[ok] = distance_to_polygon(cc[ok], P) > 0.5 * R[ok]
+    ok[ok] = region.contains(cc[ok], Q)
+    ok[ok] = region.distance(cc[ok], Q) > 0.5 * R[ok]
     # a triangle with an edge on the outline takes its centroid only when that is as
     # far from the outline as the triangle is big; otherwise it is skipped
     on_outline = np.zeros(bad.size, dtype=bool)
     for c in range(3):  # the three edges of every bad face
-        a, b = fb[:, c], fb[:, (c + 1) % 3]
-        gap = np.abs(a - b)
-        on_outline |= (a < L) & (b < L) & ((gap == 1) | (gap == L - 1))
+        on_outline |= region.boundary_edge(fb[:, c], fb[:, (c + 1) % 3])
     size = np.sqrt(np.abs(uv_areas(Q, fb)))
     cen_ok = ~on_outline
-    cen_ok[on_outline] = distance_to_polygon(cen[on_outline], P) > 0.5 * size[on_outline]
+    cen_ok[on_outline] = region.distance(cen[on_outline], Q) > 0.5 * size[on_outline]
     place = ok | cen_ok
     cand = np.where(ok[:, None], cc, cen)[place]
     # batch insertion: two candidates closer than half a circumradius would make a
@@ -248,7 +290,7 @@ def remove_skinny_triangles(P: np.ndarray, points_uv: np.ndarray, faces: np.ndar
                             reoptimize: Reoptimize | None = None,
                             max_rounds: int = 8, max_new_vertices: int | None = 10_000,
                             min_angle_deg: float = 20.0, rtol: float = 1e-6,
-                            stall_decrease: float = 0.01) -> SkinnyRemoval:
+                            stall_decrease: float = 0.01, band: tuple | None = None) -> SkinnyRemoval:
     """Refine the new triangles of a filled hole until their 3D/UV ratio meets a target
     (paper, §2 step 6).
 
@@ -279,6 +321,10 @@ def remove_skinny_triangles(P: np.ndarray, points_uv: np.ndarray, faces: np.ndar
     rtol : a face is bad when its score exceeds ``ratio_target * (1 + rtol)``.
     stall_decrease : stop (``"stalled"``) when a round lowers the max score by less than
         this fraction.
+    band : ``(m, new_inside)`` for a border extension: the region is the band between
+        ``P`` (the old border, kept) and the new border made of the first ``m`` points
+        (kept, in order; inside ``P`` when ``new_inside``), re-triangulated with
+        :func:`dde.triangulate.triangulate_band`.  ``None``: a hole, ``P``'s inside.
 
     Returns
     -------
@@ -324,7 +370,7 @@ def remove_skinny_triangles(P: np.ndarray, points_uv: np.ndarray, faces: np.ndar
         if bad.size == 0:
             reason = "target_reached"
             break
-        cand, skipped, worst = _candidates(P, Q, F, bad, s, L)
+        cand, skipped, worst = _candidates(P, Q, F, bad, s, L, _Region(P, band))
         if cand.shape[0] == 0:
             reason = "no_candidates"
             break
@@ -339,8 +385,14 @@ def remove_skinny_triangles(P: np.ndarray, points_uv: np.ndarray, faces: np.ndar
         if np.isfinite(budget):
             cand = cand[:max(int(budget - added), 0)]
         k0 = pts.shape[0]
-        tri = triangulate_polygon(P, poly_area, min_angle_deg=min_angle_deg,
-                                  interior_points=np.vstack([pts, cand]))
+        if band is None:
+            tri = triangulate_polygon(P, poly_area, min_angle_deg=min_angle_deg,
+                                      interior_points=np.vstack([pts, cand]))
+        else:
+            m = int(band[0])
+            tri = triangulate_band(P, pts[:m], 4.0 * (poly_area + _polygon_area(pts[:m])),
+                                   new_inside=bool(band[1]), min_angle_deg=min_angle_deg,
+                                   interior_points=np.vstack([pts[m:], cand]))
         newpts = tri.points[k0:]
         X_init = np.vstack([Xp, interpolate_points(newpts, Q, X, F)])  # current PL map
         Xp = X_init if reoptimize is None else np.asarray(reoptimize(tri.points, tri.faces, X_init), float)

@@ -164,3 +164,121 @@ def triangulate_polygon(P: np.ndarray, max_area: float, *, min_angle_deg: float 
     sa = (q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1]) - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0])
     T = np.where((sa < 0)[:, None], T[:, [0, 2, 1]], T)
     return PolygonTriangulation(points=new, faces=T)
+
+
+@dataclass
+class BandTriangulation:
+    """Result of :func:`triangulate_band`.
+
+    ``points`` are the new vertices: the ``m`` outline points first (unchanged, in
+    order), then the given interior points, then Triangle's; ``faces`` index into
+    ``[inner polygon (0..L-1), points (L..)]`` and are counter-clockwise.
+    """
+
+    points: np.ndarray  # (k, 2)
+    faces: np.ndarray   # (t, 3)
+    n_outline: int
+
+
+def point_inside(P: np.ndarray) -> np.ndarray:
+    """A point strictly inside the simple polygon ``P (L, 2)`` (shapely's
+    representative point), for Triangle's hole markers."""
+    import shapely
+
+    poly = shapely.Polygon(P)
+    if not poly.is_valid:
+        poly = shapely.make_valid(poly)
+    p = poly.representative_point()
+    return np.array([p.x, p.y], dtype=np.float64)
+
+
+def triangulate_band(old: np.ndarray, new: np.ndarray, max_area: float, *, new_inside: bool = False,
+                     min_angle_deg: float = 20.0, max_new_vertices: int | None = None,
+                     interior_points: np.ndarray | None = None) -> BandTriangulation:
+    """Constrained Delaunay triangulation of the band between two nested polygons,
+    refined to ``max_area`` (border extrapolation, paper §1.2 and Figure 1).
+
+    Parameters
+    ----------
+    old : (L, 2) the old border in parameter space (either orientation); its vertices
+        are kept and no point is added on its edges (Triangle's ``-Y``).
+    new : (m, 2) the new border, a simple polygon that strictly encloses ``old`` (or,
+        with ``new_inside``, lies strictly inside it: a border that is the rim of a hole
+        in the chart moves into the hole); its points are vertices of the result, and
+        no point is added on its edges.
+    max_area : largest triangle area, parameter-space units (the average area of the
+        initial triangles, as in step 4).
+    min_angle_deg : Triangle's quality bound, degrees.
+    max_new_vertices : refuse when about ``area / max_area / 2`` new vertices would be
+        needed (a count).
+    interior_points : optional ``(k, 2)`` points strictly inside the band, kept (they
+        follow the new border's points).
+
+    Raises
+    ------
+    TriangulationError
+        when a polygon is degenerate or self-intersecting, the polygons are not nested,
+        or Triangle fails.
+    """
+    import shapely
+    import triangle as tr
+
+    old = np.asarray(old, dtype=np.float64)
+    new = np.asarray(new, dtype=np.float64)
+    L, m = old.shape[0], new.shape[0]
+    if L < 3 or m < 3:
+        raise TriangulationError(f"band polygons need 3 vertices or more (old {L}, new {m})")
+    if not (np.all(np.isfinite(old)) and np.all(np.isfinite(new))):
+        raise TriangulationError("band polygons have non-finite coordinates")
+    for name, P in (("old border", old), ("new border", new)):
+        nx = polygon_self_intersections(P)
+        if nx:
+            raise TriangulationError(f"the {name} intersects itself in parameter space ({nx} crossings)")
+    inner, outer = (new, old) if new_inside else (old, new)
+    pin, pout = shapely.Polygon(inner), shapely.Polygon(outer)
+    if not pout.contains(pin):
+        raise TriangulationError("the new border is not nested with the old one in parameter space")
+    area = float(pout.area - pin.area)
+    if not (max_area > 0 and np.isfinite(max_area)):
+        raise TriangulationError(f"invalid target area {max_area!r}")
+    est = area / max_area / 2.0
+    if max_new_vertices is not None and est > max_new_vertices:
+        raise TriangulationError(
+            f"the band would get about {int(est)} new vertices, above max_new_vertices={max_new_vertices}")
+    extra = np.zeros((0, 2)) if interior_points is None else np.asarray(interior_points, float).reshape(-1, 2)
+    pts = np.vstack([old, new, extra])
+    seg = np.vstack([np.stack([np.arange(L), (np.arange(L) + 1) % L], 1),
+                     L + np.stack([np.arange(m), (np.arange(m) + 1) % m], 1)])
+    # unit frame: Triangle's switch parser reads no exponent (see triangulate_polygon)
+    c = 0.5 * (outer.min(axis=0) + outer.max(axis=0))
+    scale = float(np.max(outer.max(axis=0) - outer.min(axis=0)))
+    pts_n = (pts - c) / scale
+    area_n = max_area / scale**2
+    if area_n < 1e-15:
+        raise TriangulationError(f"target area {max_area!r} is too small for the band's size")
+    hole = (point_inside(inner) - c) / scale
+    opts = "pYzQ" + (f"q{min_angle_deg:.6f}" if min_angle_deg > 0 else "") + f"a{area_n:.17f}"
+    try:
+        out = tr.triangulate({"vertices": pts_n, "segments": seg, "holes": hole[None]}, opts)
+    except Exception as exc:  # Triangle aborts with a message for bad input
+        raise TriangulationError(f"Triangle failed on the band: {exc}") from None
+    if "triangles" not in out or len(out["triangles"]) == 0:
+        raise TriangulationError("Triangle returned no triangles for the band")
+    Vn = np.asarray(out["vertices"], dtype=np.float64)
+    T = np.asarray(out["triangles"], dtype=np.int64)
+    if Vn.shape[0] < pts.shape[0] or not np.array_equal(Vn[:pts.shape[0]], pts_n):
+        raise TriangulationError("Triangle changed or dropped band vertices (duplicate points?)")
+    Vout = np.vstack([pts, Vn[pts.shape[0]:] * scale + c])
+    added = Vout[L + m + extra.shape[0]:]
+    if added.size:
+        ok = points_in_polygon(added, outer) & ~points_in_polygon(added, inner)
+        if not np.all(ok):
+            raise TriangulationError(f"{int(np.sum(~ok))} new points are not inside the band")
+    used = np.zeros(Vout.shape[0], dtype=bool)
+    used[T.reshape(-1)] = True
+    if not used[:L + m].all():
+        raise TriangulationError("the band's triangulation misses border vertices")
+    q = Vout[T]
+    sa = (q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1]) - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0])
+    T = np.where((sa < 0)[:, None], T[:, [0, 2, 1]], T)
+    return BandTriangulation(points=Vout[L:], faces=T, n_outline=m)
