@@ -18,6 +18,9 @@ policy, applied in order:
    the component's area: ``L² / (4π A) >= border_isoperimetric_min`` (1 for a flat disc
    bounded by the loop, about 0.5 for a hemisphere, and below 0.02 for the holes of a
    closed scan such as the Stanford bunny).
+
+Loops listed by id in ``extrapolate.borders`` (when ``extrapolate.mode`` is not
+``none``) are borders in any case: the user asked for them to be extended.
 """
 from __future__ import annotations
 
@@ -85,8 +88,14 @@ def classify(state: MeshState, cfg) -> list[Loop]:
     return loops
 
 
-def run(state: MeshState, cfg) -> MeshState:
+def run(state: MeshState, cfg, borders=None) -> MeshState:
+    """Classify the loops; ``borders`` (loop ids, from ``extrapolate.borders`` when it
+    lists ids) are made borders whatever the policy says, so they can be extended."""
     state.loops = classify(state, cfg)
+    for i in borders or []:
+        if 0 <= int(i) < len(state.loops) and state.loops[int(i)].kind != "border":
+            state.loops[int(i)].kind = "border"
+            state.loops[int(i)].reason = "selected by extrapolate.borders"
     diag = state.diag
     state.report["loops"] = [
         {"id": L.id, "edges": L.edges, "perimeter": L.perimeter, "perimeter_rel_diag": L.perimeter / diag,

@@ -194,3 +194,18 @@ def write_json(dest: str | os.PathLike, data: dict) -> Path:
         if tmp.exists():
             tmp.unlink()
     return dest
+
+
+def write_png(dest: str | os.PathLike, image: np.ndarray) -> Path:
+    """Write an ``(h, w, 3)`` uint8 image as PNG atomically, with Open3D."""
+    dest = Path(dest)
+    o3d = _o3d()
+    tmp = _atomic_target(dest)
+    try:
+        if not o3d.io.write_image(str(tmp), o3d.geometry.Image(np.ascontiguousarray(image, dtype=np.uint8))):
+            raise OutputError("Open3D could not write the image", str(dest))
+        os.replace(tmp, dest)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return dest

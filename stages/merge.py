@@ -18,11 +18,14 @@ from .state import MeshState
 def run(state: MeshState, cfg) -> MeshState:
     n0, m0 = state.V.shape[0], state.F.shape[0]
     Vs, Fs, Cs = [state.V], [state.F], []
-    base = n0
+    base, mbase = n0, m0
+    groups = []
     for chart, hid, fill in state.fills:  # one iteration per filled hole
         k = fill.points.shape[0]
         gmap = np.concatenate([chart.vertices, base + np.arange(k)])
         Fs.append(gmap[fill.faces])
+        groups.append(mbase + np.arange(fill.faces.shape[0]))
+        mbase += fill.faces.shape[0]
         Vs.append(fill.points)
         if state.colors is not None:
             Cs.append(np.clip(fill.attributes[:, :3], 0.0, 1.0) if fill.attributes is not None
@@ -67,4 +70,5 @@ def run(state: MeshState, cfg) -> MeshState:
     state.n_old_vertices, state.V, state.F = n0, V, F
     state.new_faces = np.zeros(F.shape[0], dtype=bool)
     state.new_faces[m0:] = True
+    state.new_face_groups = groups
     return state

@@ -81,10 +81,8 @@ def run(state: MeshState, cfg) -> MeshState:
     topo = topology_summary(state.F, state.V.shape[0]).as_dict()
     si = None
     if state.new_faces is not None and (cfg is None or cfg.get("self_intersections", True)):
-        # the new faces of each fill, in the order the merge appended them
-        sizes = [f.faces.shape[0] for _, _, f in state.fills]
-        start = state.F.shape[0] - int(sum(sizes))
-        groups = [start + np.arange(a, b) for a, b in zip(np.r_[0, np.cumsum(sizes)[:-1]], np.cumsum(sizes))]
+        # the new faces of each fill and each border extension (set by merge, extrapolate)
+        groups = [g for g in state.new_face_groups if g.size] or None
         si = self_intersections(state.V, state.F, state.new_faces, groups)
     state.report["metrics"] = {
         "conformal_distortion": summarize(cat(dist_all)),

@@ -16,17 +16,18 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from dde.errors import ConfigError, DDEError
-from . import charts, cleanup, dde as dde_stage, holes, load, merge, metrics, save
+from . import charts, cleanup, dde as dde_stage, extrapolate, holes, load, merge, metrics, save
 from .io import write_json
 from .state import MeshState
 
 STAGES = {
     "load": lambda st, cfg, ctx: load.run(st, cfg.get("load"), path=ctx["input"]),
     "cleanup": lambda st, cfg, ctx: cleanup.run(st, cfg.cleanup),
-    "holes": lambda st, cfg, ctx: holes.run(st, cfg.holes),
+    "holes": lambda st, cfg, ctx: holes.run(st, cfg.holes, borders=extrapolate.listed_borders(cfg)),
     "charts": lambda st, cfg, ctx: charts.run(st, cfg.charts),
     "dde": lambda st, cfg, ctx: dde_stage.run(st, cfg),
     "merge": lambda st, cfg, ctx: merge.run(st, cfg.get("merge")),
+    "extrapolate": lambda st, cfg, ctx: extrapolate.run(st, cfg, out_dir=ctx["out_dir"]),
     "metrics": lambda st, cfg, ctx: metrics.run(st, cfg.get("metrics")),
     "save": lambda st, cfg, ctx: save.run(st, cfg.save, out_dir=ctx["out_dir"]),
 }

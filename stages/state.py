@@ -59,6 +59,8 @@ class MeshState:
     fills: list = field(default_factory=list)  # (chart, HoleFill) pairs, set by the dde stage
     n_old_vertices: int | None = None      # vertices before the merge (old ones keep their ids)
     new_faces: np.ndarray | None = None    # (m,) bool, after merge: face is new
+    new_face_groups: list = field(default_factory=list)  # face ids of each fill / extension, in order
+    extensions: list = field(default_factory=list)  # (loop id, Chart, BorderExtension), set by extrapolate
     face_component: np.ndarray | None = None  # (m,) int, set by the charts stage
     outputs: dict = field(default_factory=dict)
     report: dict = field(default_factory=dict)

@@ -1,0 +1,395 @@
+"""Stage *extrapolate*: extend borders beyond the scan, or move them to a drawn outline.
+
+Runs after *merge*, on the mesh whose holes are filled.  For every selected border (a
+loop the *holes* stage left open), a ring chart of ``chart_rings`` face rings (a count
+of edges; shrunk or grown until it is a disc with holes, as the per-hole charts) is
+cut around it and parameterized with LSCM, the border made its outer boundary;
+:func:`dde.extrapolate.extend_border` then adds the band:
+
+* ``mode: offset``: the border moves outward by ``distance_rel_diag`` (relative to the
+  bounding-box diagonal) or ``distance_mean_edges`` (in mean edge lengths), in 3D;
+* ``mode: polygon``: the border moves to the closed polygon of ``polygon_file`` (JSON
+  ``{"polygon_uv": [[u, v], ...]}``, optionally with ``"border": <loop id>`` and
+  ``"chart_rings": <w>``, the chart's width from the export; or CSV with two columns
+  ``u,v``) given in the chart's parameter space: extrapolated where it lies outside
+  the old border, cropped where it lies inside;
+* ``mode: none``: nothing is added (with ``export_charts: true`` the charts are
+  exported all the same: the way to get the parameter space to draw a polygon in).
+
+``borders``: ``all`` (every border), ``longest`` (the longest of each component), or a
+list of loop ids (the ``loops`` of ``report.json``).
+
+``export_charts: true`` writes ``charts/border_<id>.json`` (the chart's width
+``chart_rings``, vertex ids, uv coordinates ``chart_uv``, faces, the border in uv
+``border_uv`` and, after an extension, the new border ``new_border_uv``) and
+``charts/border_<id>.png`` (a plot of the chart in parameter space: edges grey, the
+border red, the new border blue) into the run directory.
+
+Old vertices never move; cropped faces are removed, and vertices no face uses any more
+are dropped (the report counts them).  The result is checked like the merge:
+edge-manifold and consistently oriented around the new faces.
+"""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from dde.errors import ConfigError, DDEError, InputError, TopologyError, TriangulationError
+from dde.extrapolate import ExtendOptions, chart_parameterization, extend_border, point_polyline_distance
+from dde.geometry import vertex_normals
+from dde.optimize import Convergence
+from dde.topology import edge_face_counts, face_components
+from .charts import per_hole_charts
+from .io import write_json, write_png
+from .state import MeshState
+
+MODES = ("none", "offset", "polygon")
+
+
+def extend_options(cfg) -> ExtendOptions:
+    e, o = cfg.extrapolate, cfg.optimize
+    return ExtendOptions(
+        area_scale=float(e.area_scale), local_rings=int(e.local_rings), min_angle_deg=float(e.min_angle_deg),
+        max_new_vertices=int(e.max_new_vertices), spacing_scale=float(e.spacing_scale),
+        smooth_iterations=int(e.smooth_iterations), margin_rel_spacing=float(e.margin_rel_spacing),
+        extrapolation_neighbours=int(e.extrapolation_neighbours), initial_guess=str(e.initial_guess),
+        calibration_iterations=int(e.calibration_iterations), side=str(e.side),
+        min_new_angle_deg=float(e.min_new_angle_deg), skinny_max_rounds=int(e.skinny_max_rounds),
+        skinny_round_iterations=int(e.skinny_round_iterations),
+        method=str(o.method), weighting=str(o.weighting), dof=str(o.dof), backend=str(o.backend),
+        reuse_factorization=bool(o.get("reuse_factorization", True)),
+        bfgs_preconditioner=str(o.get("bfgs_preconditioner", "sqp")),
+        convergence=Convergence(rel_decrease=float(o.rel_decrease), rel_gradient=float(o.rel_gradient),
+                                max_iterations=int(o.max_iterations)))
+
+
+def select_borders(state: MeshState, spec) -> list[int]:
+    """Loop ids of the borders to extend: ``all``, ``longest`` (per component) or ids."""
+    borders = [L for L in state.loops if L.kind == "border"]
+    if isinstance(spec, str):
+        s = spec.lower()
+        if s == "all":
+            return [L.id for L in borders]
+        if s == "longest":
+            best: dict = {}
+            for L in borders:
+                if L.component not in best or L.perimeter > best[L.component].perimeter:
+                    best[L.component] = L
+            return sorted(L.id for L in best.values())
+        raise ConfigError(f"extrapolate.borders must be all, longest or a list of loop ids, got {spec!r}")
+    ids = [int(x) for x in spec]
+    known = {L.id: L for L in state.loops}
+    for i in ids:
+        if i not in known:
+            raise ConfigError(f"extrapolate.borders: no loop {i} (loops are 0..{len(state.loops) - 1}, "
+                              "see `loops` in report.json)")
+        if known[i].kind != "border":
+            raise ConfigError(f"extrapolate.borders: loop {i} is a hole (filled: {known[i].filled}), "
+                              "not a border; see holes.* for the policy")
+    return ids
+
+
+def listed_borders(cfg) -> list[int]:
+    """The loop ids that ``extrapolate.borders`` lists (none for all / longest, or when
+    ``extrapolate.mode`` is none), which the *holes* stage makes borders."""
+    e = cfg.get("extrapolate")
+    if e is None or str(e.get("mode", "none")) == "none" or isinstance(e.get("borders"), str):
+        return []
+    try:
+        return [int(x) for x in e.borders]
+    except (TypeError, ValueError):
+        raise ConfigError(f"extrapolate.borders must be all, longest or a list of loop ids, "
+                          f"got {e.borders!r}") from None
+
+
+def distance_model_units(state: MeshState, e) -> tuple[float, str]:
+    rel = e.get("distance_rel_diag")
+    edges = e.get("distance_mean_edges")
+    if (rel is None) == (edges is None):
+        raise ConfigError("set exactly one of extrapolate.distance_rel_diag and "
+                          "extrapolate.distance_mean_edges (the other null)")
+    if rel is not None:
+        return float(rel) * state.diag, f"{float(rel):g} x the bounding-box diagonal"
+    return float(edges) * state.mean_edge_length, f"{float(edges):g} mean edge lengths"
+
+
+def load_polygon(path: str) -> tuple[np.ndarray, int | None, int | None]:
+    """A border polygon file: JSON ``{"polygon_uv": [[u, v], ...], "border": id?,
+    "chart_rings": w?}`` (``"uv"`` is accepted for ``"polygon_uv"``) or CSV of ``u,v``
+    rows (a header line is allowed).  Returns ``(uv, border id or None, chart rings or
+    None)``."""
+    p = Path(str(path))
+    if not p.is_file():
+        raise InputError("border polygon file not found", str(p))
+    try:
+        if p.suffix.lower() == ".json":
+            d = json.loads(p.read_text(encoding="utf-8"))
+            if isinstance(d, dict):
+                uv = np.asarray(d["polygon_uv"] if "polygon_uv" in d else d["uv"], dtype=np.float64)
+                bid, rings = d.get("border"), d.get("chart_rings")
+            else:
+                uv, bid, rings = np.asarray(d, dtype=np.float64), None, None
+        else:
+            rows = [r for r in csv.reader(p.read_text(encoding="utf-8").splitlines()) if r]
+            if rows and not _is_number(rows[0][0]):
+                rows = rows[1:]
+            uv = np.asarray([[float(r[0]), float(r[1])] for r in rows], dtype=np.float64)
+            bid, rings = None, None
+    except (ValueError, KeyError, IndexError, TypeError, json.JSONDecodeError) as exc:
+        raise InputError(f"cannot read the border polygon: {type(exc).__name__}: {exc}", str(p)) from None
+    if uv.ndim != 2 or uv.shape[1] != 2 or uv.shape[0] < 3 or not np.all(np.isfinite(uv)):
+        raise InputError(f"the border polygon must be 3 or more finite (u, v) points, got shape {uv.shape}",
+                         str(p))
+    return uv, (None if bid is None else int(bid)), (None if rings is None else int(rings))
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+        return True
+    except ValueError:
+        return False
+
+
+def chart_widths(e) -> list[int]:
+    w0, lo, hi = int(e.chart_rings), int(e.min_chart_rings), int(e.max_chart_rings)
+    return [w for w in list(range(min(w0, hi), lo - 1, -1)) + list(range(max(w0, lo) + 1, hi + 1)) if w >= 1]
+
+
+def plot_chart(UV: np.ndarray, F: np.ndarray, border: np.ndarray, outline: np.ndarray | None,
+               size: int = 900) -> tuple[np.ndarray, list]:
+    """An ``(size, size, 3)`` image of a chart in parameter space (edges grey, border
+    red, new border blue) and the uv bounds ``[u0, v0, u1, v1]`` of the image."""
+    pts = UV if outline is None else np.vstack([UV, outline])
+    lo, hi = pts.min(0), pts.max(0)
+    span = float(np.max(hi - lo)) * 1.05 or 1.0
+    c = 0.5 * (lo + hi)
+    u0, v0 = c - 0.5 * span
+    img = np.full((size, size, 3), 255, dtype=np.uint8)
+
+    def to_px(P):
+        x = (P[:, 0] - u0) / span * (size - 1)
+        y = (1.0 - (P[:, 1] - v0) / span) * (size - 1)
+        return np.c_[x, y]
+
+    def draw(A, B, colour):  # segments A[i] -> B[i], sampled per pixel, vectorized
+        a, b = to_px(A), to_px(B)
+        n = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1)).astype(np.int64), 1) + 1
+        seg = np.repeat(np.arange(a.shape[0]), n)
+        t = (np.arange(seg.size) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n - 1, n)
+        p = np.rint(a[seg] + t[:, None] * (b[seg] - a[seg])).astype(np.int64)
+        ok = (p[:, 0] >= 0) & (p[:, 0] < size) & (p[:, 1] >= 0) & (p[:, 1] < size)
+        img[p[ok, 1], p[ok, 0]] = colour
+
+    E = np.unique(np.sort(np.r_[F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]], axis=1), axis=0)
+    draw(UV[E[:, 0]], UV[E[:, 1]], (170, 170, 170))
+    for P, col in ((UV[border], (220, 30, 30)), (outline, (30, 60, 220))):
+        if P is not None:
+            for d in (-1, 0, 1):  # three pixels wide
+                draw(P + d * span / size, np.roll(P, -1, axis=0) + d * span / size, col)
+    return img, [float(u0), float(v0), float(u0 + span), float(v0 + span)]
+
+
+def export_chart(out_dir: Path, bid: int, chart, UV: np.ndarray, loop: np.ndarray, kind: str,
+                 ext=None, cfg_note: dict | None = None) -> dict:
+    folder = Path(out_dir) / "charts"
+    outline = None if ext is None else ext.outline_uv
+    img, bounds = plot_chart(UV, chart.F, loop, outline)
+    png = write_png(folder / f"border_{bid}.png", img)
+    data = {"border": bid, "parameterization": kind, "chart_ring_width_edges": chart.ring_width,
+            "config": cfg_note or {},
+            "note": "uv of the chart in which extrapolate=polygon reads a border polygon; the same "
+                    "config (chart_rings) gives the same chart",
+            "chart_rings": chart.ring_width,
+            "vertex_ids": chart.vertices, "chart_uv": UV, "faces": chart.F, "border_local": loop,
+            "border_uv": UV[loop], "png": png.name, "png_uv_bounds": bounds,
+            "new_border_uv": outline}
+    js = write_json(folder / f"border_{bid}.json", data)
+    return {"json": str(js), "png": str(png)}
+
+
+def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
+    e = cfg.get("extrapolate")
+    mode = "none" if e is None else str(e.mode)
+    if mode not in MODES:
+        raise ConfigError(f"extrapolate.mode must be one of {MODES}, got {mode!r}")
+    export = bool(e.get("export_charts", False)) if e is not None else False
+    rep: dict = {"mode": mode, "borders": []}
+    state.report["extrapolation"] = rep
+    if mode == "none" and not export:
+        return state
+    ids = select_borders(state, e.borders)
+    polygon, poly_border, poly_rings = None, None, None
+    if mode == "polygon":
+        polygon, poly_border, poly_rings = load_polygon(e.polygon_file)
+        if poly_border is not None:
+            if e.borders != "longest" and not (len(ids) == 1 and ids[0] == poly_border):
+                raise ConfigError(f"the polygon file names border {poly_border}, extrapolate.borders "
+                                  f"selects {ids}")
+            ids = select_borders(state, [poly_border])
+        if len(ids) != 1:
+            raise ConfigError(f"extrapolate=polygon moves one border, {len(ids)} are selected "
+                              f"({ids}): set extrapolate.borders=[<id>] or name it in the polygon file")
+    dist, dist_note = (None, "")
+    if mode == "offset":
+        dist, dist_note = distance_model_units(state, e)
+        rep["distance"] = dist
+        rep["distance_unit"] = dist_note
+    opts = extend_options(cfg)
+    n0, m0 = state.V.shape[0], state.F.shape[0]
+    _, state.face_component = face_components(state.F, n0)
+    Vs, Fs, Cs, groups = [state.V], [state.F], [], []
+    removed = np.zeros(m0, dtype=bool)
+    base, mbase = n0, m0
+    exts = []
+    for bid in ids:  # one iteration per border
+        L = state.loops[bid]
+        rec = {"id": bid, "edges": L.edges, "perimeter": L.perimeter, "extended": False}
+        rep["borders"].append(rec)
+        got = _extend_one(state, bid, e, mode, dist, polygon, opts, poly_rings if mode == "polygon" else None)
+        rec["attempts"] = got["attempts"]
+        if "chart" in got:
+            chart, loop, Vc, UV, kind = got["chart"], got["loop"], got["V"], got["UV"], got["kind"]
+            rec.update({"chart_ring_width_edges": chart.ring_width, "chart_faces": int(chart.F.shape[0])})
+            if export and out_dir is not None:
+                rec["export"] = export_chart(out_dir, bid, chart, UV, loop, kind, got.get("ext"),
+                                             {"chart_rings": int(chart.ring_width)})
+        ext = got.get("ext")
+        if ext is None and mode != "none":
+            rec["reason"] = got["attempts"][-1]["reason"] if got["attempts"] else "no chart"
+            if mode == "polygon":  # the one border the user asked for: a failure is an error
+                raise TriangulationError(f"border {bid} could not be moved to the polygon: {rec['reason']}",
+                                         str(state.path))
+        if ext is None:
+            continue
+        k = ext.points.shape[0]
+        gmap = np.concatenate([chart.vertices, base + np.arange(k)])
+        newF = gmap[ext.faces]
+        Vs.append(ext.points)
+        Fs.append(newF)
+        if state.colors is not None:
+            Cs.append(np.clip(ext.attributes[:, :3], 0.0, 1.0) if ext.attributes is not None
+                      else np.full((k, 3), 0.5))
+        groups.append(mbase + np.arange(newF.shape[0]))
+        removed[chart.faces[ext.removed_faces]] = True
+        exts.append((bid, chart, ext))
+        base += k
+        mbase += newF.shape[0]
+        rec.update(_quality(Vc, chart.F, loop, ext, state.diag))
+        rec.update({"extended": True, "parameterization": ext.parameterization,
+                    "new_vertices": int(k), "new_faces": int(newF.shape[0]),
+                    "removed_faces": int(ext.removed_faces.sum()), "target_area_uv": ext.target_area,
+                    "optimizer": ext.optimizer.summary() if ext.optimizer is not None else None,
+                    **{kk: v for kk, v in ext.info.items() if kk not in ("new_vertices", "removed_faces")}})
+        L.reason = (L.reason + "; " if L.reason else "") + f"extended ({mode})"
+    if not exts:
+        return state
+    V = np.vstack(Vs)
+    F = np.vstack(Fs).astype(np.int64)
+    colors = np.vstack([state.colors] + Cs) if state.colors is not None else None
+    new_mask = np.zeros(F.shape[0], dtype=bool)
+    new_mask[m0:] = True
+    if state.new_faces is not None:
+        new_mask[:m0] = state.new_faces
+    old_groups = list(state.new_face_groups or [])
+    keep = np.r_[~removed, np.ones(F.shape[0] - m0, dtype=bool)]
+    _check(F, V.shape[0], m0, state.path)
+    normals = None
+    if state.normals is not None:  # old vertices keep theirs, except along the extended borders
+        Nv = vertex_normals(V, F[keep])
+        normals = np.vstack([state.normals, Nv[n0:]])
+        touched = np.unique(F[m0:].reshape(-1))
+        normals[touched] = Nv[touched]
+    if removed.any():  # a crop: drop the faces, then the vertices nothing uses
+        fidx = np.cumsum(keep) - 1
+        F = F[keep]
+        new_mask = new_mask[keep]
+        old_groups = [fidx[g[keep[g]]] for g in old_groups]
+        groups = [fidx[g] for g in groups]
+        used = np.zeros(V.shape[0], dtype=bool)
+        used[F.reshape(-1)] = True
+        vmap = np.cumsum(used) - 1
+        F = vmap[F]
+        rep["dropped_vertices"] = int((~used).sum())
+        V = V[used]
+        colors = colors[used] if colors is not None else None
+        normals = normals[used] if normals is not None else None
+    state.normals = normals
+    state.V, state.F, state.colors = V, F, colors
+    state.new_faces = new_mask
+    state.new_face_groups = old_groups + groups
+    state.extensions = exts
+    rep["new_vertices"] = int(sum(x.points.shape[0] for _, _, x in exts))
+    rep["removed_faces"] = int(removed.sum())
+    return state
+
+
+def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, rings=None) -> dict:
+    """Chart, parameterize and extend one border, trying the chart widths in turn: a
+    ring too narrow puts the caps of :func:`dde.extrapolate.capped_lscm` next to the
+    border, one too wide can overlap itself.  Returns the last chart tried and the
+    extension (``None`` on failure), with every attempt's reason."""
+    attempts: list = []
+    out: dict = {"attempts": attempts}
+    widths = chart_widths(e)
+    if mode == "polygon":  # the polygon is drawn in one chart's parameter space: that chart only
+        widths = [int(rings or e.chart_rings)]
+    for w in widths:  # a handful of widths
+        charts, fails = per_hole_charts(state, [bid], [w], 0)
+        if not charts:
+            attempts.append({"chart_rings": w, "reason": f"no chart: {fails.get(bid, 'no valid chart')}"})
+            continue
+        chart = charts[0]
+        loop = chart.hole_loops[0]
+        Vc = state.V[chart.vertices]
+        try:
+            UV, kind, side = chart_parameterization(Vc, chart.F, loop, rings=opts.local_rings, side=opts.side)
+        except DDEError as exc:
+            attempts.append({"chart_rings": w, "reason": f"{type(exc).__name__}: {exc.message}"})
+            continue
+        out.update({"chart": chart, "loop": loop, "V": Vc, "UV": UV, "kind": kind})
+        if mode == "none":
+            return out
+        att = state.colors[chart.vertices] if state.colors is not None else None
+        try:
+            out["ext"] = extend_border(Vc, chart.F, loop, UV=UV, uv_kind=kind, distance=dist,
+                                       polygon_uv=polygon, attributes=att, options=opts)
+            attempts.append({"chart_rings": w, "reason": "ok"})
+            return out
+        except DDEError as exc:
+            attempts.append({"chart_rings": w, "reason": f"{type(exc).__name__}: {exc.message}"})
+    return out
+
+
+def _quality(Vc: np.ndarray, Fc: np.ndarray, loop: np.ndarray, ext, diag: float) -> dict:
+    """What the report says about one extension: how far the border moved in 3D (the
+    distance of every new-border vertex to the old border), the conformal distortion
+    and the minimum angle of the new faces, and flips in parameter space."""
+    from dde.metrics import conformal_distortion, summarize, triangle_min_angles
+    from dde.parameterize import signed_areas
+
+    m = ext.outline_uv.shape[0]
+    moved = point_polyline_distance(ext.points[:m], Vc[loop]) if ext.removed_faces.sum() == 0 else None
+    Xall = np.vstack([Vc, ext.points])
+    UVall = np.vstack([ext.chart_uv, ext.uv])
+    out = {"conformal_distortion_new_faces": summarize(conformal_distortion(Xall, UVall, ext.faces)),
+           "new_triangle_min_angle_deg": summarize(triangle_min_angles(Xall, ext.faces)),
+           "flipped_uv_triangles": int(np.sum(signed_areas(UVall, ext.faces) <= 0))}
+    if moved is not None:
+        out["border_moved"] = {"median": float(np.median(moved)), "min": float(moved.min()),
+                               "max": float(moved.max()), "median_rel_diag": float(np.median(moved)) / diag}
+    return out
+
+
+def _check(F: np.ndarray, n: int, m0: int, path) -> None:
+    """Edge-manifold and consistently oriented around the new faces."""
+    touched = np.zeros(n, dtype=bool)
+    touched[F[m0:].reshape(-1)] = True
+    sub = np.nonzero(touched[F].any(axis=1))[0]
+    ec = edge_face_counts(F[sub])
+    if ec["non_manifold_edges"] or ec["misoriented_edges"]:
+        raise TopologyError(f"border extension produced {ec['non_manifold_edges']} non-manifold and "
+                            f"{ec['misoriented_edges']} misoriented edges", str(path))
