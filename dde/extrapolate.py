@@ -405,10 +405,11 @@ def extend_border(V: np.ndarray, F: np.ndarray, loop: np.ndarray, *, UV: np.ndar
                                 min_angle_deg=options.min_angle_deg,
                                 max_new_vertices=options.max_new_vertices)
         # new points inside the old surface's parameter domain lie on it (a crop) and stay fixed
-        on_old = _inside_domain(band.points, UV, F[~removed])
+        # (in any chart face, cropped ones included: the crop follows the old surface)
+        on_old = _inside_domain(band.points, UV, F)
         X0 = np.zeros((band.points.shape[0], 3))
         if on_old.any():
-            X0[on_old] = interpolate_points(band.points[on_old], UV, V, F[~removed])
+            X0[on_old] = interpolate_points(band.points[on_old], UV, V, F)
         X0 = _initial_guess(V, UV, inner, band, on_old, X0, vertex_jacobians(V, UV, F[~removed]), options)
     Fk = F[~removed]
     free = ~on_old
@@ -472,7 +473,7 @@ def extend_border(V: np.ndarray, F: np.ndarray, loop: np.ndarray, *, UV: np.ndar
                                  f"{np.min(ang):.2g}° < min_new_angle_deg={options.min_new_angle_deg})")
     att = None
     if attributes is not None:
-        att = _extend_attributes(np.asarray(attributes, float), UV, Fk, inner, band, on_old)
+        att = _extend_attributes(np.asarray(attributes, float), UV, F, inner, band, on_old)
     info.update({"new_vertices": int(k), "free_vertices": int(free.sum()),
                  "on_old_surface": int(on_old.sum()), "removed_faces": int(removed.sum()),
                  "min_new_angle_deg": float(np.min(ang)) if ang.size else None})

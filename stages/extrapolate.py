@@ -296,7 +296,7 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
         new_mask[:m0] = state.new_faces
     old_groups = list(state.new_face_groups or [])
     keep = np.r_[~removed, np.ones(F.shape[0] - m0, dtype=bool)]
-    _check(F, V.shape[0], m0, state.path)
+    _check(F[keep], V.shape[0], int((~removed).sum()), state.path)
     normals = None
     if state.normals is not None:  # old vertices keep theirs, except along the extended borders
         Nv = vertex_normals(V, F[keep])

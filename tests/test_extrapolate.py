@@ -1,0 +1,353 @@
+"""Tests of border extrapolation and border editing (dde/extrapolate.py, stages/extrapolate.py).
+
+Oracles: a plane extends as the same plane; a smooth height field cropped to a disc
+of radius 0.7 and extended by 0.3 is recovered near the old border, with an error
+that grows with the distance from it; a cylinder's end continues as the cylinder;
+the surface is smooth across the old border; a polygon inside the old border crops
+the scan exactly there, on the old surface; the real bust's base is extended by 5 %
+of the diagonal without self-intersections.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import triangle
+
+from dde.extrapolate import (ExtendOptions, border_turning, chart_parameterization, extend_border,
+                             point_polyline_distance, variable_offset)
+from dde.topology import boundary_loops, edge_face_counts, is_edge_manifold
+from dde.triangulate import points_in_polygon, polygon_self_intersections, triangulate_band
+
+from conftest import compose, shared
+
+
+def _disc(radius=0.7, n=90, area=0.0015):
+    t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    P = radius * np.c_[np.cos(t), np.sin(t)]
+    T = triangle.triangulate({"vertices": P, "segments": np.c_[np.arange(n), (np.arange(n) + 1) % n]},
+                             f"pqa{area}Q")
+    return T["vertices"], T["triangles"].astype(np.int64)
+
+
+def _height(x, y):
+    return 0.3 * np.sin(1.5 * x) * np.cos(y) + 0.2 * x ** 2
+
+
+def _border(F, n):
+    loops = boundary_loops(F, n)
+    assert len(loops) == 1
+    return loops[0].vertices
+
+
+def _dihedrals(V, F):
+    """Angle (radians) between the normals of the two faces of every interior edge, and
+    the edges as sorted vertex pairs."""
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    fn /= np.linalg.norm(fn, axis=1, keepdims=True)
+    E = np.sort(np.stack([F, np.roll(F, -1, axis=1)], axis=2).reshape(-1, 2), axis=1)
+    face = np.repeat(np.arange(F.shape[0]), 3)
+    order = np.lexsort((E[:, 1], E[:, 0]))
+    E, face = E[order], face[order]
+    same = np.all(E[1:] == E[:-1], axis=1)
+    i = np.nonzero(same)[0]
+    ang = np.arccos(np.clip(np.einsum("ij,ij->i", fn[face[i]], fn[face[i + 1]]), -1.0, 1.0))
+    return ang, E[i]
+
+
+@pytest.fixture(scope="module")
+def height_field():
+    UV, F = _disc()
+    V = np.c_[UV, _height(UV[:, 0], UV[:, 1])]
+    loop = _border(F, V.shape[0])
+    ext = extend_border(V, F, loop, distance=0.3)
+    return V, F, loop, ext
+
+
+# ---------------------------------------------------------------------------- geometry
+def test_band_triangulation_keeps_both_borders():
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    old = 0.7 * np.c_[np.cos(t), np.sin(t)]
+    new = np.c_[np.cos(t), np.sin(t)]
+    b = triangulate_band(old, new, 0.002)
+    assert np.array_equal(b.points[:40], new) and b.n_outline == 40
+    F = b.faces
+    assert is_edge_manifold(F)
+    loops = boundary_loops(F, 40 + b.points.shape[0])
+    assert sorted(L.vertices.size for L in loops) == [40, 40]  # no point added on either border
+    q = np.vstack([old, b.points])[F]
+    area = 0.5 * ((q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1])
+                  - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0]))
+    assert np.all(area > 0)
+    ring_area = np.pi * (1 - 0.49) * (1 - (2 * np.pi / 40) ** 2 / 6)  # polygons, not circles
+    assert area.sum() == pytest.approx(ring_area, rel=2e-3)
+    b2 = triangulate_band(new, old, 0.002, new_inside=True)  # the same band, the other way round
+    assert b2.faces.shape[0] > 0 and np.array_equal(b2.points[:40], old)
+
+
+def test_variable_offset_of_a_concave_polygon_is_simple_and_encloses_it():
+    import shapely
+    t = np.linspace(0, 2 * np.pi, 120, endpoint=False)
+    r = 1.0 + 0.45 * np.cos(5 * t)  # a star: deep concavities, where a naive offset self-intersects
+    P = np.c_[r * np.cos(t), r * np.sin(t)]
+    radius = np.full(P.shape[0], 0.3)
+    Q = variable_offset(P, radius)
+    assert polygon_self_intersections(Q) == 0
+    assert shapely.Polygon(Q).contains(shapely.Polygon(P))
+    # every point of the offset is at the offset distance from the polygon (a true offset)
+    d = shapely.distance(shapely.points(Q), shapely.Polygon(P).exterior)
+    assert np.allclose(d, 0.3, atol=2e-3)
+    Qin = variable_offset(P, np.full(P.shape[0], 0.1), side="inner")
+    assert shapely.Polygon(P).contains(shapely.Polygon(Qin))
+
+
+def test_border_turning_tells_a_scan_edge_from_a_hole_rim():
+    UV, F = _disc()
+    V = np.c_[UV, np.zeros(len(UV))]
+    assert border_turning(V, F, _border(F, len(V))) == pytest.approx(1.0, abs=1e-9)
+    # an annulus: its outer loop turns +1, its inner loop (a hole rim) -1
+    t = np.linspace(0, 2 * np.pi, 60, endpoint=False)
+    b = triangulate_band(0.3 * np.c_[np.cos(t), np.sin(t)], np.c_[np.cos(t), np.sin(t)], 0.003)
+    Va = np.c_[np.vstack([0.3 * np.c_[np.cos(t), np.sin(t)], b.points]), np.zeros(60 + len(b.points))]
+    loops = {L.vertices.size: L.vertices for L in boundary_loops(b.faces, len(Va))}
+    inner = [L.vertices for L in boundary_loops(b.faces, len(Va)) if L.vertices.max() < 60][0]
+    outer = [L.vertices for L in boundary_loops(b.faces, len(Va)) if L.vertices.min() >= 60][0]
+    assert len(loops) == 1  # both loops have 60 edges
+    assert border_turning(Va, b.faces, outer) == pytest.approx(1.0, abs=1e-9)
+    assert border_turning(Va, b.faces, inner) == pytest.approx(-1.0, abs=1e-9)
+
+
+# ---------------------------------------------------------------------------- oracles
+def test_a_plane_extends_as_the_same_plane():
+    UV, F = _disc()
+    A = np.array([[0.8, 0.3], [-0.2, 0.9], [0.4, -0.5]])  # an affine, non-conformal image
+    V = UV @ A.T + np.array([1.0, 2.0, 3.0])
+    loop = _border(F, len(V))
+    ext = extend_border(V, F, loop, distance=0.25)
+    nrm = np.cross(A[:, 0], A[:, 1])
+    nrm /= np.linalg.norm(nrm)
+    off = (ext.points - V[0]) @ nrm
+    diag = np.linalg.norm(np.ptp(np.vstack([V, ext.points]), axis=0))
+    assert ext.points.shape[0] > 100
+    assert np.abs(off).max() <= 1e-9 * diag
+    assert ext.optimizer is not None and ext.optimizer.energy_final <= 1e-12 * max(ext.optimizer.energy_initial, 1)
+
+
+def test_height_field_is_recovered_near_the_old_border(height_field):
+    """Cropped to r = 0.7, extended by 0.3: the first third of the band within 0.5 % of
+    the diagonal, and the error grows with the distance from the old border."""
+    V, F, loop, ext = height_field
+    X = ext.points
+    err = np.abs(X[:, 2] - _height(X[:, 0], X[:, 1]))  # vertical distance >= true distance
+    dist = point_polyline_distance(X, V[loop])
+    diag = np.linalg.norm(np.ptp(np.vstack([V, X]), axis=0))
+    first = dist < 0.1
+    assert first.sum() > 50
+    assert err[first].mean() < 0.005 * diag  # measured 0.05 % of the diagonal
+    bins = [err[(dist >= a) & (dist < b)].mean() for a, b in ((0.0, 0.1), (0.1, 0.2), (0.2, 0.31))]
+    assert bins[0] < bins[1] < bins[2]
+    # the band is 0.3 wide in 3D: its new border is 0.3 from the old one
+    m = ext.outline_uv.shape[0]
+    w = point_polyline_distance(X[:m], V[loop])
+    assert np.median(w) == pytest.approx(0.3, rel=0.05)
+
+
+def test_smooth_across_the_old_border(height_field):
+    V, F, loop, ext = height_field
+    n = len(V)
+    Vall = np.vstack([V, ext.points])
+    Fall = np.vstack([F, ext.faces])
+    assert is_edge_manifold(Fall) and len(boundary_loops(Fall, len(Vall))) == 1
+    ang_old, _ = _dihedrals(V, F)
+    ang, E = _dihedrals(Vall, Fall)
+    key = set(map(tuple, np.sort(np.c_[loop, np.roll(loop, -1)], axis=1).tolist()))
+    across = np.array([tuple(e) in key for e in E.tolist()])
+    assert across.sum() == loop.size  # every old border edge is now interior
+    assert ang[across].mean() <= 2.0 * ang_old.mean()
+
+
+def test_cylinder_end_continues_as_the_cylinder():
+    n, h = 48, 10
+    th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    T, Z = np.meshgrid(th, np.linspace(0, 0.6, h))
+    V = np.c_[np.cos(T.ravel()), np.sin(T.ravel()), Z.ravel()]
+    j, i = np.meshgrid(np.arange(h - 1), np.arange(n), indexing="ij")
+    a, b = (j * n + i).ravel(), (j * n + (i + 1) % n).ravel()
+    c, d = a + n, b + n
+    F = np.vstack([np.c_[a, b, d], np.c_[a, d, c]])
+    for z0 in (0.0, 0.6):  # each end; one of them comes out of LSCM collapsed
+        loop = [L.vertices for L in boundary_loops(F, len(V)) if np.allclose(V[L.vertices, 2], z0)][0]
+        ext = extend_border(V, F, loop, distance=0.3)
+        rad = np.linalg.norm(ext.points[:, :2], axis=1)
+        assert np.abs(rad - 1).mean() < 0.015 and np.abs(rad - 1).max() < 0.05
+        z = ext.points[:, 2]
+        assert (z.min() > -0.32 and z.max() < 0.0) if z0 == 0.0 else (z.min() > 0.6 and z.max() < 0.92)
+
+
+def test_hole_rim_is_extended_into_the_hole():
+    """A flat annulus: extending its inner loop moves it into the hole, in the plane."""
+    t = np.linspace(0, 2 * np.pi, 60, endpoint=False)
+    inner = 0.5 * np.c_[np.cos(t), np.sin(t)]
+    b = triangulate_band(inner, np.c_[np.cos(t), np.sin(t)], 0.003)
+    UV = np.vstack([inner, b.points])
+    V = np.c_[UV, np.zeros(len(UV))]
+    rim = [L.vertices for L in boundary_loops(b.faces, len(V)) if L.vertices.max() < 60][0]
+    ext = extend_border(V, b.faces, rim, distance=0.2)
+    assert ext.info["side"] == "inner"
+    assert np.abs(ext.points[:, 2]).max() < 1e-9
+    r = np.linalg.norm(ext.points[:, :2], axis=1)
+    assert r.max() < 0.5 + 1e-9 and np.median(r[:ext.outline_uv.shape[0]]) == pytest.approx(0.3, abs=0.01)
+
+
+def test_polygon_inside_the_border_crops_the_scan_there():
+    UV, F = _disc()
+    V = np.c_[UV, _height(UV[:, 0], UV[:, 1])]
+    loop = _border(F, len(V))
+    UVc, kind, side = chart_parameterization(V, F, loop)
+    assert side == "outer"
+    c = UVc[loop].mean(axis=0)
+    poly = c + 0.6 * (UVc[loop][::3] - c)  # 60 % of the border, drawn in the chart's uv
+    ext = extend_border(V, F, loop, UV=UVc, polygon_uv=poly)
+    assert ext.removed_faces.any() and ext.optimizer is None  # a pure crop: nothing to optimize
+    assert not ext.free.any()
+    kept = F[~ext.removed_faces]
+    Vall = np.vstack([V, ext.points])
+    Fall = np.vstack([kept, ext.faces])
+    assert is_edge_manifold(Fall)
+    used = np.unique(Fall)
+    UVall = np.vstack([UVc, ext.uv])
+    outline = ext.outline_uv
+    inside = points_in_polygon(UVall[used], outline)
+    on = np.isin(used, len(V) + np.arange(outline.shape[0]))
+    assert np.all(inside | on)  # the result lies inside the polygon
+    loops = boundary_loops(Fall, len(Vall))
+    assert len(loops) == 1 and np.all(loops[0].vertices >= len(V))  # the new border is the polygon's
+    # the new vertices lie on the old (piecewise-linear) surface
+    X = ext.points
+    assert np.abs(X[:, 2] - _height(X[:, 0], X[:, 1])).max() < 5e-3
+
+
+def test_polygon_outside_extends_and_colours_extend_smoothly():
+    UV, F = _disc()
+    V = np.c_[UV, _height(UV[:, 0], UV[:, 1])]
+    loop = _border(F, len(V))
+    UVc, _, _ = chart_parameterization(V, F, loop)
+    c = UVc[loop].mean(axis=0)
+    poly = c + 1.3 * (UVc[loop][::2] - c)
+    col = np.tile([0.2, 0.5, 0.8], (len(V), 1))
+    ext = extend_border(V, F, loop, UV=UVc, polygon_uv=poly, attributes=col)
+    assert not ext.removed_faces.any() and ext.free.all()
+    assert np.allclose(ext.attributes, [0.2, 0.5, 0.8])  # a constant extends as the constant
+    X = ext.points
+    dist = point_polyline_distance(X, V[loop])
+    assert np.abs(X[:, 2] - _height(X[:, 0], X[:, 1]))[dist < 0.05].mean() < 2e-3
+
+
+def test_a_polygon_that_crosses_itself_is_refused():
+    from dde.errors import ConfigError
+    UV, F = _disc()
+    V = np.c_[UV, np.zeros(len(UV))]
+    bow = np.array([[-1.0, -1.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0]])
+    with pytest.raises(ConfigError, match="intersects itself"):
+        extend_border(V, F, _border(F, len(V)), polygon_uv=bow)
+
+
+# ---------------------------------------------------------------------------- pipeline
+def _write_disc(tmp_path):
+    from stages.io import write_mesh
+    UV, F = _disc(area=0.004)
+    V = np.c_[UV, _height(UV[:, 0], UV[:, 1])]
+    return write_mesh(tmp_path / "disc.ply", V, F), V, F
+
+
+def test_pipeline_offset_then_polygon_round_trip(tmp_path):
+    """extrapolate=offset with the chart exported, then extrapolate=polygon with a
+    polygon drawn in that exported parameter space."""
+    from stages.pipeline import run_pipeline
+    from stages.io import read_mesh
+
+    path, V, F = _write_disc(tmp_path)
+    out = tmp_path / "run1"
+    cfg = compose([f"input={path}", "extrapolate=offset", "extrapolate.distance_rel_diag=0.1",
+                   "extrapolate.export_charts=true"])
+    rep = run_pipeline(cfg, out)
+    b = rep["extrapolation"]["borders"][0]
+    assert rep["status"] == "ok" and b["extended"] and b["side"] == "outer"
+    diag = float(np.linalg.norm(np.ptp(V, axis=0)))
+    assert b["border_moved"]["median"] == pytest.approx(0.1 * diag, rel=0.05)
+    assert rep["metrics"]["self_intersections"]["self_intersections"] == 0
+    assert b["flipped_uv_triangles"] == 0
+    Vo, Fo, _, _ = read_mesh(out / "disc_dde.ply")
+    assert np.array_equal(Vo[:len(V)], V.astype(Vo.dtype))  # old vertices kept exactly
+    assert edge_face_counts(Fo)["non_manifold_edges"] == 0
+    chart = json.loads((out / "charts" / "border_0.json").read_text())
+    assert (out / "charts" / "border_0.png").stat().st_size > 1000
+    Buv = np.asarray(chart["border_uv"])
+    c = Buv.mean(axis=0)
+    poly = {"border": 0, "chart_rings": chart["chart_rings"], "polygon_uv": (c + 0.8 * (Buv - c)).tolist()}
+    pf = tmp_path / "outline.json"
+    pf.write_text(json.dumps(poly))
+    rep2 = run_pipeline(compose([f"input={path}", "extrapolate=polygon", f"extrapolate.polygon_file={pf}"]),
+                        tmp_path / "run2")
+    b2 = rep2["extrapolation"]["borders"][0]
+    assert rep2["status"] == "ok" and b2["extended"] and b2["removed_faces"] > 0
+    assert rep2["extrapolation"]["dropped_vertices"] > 0
+    Vc, Fc, _, _ = read_mesh(tmp_path / "run2" / "disc_dde.ply")
+    assert is_edge_manifold(Fc) and len(boundary_loops(Fc, len(Vc))) == 1
+    assert np.ptp(Vc[:, :2], axis=0).max() < 0.85 * np.ptp(V[:, :2], axis=0).max()
+
+
+def test_pipeline_is_deterministic(tmp_path):
+    from stages.pipeline import run_pipeline
+    path, _, _ = _write_disc(tmp_path)
+    shas = []
+    for k in range(2):
+        rep = run_pipeline(compose([f"input={path}", "extrapolate=offset"]), tmp_path / f"r{k}")
+        shas.append(rep["output"]["sha256"])
+    assert shas[0] == shas[1]
+
+
+def test_bad_polygon_file_is_a_clear_error(tmp_path):
+    from dde.errors import InputError
+    from stages.pipeline import run_pipeline
+    path, _, _ = _write_disc(tmp_path)
+    bad = tmp_path / "p.csv"
+    bad.write_text("u,v\n0,0\n1,x\n")
+    with pytest.raises(InputError, match="p.csv"):
+        run_pipeline(compose([f"input={path}", "extrapolate=polygon", f"extrapolate.polygon_file={bad}"]),
+                     tmp_path / "r")
+
+
+def test_listed_hole_is_made_a_border_and_a_listed_non_loop_is_refused(tmp_path):
+    from dde.errors import ConfigError
+    from stages.pipeline import run_pipeline
+    path, _, _ = _write_disc(tmp_path)
+    with pytest.raises(ConfigError, match="no loop 7"):
+        run_pipeline(compose([f"input={path}", "extrapolate=offset", "extrapolate.borders=[7]"]), tmp_path / "r")
+
+
+def test_demosthenes_base_extended_by_five_percent(tmp_path):
+    """The bust's base loop (a hole rim in its bottom plate) moved 5 % of the diagonal
+    into the opening: edge-manifold, moved by 5 % ± 20 %, no self-intersection, no flip."""
+    from stages.pipeline import run_pipeline
+    path = shared("demosthenes_bust.obj")
+    rep = run_pipeline(compose([f"input={path}", "extrapolate=offset", "extrapolate.borders=[0]",
+                                "extrapolate.distance_rel_diag=0.05"]), tmp_path / "r")
+    b = rep["extrapolation"]["borders"][0]
+    assert rep["status"] == "ok" and b["extended"], b.get("reason")
+    assert rep["metrics"]["topology"]["edge_manifold"]
+    assert b["border_moved"]["median_rel_diag"] == pytest.approx(0.05, rel=0.2)
+    assert rep["metrics"]["self_intersections"]["self_intersections"] == 0
+    assert b["flipped_uv_triangles"] == 0
+
+
+def test_face_scan_border_extended(tmp_path):
+    from stages.pipeline import run_pipeline
+    path = shared("face_scan.off")
+    rep = run_pipeline(compose([f"input={path}", "extrapolate=offset", "extrapolate.distance_rel_diag=0.05"]),
+                       tmp_path / "r")
+    bs = [b for b in rep["extrapolation"]["borders"] if b["extended"]]
+    assert bs and rep["metrics"]["self_intersections"]["self_intersections"] == 0
+    assert bs[0]["border_moved"]["median_rel_diag"] == pytest.approx(0.05, rel=0.2)
+    assert bs[0]["new_triangle_min_angle_deg"]["count"] > 0
