@@ -101,6 +101,7 @@ class BorderExtension:
     faces: np.ndarray           # (t, 3)
     removed_faces: np.ndarray   # (m,) bool over the chart's faces
     attributes: np.ndarray | None  # (k, d) harmonic extension of the chart's attributes
+    linear_attributes: np.ndarray | None  # (k, d) first-order continuation of the linear ones
     optimizer: OptimizeResult | None  # None when no new vertex is free (a pure crop)
     free: np.ndarray            # (k,) bool, the new vertices that were optimized
     initial_points: np.ndarray  # (k, 3) the first-order extrapolation the optimizer started from
@@ -287,7 +288,7 @@ def poisson_extrapolation(UVb: np.ndarray, Fb: np.ndarray, X: np.ndarray, J: np.
     """Positions of the free vertices of a band whose gradient follows an extended
     Jacobian field (gradient-domain extrapolation), ``(n, 3)``.
 
-    ``J (n_fixed_border, ...)``: the ``(n, 3, 2)`` Jacobians of the map ``uv -> x``, known
+    ``J``: the ``(n, d, 2)`` Jacobians of the map ``uv -> x`` (``d`` = 3 for positions), known
     on the ``fixed`` vertices; they are extended harmonically in parameter space over
     the free ones (the outer boundary free: a natural boundary), averaged per face into
     ``J*_T``, and the positions minimize ``Σ_T A_T ||∇X|_T - J*_T||²`` with the fixed
@@ -303,8 +304,9 @@ def poisson_extrapolation(UVb: np.ndarray, Fb: np.ndarray, X: np.ndarray, J: np.
     n = UVb.shape[0]
     fixed = np.asarray(fixed, dtype=bool)
     free = ~fixed
-    Jv = harmonic_interpolation(UVb, Fb, J.reshape(n, 6), free).reshape(n, 3, 2)
-    Jt = Jv[Fb].mean(axis=1)                      # (m, 3, 2)
+    d = J.shape[1]
+    Jv = harmonic_interpolation(UVb, Fb, J.reshape(n, 2 * d), free).reshape(n, d, 2)
+    Jt = Jv[Fb].mean(axis=1)                      # (m, d, 2)
     G, area = face_gradients(UVb, Fb)             # (m, 3, 2), signed areas > 0
     a = np.abs(area)
     m = Fb.shape[0]
@@ -313,7 +315,7 @@ def poisson_extrapolation(UVb: np.ndarray, Fb: np.ndarray, X: np.ndarray, J: np.
     Dv = sp.csr_matrix((G[:, :, 1].reshape(-1), (rows, Fb.reshape(-1))), shape=(m, n))
     Aw = sp.diags(a)
     K = (Du.T @ Aw @ Du + Dv.T @ Aw @ Dv).tocsr()
-    rhs = Du.T @ (a[:, None] * Jt[:, :, 0]) + Dv.T @ (a[:, None] * Jt[:, :, 1])  # (n, 3)
+    rhs = Du.T @ (a[:, None] * Jt[:, :, 0]) + Dv.T @ (a[:, None] * Jt[:, :, 1])  # (n, d)
     out = np.array(X, dtype=np.float64, copy=True)
     fi, xi = np.nonzero(free)[0], np.nonzero(fixed)[0]
     if fi.size == 0:
@@ -326,8 +328,8 @@ def poisson_extrapolation(UVb: np.ndarray, Fb: np.ndarray, X: np.ndarray, J: np.
 # ----------------------------------------------------------------------------- operator
 def extend_border(V: np.ndarray, F: np.ndarray, loop: np.ndarray, *, UV: np.ndarray | None = None,
                   distance: float | None = None, polygon_uv: np.ndarray | None = None,
-                  attributes: np.ndarray | None = None, uv_kind: str = "given",
-                  options: ExtendOptions = ExtendOptions()) -> BorderExtension:
+                  attributes: np.ndarray | None = None, linear_attributes: np.ndarray | None = None,
+                  uv_kind: str = "given", options: ExtendOptions = ExtendOptions()) -> BorderExtension:
     """Extend one border of a chart (``distance``) or move it to a polygon (``polygon_uv``).
 
     Parameters
@@ -342,7 +344,12 @@ def extend_border(V: np.ndarray, F: np.ndarray, loop: np.ndarray, *, UV: np.ndar
         border is the chart's outer boundary in parameter space the surface is the
         polygon's inside; when it is an inner one (the rim of a hole of the chart) the
         surface is its outside.
-    attributes : optional (n, d) per-vertex values (colours) to extend harmonically.
+    attributes : optional (n, d) per-vertex values (colours) to extend harmonically
+        (the new border free: they level off away from the old border).
+    linear_attributes : optional (n, d) per-vertex values to continue to first order
+        (texture coordinates): their gradient in parameter space is extended and
+        integrated as the positions are (:func:`poisson_extrapolation`), so an affine
+        function continues as itself.
     uv_kind : how a given ``UV`` was made, for the report.
 
     Returns
@@ -474,10 +481,14 @@ def extend_border(V: np.ndarray, F: np.ndarray, loop: np.ndarray, *, UV: np.ndar
     att = None
     if attributes is not None:
         att = _extend_attributes(np.asarray(attributes, float), UV, F, inner, band, on_old)
+    lin = None
+    if linear_attributes is not None:
+        lin = _extend_linear(np.asarray(linear_attributes, float), UV, F, inner, band, on_old, removed, options)
     info.update({"new_vertices": int(k), "free_vertices": int(free.sum()),
                  "on_old_surface": int(on_old.sum()), "removed_faces": int(removed.sum()),
                  "min_new_angle_deg": float(np.min(ang)) if ang.size else None})
     return BorderExtension(points=X, uv=band.points, faces=newF, removed_faces=removed, attributes=att,
+                           linear_attributes=lin,
                            optimizer=res, free=free, initial_points=X0, outline_uv=outline,
                            inner_loop=inner, chart_uv=UV, target_area=target, parameterization=kind,
                            band_width_uv=radius, info=info)
@@ -635,7 +646,8 @@ def chart_parameterization(V: np.ndarray, F: np.ndarray, loop: np.ndarray,
     boundary of its chart in parameter space (the edge of a scan, the open end of a
     tube: the band goes outward); ``"inner"``, an inner one (the rim of a hole in the
     surface: the band goes into it).  ``side="auto"`` takes inner when the border's
-    geodesic turning (:func:`border_turning`) is below -1/2 turn.  Candidates, in
+    geodesic turning (:func:`border_turning`) is below -1/2 turn, outer above +1/2, and
+    tries outer then inner in between (the open end of a tube).  Candidates, in
     turn, until one is valid (flip-free along the border, the border simple and not
     collapsed, no chart vertex beyond it, the border on the wanted side): for an outer
     border plain LSCM (natural boundaries, the pipeline's pinning), LSCM with two
@@ -650,33 +662,38 @@ def chart_parameterization(V: np.ndarray, F: np.ndarray, loop: np.ndarray,
     loop = np.asarray(loop, dtype=np.int64)
     if side not in ("auto", "outer", "inner"):
         raise ConfigError(f"border side must be auto, outer or inner, got {side!r}")
+    sides = [side]
     if side == "auto":
-        side = "inner" if border_turning(V, F, loop) < -0.5 else "outer"
+        turn = border_turning(V, F, loop)
+        # a hole rim continues inward, a scan's edge outward; a tube's end (turning near 0)
+        # either way: outward first (a tube maps to an annulus of either orientation)
+        sides = ["inner"] if turn < -0.5 else ["outer"] if turn > 0.5 else ["outer", "inner"]
     if UV is not None:
         UV = np.asarray(UV, dtype=np.float64)
         got = _check_chart_uv(V, F, loop, UV, rings)
-        if got != side:
+        if got not in sides:
             raise TriangulationError(f"the given parameterization has the border as its {got} boundary, "
-                                     f"the surface continues on the {side} side")
-        return UV, "given", side
+                                     f"the surface continues on the {sides[0]} side")
+        return UV, "given", got
     makers = {
         "lscm": lambda: lscm(V, F, checked_faces=0),
         "lscm_border_pinned": lambda: lscm(V, F, pinned=farthest_boundary_pair(V, loop), checked_faces=0),
         "lscm_capped": lambda: capped_lscm(V, F, loop),
         "lscm_hole_capped": lambda: capped_lscm(V, F, loop, cap_border=True),
     }
-    order = ("lscm", "lscm_border_pinned", "lscm_capped") if side == "outer" else ("lscm_hole_capped", "lscm")
+    order = {"outer": ("lscm", "lscm_border_pinned", "lscm_capped"), "inner": ("lscm_hole_capped", "lscm")}
     errors = []
-    for kind in order:  # in turn, until one is usable
-        try:
-            UV = makers[kind]()
-            got = _check_chart_uv(V, F, loop, UV, rings)
-            if got != side:
-                raise TriangulationError(f"the border came out as the {got} boundary")
-            return UV, kind, side
-        except (ParameterizationError, TriangulationError) as exc:
-            errors.append(f"{kind}: {exc.message}")
-    raise TriangulationError(f"no usable parameterization of the border's chart ({side} side; "
+    for want in sides:
+        for kind in order[want]:  # in turn, until one is usable
+            try:
+                UV = makers[kind]()
+                got = _check_chart_uv(V, F, loop, UV, rings)
+                if got != want:
+                    raise TriangulationError(f"the border came out as the {got} boundary")
+                return UV, kind, want
+            except (ParameterizationError, TriangulationError) as exc:
+                errors.append(f"{kind} ({want}): {exc.message}")
+    raise TriangulationError(f"no usable parameterization of the border's chart ({' or '.join(sides)} side; "
                              + "; ".join(errors) + ")")
 
 
@@ -715,6 +732,37 @@ def _crop(UV: np.ndarray, F: np.ndarray, loop: np.ndarray, outline: np.ndarray,
         raise TriangulationError(f"cropping to the polygon leaves {len(others)} border loops "
                                  "instead of one (the polygon cuts the surface apart)")
     return others[0].vertices, removed
+
+
+def _extend_linear(att: np.ndarray, UV: np.ndarray, F: np.ndarray, inner: np.ndarray, band,
+                   on_old: np.ndarray, removed: np.ndarray, options) -> np.ndarray:
+    """First-order continuation of per-vertex values (texture coordinates) over the band:
+    interpolated where the new points lie on the old surface, elsewhere the values whose
+    gradient follows the old gradient extended harmonically (gradient-domain, as the
+    positions' initial guess), which keeps an affine function affine."""
+    d = att.shape[1]
+    L = inner.size
+    k = band.points.shape[0]
+    vals = np.zeros((L + k, d))
+    vals[:L] = att[inner]
+    if on_old.any():
+        vals[L:][on_old] = interpolate_points(band.points[on_old], UV, att, F)
+    from .energy import face_gradients
+    Fk = F[~removed]
+    G, area = face_gradients(UV, Fk)
+    Jt = np.einsum("fpc,fpe->fce", att[Fk], G)  # (m, d, 2) per-face gradient of the values
+    a = np.abs(area)
+    n = UV.shape[0]
+    w = np.bincount(Fk.reshape(-1), weights=np.repeat(a, 3), minlength=n)
+    Jv = np.stack([np.bincount(Fk.reshape(-1), weights=np.repeat(Jt.reshape(-1, 2 * d)[:, c] * a, 3),
+                               minlength=n) for c in range(2 * d)], 1).reshape(n, d, 2)
+    Jv /= np.maximum(w, 1e-300)[:, None, None]
+    Jb = np.zeros((L + k, d, 2))
+    Jb[:L] = Jv[inner]
+    fixed = np.r_[np.ones(L, dtype=bool), on_old]
+    out = poisson_extrapolation(np.vstack([UV[inner], band.points]), band.faces, vals, Jb, fixed,
+                                backend=options.backend)
+    return out[L:]
 
 
 def _extend_attributes(att: np.ndarray, UV: np.ndarray, Fk: np.ndarray, inner: np.ndarray,

@@ -95,6 +95,15 @@ def run(state: MeshState, cfg) -> MeshState:
         raise TopologyError(f"cleanup left {ec['non_manifold_edges']} non-manifold and "
                             f"{ec['misoriented_edges']} misoriented edges (enable cleanup.orient and "
                             "cleanup.remove_non_manifold_edges)", str(state.path))
+    untracked = 0
+    if state.texture is not None:  # Open3D does not keep triangle_uvs in step: follow the faces
+        from .texture import track_faces
+        tol = float(cfg.merge_distance_rel_diag or 0.0) * diag
+        src, corner = track_faces(V0, F0, V, F, tol=tol)
+        untracked = int(np.sum(src < 0))
+        tex = state.texture.take(np.maximum(src, 0))
+        tex.uv = np.take_along_axis(tex.uv, corner[:, :, None], axis=1)
+        state.texture = tex
     state.V, state.F, state.colors, state.normals = V, F, colors, normals
     state.report["cleanup"] = {
         "counts": counts,
@@ -102,5 +111,6 @@ def run(state: MeshState, cfg) -> MeshState:
         "faces": int(F.shape[0]),
         "vertices_removed": int(V0.shape[0] - V.shape[0]),
         "faces_removed": int(F0.shape[0] - F.shape[0]),
+        "texture_faces_untracked": untracked,
     }
     return state

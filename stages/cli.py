@@ -61,6 +61,9 @@ def task(cfg: DictConfig) -> None:
     total = len(report.get("holes", []))
     print(f"filled {filled} of {total} holes in {report['seconds_total']:.2f} s")
     print(f"repaired mesh: {report['output']['path']}")
+    tex = report["output"].get("texture")
+    if tex and not tex.get("written"):
+        print(f"note: {tex['note']}")
     print(f"report:        {out_dir / 'report.json'}")
 
 

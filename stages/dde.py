@@ -45,6 +45,22 @@ def fill_options(cfg) -> FillOptions:
                                 max_iterations=int(o.max_iterations)))
 
 
+def chart_attributes(state: MeshState, chart) -> np.ndarray | None:
+    """Per-chart-vertex values that the new vertices get harmonically: the colours
+    (3 channels) then the texture coordinates (2 channels), either when present.  The
+    texture coordinates of a chart vertex are the mean of its corners in the chart
+    (``chart.tex_uv``); vertices whose corners disagree are seam vertices
+    (``chart.tex_seam``)."""
+    parts = []
+    if state.colors is not None:
+        parts.append(state.colors[chart.vertices])
+    if state.texture is not None:
+        from .texture import vertex_uv
+        chart.tex_uv, chart.tex_seam = vertex_uv(chart.F, state.texture.uv[chart.faces], chart.vertices.size)
+        parts.append(chart.tex_uv)
+    return np.hstack(parts) if parts else None
+
+
 def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, retry: bool) -> None:
     """Fill the holes of the queued charts; failed holes are retried in smaller per-hole
     charts when ``retry``.  ``reasons`` maps every unfilled hole to why."""
@@ -53,7 +69,7 @@ def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, re
         chart.id = len(ctx["done"])
         ctx["done"].append(chart)
         Vc = state.V[chart.vertices]
-        att = state.colors[chart.vertices] if state.colors is not None else None
+        att = chart_attributes(state, chart)
         try:
             UV, results = fill_holes_in_chart(Vc, chart.F, chart.hole_loops, attributes=att, options=opts,
                                               vertex_ids=chart.vertices, existing_edges=ctx["keys"])

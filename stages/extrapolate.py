@@ -43,6 +43,8 @@ from dde.geometry import vertex_normals
 from dde.optimize import Convergence
 from dde.topology import edge_face_counts, face_components
 from .charts import per_hole_charts
+from .dde import chart_attributes
+from .merge import new_face_texture
 from .io import write_json, write_png
 from .state import MeshState
 
@@ -244,7 +246,7 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
     Vs, Fs, Cs, groups = [state.V], [state.F], [], []
     removed = np.zeros(m0, dtype=bool)
     base, mbase = n0, m0
-    exts = []
+    exts, tex_parts = [], []
     for bid in ids:  # one iteration per border
         L = state.loops[bid]
         rec = {"id": bid, "edges": L.edges, "perimeter": L.perimeter, "extended": False}
@@ -273,6 +275,11 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
         if state.colors is not None:
             Cs.append(np.clip(ext.attributes[:, :3], 0.0, 1.0) if ext.attributes is not None
                       else np.full((k, 3), 0.5))
+        if state.texture is not None:
+            rim = L.halfedges if not ext.removed_faces.any() else np.zeros(0, dtype=np.int64)
+            uv, mat, how = new_face_texture(state, chart, ext.faces, ext.linear_attributes, rim, clamp=True)
+            tex_parts.append((uv, mat))
+            rec["texture"] = how
         groups.append(mbase + np.arange(newF.shape[0]))
         removed[chart.faces[ext.removed_faces]] = True
         exts.append((bid, chart, ext))
@@ -303,10 +310,14 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
         normals = np.vstack([state.normals, Nv[n0:]])
         touched = np.unique(F[m0:].reshape(-1))
         normals[touched] = Nv[touched]
+    tex = state.texture
+    if tex is not None and tex_parts:
+        tex = tex.append(np.concatenate([u for u, _ in tex_parts]), np.concatenate([m for _, m in tex_parts]))
     if removed.any():  # a crop: drop the faces, then the vertices nothing uses
         fidx = np.cumsum(keep) - 1
         F = F[keep]
         new_mask = new_mask[keep]
+        tex = tex.take(np.nonzero(keep)[0]) if tex is not None else None
         old_groups = [fidx[g[keep[g]]] for g in old_groups]
         groups = [fidx[g] for g in groups]
         used = np.zeros(V.shape[0], dtype=bool)
@@ -319,6 +330,7 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
         normals = normals[used] if normals is not None else None
     state.normals = normals
     state.V, state.F, state.colors = V, F, colors
+    state.texture = tex
     state.new_faces = new_mask
     state.new_face_groups = old_groups + groups
     state.extensions = exts
@@ -353,10 +365,12 @@ def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, r
         out.update({"chart": chart, "loop": loop, "V": Vc, "UV": UV, "kind": kind})
         if mode == "none":
             return out
+        chart_attributes(state, chart)  # sets chart.tex_uv, chart.tex_seam
         att = state.colors[chart.vertices] if state.colors is not None else None
         try:
             out["ext"] = extend_border(Vc, chart.F, loop, UV=UV, uv_kind=kind, distance=dist,
-                                       polygon_uv=polygon, attributes=att, options=opts)
+                                       polygon_uv=polygon, attributes=att, linear_attributes=chart.tex_uv,
+                                       options=opts)
             attempts.append({"chart_rings": w, "reason": "ok"})
             return out
         except DDEError as exc:

@@ -67,10 +67,15 @@ class _CaptureStderr:
 
 
 def read_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """Read a triangle mesh with Open3D.
+    """Read a triangle mesh with Open3D: :func:`read_mesh_textured` without the texture."""
+    return read_mesh_textured(path)[:4]
 
-    Returns ``(V, F, colors, normals)`` as float64/int64 arrays (colours and normals
-    ``None`` when absent).  Raises a subclass of :class:`~dde.errors.InputError` naming
+
+def read_mesh_textured(path: str | os.PathLike):
+    """Read a triangle mesh with Open3D, with its texture (:mod:`stages.texture`).
+
+    Returns ``(V, F, colors, normals, texture)`` as float64/int64 arrays (colours,
+    normals and the :class:`~stages.texture.Texture` ``None`` when absent).  Raises a subclass of :class:`~dde.errors.InputError` naming
     the file for a missing file, an unsupported extension, an unreadable or empty
     file, a mesh without faces, non-finite coordinates or out-of-range indices.
     """
@@ -109,7 +114,8 @@ def read_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarr
         raise InvalidMeshError(f"{nb} face indices are out of range [0, {V.shape[0] - 1}]", str(p))
     colors = np.asarray(mesh.vertex_colors, dtype=np.float64) if mesh.has_vertex_colors() else None
     normals = np.asarray(mesh.vertex_normals, dtype=np.float64) if mesh.has_vertex_normals() else None
-    return V, F, colors, normals
+    from .texture import read_texture
+    return V, F, colors, normals, read_texture(p, mesh)
 
 
 def to_o3d(V, F, colors=None, normals=None):

@@ -3,15 +3,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .io import read_mesh, sha256
+from .io import read_mesh_textured, sha256
 from .state import MeshState
 from dde.topology import topology_summary
 
 
 def run(state: MeshState | None, cfg, *, path: str) -> MeshState:
     p = Path(path)
-    V, F, colors, normals = read_mesh(p)
-    st = MeshState(path=p, V=V, F=F, colors=colors, normals=normals)
+    V, F, colors, normals, texture = read_mesh_textured(p)
+    st = MeshState(path=p, V=V, F=F, colors=colors, normals=normals, texture=texture)
     try:
         topo = topology_summary(F, V.shape[0]).as_dict()
     except Exception:  # a malformed input is cleaned next; its loops are counted then
@@ -24,6 +24,8 @@ def run(state: MeshState | None, cfg, *, path: str) -> MeshState:
         "boundary_loops": topo.get("boundary_loops"),
         "has_colors": colors is not None,
         "has_normals": normals is not None,
+        "has_texture": texture is not None,
+        "texture_images": [str(x) for m in (texture.materials if texture else []) for x in m.images.values()],
         "topology": topo,
         "bbox_diagonal": st.diag,
     }

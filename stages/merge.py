@@ -15,6 +15,40 @@ from dde.topology import edge_face_counts, twins
 from .state import MeshState
 
 
+def new_face_texture(state: MeshState, chart, faces: np.ndarray, tex_new: np.ndarray | None,
+                     rim_halfedges: np.ndarray, clamp: bool = False):
+    """Per-corner texture coordinates ``(t, 3, 2)`` and materials ``(t,)`` of new faces
+    (``faces`` in ``[chart vertices, new vertices]``) along a rim (a hole or border,
+    given by its global half-edges ``3 * face + corner``, old faces on their left).
+
+    A rim corner takes the coordinates of the old face across the rim edge that starts
+    there (so a fill next to a texture seam takes that side's coordinates, not a mean of
+    two charts); the other old corners their chart vertex's; new corners ``tex_new``
+    (``(k, 2)``), clamped into ``[0, 1]²`` when ``clamp``.
+    The material is that of the rim's faces (the most common).  ``how`` is
+    ``"seamless"``, or ``"seam"`` when a rim vertex lies on a texture seam."""
+    tex = state.texture
+    tex_new = np.zeros((0, 2)) if tex_new is None else tex_new
+    if clamp:
+        tex_new = np.clip(tex_new, 0.0, 1.0)
+    U = np.vstack([chart.tex_uv, tex_new])
+    rf, rc = rim_halfedges // 3, rim_halfedges % 3
+    rim_v = state.F[rf, rc]
+    rim_uv = np.zeros((state.V.shape[0], 2))
+    rim_uv[rim_v] = tex.uv[rf, rc]
+    is_rim = np.zeros(state.V.shape[0], dtype=bool)
+    is_rim[rim_v] = True
+    n = chart.vertices.size
+    old = np.arange(n)
+    on = is_rim[chart.vertices[old]]
+    U[old[on]] = rim_uv[chart.vertices[old[on]]]
+    uv = U[faces]
+    vals, cnt = np.unique(tex.material[rf], return_counts=True)
+    mat = np.full(faces.shape[0], int(vals[np.argmax(cnt)]) if vals.size else -1, dtype=np.int64)
+    how = "seam" if bool(np.any(chart.tex_seam[on])) else "seamless"
+    return uv, mat, how
+
+
 def run(state: MeshState, cfg) -> MeshState:
     n0, m0 = state.V.shape[0], state.F.shape[0]
     Vs, Fs, Cs = [state.V], [state.F], []
@@ -33,6 +67,15 @@ def run(state: MeshState, cfg) -> MeshState:
         base += k
     V = np.vstack(Vs)
     F = np.vstack(Fs).astype(np.int64)
+    if state.texture is not None and state.fills:
+        uvs, mats = [], []
+        for chart, hid, fill in state.fills:  # one iteration per filled hole
+            uv, mat, how = new_face_texture(state, chart, fill.faces, fill.attributes[:, -2:],
+                                            state.loops[hid].halfedges)
+            uvs.append(uv)
+            mats.append(mat)
+            state.loops[hid].texture = how
+        state.texture = state.texture.append(np.concatenate(uvs), np.concatenate(mats))
     if state.colors is not None:
         state.colors = np.vstack([state.colors] + Cs)
     if state.normals is not None:

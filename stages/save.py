@@ -1,7 +1,10 @@
 """Stage *save*: write the repaired mesh into the run directory, atomically.
 
 The file is named after the input (``<stem><suffix>.<format>``).  The input is never
-overwritten: a destination that resolves to the input path is refused.
+overwritten: a destination that resolves to the input path is refused.  A textured
+input saved as OBJ is written with its texture coordinates, an MTL and copies of the
+images (:func:`stages.texture.write_textured_obj`); other formats drop the texture
+coordinates, which the report says.
 """
 from __future__ import annotations
 
@@ -17,8 +20,19 @@ def run(state: MeshState, cfg, *, out_dir: Path) -> MeshState:
     dest = Path(out_dir) / name
     if dest.resolve() == state.path.resolve():
         raise OutputError("refusing to overwrite the input file", str(dest))
-    write_mesh(dest, state.V, state.F, state.colors if cfg.write_colors else None,
-               state.normals if cfg.write_normals else None, ascii=bool(cfg.ascii))
+    tex_note = None
+    if state.texture is not None and cfg.format == "obj" and cfg.get("write_texture", True):
+        from .texture import write_textured_obj
+        files = write_textured_obj(dest, state.V, state.F, state.texture,
+                                   state.normals if cfg.write_normals else None)
+        tex_note = {"written": True, "mtl": files["mtl"], "images": files["images"]}
+    else:
+        write_mesh(dest, state.V, state.F, state.colors if cfg.write_colors else None,
+                   state.normals if cfg.write_normals else None, ascii=bool(cfg.ascii))
+        if state.texture is not None:
+            tex_note = {"written": False,
+                        "note": f"the input is textured; {cfg.format.upper()} output drops the texture "
+                                "coordinates: save=obj writes them with the MTL and the images"}
     state.outputs["mesh"] = dest
     state.report["output"] = {
         "path": str(dest),
@@ -27,5 +41,6 @@ def run(state: MeshState, cfg, *, out_dir: Path) -> MeshState:
         "faces": int(state.F.shape[0]),
         "boundary_loops": state.report.get("metrics", {}).get("topology", {}).get("boundary_loops"),
         "edge_manifold": state.report.get("metrics", {}).get("topology", {}).get("edge_manifold"),
+        "texture": tex_note,
     }
     return state

@@ -20,6 +20,7 @@ class Loop:
     reason: str = ""          # why it is a border, or why it was not filled
     chart: int | None = None  # chart that filled it
     filled: bool = False
+    texture: str | None = None  # how its new faces were textured: "seamless" or "seam"
 
     @property
     def edges(self) -> int:
@@ -43,6 +44,8 @@ class Chart:
     hole_loops: list          # local vertex loops, same order as ``holes``
     ring_width: int | None = None
     UV: np.ndarray | None = None
+    tex_uv: np.ndarray | None = None    # (n_c, 2) texture coordinates per chart vertex (mean of its corners)
+    tex_seam: np.ndarray | None = None  # (n_c,) bool: the vertex's corners disagree (a texture seam)
 
 
 @dataclass
@@ -54,6 +57,7 @@ class MeshState:
     F: np.ndarray                          # (m, 3) int64
     colors: np.ndarray | None = None       # (n, 3) float64 in [0, 1]
     normals: np.ndarray | None = None      # (n, 3) float64
+    texture: object | None = None          # stages.texture.Texture: per-corner UVs aligned with F
     loops: list = field(default_factory=list)
     charts: list = field(default_factory=list)
     fills: list = field(default_factory=list)  # (chart, HoleFill) pairs, set by the dde stage

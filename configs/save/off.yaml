@@ -4,3 +4,4 @@ suffix: _dde
 ascii: false
 write_colors: true
 write_normals: true
+write_texture: true      # obj: a textured input is written with its texture coordinates, MTL and images (other formats drop them)

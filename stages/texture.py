@@ -1,0 +1,233 @@
+"""Texture coordinates through the pipeline: read, follow the faces, extend, write.
+
+A textured OBJ (``vt`` per face corner, ``mtllib`` with ``map_Kd`` images) is read with
+Open3D for the per-corner UVs and material ids, and its MTL is parsed here for the
+material names and image files.  The UVs live per face corner (``Texture.uv``,
+``(m, 3, 2)``), so a vertex on a texture seam keeps one UV per side.
+
+* Cleanup removes faces and merges vertices with Open3D, which does not keep
+  ``triangle_uvs`` in step (it warns and truncates); :func:`track_faces` finds, for every
+  face after cleanup, the input face it came from and the order of its corners.
+* New vertices get texture coordinates like colours: harmonic in the DDE parameter
+  space from the known ones (:func:`vertex_uv` gives the known per-vertex values, and
+  flags seam vertices, whose corners disagree).  A hole whose outline and ring lie in
+  one texture chart (no seam vertex) is textured seamlessly; one that touches a seam
+  gets, at each rim vertex, the UVs of the old face across the rim edge (reported as
+  ``"seam"``).  An extension beyond a border gets UVs continued to first order (their
+  gradient in parameter space extended and integrated, so the texture mapping goes on
+  as it was at the border), clamped into the image (``[0, 1]²``): past the clamp the
+  border texels are stretched; a UV never points outside the image.  It may reach
+  other texture charts of the atlas.
+* :func:`write_textured_obj` writes the OBJ, its MTL (the input's material blocks,
+  with image paths made local) and copies of the images, atomically.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dde.errors import OutputError
+
+
+@dataclass
+class Material:
+    name: str
+    lines: list                  # the MTL block after ``newmtl`` (raw lines)
+    images: dict = field(default_factory=dict)  # image name as written -> absolute source path
+
+
+@dataclass
+class Texture:
+    """Per-corner texture coordinates of a mesh and its materials."""
+
+    uv: np.ndarray               # (m, 3, 2) float64
+    material: np.ndarray         # (m,) int, index into ``materials`` (-1: none)
+    materials: list              # list of Material
+    source: Path                 # the input file (for messages)
+
+    def take(self, faces: np.ndarray) -> "Texture":
+        """The texture of a subset (or reordering) of the faces."""
+        return Texture(uv=self.uv[faces], material=self.material[faces], materials=self.materials,
+                       source=self.source)
+
+    def append(self, uv: np.ndarray, material: np.ndarray) -> "Texture":
+        return Texture(uv=np.concatenate([self.uv, uv]), material=np.concatenate([self.material, material]),
+                       materials=self.materials, source=self.source)
+
+
+_IMAGE_KEYS = ("map_Ka", "map_Kd", "map_Ks", "map_Ns", "map_d", "map_bump", "bump", "disp", "norm", "map_Pr")
+
+
+def parse_mtl(obj_path: Path) -> list:
+    """The materials of an OBJ's ``mtllib`` files, in file order; ``[]`` without one."""
+    mats: list = []
+    try:
+        text = obj_path.read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return mats
+    libs = [ln.split(None, 1)[1].strip() for ln in text.splitlines() if ln.startswith("mtllib ") and " " in ln]
+    for lib in libs:  # one iteration per material library (usually one)
+        p = (obj_path.parent / lib).resolve()
+        if not p.is_file():
+            continue
+        cur = None
+        for ln in p.read_text(encoding="utf-8", errors="replace").splitlines():  # MTL lines
+            s = ln.strip()
+            if s.startswith("newmtl "):
+                cur = Material(name=s.split(None, 1)[1].strip(), lines=[])
+                mats.append(cur)
+            elif cur is not None and s and not s.startswith("#"):
+                key = s.split(None, 1)[0]
+                if key in _IMAGE_KEYS:
+                    img = s.split()[-1]
+                    src = (p.parent / img).resolve()
+                    if src.is_file():
+                        cur.images[img] = src
+                cur.lines.append(s)
+    return mats
+
+
+def read_texture(path: Path, mesh) -> Texture | None:
+    """The texture of an Open3D mesh read from ``path``, or ``None`` when it has no
+    per-corner UVs.  Open3D numbers materials with a default one first when the MTL
+    has fewer; ids are mapped onto the MTL's materials in file order."""
+    if not mesh.has_triangle_uvs():
+        return None
+    m = len(mesh.triangles)
+    uv = np.asarray(mesh.triangle_uvs, dtype=np.float64)
+    if uv.shape != (3 * m, 2) or not np.all(np.isfinite(uv)):
+        return None
+    mats = parse_mtl(Path(path)) if Path(path).suffix.lower() == ".obj" else []
+    ids = np.asarray(mesh.triangle_material_ids, dtype=np.int64)
+    if ids.shape != (m,):
+        ids = np.zeros(m, dtype=np.int64)
+    offset = max(len(mesh.textures) - len(mats), 0)
+    ids = ids - offset
+    ids[(ids < 0) | (ids >= len(mats))] = -1 if not mats else 0
+    return Texture(uv=uv.reshape(m, 3, 2), material=ids, materials=mats, source=Path(path))
+
+
+def track_faces(V0: np.ndarray, F0: np.ndarray, V1: np.ndarray, F1: np.ndarray,
+                tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """For every face of ``(V1, F1)`` (a cleaned ``(V0, F0)``: faces removed, vertices
+    merged, faces flipped), the input face it comes from and, per corner, the corner
+    of that face with the same vertex.
+
+    Vertices are matched by position (nearest within ``tol``, the cleanup's merge
+    distance).  Returns ``(src (m1,), corner (m1, 3))``; ``src`` is -1 for a face that
+    matches no input face.
+    """
+    from scipy.spatial import cKDTree
+
+    d, vmap = cKDTree(V1).query(V0)
+    vmap = np.where(d <= max(tol, 0.0) + 1e-12 * max(float(np.ptp(V0)), 1.0), vmap, -1)
+    G0 = vmap[F0]
+    ok0 = np.all(G0 >= 0, axis=1)
+    S0 = np.sort(G0, axis=1)
+    S1 = np.sort(F1, axis=1)
+    allk = np.vstack([S1, S0])
+    _, inv = np.unique(allk, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    k1, k0 = inv[:F1.shape[0]], inv[F1.shape[0]:]
+    first = np.full(inv.max() + 1, -1, dtype=np.int64)
+    idx0 = np.nonzero(ok0)[0][::-1]
+    first[k0[idx0]] = idx0  # reversed, so the first input face wins
+    src = first[k1]
+    corner = np.zeros(F1.shape, dtype=np.int64)
+    has = src >= 0
+    g = G0[np.maximum(src, 0)]
+    for c in range(3):  # the three corners
+        corner[:, c] = np.argmax(g == F1[:, c:c + 1], axis=1)
+    corner[~has] = np.arange(3)
+    return src, corner
+
+
+def vertex_uv(F: np.ndarray, uv: np.ndarray, n: int, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """Per-vertex texture coordinates ``(n, 2)`` (the mean of the vertex's corners) and a
+    seam mask ``(n,)``: the corners of the vertex disagree by more than ``tol``."""
+    idx = F.reshape(-1)
+    w = np.bincount(idx, minlength=n).astype(np.float64)
+    U = np.stack([np.bincount(idx, weights=uv.reshape(-1, 2)[:, c], minlength=n) for c in range(2)], 1)
+    U = U / np.maximum(w, 1.0)[:, None]
+    dev = np.linalg.norm(uv.reshape(-1, 2) - U[idx], axis=1)
+    seam = np.zeros(n, dtype=bool)
+    np.logical_or.at(seam, idx, dev > tol)
+    return U, seam
+
+
+def _atomic_copy(src: Path, dest: Path) -> None:
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dest.with_name(f".{dest.name}.tmp{os.getpid()}")
+    try:
+        shutil.copyfile(src, tmp)
+        os.replace(tmp, dest)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_textured_obj(dest: Path, V: np.ndarray, F: np.ndarray, tex: Texture,
+                       normals: np.ndarray | None = None) -> dict:
+    """Write ``dest`` (OBJ with ``vt`` per corner and ``usemtl`` groups), ``<stem>.mtl`` and
+    the images the materials use, next to it, each atomically.  Returns the paths."""
+    dest = Path(dest)
+    if dest.resolve() == tex.source.resolve():
+        raise OutputError("refusing to overwrite the input file", str(dest))
+    mtl_name = dest.with_suffix(".mtl").name
+    written = {"mesh": str(dest), "mtl": str(dest.with_suffix(".mtl")), "images": []}
+    # images: copied under their own names (sub-folders flattened), never over the input
+    img_map: dict = {}
+    for m in tex.materials:
+        for name, src in m.images.items():
+            local = Path(name).name
+            target = dest.parent / local
+            if target.resolve() == Path(src).resolve():
+                raise OutputError("refusing to overwrite the input texture", str(target))
+            if local not in img_map.values():
+                _atomic_copy(Path(src), target)
+                written["images"].append(str(target))
+            img_map[name] = local
+    lines = [f"# written by dde-pipeline from {tex.source.name}"]
+    for m in tex.materials:
+        lines.append(f"newmtl {m.name}")
+        for ln in m.lines:
+            key = ln.split(None, 1)[0]
+            if key in _IMAGE_KEYS and ln.split()[-1] in img_map:
+                parts = ln.split()
+                parts[-1] = img_map[parts[-1]]
+                ln = " ".join(parts)
+            lines.append(ln)
+    _atomic_text(dest.with_suffix(".mtl"), "\n".join(lines) + "\n")
+    # one vt per distinct corner UV
+    uv = tex.uv.reshape(-1, 2)
+    uq, uinv = np.unique(uv, axis=0, return_inverse=True)
+    uinv = uinv.reshape(-1, 3) + 1
+    Fv = F + 1
+    parts = [f"# dde-pipeline output: {V.shape[0]} vertices, {F.shape[0]} faces", f"mtllib {mtl_name}"]
+    parts.append("\n".join("v %.17g %.17g %.17g" % tuple(p) for p in V))
+    if normals is not None:
+        parts.append("\n".join("vn %.9g %.9g %.9g" % tuple(p) for p in normals))
+    parts.append("\n".join("vt %.17g %.17g" % tuple(p) for p in uq))
+    fmt = "f {0}/{3}/{0} {1}/{4}/{1} {2}/{5}/{2}" if normals is not None else "f {0}/{3} {1}/{4} {2}/{5}"
+    rows = np.c_[Fv, uinv]
+    for mid in np.unique(tex.material):  # one group per material (a few)
+        if 0 <= mid < len(tex.materials):
+            parts.append(f"usemtl {tex.materials[int(mid)].name}")
+        parts.append("\n".join(fmt.format(*r) for r in rows[tex.material == mid].tolist()))
+    _atomic_text(dest, "\n".join(parts) + "\n")
+    return written
+
+
+def _atomic_text(dest: Path, text: str) -> None:
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dest.with_name(f".{dest.name}.tmp{os.getpid()}")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, dest)
+    finally:
+        if tmp.exists():
+            tmp.unlink()

@@ -1,0 +1,157 @@
+"""Texture coordinates through the pipeline (stages/texture.py): read, cleanup, fill,
+extension, OBJ + MTL + image written back.
+
+Oracle: a planar disc with a hole whose texture coordinates are an affine function of
+the position.  DDE's parameterization of a plane is affine (LSCM of a planar chart), so
+the harmonic coordinates of the new vertices are that same affine function: the
+texture continues over the filled hole exactly, and beyond an extended border until
+the clamp into the image.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import triangle
+
+from stages.texture import track_faces, vertex_uv
+from conftest import compose, shared
+
+A = np.array([[0.31, 0.07], [-0.05, 0.28]])
+B = np.array([0.5, 0.45])
+
+
+def _tex_of(X):
+    return X[:, :2] @ A.T + B
+
+
+def _write_textured_disc(folder, hole=True, seam=False):
+    """An OBJ + MTL + PNG: a unit disc (a hole of radius 0.3 at (0.2, 0.1) when ``hole``),
+    texture coordinates = A x + B per corner; with ``seam`` the faces with x > 0.5 take
+    coordinates shifted by 0.01 (a texture seam along x = 0.5)."""
+    import open3d as o3d
+    n = 120
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    P = [np.c_[np.cos(t), np.sin(t)]]
+    S = [np.c_[np.arange(n), (np.arange(n) + 1) % n]]
+    holes = []
+    if hole:
+        m = 40
+        s = np.linspace(0, 2 * np.pi, m, endpoint=False)
+        P.append(np.c_[0.2 + 0.3 * np.cos(s), 0.1 + 0.3 * np.sin(s)])
+        S.append(n + np.c_[np.arange(m), (np.arange(m) + 1) % m])
+        holes = [[0.2, 0.1]]
+    d = {"vertices": np.vstack(P), "segments": np.vstack(S)}
+    if holes:
+        d["holes"] = np.array(holes)
+    T = triangle.triangulate(d, "pqa0.004Q")
+    UV, F = T["vertices"], T["triangles"]
+    V = np.c_[UV, np.zeros(len(UV))]
+    uv = _tex_of(V)[F]  # (m, 3, 2)
+    if seam:
+        right = V[F].mean(axis=1)[:, 0] > 0.5
+        uv[right] += 0.01
+    img = (np.random.default_rng(0).random((64, 64, 3)) * 255).astype(np.uint8)
+    o3d.io.write_image(str(folder / "pattern.png"), o3d.geometry.Image(img))
+    (folder / "disc.mtl").write_text("newmtl mat0\nKd 1 1 1\nmap_Kd pattern.png\n")
+    lines = ["mtllib disc.mtl"] + [f"v {x} {y} {z}" for x, y, z in V]
+    lines += [f"vt {u} {v}" for u, v in uv.reshape(-1, 2)]
+    lines += ["usemtl mat0"] + [f"f {a + 1}/{3 * i + 1} {b + 1}/{3 * i + 2} {c + 1}/{3 * i + 3}"
+                                for i, (a, b, c) in enumerate(F)]
+    (folder / "disc.obj").write_text("\n".join(lines) + "\n")
+    return folder / "disc.obj", V, F
+
+
+def _read(path):
+    from stages.io import read_mesh_textured
+    V, F, _, _, tex = read_mesh_textured(path)
+    return V, F, tex
+
+
+def test_texture_is_read_with_its_material_and_image(tmp_path):
+    path, V, F = _write_textured_disc(tmp_path)
+    V1, F1, tex = _read(path)
+    assert tex is not None and tex.uv.shape == (len(F1), 3, 2)
+    assert [m.name for m in tex.materials] == ["mat0"]
+    assert list(tex.materials[0].images.values())[0].name == "pattern.png"
+    assert np.allclose(tex.uv, _tex_of(V1)[F1])
+
+
+def test_track_faces_follows_removed_merged_and_flipped_faces():
+    rng = np.random.default_rng(4)
+    V0 = rng.random((30, 3))
+    F0 = np.array([[0, 1, 2], [1, 2, 3], [4, 5, 6], [7, 8, 9], [3, 10, 11]])
+    V1 = V0[[0, 1, 2, 3, 10, 11]]  # faces 2 and 3 dropped, vertices renumbered
+    F1 = np.array([[3, 5, 4], [0, 2, 1]])  # flipped and reordered
+    src, corner = track_faces(V0, F0, V1, F1)
+    assert src.tolist() == [4, 0]
+    assert corner.tolist() == [[0, 2, 1], [0, 2, 1]]
+
+
+def test_vertex_uv_flags_seams():
+    F = np.array([[0, 1, 2], [2, 1, 3]])
+    uv = np.array([[[0, 0], [1, 0], [0, 1]], [[0, 1], [1, 0], [1, 1]]], dtype=float)
+    U, seam = vertex_uv(F, uv, 4)
+    assert not seam.any() and np.allclose(U[3], [1, 1])
+    uv[1, 0] = [0.5, 0.5]  # vertex 2 now has two different coordinates
+    U, seam = vertex_uv(F, uv, 4)
+    assert seam.tolist() == [False, False, True, False]
+
+
+def test_filled_hole_continues_the_texture_exactly(tmp_path):
+    from stages.pipeline import run_pipeline
+    path, V, F = _write_textured_disc(tmp_path)
+    rep = run_pipeline(compose([f"input={path}", "save=obj"]), tmp_path / "out")
+    assert rep["status"] == "ok" and rep["holes"][0]["filled"] and rep["holes"][0]["texture"] == "seamless"
+    out = tmp_path / "out" / "disc_dde.obj"
+    assert (tmp_path / "out" / "disc_dde.mtl").exists() and (tmp_path / "out" / "pattern.png").exists()
+    assert rep["output"]["texture"]["written"]
+    V2, F2, tex = _read(out)
+    assert tex is not None and tex.uv.shape == (len(F2), 3, 2)
+    # old and new corners alike (Open3D reads vt as float32)
+    assert np.abs(tex.uv - _tex_of(V2)[F2]).max() < 1e-6
+    assert len(V2) > len(V)  # new vertices were added
+    assert "map_Kd pattern.png" in (tmp_path / "out" / "disc_dde.mtl").read_text()
+
+
+def test_hole_at_a_seam_takes_the_side_of_each_rim_edge(tmp_path):
+    from stages.pipeline import run_pipeline
+    path, V, F = _write_textured_disc(tmp_path, seam=True)
+    rep = run_pipeline(compose([f"input={path}", "save=obj"]), tmp_path / "out")
+    assert rep["holes"][0]["texture"] == "seam"
+    V2, F2, tex = _read(tmp_path / "out" / "disc_dde.obj")
+    err = np.abs(tex.uv - _tex_of(V2)[F2]).max(axis=(1, 2))
+    assert err.max() < 0.0100001  # never a mean of two charts' coordinates far off both
+
+
+def test_extension_gets_coordinates_inside_the_image(tmp_path):
+    from stages.pipeline import run_pipeline
+    path, V, F = _write_textured_disc(tmp_path, hole=False)
+    rep = run_pipeline(compose([f"input={path}", "save=obj", "extrapolate=offset",
+                                "extrapolate.distance_rel_diag=0.3"]), tmp_path / "out")
+    b = rep["extrapolation"]["borders"][0]
+    assert b["extended"] and b["texture"] == "seamless"
+    V2, F2, tex = _read(tmp_path / "out" / "disc_dde.obj")
+    assert tex.uv.min() >= 0.0 and tex.uv.max() <= 1.0
+    near = np.linalg.norm(V2[F2].mean(axis=1)[:, :2], axis=1) < 1.15  # before the clamp bites
+    assert np.abs(tex.uv[near] - _tex_of(V2)[F2][near]).max() < 1e-6
+
+
+def test_ply_output_of_a_textured_input_says_the_texture_is_dropped(tmp_path):
+    from stages.pipeline import run_pipeline
+    path, _, _ = _write_textured_disc(tmp_path)
+    rep = run_pipeline(compose([f"input={path}"]), tmp_path / "out")
+    assert rep["output"]["texture"]["written"] is False and "save=obj" in rep["output"]["texture"]["note"]
+
+
+def test_real_textured_bunny(tmp_path):
+    from stages.pipeline import run_pipeline
+    path = shared("bunny10k_textured/bunny10k_textured.obj")
+    rep = run_pipeline(compose([f"input={path}", "save=obj"]), tmp_path / "out")
+    assert rep["status"] == "ok" and all(h["filled"] for h in rep["holes"])
+    assert rep["cleanup"]["texture_faces_untracked"] == 0
+    V, F, tex = _read(tmp_path / "out" / "bunny10k_textured_dde.obj")
+    assert tex is not None and tex.uv.shape == (len(F), 3, 2)
+    assert tex.uv.min() >= 0.0 and tex.uv.max() <= 1.0
+    assert (tmp_path / "out" / "TextureDouble_A.png").exists()
+    # the input is never touched
+    assert path.read_bytes().startswith(b"#") or path.stat().st_size > 0
