@@ -211,6 +211,11 @@ class MESEnergy:
             out[:, k] = np.bincount(idx, weights=c[:, k], minlength=self.n_vertices)
         return out
 
+    def attachment_diagonal(self, fidx: np.ndarray, d: np.ndarray | None) -> np.ndarray | None:
+        """Extra diagonal Hessian of the free variables (none for the plain energy; see
+        :class:`AttachedEnergy`)."""
+        return None
+
     def _hessian_parts(self, X: np.ndarray):
         """Second derivatives of every edge term with respect to ``a_e`` and ``b_e``:
         ``(Haa, Hab, Hbb)``, each ``(E, 3, 3)``, for ``f = 2 - 2 â·b̂``."""
@@ -360,3 +365,46 @@ def mes_hessian(V: np.ndarray, UV: np.ndarray, F: np.ndarray, *, weighting: str 
     """Exact Hessian of :func:`mes_energy`, sparse ``(3n, 3n)``, variables ``3*v + c``."""
     V = np.asarray(V, dtype=np.float64)
     return MESEnergy.build(UV, F, weighting=weighting).hessian(V)
+
+
+@dataclass
+class AttachedEnergy(MESEnergy):
+    """The §2.3 energy plus a data-attachment term ``Σ_v w_v ||x_v - x̄_v||²``.
+
+    Used by smoothing (DDE as a low-pass filter, §1.2): the MES term smooths, the
+    attachment pulls every vertex toward its input position ``x̄`` with weight ``w_v``
+    (model-units⁻² × energy units), so noise is filtered without flattening the
+    features.  Value, gradient and :meth:`decrease` include the term; the optimizers add
+    its Hessian, ``2 w_v`` on the diagonal, through :meth:`attachment_diagonal`.
+    """
+
+    attach_w: np.ndarray | None = None   # (n,) weights
+    attach_X: np.ndarray | None = None   # (n, 3) input positions
+
+    @classmethod
+    def attach(cls, energy: MESEnergy, weights: np.ndarray, X_ref: np.ndarray) -> "AttachedEnergy":
+        w = np.asarray(weights, dtype=np.float64).reshape(-1)
+        Xr = np.asarray(X_ref, dtype=np.float64)
+        if w.shape != (energy.n_vertices,) or Xr.shape != (energy.n_vertices, 3):
+            raise ValueError("attachment weights must be (n,) and positions (n, 3)")
+        if not (np.all(np.isfinite(w)) and np.all(w >= 0)):
+            raise ValueError("attachment weights must be finite and non-negative")
+        return cls(stencils=energy.stencils, alpha=energy.alpha, beta=energy.beta, weight=energy.weight,
+                   n_vertices=energy.n_vertices, attach_w=w, attach_X=Xr)
+
+    def value(self, X: np.ndarray) -> float:
+        D = X - self.attach_X
+        return super().value(X) + float(np.sum(self.attach_w * np.einsum("vc,vc->v", D, D)))
+
+    def decrease(self, X: np.ndarray, S: np.ndarray) -> float:
+        D = X - self.attach_X
+        return super().decrease(X, S) + float(np.sum(self.attach_w * np.einsum("vc,vc->v", S, 2.0 * D + S)))
+
+    def gradient(self, X: np.ndarray) -> np.ndarray:
+        return super().gradient(X) + 2.0 * self.attach_w[:, None] * (X - self.attach_X)
+
+    def attachment_diagonal(self, fidx: np.ndarray, d: np.ndarray | None) -> np.ndarray:
+        """The attachment's Hessian on the free variables: ``2 w`` per coordinate
+        (``(3k,)``), or along unit directions ``d`` one ``2 w`` per vertex (``(k,)``)."""
+        w2 = 2.0 * self.attach_w[fidx]
+        return np.repeat(w2, 3) if d is None else w2 * np.einsum("kc,kc->k", d, d)

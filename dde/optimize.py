@@ -79,7 +79,7 @@ import numpy as np
 import scipy.optimize as so
 import scipy.sparse as sp
 
-from .energy import MESEnergy, as_mask
+from .energy import AttachedEnergy, MESEnergy, as_mask
 from .errors import OptimizationError
 from .geometry import vertex_normals
 from .linalg import factorize
@@ -309,8 +309,9 @@ class _FreeHessian:
         data = np.bincount(self.inv, weights=B.reshape(-1)[self.keep], minlength=self.nnz)
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
 
-    def shifted(self, H: sp.csr_matrix, shift: float) -> sp.csr_matrix:
-        """``H + shift·I`` for a matrix of this pattern, without a sparse addition."""
+    def shifted(self, H: sp.csr_matrix, shift) -> sp.csr_matrix:
+        """``H + diag(shift)`` (a scalar or one value per variable) for a matrix of this
+        pattern, without a sparse addition."""
         data = H.data.copy()
         data[self.diag] += shift
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
@@ -406,6 +407,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
         Dst = np.where((fi >= 0)[:, :, None], d[np.maximum(fi, 0)], 0.0)
         setup = energy.reduced_setup(Dst)
     assemble = _FreeHessian(energy.stencils, fmap, k, reduced=d is not None)
+    extra = energy.attachment_diagonal(fidx, d)
     # mu: LM damping of the projected model, relative to mean|diag H|;
     # exact_ok: the last exact step was accepted without backtracking (or a projected
     # step was accepted), so the exact Hessian is tried first at the next iteration;
@@ -442,6 +444,8 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
         else:
             blocks = energy.reduced_hessian_blocks(X, Dst, setup)
         H = assemble(blocks)
+        if extra is not None:  # the attachment term's Hessian (smoothing)
+            H = assemble.shifted(H, extra)
         scale = float(np.mean(np.abs(H.diagonal()))) or 1.0
         # 1. the exact Newton step; it is a descent direction iff dᵀHd > 0
         if state["exact_ok"]:
@@ -453,6 +457,8 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
                     return
         # 2. per-edge PSD projection with Levenberg-Marquardt damping
         Hp = assemble(blocks, psd=True)
+        if extra is not None:
+            Hp = assemble.shifted(Hp, extra)
         mu = state["mu"]
         for _ in range(max_damping_tries):
             step = direct(Hp, (mu + regularization) * scale, g)
@@ -479,6 +485,9 @@ class _SQPMatrix:
         fmap[fidx] = np.arange(fidx.size)
         self.energy = energy
         self.assemble = _FreeHessian(energy.stencils, fmap, fidx.size, reduced=True)
+        # per vertex: with xyz the k x k matrix is shared by the three coordinates
+        ex = energy.attachment_diagonal(fidx, d)
+        self.extra = None if ex is None else (ex[::3] if d is None else ex)
         if d is None:
             self.G = None
         else:
@@ -494,7 +503,10 @@ class _SQPMatrix:
             _, _, na, nb = en._ab(X)
             r = en.alpha / na[:, None] - en.beta / nb[:, None]
         B = (2.0 * en.weight)[:, None, None] * r[:, :, None] * r[:, None, :]
-        return self.assemble(B if self.G is None else B * self.G)
+        M = self.assemble(B if self.G is None else B * self.G)
+        if self.extra is not None:  # the attachment term is quadratic: its model is exact
+            M = self.assemble.shifted(M, self.extra)
+        return M
 
 
 def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
@@ -633,7 +645,9 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
                  convergence: Convergence = Convergence(), sqp_first_norms: str = "current",
                  backend: str = "superlu", warm_start_sqp_iterations: int = 0,
                  dof: str = "xyz", reuse_factorization: bool = True,
-                 bfgs_preconditioner: str = "sqp") -> OptimizeResult:
+                 bfgs_preconditioner: str = "sqp",
+                 attachment: tuple | None = None,
+                 directions: np.ndarray | None = None) -> OptimizeResult:
     """Minimize F(x) of §2.3 over the free vertices; the others stay exactly in place.
 
     Parameters
@@ -653,6 +667,10 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
         and collapse triangles (F depends only on directions, so it does not resist a
         collapse); along the normals the initial guess's parameter-space distribution is
         kept, Newton converges in a handful of iterations, and the triangles stay good.
+    directions : optional ``(n, 3)`` unit move directions for ``dof="normal"`` (default:
+        the vertex normals of ``X0``).
+    attachment : optional ``(weights (n,), X_ref (n, 3))``: adds ``Σ w_v ||x_v - X_ref_v||²``
+        to F (:class:`dde.energy.AttachedEnergy`), for smoothing.
     bfgs_preconditioner : BFGS only.  ``"sqp"``: L-BFGS preconditioned with the SQP
         matrix at the initial guess, on the shared line search (:func:`_lbfgs`);
         ``"none"``: scipy's L-BFGS-B, unpreconditioned (thousands of iterations on a
@@ -689,9 +707,16 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     n = X.shape[0]
     free = as_mask(free, n)
     energy = MESEnergy.build(UV, F, weighting=weighting, free=free)
+    if attachment is not None:
+        energy = AttachedEnergy.attach(energy, attachment[0], attachment[1])
     if dof not in DOFS:
         raise ValueError(f"dof must be one of {DOFS}, got {dof!r}")
-    d = vertex_normals(X, F)[free] if dof == "normal" else None
+    if dof == "normal":
+        D = vertex_normals(X, F) if directions is None else np.asarray(directions, dtype=np.float64)
+        d = D[free] / np.maximum(np.linalg.norm(D[free], axis=1, keepdims=True), 1e-300)
+        d[np.linalg.norm(D[free], axis=1) == 0] = 0.0
+    else:
+        d = None
     if d is not None and not np.all(np.linalg.norm(d, axis=1) > 0.5):
         raise OptimizationError("a free vertex has no normal (degenerate initial surface)")
     warm = None
