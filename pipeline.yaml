@@ -7,6 +7,7 @@ defaults:
   - fill: default          # configs/fill/      parameter-space triangulation (steps 3-4)
   - optimize: newton       # configs/optimize/  MES minimization (step 5): newton | bfgs | sqp
   - extrapolate: none      # configs/extrapolate/ border extrapolation: none | offset | polygon
+  - smooth: none           # configs/smooth/      low-pass filter keeping the parameterization: none | region
   - metrics: default       # configs/metrics/
   - save: ply              # configs/save/      output format
   - _self_
@@ -16,7 +17,7 @@ output_dir: outputs/${stem:${oc.select:input,null}}/${now:%Y-%m-%d_%H-%M-%S}  # 
 debug: false               # print tracebacks with errors
 
 # the stage chain, in the order in which the data flows (stages/<name>.py)
-stages: [load, cleanup, holes, charts, dde, merge, extrapolate, metrics, save]
+stages: [load, cleanup, holes, charts, dde, merge, extrapolate, smooth, metrics, save]
 
 hydra:
   run:

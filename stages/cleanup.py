@@ -104,6 +104,10 @@ def run(state: MeshState, cfg) -> MeshState:
         tex = state.texture.take(np.maximum(src, 0))
         tex.uv = np.take_along_axis(tex.uv, corner[:, :, None], axis=1)
         state.texture = tex
+    from scipy.spatial import cKDTree
+    dmap, vmap = cKDTree(V).query(V0)  # input vertex -> cleaned vertex (merged ones share one)
+    tol = float(cfg.merge_distance_rel_diag or 0.0) * diag
+    state.input_vertex_map = np.where(dmap <= tol + 1e-12 * max(diag, 1.0), vmap, -1).astype(np.int64)
     state.V, state.F, state.colors, state.normals = V, F, colors, normals
     state.report["cleanup"] = {
         "counts": counts,

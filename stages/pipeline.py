@@ -16,7 +16,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from dde.errors import ConfigError, DDEError
-from . import charts, cleanup, dde as dde_stage, extrapolate, holes, load, merge, metrics, save
+from . import charts, cleanup, dde as dde_stage, extrapolate, holes, load, merge, metrics, save, smooth
 from .io import write_json
 from .state import MeshState
 
@@ -28,6 +28,7 @@ STAGES = {
     "dde": lambda st, cfg, ctx: dde_stage.run(st, cfg),
     "merge": lambda st, cfg, ctx: merge.run(st, cfg.get("merge")),
     "extrapolate": lambda st, cfg, ctx: extrapolate.run(st, cfg, out_dir=ctx["out_dir"]),
+    "smooth": lambda st, cfg, ctx: smooth.run(st, cfg),
     "metrics": lambda st, cfg, ctx: metrics.run(st, cfg.get("metrics")),
     "save": lambda st, cfg, ctx: save.run(st, cfg.save, out_dir=ctx["out_dir"]),
 }

@@ -58,6 +58,7 @@ class MeshState:
     colors: np.ndarray | None = None       # (n, 3) float64 in [0, 1]
     normals: np.ndarray | None = None      # (n, 3) float64
     texture: object | None = None          # stages.texture.Texture: per-corner UVs aligned with F
+    input_vertex_map: np.ndarray | None = None  # (n_input,) input vertex -> current vertex (-1: removed), set by cleanup
     loops: list = field(default_factory=list)
     charts: list = field(default_factory=list)
     fills: list = field(default_factory=list)  # (chart, HoleFill) pairs, set by the dde stage

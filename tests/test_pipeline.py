@@ -35,7 +35,7 @@ def test_demo_scan_all_five_holes_filled(demo_scan, tmp_path):
     assert m["mes_energy"]["after"] < m["mes_energy"]["before"]
     assert 1.0 <= m["conformal_distortion"]["mean"] < 2.0
     assert [s["name"] for s in on_disk["stages"]] == ["load", "cleanup", "holes", "charts", "dde", "merge",
-                                                       "extrapolate", "metrics", "save"]
+                                                       "extrapolate", "smooth", "metrics", "save"]
 
 
 def test_two_runs_give_byte_identical_meshes(demo_scan, tmp_path):

@@ -1,0 +1,335 @@
+"""Stage *smooth*: DDE as a low-pass filter on selected zones (Lévy 2003, §1.2, Figure 2).
+
+Runs after *extrapolate*, before *metrics*.  ``smooth=none`` (the default) does nothing;
+``smooth=region`` frees the vertices of a region (``region``):
+
+* ``all``: every vertex;
+* ``indices``: the vertex ids in ``indices_file`` (ids of the input file as read; text
+  with whitespace- or comma-separated integers, a JSON list, or ``.npy``), mapped
+  through cleanup;
+* ``sphere``: within ``radius_rel_diag`` (relative to the bounding-box diagonal) of
+  ``centre`` (model units);
+* ``box``: inside ``box_min`` .. ``box_max`` (model units);
+* ``rings``: within ``rings`` rings (a count of edges) of ``vertices`` (ids as above);
+* ``noise``: vertices farther than ``k_sigma`` times the robust noise level from the
+  least-squares plane of their ``noise_rings`` ring (:func:`dde.smooth.noise_region`),
+  grown by ``noise_dilate`` rings.
+
+Then ``falloff_rings`` rings around the region are freed too with a growing
+attachment, so the zone blends in; every other vertex stays exactly where it is.
+The free vertices are covered by patches: the faces that touch them plus
+``support_rings`` fixed rings, one patch per connected piece when it is a disc with
+holes; a piece that is not (a closed surface, a handle) or has more than
+``max_patch_faces`` faces is split in two along its principal axis, recursively, and
+the patches are solved in turn ``sweeps`` times (block Gauss-Seidel: each sees its
+neighbours' current positions), so the zone shows no seam where patches meet.  Each
+patch is parameterized by the input's own texture coordinates when it has them
+without a seam (``parameterization: auto``), else by LSCM of the input, recomputed
+``reparameterize`` times on the smoothed result (LSCM of a noisy patch carries the
+noise; the texture's own coordinates are never changed).
+
+Connectivity, colours and texture coordinates are untouched.  The report has, for the
+zone: the conformal distortion of the result with respect to the kept
+parameterization (and of the input), the texture stretch (per-face change of the
+singular values of the map from uv to 3D), the Hausdorff and RMS distances to the
+input, the volume and area changes, the MES energy before and after, and times.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dde.errors import ConfigError, DDEError, InputError
+from dde.metrics import conformal_distortion, summarize
+from dde.optimize import Convergence
+from dde.parameterize import lscm
+from dde.smooth import (SmoothOptions, area_change, box_region, free_and_weights, noise_region,
+                        ring_distance, signed_volume, smooth_patch, smoothed_normals, sphere_region,
+                        texture_stretch)
+from dde.topology import boundary_loops, face_components
+from .charts import extract_chart
+from .state import MeshState
+
+REGIONS = ("all", "indices", "sphere", "box", "rings", "noise")
+
+
+def smooth_options(cfg) -> SmoothOptions:
+    s, o = cfg.smooth, cfg.optimize
+    return SmoothOptions(
+        attachment=float(s.attachment), falloff_rings=int(s.falloff_rings), normal_rings=int(s.normal_rings),
+        method=str(o.method), weighting=str(o.weighting), dof=str(s.dof), backend=str(o.backend),
+        reuse_factorization=bool(o.get("reuse_factorization", True)),
+        bfgs_preconditioner=str(o.get("bfgs_preconditioner", "sqp")),
+        warm_start_sqp_iterations=int(s.warm_start_sqp_iterations),
+        guard_min_angle_deg=float(s.guard_min_angle_deg), guard_rounds=int(s.guard_rounds),
+        convergence=Convergence(rel_decrease=float(o.rel_decrease), rel_gradient=float(o.rel_gradient),
+                                max_iterations=int(o.max_iterations)))
+
+
+def load_indices(path, n_input: int) -> np.ndarray:
+    p = Path(str(path))
+    if not p.is_file():
+        raise InputError("vertex index file not found", str(p))
+    try:
+        if p.suffix.lower() == ".npy":
+            ids = np.load(p, allow_pickle=False)
+        elif p.suffix.lower() == ".json":
+            ids = np.asarray(json.loads(p.read_text(encoding="utf-8")))
+        else:
+            ids = np.asarray(p.read_text(encoding="utf-8").replace(",", " ").split(), dtype=np.float64)
+        ids = np.asarray(ids).reshape(-1)
+        if ids.size and not np.all(ids == np.round(ids)):
+            raise ValueError("non-integer ids")
+        ids = ids.astype(np.int64)
+    except (ValueError, TypeError, OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"cannot read vertex ids: {exc}", str(p)) from None
+    bad = (ids < 0) | (ids >= n_input)
+    if bad.any():
+        raise InputError(f"{int(bad.sum())} vertex ids are outside 0..{n_input - 1} (first: {int(ids[bad][0])})",
+                         str(p))
+    return ids
+
+
+def _input_ids(state: MeshState, ids: np.ndarray, what: str) -> np.ndarray:
+    """Input-file vertex ids -> current ids (through cleanup's map); dropped ones are refused."""
+    vmap = state.input_vertex_map
+    if vmap is None:
+        return ids
+    out = vmap[ids]
+    if np.any(out < 0):
+        raise ConfigError(f"smooth.{what}: {int(np.sum(out < 0))} of the listed vertices were removed by cleanup")
+    return out
+
+
+def select_region(state: MeshState, s) -> tuple[np.ndarray, dict]:
+    """The core region ``(n,)`` mask and what selected it."""
+    V, F = state.V, state.F
+    n = V.shape[0]
+    kind = str(s.region)
+    info: dict = {"region": kind}
+    if kind not in REGIONS:
+        raise ConfigError(f"smooth.region must be one of {REGIONS}, got {kind!r}")
+    if kind == "all":
+        mask = np.ones(n, dtype=bool)
+    elif kind == "indices":
+        if s.get("indices_file") in (None, "???"):
+            raise ConfigError("smooth.region=indices needs smooth.indices_file")
+        n_in = state.report.get("input", {}).get("vertices", n)
+        ids = _input_ids(state, load_indices(s.indices_file, int(n_in)), "indices_file")
+        mask = np.zeros(n, dtype=bool)
+        mask[ids] = True
+    elif kind == "sphere":
+        if s.get("centre") is None:
+            raise ConfigError("smooth.region=sphere needs smooth.centre=[x,y,z] (model units)")
+        r = float(s.radius_rel_diag) * state.diag
+        mask = sphere_region(V, list(s.centre), r)
+        info["radius"] = r
+    elif kind == "box":
+        if s.get("box_min") is None or s.get("box_max") is None:
+            raise ConfigError("smooth.region=box needs smooth.box_min and smooth.box_max (model units)")
+        mask = box_region(V, list(s.box_min), list(s.box_max))
+    elif kind == "rings":
+        if not s.get("vertices"):
+            raise ConfigError("smooth.region=rings needs smooth.vertices=[ids]")
+        ids = _input_ids(state, np.asarray(list(s.vertices), dtype=np.int64), "vertices")
+        seed = np.zeros(n, dtype=bool)
+        seed[ids] = True
+        mask = ring_distance(F, n, seed, int(s.rings)) >= 0
+    else:
+        mask, sigma = noise_region(V, F, float(s.k_sigma), int(s.noise_rings))
+        if int(s.noise_dilate) > 0 and mask.any():
+            mask = ring_distance(F, n, mask, int(s.noise_dilate)) >= 0
+        info.update({"noise_sigma": sigma, "noise_sigma_rel_diag": sigma / max(state.diag, 1e-300)})
+    info["vertices"] = int(mask.sum())
+    return mask, info
+
+
+def _split(state: MeshState, faces: np.ndarray, max_faces: int, depth: int = 0) -> list:
+    """Face sets (global ids) of patches that are discs with holes, splitting ``faces`` in
+    two along the principal axis of their centroids while they are not (or too big)."""
+    mask = np.zeros(state.F.shape[0], dtype=bool)
+    mask[faces] = True
+    if faces.size <= max_faces:
+        got, _ = extract_chart(state, mask, [])
+        if got is not None and boundary_loops(got[2], got[1].size):  # a disc with holes, not closed
+            return [faces]
+    if faces.size < 8 or depth > 24:
+        return []
+    c = state.V[state.F[faces]].mean(axis=1)
+    _, _, Wt = np.linalg.svd(c - c.mean(axis=0), full_matrices=False)
+    t = (c - c.mean(axis=0)) @ Wt[0]
+    half = t <= np.median(t)
+    out = []
+    for part in (faces[half], faces[~half]):  # two halves, each maybe in several pieces
+        if part.size == 0:
+            continue
+        sub = state.F[part]
+        nc, lab = face_components(sub, state.V.shape[0])
+        for k in range(nc):  # a few pieces
+            out += _split(state, part[lab == k], max_faces, depth + 1)
+    return out
+
+
+def _patches(state: MeshState, free: np.ndarray, support: int, max_faces: int) -> list:
+    """(core faces, patch faces) pairs: core = faces with a free vertex; patch = core plus
+    ``support`` rings."""
+    from dde.topology import ring_faces
+    F = state.F
+    core = free[F].any(axis=1)
+    cidx = np.nonzero(core)[0]
+    if cidx.size == 0:
+        return []
+    nc, lab = face_components(F[cidx], state.V.shape[0])
+    out = []
+    for k in range(nc):  # one iteration per connected piece of the zone
+        piece = cidx[lab == k]
+        grown = ring_faces(F, state.V.shape[0], np.unique(F[piece]), support) | core_mask(F.shape[0], piece)
+        gidx = np.nonzero(grown)[0]
+        parts = _split(state, gidx, max_faces)
+        if len(parts) == 1:
+            out.append((piece, parts[0]))
+            continue
+        for p in _split(state, piece, max_faces):  # split the core, then grow each part
+            g = ring_faces(F, state.V.shape[0], np.unique(F[p]), support) | core_mask(F.shape[0], p)
+            sub = _split(state, np.nonzero(g)[0], max_faces)
+            if len(sub) == 1:
+                out.append((p, sub[0]))
+            else:  # the support ring itself is not a disc: the core part alone
+                out.append((p, p))
+    return out
+
+
+def core_mask(m: int, idx: np.ndarray) -> np.ndarray:
+    mask = np.zeros(m, dtype=bool)
+    mask[idx] = True
+    return mask
+
+
+def run(state: MeshState, cfg) -> MeshState:
+    s = cfg.get("smooth")
+    mode = "none" if s is None else str(s.mode)
+    if mode == "none":
+        return state
+    if mode != "region":
+        raise ConfigError(f"smooth.mode must be none or region, got {mode!r}")
+    t0 = time.perf_counter()
+    opts = smooth_options(cfg)
+    V0 = state.V.copy()
+    F = state.F
+    n = V0.shape[0]
+    core, info = select_region(state, s)
+    h = state.mean_edge_length
+    free, w = free_and_weights(F, n, core, np.zeros(n, dtype=bool), opts.attachment / max(h, 1e-300) ** 2,
+                               opts.falloff_rings)
+    D = smoothed_normals(V0, F, opts.normal_rings)
+    patches = _patches(state, free, int(s.support_rings), int(s.max_patch_faces))
+    X = V0.copy()
+    rep: dict = {"mode": mode, **info, "free_vertices": int(free.sum()), "patches": len(patches),
+                 "attachment": opts.attachment, "falloff_rings": opts.falloff_rings}
+    sweeps = int(s.sweeps) if len(patches) > 1 else 1
+    e_before = e_after = 0.0
+    dist_in, dist_out = [], []
+    iters, kinds, failed, collapsed, guarded = 0, [], [], 0, 0
+    for sweep in range(sweeps):  # block Gauss-Seidel over the patches
+        for pi, (core_f, pf) in enumerate(patches):  # one iteration per patch
+            mask = core_mask(F.shape[0], pf)
+            got, why = extract_chart(state, mask, [])
+            if got is None:
+                failed.append(f"patch {pi}: {why}")
+                continue
+            faces, verts, Fl, _ = got
+            pfree = free[verts] & core_mask(n, np.unique(F[core_f]))[verts]
+            Xl = X[verts]
+            UV, how = _patch_uv(state, faces, Fl, verts, Xl, str(s.parameterization))
+            try:
+                for rnd in range(1 + (int(s.reparameterize) if how == "lscm" else 0)):  # LSCM refreshes
+                    r = smooth_patch(Xl, Fl, UV, pfree, w[verts], opts, directions=D[verts])
+                    if rnd < int(s.reparameterize) and how == "lscm":
+                        UV = lscm(r.X, Fl)
+                Xn = r.X
+            except DDEError as exc:
+                failed.append(f"patch {pi}: {type(exc).__name__}: {exc.message}")
+                continue
+            # pinched copies of one vertex: the patch moves every copy alike (same direction, same data)
+            X[verts[pfree]] = Xn[pfree]
+            if sweep == sweeps - 1:
+                e_before += r.energy_before
+                e_after += r.energy_after
+                if r.optimizer is not None:
+                    iters += r.optimizer.iterations
+                collapsed += r.collapsed_faces
+                guarded += r.guard_rounds
+                dist_in.append(conformal_distortion(V0[verts], UV, Fl))
+                dist_out.append(conformal_distortion(X[verts], UV, Fl))
+                kinds.append(how)
+    moved = np.any(X != V0, axis=1)
+    mf = moved[F].any(axis=1)
+    cat = lambda xs: np.concatenate(xs) if xs else np.zeros(0)
+    if state.texture is not None and mf.any():
+        stretch = texture_stretch(V0, X, None, F[mf], corner_uv=state.texture.uv[mf])
+        rep["texture_degenerate_faces"] = int(np.sum(np.isnan(stretch)))
+        stretch = stretch[np.isfinite(stretch)]
+    else:
+        stretch = np.zeros(0)
+    hd = _surface_distances(V0, X, F) if moved.any() else {"rms": 0.0, "hausdorff": 0.0}
+    diag = max(state.diag, 1e-300)
+    rep.update({
+        "parameterization": sorted(set(kinds)), "patch_failures": failed, "optimizer_iterations": iters,
+        "moved_vertices": int(moved.sum()), "guard_rounds": guarded, "collapsed_faces": collapsed,
+        "conformal_distortion_input": summarize(cat(dist_in)),
+        "conformal_distortion_output": summarize(cat(dist_out)),
+        "texture_stretch": summarize(stretch) if stretch.size else None,
+        "distance_to_input": {**hd, "rms_rel_diag": hd["rms"] / diag, "hausdorff_rel_diag": hd["hausdorff"] / diag},
+        "volume_change_rel": _rel(signed_volume(X, F), signed_volume(V0, F)),
+        "area_change_rel": area_change(V0, X, F),
+        "mes_energy": {"before": e_before, "after": e_after},
+        "seconds": time.perf_counter() - t0,
+    })
+    state.V = X
+    if state.normals is not None and moved.any():
+        from dde.geometry import vertex_normals
+        Nv = vertex_normals(X, F)
+        state.normals = np.where(moved[:, None] | core_mask(n, np.unique(F[mf]))[:, None], Nv, state.normals)
+    state.report["smoothing"] = rep
+    return state
+
+
+def _rel(a: float, b: float) -> float:
+    return float(a / b - 1.0) if b != 0 else 0.0
+
+
+def _patch_uv(state: MeshState, faces: np.ndarray, Fl: np.ndarray, verts: np.ndarray, Xl: np.ndarray,
+              choice: str) -> tuple[np.ndarray, str]:
+    """The patch's parameterization: the input's texture coordinates (``texture``, or
+    ``auto`` when the patch has them without a seam), else LSCM of the input."""
+    if choice not in ("auto", "lscm", "texture"):
+        raise ConfigError(f"smooth.parameterization must be auto, lscm or texture, got {choice!r}")
+    if choice != "lscm" and state.texture is not None:
+        from dde.parameterize import signed_areas
+        from .texture import vertex_uv
+        U, seam = vertex_uv(Fl, state.texture.uv[faces], verts.size)
+        A = signed_areas(U, Fl)
+        if not seam.any() and (np.all(A > 0) or np.all(A < 0)):
+            return (U if A[0] > 0 else U * np.array([1.0, -1.0])), "texture"
+        if choice == "texture":
+            raise ConfigError("smooth.parameterization=texture: the zone crosses a texture seam or the "
+                              "texture folds there (use auto or lscm)")
+    return lscm(Xl, Fl), "lscm"
+
+
+def _surface_distances(V0: np.ndarray, V1: np.ndarray, F: np.ndarray) -> dict:
+    """Symmetric distances between the input and output surfaces (Open3D's
+    RaycastingScene, vertices of each against the other): RMS and Hausdorff."""
+    import open3d as o3d
+
+    def dist(P, V, Fx):
+        sc = o3d.t.geometry.RaycastingScene()
+        sc.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(Fx.astype(np.uint32)))
+        return sc.compute_distance(o3d.core.Tensor(P.astype(np.float32))).numpy().astype(np.float64)
+    a = dist(V1, V0, F)
+    b = dist(V0, V1, F)
+    d = np.concatenate([a, b])
+    return {"rms": float(np.sqrt(np.mean(d ** 2))), "hausdorff": float(d.max())}
