@@ -227,28 +227,52 @@ def run(state: MeshState, cfg) -> MeshState:
     D = smoothed_normals(V0, F, opts.normal_rings)
     patches = _patches(state, free, int(s.support_rings), int(s.max_patch_faces))
     X = V0.copy()
-    rep: dict = {"mode": mode, **info, "free_vertices": int(free.sum()), "patches": len(patches),
+    rep: dict = {"mode": mode, **info, "free_vertices": int(free.sum()),
                  "attachment": opts.attachment, "falloff_rings": opts.falloff_rings}
     sweeps = int(s.sweeps) if len(patches) > 1 else 1
     e_before = e_after = 0.0
     dist_in, dist_out = [], []
     iters, kinds, failed, collapsed, guarded = 0, [], [], 0, 0
-    for sweep in range(sweeps):  # block Gauss-Seidel over the patches
-        for pi, (core_f, pf) in enumerate(patches):  # one iteration per patch
+    sweep = 0
+    while sweep < sweeps:  # block Gauss-Seidel over the patches
+        pi = 0
+        while pi < len(patches):  # one iteration per patch (a patch LSCM folds is split in two)
+            core_f, pf = patches[pi]
+            pi += 1
             mask = core_mask(F.shape[0], pf)
             got, why = extract_chart(state, mask, [])
             if got is None:
-                failed.append(f"patch {pi}: {why}")
+                failed.append(f"patch {pi - 1}: {why}")
                 continue
             faces, verts, Fl, _ = got
             pfree = free[verts] & core_mask(n, np.unique(F[core_f]))[verts]
             Xl = X[verts]
-            UV, how = _patch_uv(state, faces, Fl, verts, Xl, str(s.parameterization))
             try:
-                for rnd in range(1 + (int(s.reparameterize) if how == "lscm" else 0)):  # LSCM refreshes
+                UV, how = _patch_uv(state, faces, Fl, verts, Xl, str(s.parameterization))
+            except DDEError as exc:
+                halves = _split(state, core_f, max(core_f.size // 2, 8)) if core_f.size >= 16 else []
+                if len(halves) < 2:
+                    failed.append(f"patch {pi - 1}: {type(exc).__name__}: {exc.message}")
+                    continue
+                from dde.topology import ring_faces
+                new = []
+                for hcore in halves:  # each half with its own support rings
+                    g = ring_faces(F, n, np.unique(F[hcore]), int(s.support_rings)) | core_mask(F.shape[0], hcore)
+                    sub = _split(state, np.nonzero(g)[0], int(s.max_patch_faces))
+                    new.append((hcore, sub[0] if len(sub) == 1 else hcore))
+                patches[pi - 1:pi] = new
+                pi -= 1
+                sweeps = max(sweeps, int(s.sweeps))
+                continue
+            try:
+                reps = int(s.reparameterize) if how.startswith("lscm") else 0
+                for rnd in range(1 + reps):  # LSCM refreshed on the smoothed patch
                     r = smooth_patch(Xl, Fl, UV, pfree, w[verts], opts, directions=D[verts])
-                    if rnd < int(s.reparameterize) and how == "lscm":
-                        UV = lscm(r.X, Fl)
+                    if rnd < reps:
+                        try:
+                            UV = lscm(r.X, Fl)
+                        except DDEError:  # keep the last one
+                            break
                 Xn = r.X
             except DDEError as exc:
                 failed.append(f"patch {pi}: {type(exc).__name__}: {exc.message}")
@@ -265,6 +289,7 @@ def run(state: MeshState, cfg) -> MeshState:
                 dist_in.append(conformal_distortion(V0[verts], UV, Fl))
                 dist_out.append(conformal_distortion(X[verts], UV, Fl))
                 kinds.append(how)
+        sweep += 1
     moved = np.any(X != V0, axis=1)
     mf = moved[F].any(axis=1)
     cat = lambda xs: np.concatenate(xs) if xs else np.zeros(0)
@@ -277,6 +302,7 @@ def run(state: MeshState, cfg) -> MeshState:
     hd = _surface_distances(V0, X, F) if moved.any() else {"rms": 0.0, "hausdorff": 0.0}
     diag = max(state.diag, 1e-300)
     rep.update({
+        "patches": len(patches), "sweeps": sweeps,
         "parameterization": sorted(set(kinds)), "patch_failures": failed, "optimizer_iterations": iters,
         "moved_vertices": int(moved.sum()), "guard_rounds": guarded, "collapsed_faces": collapsed,
         "conformal_distortion_input": summarize(cat(dist_in)),
@@ -317,7 +343,17 @@ def _patch_uv(state: MeshState, faces: np.ndarray, Fl: np.ndarray, verts: np.nda
         if choice == "texture":
             raise ConfigError("smooth.parameterization=texture: the zone crosses a texture seam or the "
                               "texture folds there (use auto or lscm)")
-    return lscm(Xl, Fl), "lscm"
+    try:
+        return lscm(Xl, Fl), "lscm"
+    except DDEError:
+        # LSCM of a noisy patch can fold a skinny face: parameterize a lightly smoothed copy
+        from dde.smooth import adjacency
+        A = adjacency(Fl, Xl.shape[0])
+        deg = np.asarray(A.sum(axis=1)).ravel()
+        Xs = Xl.copy()
+        for _ in range(3):  # three umbrella passes
+            Xs = 0.5 * Xs + 0.5 * (A @ Xs) / np.maximum(deg, 1)[:, None]
+        return lscm(Xs, Fl), "lscm_presmoothed"
 
 
 def _surface_distances(V0: np.ndarray, V1: np.ndarray, F: np.ndarray) -> dict:

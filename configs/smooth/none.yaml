@@ -13,7 +13,7 @@ k_sigma: 2.0                 # noise: free the vertices farther than k_sigma x t
 noise_rings: 2               # noise: the local plane fits this many rings (a count)
 noise_dilate: 1              # noise: grow the noisy vertices by this many rings (a count)
 falloff_rings: 2             # rings around the region freed with a growing pull, so the zone blends in (a count)
-attachment: 0.01             # strength of the pull toward the input, dimensionless: weight = attachment / mean edge length^2 (0: pure MES)
+attachment: 0.3              # strength of the pull toward the input, dimensionless: weight = attachment / mean edge length^2 (lower: smoother, flatter; 0: pure MES)
 dof: normal                  # normal: vertices move along the input's smoothed normals (no tangential slide) | xyz (the paper)
 normal_rings: 2              # rings over which those normals are averaged (a count)
 warm_start_sqp_iterations: 10  # SQP iterations before Newton/BFGS (a count): from a noisy start Newton's Hessian is indefinite
