@@ -101,3 +101,29 @@ def lscm(V: np.ndarray, F: np.ndarray, *, pinned: tuple[int, int] | None = None,
         UV[:, 1] = -UV[:, 1]  # mirror into counter-clockwise
     check_parameterization(UV, Fc)
     return UV
+
+
+def slim_map(V: np.ndarray, F: np.ndarray, *, iterations: int = 30) -> np.ndarray:
+    """A flip-free parameterization of a disc: Tutte's embedding (uniform weights, the
+    boundary on a circle by arc length) refined by libigl's SLIM on the symmetric
+    Dirichlet energy, which keeps every triangle positive while lowering the
+    distortion.  The fallback for charts whose LSCM flips.  Returns ``(n, 2)``, checked
+    with :func:`check_parameterization`."""
+    import igl
+    from .fill import tutte_disc_map
+
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    UV0 = tutte_disc_map(V, F)
+    check_parameterization(UV0, F, what="Tutte embedding")
+    try:
+        data = igl.slim_precompute(np.asfortranarray(V), np.asfortranarray(F.astype(np.int32)),
+                                   np.asfortranarray(UV0), igl.MappingEnergyType.SYMMETRIC_DIRICHLET,
+                                   np.zeros(0, dtype=np.int32), np.zeros((0, 2), order="F"), 0.0)
+        UV = np.asarray(igl.slim_solve(data, int(iterations)), dtype=np.float64)[:, :2]
+    except Exception as exc:  # libigl's C++ errors
+        raise ParameterizationError(f"SLIM failed: {exc}") from None
+    if np.sum(signed_areas(UV, F)) < 0:
+        UV[:, 1] = -UV[:, 1]
+    check_parameterization(UV, F, what="SLIM")
+    return UV
