@@ -647,7 +647,7 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
                  dof: str = "xyz", reuse_factorization: bool = True,
                  bfgs_preconditioner: str = "sqp",
                  attachment: tuple | None = None,
-                 directions: np.ndarray | None = None) -> OptimizeResult:
+                 directions: np.ndarray | None = None, energy=None) -> OptimizeResult:
     """Minimize F(x) of §2.3 over the free vertices; the others stay exactly in place.
 
     Parameters
@@ -667,6 +667,9 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
         and collapse triangles (F depends only on directions, so it does not resist a
         collapse); along the normals the initial guess's parameter-space distribution is
         kept, Newton converges in a handful of iterations, and the triangles stay good.
+    energy : optional prebuilt :class:`~dde.energy.MESEnergy` over the ``n`` vertices
+        (for instance :func:`dde.atlas.atlas_energy`, continuous across chart seams);
+        ``UV`` is then not used.
     directions : optional ``(n, 3)`` unit move directions for ``dof="normal"`` (default:
         the vertex normals of ``X0``).
     attachment : optional ``(weights (n,), X_ref (n, 3))``: adds ``Σ w_v ||x_v - X_ref_v||²``
@@ -706,7 +709,7 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     X = np.array(X0, dtype=np.float64, copy=True)
     n = X.shape[0]
     free = as_mask(free, n)
-    energy = MESEnergy.build(UV, F, weighting=weighting, free=free)
+    energy = MESEnergy.build(UV, F, weighting=weighting, free=free) if energy is None else energy
     if attachment is not None:
         energy = AttachedEnergy.attach(energy, attachment[0], attachment[1])
     if dof not in DOFS:

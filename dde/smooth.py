@@ -162,12 +162,15 @@ def free_and_weights(F: np.ndarray, n: int, core: np.ndarray, fixed: np.ndarray,
     return free, w
 
 
-def smooth_patch(V: np.ndarray, F: np.ndarray, UV: np.ndarray, free: np.ndarray, weights: np.ndarray,
-                 options: SmoothOptions = SmoothOptions(), directions: np.ndarray | None = None) -> SmoothResult:
+def smooth_patch(V: np.ndarray, F: np.ndarray, UV: np.ndarray | None, free: np.ndarray, weights: np.ndarray,
+                 options: SmoothOptions = SmoothOptions(), directions: np.ndarray | None = None,
+                 energy=None) -> SmoothResult:
     """Minimize MES + attachment over the ``free`` vertices of one chart ``(V, F, UV)``.
 
     ``weights (n,)`` are the attachment weights (model units⁻²); ``directions (n, 3)``
     the unit move directions for ``dof="normal"`` (default: :func:`smoothed_normals`).
+    ``energy``: a prebuilt MES energy instead of ``UV`` (:func:`dde.atlas.atlas_energy`,
+    for a zone cut into several charts and solved jointly).
     Returns the new positions; the other vertices are bit-identical.
     """
     from .energy import MESEnergy
@@ -189,7 +192,7 @@ def smooth_patch(V: np.ndarray, F: np.ndarray, UV: np.ndarray, free: np.ndarray,
                            reuse_factorization=options.reuse_factorization,
                            bfgs_preconditioner=options.bfgs_preconditioner,
                            warm_start_sqp_iterations=options.warm_start_sqp_iterations if options.method != "sqp" else 0,
-                           attachment=(w, V), directions=directions)
+                           attachment=(w, V), directions=directions, energy=energy)
         # the MES energy does not resist a face collapsing (it depends on directions only):
         # faces that fall below the guard angle get their vertices pulled harder, and again
         ang = triangle_min_angles(res.X, F)
@@ -198,7 +201,7 @@ def smooth_patch(V: np.ndarray, F: np.ndarray, UV: np.ndarray, free: np.ndarray,
             break
         idx = np.unique(F[bad])
         w[idx] = np.maximum(w[idx], 1e-12) * options.guard_factor
-    en = MESEnergy.build(UV, F, weighting=options.weighting, free=free)
+    en = MESEnergy.build(UV, F, weighting=options.weighting, free=free) if energy is None else energy
     X = res.X
     X[~free] = V[~free]
     return SmoothResult(X=X, free=free, weights=w, optimizer=res,

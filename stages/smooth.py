@@ -20,8 +20,10 @@ attachment, so the zone blends in; every other vertex stays exactly where it is.
 The free vertices are covered by patches: the faces that touch them plus
 ``support_rings`` fixed rings, one patch per connected piece when it is a disc with
 holes; a piece that is not (a closed surface, a handle) or has more than
-``max_patch_faces`` faces is split in two along its principal axis, recursively, and
-the patches are solved in turn ``sweeps`` times (block Gauss-Seidel: each sees its
+``max_patch_faces`` faces is split in two along its principal axis, recursively
+(``patching: split``), or the zone is cut by the automatic atlas into disc charts of
+about ``atlas_chart_faces`` faces (``patching: atlas``, :mod:`dde.atlas`); the
+patches are solved in turn ``sweeps`` times (block Gauss-Seidel: each sees its
 neighbours' current positions), so the zone shows no seam where patches meet.  Each
 patch is parameterized by the input's own texture coordinates when it has them
 without a seam (``parameterization: auto``), else by LSCM of the input, recomputed
@@ -173,15 +175,29 @@ def _split(state: MeshState, faces: np.ndarray, max_faces: int, depth: int = 0) 
     return out
 
 
-def _patches(state: MeshState, free: np.ndarray, support: int, max_faces: int) -> list:
+def _patches(state: MeshState, free: np.ndarray, support: int, max_faces: int, how: str = "split",
+             atlas_faces: int = 20000) -> list:
     """(core faces, patch faces) pairs: core = faces with a free vertex; patch = core plus
-    ``support`` rings."""
+    ``support`` rings.  ``how="atlas"`` takes the cores from the automatic atlas of the
+    zone (:func:`dde.atlas.build_atlas`, charts of about ``atlas_faces`` faces)."""
     from dde.topology import ring_faces
     F = state.F
     core = free[F].any(axis=1)
     cidx = np.nonzero(core)[0]
     if cidx.size == 0:
         return []
+    if how == "atlas":
+        from dde.atlas import build_atlas
+        at = build_atlas(state.V, F[cidx], target_chart_faces=atlas_faces)
+        out = []
+        for ch in at.charts:  # one iteration per chart of the zone
+            p = cidx[ch.faces]
+            g = ring_faces(F, state.V.shape[0], np.unique(F[p]), support) | core_mask(F.shape[0], p)
+            sub = _split(state, np.nonzero(g)[0], max_faces)
+            out.append((p, sub[0] if len(sub) == 1 else p))
+        return out
+    if how != "split":
+        raise ConfigError(f"smooth.patching must be split or atlas, got {how!r}")
     nc, lab = face_components(F[cidx], state.V.shape[0])
     out = []
     for k in range(nc):  # one iteration per connected piece of the zone
@@ -225,7 +241,11 @@ def run(state: MeshState, cfg) -> MeshState:
     free, w = free_and_weights(F, n, core, np.zeros(n, dtype=bool), opts.attachment / max(h, 1e-300) ** 2,
                                opts.falloff_rings)
     D = smoothed_normals(V0, F, opts.normal_rings)
-    patches = _patches(state, free, int(s.support_rings), int(s.max_patch_faces))
+    patching = str(s.get("patching", "joint"))
+    if patching == "joint":
+        return _run_joint(state, s, opts, V0, free, w, D, info, t0)
+    patches = _patches(state, free, int(s.support_rings), int(s.max_patch_faces),
+                       patching, int(s.get("atlas_chart_faces", 20000)))
     X = V0.copy()
     rep: dict = {"mode": mode, **info, "free_vertices": int(free.sum()),
                  "attachment": opts.attachment, "falloff_rings": opts.falloff_rings}
@@ -321,6 +341,121 @@ def run(state: MeshState, cfg) -> MeshState:
         state.normals = np.where(moved[:, None] | core_mask(n, np.unique(F[mf]))[:, None], Nv, state.normals)
     state.report["smoothing"] = rep
     return state
+
+
+def _zone_uv(state: MeshState, faces: np.ndarray, Fz: np.ndarray, Xz: np.ndarray, atlas, choice: str):
+    """Per-corner uv ``(m_z, 3, 2)`` of the zone's faces in their atlas chart and the
+    chart labels: the texture's coordinates for a chart that has them without a seam
+    (``auto``/``texture``), else the chart's LSCM; a chart without a valid map has each
+    of its faces as its own chart (every edge there is unfolded locally)."""
+    from dde.parameterize import signed_areas
+    m = Fz.shape[0]
+    labels = atlas.labels.copy()
+    cuv = np.zeros((m, 3, 2))
+    kinds = []
+    nxt = labels.max() + 1 if m else 0
+    for ch in atlas.charts:  # one iteration per chart
+        used = None
+        if choice != "lscm" and state.texture is not None:
+            from .texture import vertex_uv
+            tuv = state.texture.uv[faces[ch.faces]]
+            U, seam = vertex_uv(ch.F, tuv, ch.vertices.size)
+            A = signed_areas(U, ch.F)
+            if not seam.any() and (np.all(A > 0) or np.all(A < 0)):
+                used = (U if A[0] > 0 else U * np.array([1.0, -1.0]))[ch.F]
+                kinds.append("texture")
+        if used is None and ch.UV is not None:
+            used = ch.UV[ch.F]
+            kinds.append(ch.method or "lscm")
+        if used is None:  # no map: every face of the chart on its own
+            labels[ch.faces] = nxt + np.arange(ch.faces.size)
+            nxt += ch.faces.size
+            kinds.append("unfolded")
+            continue
+        cuv[ch.faces] = used
+    return cuv, labels, kinds
+
+
+def _run_joint(state: MeshState, s, opts, V0, free, w, D, info, t0) -> MeshState:
+    """Smooth the whole zone in one solve: the zone (faces touching a free vertex plus
+    ``support_rings`` fixed rings) is cut by the automatic atlas, and the MES energy is
+    continuous across the charts' seams (:func:`dde.atlas.atlas_energy`), so the result
+    does not depend on where the seams are."""
+    from dde.atlas import atlas_energy, build_atlas
+    from dde.topology import ring_faces
+    F = state.F
+    n = V0.shape[0]
+    core = free[F].any(axis=1)
+    rep: dict = {"mode": "region", **info, "free_vertices": int(free.sum()), "patching": "joint",
+                 "attachment": opts.attachment, "falloff_rings": opts.falloff_rings}
+    X = V0.copy()
+    if core.any():
+        zone = ring_faces(F, n, np.unique(F[core]), int(s.support_rings)) | core
+        faces = np.nonzero(zone)[0]
+        used, inv = np.unique(F[faces].reshape(-1), return_inverse=True)
+        Fz = inv.reshape(-1, 3)
+        Xz = V0[used]
+        at = build_atlas(Xz, Fz, target_chart_faces=int(s.get("atlas_chart_faces", 20000)))
+        cuv, labels, kinds = _zone_uv(state, faces, Fz, Xz, at, str(s.parameterization))
+        fz = free[used]
+        reps = int(s.reparameterize) if "texture" not in kinds else 0
+        for rnd in range(1 + reps):  # LSCM of the charts refreshed on the smoothed zone
+            en, nseam = atlas_energy(Xz, Fz, labels, cuv, weighting=opts.weighting, free=fz)
+            r = smooth_patch(Xz, Fz, None, fz, w[used], opts, directions=D[used], energy=en)
+            if rnd < reps:
+                from dde.parameterize import lscm
+                for ch in at.charts:  # one iteration per chart: its LSCM on the smoothed positions
+                    if ch.UV is None or kinds and ch.method == "slim":
+                        continue
+                    try:
+                        cuv[ch.faces] = lscm(r.X[ch.vertices], ch.F)[ch.F]
+                    except DDEError:
+                        pass
+        X[used[fz]] = r.X[fz]
+        from dde.metrics import conformal_distortion
+        zuv = cuv.reshape(-1, 2)
+        Fc = np.arange(3 * Fz.shape[0]).reshape(-1, 3)
+        d_in = conformal_distortion(V0[used][Fz].reshape(-1, 3), zuv, Fc)
+        d_out = conformal_distortion(X[used][Fz].reshape(-1, 3), zuv, Fc)
+        rep.update({"charts": len(at.charts), "seam_edges": nseam, "atlas_seconds": at.seconds,
+                    "parameterization": sorted(set(kinds)),
+                    "optimizer_iterations": r.optimizer.iterations if r.optimizer else 0,
+                    "optimizer": r.optimizer.summary() if r.optimizer else None,
+                    "guard_rounds": r.guard_rounds, "collapsed_faces": r.collapsed_faces,
+                    "conformal_distortion_input": summarize(d_in[np.isfinite(d_in)]),
+                    "conformal_distortion_output": summarize(d_out[np.isfinite(d_out)]),
+                    "mes_energy": {"before": r.energy_before, "after": r.energy_after}})
+    _finish(state, rep, V0, X, t0)
+    return state
+
+
+def _finish(state: MeshState, rep: dict, V0: np.ndarray, X: np.ndarray, t0: float) -> None:
+    """The zone's metrics, the new positions and normals."""
+    F = state.F
+    n = V0.shape[0]
+    moved = np.any(X != V0, axis=1)
+    mf = moved[F].any(axis=1)
+    if state.texture is not None and mf.any():
+        st = texture_stretch(V0, X, None, F[mf], corner_uv=state.texture.uv[mf])
+        rep["texture_degenerate_faces"] = int(np.sum(np.isnan(st)))
+        st = st[np.isfinite(st)]
+        rep["texture_stretch"] = summarize(st) if st.size else None
+    else:
+        rep["texture_stretch"] = None
+    hd = _surface_distances(V0, X, F) if moved.any() else {"rms": 0.0, "hausdorff": 0.0}
+    diag = max(state.diag, 1e-300)
+    rep.update({"moved_vertices": int(moved.sum()),
+                "distance_to_input": {**hd, "rms_rel_diag": hd["rms"] / diag,
+                                      "hausdorff_rel_diag": hd["hausdorff"] / diag},
+                "volume_change_rel": _rel(signed_volume(X, F), signed_volume(V0, F)),
+                "area_change_rel": area_change(V0, X, F), "seconds": time.perf_counter() - t0})
+    state.V = X
+    if state.normals is not None and moved.any():
+        from dde.geometry import vertex_normals
+        Nv = vertex_normals(X, F)
+        touched = core_mask(n, np.unique(F[mf]))
+        state.normals = np.where(touched[:, None], Nv, state.normals)
+    state.report["smoothing"] = rep
 
 
 def _rel(a: float, b: float) -> float:

@@ -97,9 +97,9 @@ def test_closed_surface_is_smoothed_in_patches_without_a_seam():
     Vc = Vc / np.linalg.norm(Vc, axis=1, keepdims=True)
     F = np.asarray(m.triangles).astype(np.int64)
     Vn = _noisy(Vc, F, 0.25)
-    st, rep = _smooth_arrays(Vn, F, ["smooth.max_patch_faces=2000", "smooth.attachment=0.1"])
+    st, rep = _smooth_arrays(Vn, F, ["smooth.atlas_chart_faces=1500", "smooth.attachment=0.1"])
     s = rep["smoothing"]
-    assert s["patches"] >= 2 and not s["patch_failures"]
+    assert s["charts"] >= 2 and s["seam_edges"] > 0 and s["parameterization"] == ["lscm"]
     err0 = np.abs(np.linalg.norm(Vn, axis=1) - 1)
     err = np.abs(np.linalg.norm(st.V, axis=1) - 1)
     assert np.sqrt(np.mean(err0 ** 2)) / np.sqrt(np.mean(err ** 2)) >= 4.0
@@ -108,6 +108,24 @@ def test_closed_surface_is_smoothed_in_patches_without_a_seam():
     band = np.digitize(Vc[:, 2], np.linspace(-1, 1, 11))
     per_band = np.array([np.sqrt(np.mean(err[band == b] ** 2)) for b in np.unique(band)])
     assert per_band.max() <= 2.0 * np.sqrt(np.mean(err ** 2))
+
+
+def test_seam_independence_two_chart_layouts_give_the_same_surface():
+    """The same zone smoothed with two atlases (charts of 800 and 3000 faces): the MES
+    energy is continuous across seams, so the surfaces agree to 0.1 % of the diagonal
+    (measured 0.056 % at most, 0.009 % RMS); patches solved in turn differ by 0.3 %."""
+    import open3d as o3d
+    m = o3d.geometry.TriangleMesh.create_icosahedron(radius=1.0).subdivide_loop(4)
+    Vc = np.asarray(m.vertices)
+    Vc = Vc / np.linalg.norm(Vc, axis=1, keepdims=True)
+    F = np.asarray(m.triangles).astype(np.int64)
+    Vn = _noisy(Vc, F, 0.25)
+    a, ra = _smooth_arrays(Vn, F, ["smooth.atlas_chart_faces=800", "smooth.attachment=0.1"])
+    b, rb = _smooth_arrays(Vn, F, ["smooth.atlas_chart_faces=3000", "smooth.attachment=0.1"])
+    assert ra["smoothing"]["charts"] != rb["smoothing"]["charts"]
+    diag = np.linalg.norm(np.ptp(Vc, axis=0))
+    assert np.abs(a.V - b.V).max() <= 1e-3 * diag
+    assert np.sqrt(np.mean(np.sum((a.V - b.V) ** 2, axis=1))) <= 2e-4 * diag
 
 
 def test_attachment_gradient_and_hessian_match_finite_differences():

@@ -23,4 +23,6 @@ parameterization: auto       # auto: the input's texture coordinates when the pa
 reparameterize: 1            # lscm: recompute LSCM on the smoothed patch and smooth again from the input, this many times (a count)
 support_rings: 2             # fixed rings around the free vertices in each patch (a count)
 max_patch_faces: 200000      # split larger patches (a count of faces)
+patching: joint              # joint: one solve over the zone cut by the atlas, MES continuous across seams | split / atlas: patches solved in turn (sweeps)
+atlas_chart_faces: 20000     # atlas: target faces per chart (a count)
 sweeps: 2                    # passes over the patches when the zone needs several (a count)
