@@ -176,6 +176,15 @@ def run(state: MeshState, cfg) -> MeshState:
     for h, reason in failures.items():
         state.loops[h].reason = f"no chart: {reason}"
     state.charts = charts
+    if cfg.get("report_atlas", False):  # the automatic atlas of the whole mesh, for the report
+        from dde.atlas import atlas_report, build_atlas
+        at = build_atlas(state.V, state.F, target_chart_faces=int(cfg.get("atlas_chart_faces", 20000)),
+                         max_conformal_distortion=float(cfg.get("max_conformal_distortion", 4.0)))
+        state.report["atlas"] = {**atlas_report(at, state.diag),
+                                 "per_chart": [{"faces": int(c.faces.size), "method": c.method,
+                                                "distortion_p95": c.distortion_p95,
+                                                "distortion_max": c.distortion_max, "reason": c.reason}
+                                               for c in at.charts]}
     state.report["charts"] = [
         {"id": c.id, "strategy": c.strategy, "faces": int(c.faces.size), "vertices": int(c.vertices.size),
          "holes": list(c.holes), "ring_width_edges": c.ring_width} for c in charts]
