@@ -56,3 +56,76 @@ def summarize(values: np.ndarray) -> dict:
         return {"mean": None, "p95": None, "max": None, "count": int(v.size)}
     return {"mean": float(np.mean(f)), "p95": float(np.percentile(f, 95)), "max": float(np.max(f)),
             "count": int(v.size), "non_finite": int(v.size - f.size)}
+
+
+def willmore_energy(V: np.ndarray, F: np.ndarray, vertices: np.ndarray | None = None) -> float:
+    """∫H² dA, a parameterization-independent curvature energy (mean curvature ``H``):
+    ``Σ_i |L x|_i² / (4 A_i)`` with the cotangent Laplacian ``L`` and barycentric vertex
+    areas ``A_i`` (``L x = 2 H n A``).  4π for a sphere, ``πℓ/(2r)`` for a cylinder of
+    radius ``r`` and length ``ℓ``.  Boundary vertices (where ``L x`` is not a curvature)
+    are left out; ``vertices`` restricts the sum."""
+    from .laplacian import cotangent_laplacian
+    from .topology import boundary_loops
+
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    n = V.shape[0]
+    L = cotangent_laplacian(V, F, n)
+    a = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1) / 6.0
+    A = np.bincount(F.reshape(-1), weights=np.repeat(a, 3), minlength=n)
+    Hn = L @ V
+    e = np.einsum("ij,ij->i", Hn, Hn) / (4.0 * np.maximum(A, 1e-300))
+    keep = A > 0
+    for bl in boundary_loops(F, n):  # a few loops
+        keep[bl.vertices] = False
+    if vertices is not None:
+        m = np.zeros(n, dtype=bool)
+        m[np.asarray(vertices, dtype=np.int64)] = True
+        keep &= m
+    return float(e[keep].sum())
+
+
+def aspect_ratios(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Per face ``R / (2 r)`` (circumradius over twice the inradius): 1 for an
+    equilateral triangle, growing without bound as it degenerates."""
+    q = np.asarray(V, float)[np.asarray(F, np.int64)]
+    a = np.linalg.norm(q[:, 1] - q[:, 2], axis=1)
+    b = np.linalg.norm(q[:, 2] - q[:, 0], axis=1)
+    c = np.linalg.norm(q[:, 0] - q[:, 1], axis=1)
+    s = 0.5 * (a + b + c)
+    area = np.sqrt(np.maximum(s * (s - a) * (s - b) * (s - c), 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        R = a * b * c / (4.0 * area)
+        r = area / s
+        out = R / (2.0 * r)
+    return np.where(np.isfinite(out), out, np.inf)
+
+
+ASPECT_BINS = (1.0, 1.25, 1.5, 2.0, 3.0, 5.0, 10.0, np.inf)
+
+
+def histogram(values: np.ndarray, bins=ASPECT_BINS) -> dict:
+    """Counts of ``values`` in ``[b_k, b_k+1)``, keyed ``"b_k-b_k+1"``."""
+    v = np.asarray(values, float)
+    counts, _ = np.histogram(np.clip(v, bins[0], 1e300), bins=np.asarray(bins, dtype=np.float64))
+    return {f"{bins[k]:g}-{bins[k + 1]:g}": int(counts[k]) for k in range(len(bins) - 1)}
+
+
+def dihedral_angles(V: np.ndarray, F: np.ndarray, edges: np.ndarray | None = None) -> np.ndarray:
+    """Angles (degrees) between the normals of the two faces of every interior edge, or
+    of the given ``(e, 2)`` vertex pairs (NaN for a pair that is not an interior edge)."""
+    from .topology import interior_edge_stencils
+
+    st = interior_edge_stencils(F, V.shape[0])
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    ang = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", fn[st.faces[:, 0]], fn[st.faces[:, 1]]), -1, 1)))
+    if edges is None:
+        return ang
+    key = lambda a, b: np.minimum(a, b) * (V.shape[0] + 1) + np.maximum(a, b)
+    k_all = key(st.ijkl[:, 0], st.ijkl[:, 1])
+    order = np.argsort(k_all)
+    k = key(np.asarray(edges)[:, 0], np.asarray(edges)[:, 1])
+    pos = np.minimum(np.searchsorted(k_all[order], k), max(order.size - 1, 0))
+    hit = k_all[order][pos] == k
+    return np.where(hit, ang[order][pos], np.nan)

@@ -109,6 +109,7 @@ def run(state: MeshState, cfg) -> MeshState:
     tol = float(cfg.merge_distance_rel_diag or 0.0) * diag
     state.input_vertex_map = np.where(dmap <= tol + 1e-12 * max(diag, 1.0), vmap, -1).astype(np.int64)
     state.V, state.F, state.colors, state.normals = V, F, colors, normals
+    state.clean_V, state.clean_F = V.copy(), F.copy()
     state.report["cleanup"] = {
         "counts": counts,
         "vertices": int(V.shape[0]),

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from dde.metrics import conformal_distortion, summarize, triangle_min_angles
+from dde.metrics import (aspect_ratios, conformal_distortion, dihedral_angles, histogram, singular_values,
+                         summarize, triangle_min_angles, willmore_energy)
 from dde.topology import topology_summary
 from .state import MeshState
 
@@ -84,6 +85,7 @@ def run(state: MeshState, cfg) -> MeshState:
         # the new faces of each fill and each border extension (set by merge, extrapolate)
         groups = [g for g in state.new_face_groups if g.size] or None
         si = self_intersections(state.V, state.F, state.new_faces, groups)
+    extra = quality_metrics(state, cfg)
     state.report["metrics"] = {
         "conformal_distortion": summarize(cat(dist_all)),
         "conformal_distortion_new_faces": summarize(cat(dist_new)),
@@ -96,5 +98,72 @@ def run(state: MeshState, cfg) -> MeshState:
         "holes_to_fill": int(sum(L.kind == "hole" for L in state.loops)),
         "topology": topo,
         "self_intersections": si,
+        **extra,
     }
     return state
+
+
+def lscm_energy_normalized(V: np.ndarray, UV: np.ndarray, F: np.ndarray) -> float:
+    """``Σ A (σ1 - σ2)² / Σ A 2 σ1 σ2`` over a chart (``A`` the uv area): the LSCM
+    (conformal) energy relative to the area, 0 for a conformal map."""
+    s = singular_values(V, UV, F)
+    q = UV[F]
+    A = 0.5 * np.abs((q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1]) - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0]))
+    den = float(np.sum(A * 2.0 * s[:, 0] * s[:, 1]))
+    return float(np.sum(A * (s[:, 0] - s[:, 1]) ** 2) / den) if den > 0 else 0.0
+
+
+def distances_to_input(V0: np.ndarray, F0: np.ndarray, V1: np.ndarray, F1: np.ndarray) -> dict:
+    """Hausdorff and RMS distances between the cleaned input and the output (Open3D's
+    RaycastingScene: the vertices of each against the other surface), model units."""
+    import open3d as o3d
+
+    def dist(P, V, F):
+        sc = o3d.t.geometry.RaycastingScene()
+        sc.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(F.astype(np.uint32)))
+        return sc.compute_distance(o3d.core.Tensor(P.astype(np.float32))).numpy().astype(np.float64)
+    a = dist(V1, V0, F0)  # output -> input
+    b = dist(V0, V1, F1)  # input -> output
+    d = np.concatenate([a, b])
+    return {"hausdorff": float(d.max()), "rms": float(np.sqrt(np.mean(d ** 2))),
+            "output_to_input_max": float(a.max()), "input_to_output_max": float(b.max())}
+
+
+def quality_metrics(state: MeshState, cfg) -> dict:
+    """The report's comparable metrics: curvature energy (∫H², parameterization-free),
+    aspect ratios of the new faces, G1 continuity at the fills' rims, distances to the
+    input, per-chart distortion and normalized LSCM energy."""
+    out: dict = {}
+    V, F = state.V, state.F
+    new = state.new_faces if state.new_faces is not None else np.zeros(F.shape[0], dtype=bool)
+    newv = np.unique(F[new]) if new.any() else np.zeros(0, dtype=np.int64)
+    e_after = willmore_energy(V, F)
+    out["curvature_energy"] = {
+        "note": "integral of H^2 (mean curvature), cotangent Laplacian, boundary vertices excluded",
+        "before": willmore_energy(state.clean_V, state.clean_F) if state.clean_V is not None else None,
+        "after": e_after, "new_region": willmore_energy(V, F, newv) if newv.size else 0.0}
+    if new.any():
+        out["new_triangle_aspect_ratio"] = {**summarize(aspect_ratios(V, F[new])),
+                                            "histogram": histogram(aspect_ratios(V, F[new]))}
+    rims = [state.loops[h].vertices for _, h, _ in state.fills]
+    if rims:
+        E = np.concatenate([np.c_[r, np.roll(r, -1)] for r in rims])
+        rim_d = dihedral_angles(V, F, E)
+        old_F = F[~new]
+        inner = dihedral_angles(V, old_F) if old_F.shape[0] else np.zeros(0)
+        rm, im = float(np.nanmean(rim_d)), float(np.mean(inner)) if inner.size else float("nan")
+        out["g1_at_fill_rims"] = {"rim_dihedral_mean_deg": rm, "rim_dihedral_max_deg": float(np.nanmax(rim_d)),
+                                  "interior_dihedral_mean_deg": im, "ratio": rm / im if im > 0 else None}
+    if (cfg is None or cfg.get("distance_to_input", True)) and state.clean_V is not None:
+        d = distances_to_input(state.clean_V, state.clean_F, V, F)
+        diag = max(state.diag, 1e-300)
+        out["distance_to_input"] = {**d, "hausdorff_rel_diag": d["hausdorff"] / diag, "rms_rel_diag": d["rms"] / diag}
+    per = []
+    for chart in state.charts:  # per-chart LSCM quality on the input geometry
+        if chart.UV is not None:
+            Vc = state.clean_V[chart.vertices] if state.clean_V is not None else V[chart.vertices]
+            d = conformal_distortion(Vc, chart.UV, chart.F)
+            per.append({"id": chart.id, "strategy": chart.strategy, **{k: v for k, v in summarize(d).items()},
+                        "lscm_energy_normalized": lscm_energy_normalized(Vc, chart.UV, chart.F)})
+    out["charts"] = per
+    return out

@@ -58,6 +58,8 @@ class MeshState:
     colors: np.ndarray | None = None       # (n, 3) float64 in [0, 1]
     normals: np.ndarray | None = None      # (n, 3) float64
     texture: object | None = None          # stages.texture.Texture: per-corner UVs aligned with F
+    clean_V: np.ndarray | None = None      # the mesh after cleanup (what the metrics compare with)
+    clean_F: np.ndarray | None = None
     input_vertex_map: np.ndarray | None = None  # (n_input,) input vertex -> current vertex (-1: removed), set by cleanup
     loops: list = field(default_factory=list)
     charts: list = field(default_factory=list)
