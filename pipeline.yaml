@@ -27,3 +27,4 @@ hydra:
     subdir: ${hydra.job.num}_${stem:${oc.select:input,null}}
   job:
     chdir: false
+report_html: true          # write report.html (pictures embedded; matplotlib, headless)

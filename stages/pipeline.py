@@ -115,7 +115,8 @@ def run_pipeline(cfg: DictConfig, out_dir: str | Path) -> dict:
                 raise ConfigError(f"unknown stage {name!r} in `stages`; known: {', '.join(STAGES)}")
             t0 = time.perf_counter()
             state = STAGES[name](state, cfg, ctx)
-            report["stages"].append({"name": name, "seconds": time.perf_counter() - t0})
+            report["stages"].append({"name": name, "seconds": time.perf_counter() - t0,
+                                     "peak_rss_mb": peak_rss_mb()})
             report.update({k: v for k, v in state.report.items() if k not in ("stages",)})
         report["holes"] = hole_reports(state)
         report["status"] = "ok"
@@ -132,5 +133,23 @@ def run_pipeline(cfg: DictConfig, out_dir: str | Path) -> dict:
         raise
     finally:
         report["seconds_total"] = time.perf_counter() - t_all
+        report["peak_rss_mb"] = peak_rss_mb()
         write_json(out_dir / "report.json", report)
+        try:
+            from .provenance import write_manifest, write_metrics_csv
+            write_manifest(out_dir, report)
+            write_metrics_csv(out_dir, report)
+            if cfg.get("report_html", True) and report.get("status") == "ok" and state is not None:
+                from .report_html import write_report_html
+                write_report_html(out_dir, state, report)
+        except Exception as exc:  # the report pages never fail a run
+            report.setdefault("warnings", []).append(f"report files: {type(exc).__name__}: {exc}")
+            write_json(out_dir / "report.json", report)
     return report
+
+
+def peak_rss_mb() -> float:
+    """The process's peak resident memory so far, in MB (a high-water mark)."""
+    import resource
+    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return float(kb) / 1024.0 if sys.platform != "darwin" else float(kb) / 2**20
