@@ -282,6 +282,7 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
             rec["texture"] = how
         groups.append(mbase + np.arange(newF.shape[0]))
         removed[chart.faces[ext.removed_faces]] = True
+        ext.chart_V = Vc  # for the report's pictures
         exts.append((bid, chart, ext))
         base += k
         mbase += newF.shape[0]

@@ -1,0 +1,176 @@
+"""``report.html``: one self-contained page per run, with its pictures embedded.
+
+It opens offline (every image is a ``data:image/png;base64`` URI, no script, no style
+sheet, no external reference) and renders headless (matplotlib's Agg backend).  It holds
+the summary numbers, and for each filled hole (the first ``max_holes``) and each
+extended border: the parameter-space plot of its local system (old triangles grey, new
+ones blue, the rim red), the conformal distortion of the new triangles as a heat map in
+parameter space, before/after renderings of the region, and the optimizer's energy
+trace.  A smoothed zone gets before/after renderings too.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .io import _atomic_target
+
+
+def _png(fig) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80, bbox_inches="tight")
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _shade(V, F, light=(0.3, 0.5, 0.8)):
+    q = V[F]
+    n = np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    L = np.asarray(light) / np.linalg.norm(light)
+    return np.clip(np.abs(n @ L), 0.15, 1.0)
+
+
+def _render(ax, V, F, new_mask, title):
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    s = _shade(V, F)
+    col = np.c_[s, s, s, np.ones_like(s)]
+    col[new_mask] = np.c_[0.35 * s[new_mask], 0.55 * s[new_mask], s[new_mask], np.ones(int(new_mask.sum()))]
+    ax.add_collection3d(Poly3DCollection(V[F], facecolors=col, edgecolors=(0, 0, 0, 0.08), linewidths=0.2))
+    lo, hi = V.min(0), V.max(0)
+    c, r = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 1e-12)
+    ax.set_xlim(c[0] - r, c[0] + r)
+    ax.set_ylim(c[1] - r, c[1] + r)
+    ax.set_zlim(c[2] - r, c[2] + r)
+    ax.set_axis_off()
+    ax.set_title(title, fontsize=9)
+
+
+def _region_figs(V, local_faces, new_local, UV, distortion, trace, title):
+    """Parameter space, distortion heat map, before/after and the energy trace of one
+    filled hole or extended border.  ``local_faces`` (t, 3) into V, ``new_local`` a mask."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+    imgs = []
+    fig, axs = plt.subplots(1, 2, figsize=(8, 4))
+    pc = PolyCollection(UV[local_faces], facecolors=np.where(new_local[:, None], [[0.55, 0.7, 1.0, 1]],
+                                                             [[0.85, 0.85, 0.85, 1]]),
+                        edgecolors=(0, 0, 0, 0.3), linewidths=0.3)
+    axs[0].add_collection(pc)
+    axs[0].autoscale()
+    axs[0].set_aspect("equal")
+    axs[0].set_title("parameter space (new: blue)", fontsize=9)
+    d = np.where(np.isfinite(distortion), distortion, np.nan)
+    pc2 = PolyCollection(UV[local_faces][new_local], array=np.clip(d, 1, 3), cmap="viridis",
+                         edgecolors="none")
+    pc2.set_clim(1.0, 3.0)
+    axs[1].add_collection(pc2)
+    axs[1].autoscale()
+    axs[1].set_aspect("equal")
+    fig.colorbar(pc2, ax=axs[1], shrink=0.8, label="σmax/σmin")
+    axs[1].set_title("conformal distortion of the new faces", fontsize=9)
+    fig.suptitle(title, fontsize=10)
+    imgs.append(_png(fig))
+    fig = plt.figure(figsize=(8, 4))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    _render(ax, V, local_faces[~new_local], np.zeros(int((~new_local).sum()), dtype=bool), "before")
+    ax = fig.add_subplot(1, 2, 2, projection="3d")
+    _render(ax, V, local_faces, new_local, "after")
+    imgs.append(_png(fig))
+    if trace is not None and len(trace) > 1:
+        fig, ax = plt.subplots(figsize=(4, 3))
+        t = np.asarray(trace, dtype=np.float64)
+        ax.semilogy(np.arange(t.size), np.maximum(t - t.min(), 1e-16 * max(abs(t.max()), 1)) + 1e-300, "o-")
+        ax.set_xlabel("iteration")
+        ax.set_ylabel("F - F_final")
+        ax.set_title("MES energy", fontsize=9)
+        imgs.append(_png(fig))
+    return imgs
+
+
+def write_report_html(out_dir: Path, state, report: dict, max_holes: int = 8) -> Path:
+    from dde.metrics import conformal_distortion
+    sections = []
+    for n_done, (chart, hid, fill) in enumerate(state.fills):  # one section per filled hole (the first few)
+        if n_done >= max_holes:
+            break
+        Vl = np.vstack([state.V[chart.vertices[fill.local_vertices]], fill.points])
+        nold = fill.local_faces.shape[0] - fill.faces.shape[0]
+        newm = np.arange(fill.local_faces.shape[0]) >= nold
+        d = conformal_distortion(Vl, fill.local_uv, fill.local_faces)[newm]
+        trace = fill.refinements[-1]["energy_trace"] if fill.refinements else fill.optimizer.energy_trace
+        imgs = _region_figs(Vl, fill.local_faces, newm, fill.local_uv, d, trace,
+                            f"hole {hid}: {fill.points.shape[0]} new vertices")
+        sections.append((f"Hole {hid}", imgs))
+    for bid, chart, ext in getattr(state, "extensions", [])[:max_holes]:  # one section per extended border
+        Vc = getattr(ext, "chart_V", None)
+        if Vc is None:
+            continue
+        Vl = np.vstack([Vc, ext.points])
+        Fl = np.vstack([chart.F[~ext.removed_faces], ext.faces])
+        newm = np.arange(Fl.shape[0]) >= int((~ext.removed_faces).sum())
+        UVl = np.vstack([ext.chart_uv, ext.uv])
+        d = conformal_distortion(Vl, UVl, Fl)[newm]
+        trace = ext.optimizer.energy_trace if ext.optimizer is not None else None
+        sections.append((f"Border {bid}", _region_figs(Vl, Fl, newm, UVl, d, trace,
+                                                       f"border {bid}: {ext.points.shape[0]} new vertices")))
+    sm = report.get("smoothing")
+    parts = ["<!DOCTYPE html><html><head><meta charset='utf-8'><title>dde-pipeline report</title></head><body>",
+             f"<h1>dde-pipeline report: {html.escape(str(report.get('input', {}).get('path', '')))}</h1>",
+             "<table border='1' cellpadding='4' cellspacing='0'>"]
+    m = report.get("metrics", {})
+    rows = [("status", report.get("status")),
+            ("holes filled", f"{m.get('holes_filled')} of {m.get('holes_to_fill')}"),
+            ("new faces: conformal distortion mean / max",
+             f"{_g(m.get('conformal_distortion_new_faces', {}).get('mean'))} / "
+             f"{_g(m.get('conformal_distortion_new_faces', {}).get('max'))}"),
+            ("new faces: min angle (mean)", _g((m.get("new_triangle_min_angle_deg") or {}).get("mean"))),
+            ("MES energy before / after", f"{_g(m.get('mes_energy', {}).get('before'))} / "
+                                          f"{_g(m.get('mes_energy', {}).get('after'))}"),
+            ("curvature energy ∫H² before / after", f"{_g((m.get('curvature_energy') or {}).get('before'))} / "
+                                                    f"{_g((m.get('curvature_energy') or {}).get('after'))}"),
+            ("distance to input: Hausdorff / RMS (× diagonal)",
+             f"{_g((m.get('distance_to_input') or {}).get('hausdorff_rel_diag'))} / "
+             f"{_g((m.get('distance_to_input') or {}).get('rms_rel_diag'))}"),
+            ("self-intersections with new faces", (m.get("self_intersections") or {}).get("self_intersections")),
+            ("output topology", html.escape(str(m.get("topology")))),
+            ("time (s)", _g(report.get("seconds_total")))]
+    if sm:
+        rows.append(("smoothing: moved vertices, RMS to input (× diag), texture stretch mean",
+                     f"{sm.get('moved_vertices')}, {_g(sm.get('distance_to_input', {}).get('rms_rel_diag'))}, "
+                     f"{_g((sm.get('texture_stretch') or {}).get('mean'))}"))
+    for k, v in rows:
+        parts.append(f"<tr><td>{html.escape(k)}</td><td>{html.escape(str(v))}</td></tr>")
+    parts.append("</table>")
+    for title, imgs in sections:
+        parts.append(f"<h2>{html.escape(title)}</h2>")
+        parts += [f"<img src='{src}' alt='{html.escape(title)}'>" for src in imgs]
+    if len(state.fills) > max_holes:
+        parts.append(f"<p>{len(state.fills) - max_holes} more holes are in report.json.</p>")
+    parts.append("</body></html>")
+    dest = Path(out_dir) / "report.html"
+    tmp = _atomic_target(dest)
+    try:
+        tmp.write_text("\n".join(parts), encoding="utf-8")
+        os.replace(tmp, dest)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return dest
+
+
+def _g(x) -> str:
+    if x is None:
+        return "–"
+    try:
+        return f"{float(x):.4g}"
+    except (TypeError, ValueError):
+        return str(x)
