@@ -1,0 +1,125 @@
+"""Tests of the reproducible reports (stages/metrics.py, stages/provenance.py,
+stages/report_html.py, scripts/reproduce.py, scripts/aggregate.py) and of the Python
+API for Open3D pipelines (stages/api.py)."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dde.metrics import aspect_ratios, conformal_distortion, dihedral_angles, willmore_energy
+from conftest import DATA, ROOT, compose
+
+DEMO = DATA / "bunny_5k_holes.ply"
+
+
+def test_curvature_energy_of_a_sphere_and_a_cylinder():
+    import open3d as o3d
+    m = o3d.geometry.TriangleMesh.create_icosahedron(radius=1.0).subdivide_loop(4)
+    V = np.asarray(m.vertices)
+    V = 3.0 * V / np.linalg.norm(V, axis=1, keepdims=True)
+    assert willmore_energy(V, np.asarray(m.triangles)) == pytest.approx(4 * np.pi, rel=2e-3)  # any radius
+    n, h, r, length = 128, 81, 0.5, 3.0
+    th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    T, Z = np.meshgrid(th, np.linspace(0, length, h))
+    Vc = np.c_[r * np.cos(T.ravel()), r * np.sin(T.ravel()), Z.ravel()]
+    j, i = np.meshgrid(np.arange(h - 1), np.arange(n), indexing="ij")
+    a, b = (j * n + i).ravel(), (j * n + (i + 1) % n).ravel()
+    F = np.vstack([np.c_[a, b, b + n], np.c_[a, b + n, a + n]])
+    interior = length * (h - 2) / (h - 1)  # the boundary rows are left out
+    assert willmore_energy(Vc, F) == pytest.approx(np.pi * interior / (2 * r), rel=2e-3)
+
+
+def test_distortion_and_triangle_quality_oracles():
+    UV = np.array([[0.0, 0], [1, 0], [0, 1]])
+    F = np.array([[0, 1, 2]])
+    R = np.array([[0.6, -0.8], [0.8, 0.6]])
+    assert conformal_distortion(np.c_[2.5 * UV @ R.T, np.zeros(3)], UV, F)[0] == pytest.approx(1.0)  # similarity
+    assert conformal_distortion(np.c_[UV * [2.0, 1.0], np.zeros(3)], UV, F)[0] == pytest.approx(2.0)  # known stretch
+    eq = np.array([[0, 0, 0], [1, 0, 0], [0.5, np.sqrt(3) / 2, 0]])
+    assert aspect_ratios(eq, F)[0] == pytest.approx(1.0)
+    right = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    assert aspect_ratios(right, F)[0] == pytest.approx((np.sqrt(2) / 2) / (2 - np.sqrt(2)))
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 1.0]])
+    d = dihedral_angles(V, np.array([[0, 1, 2], [2, 1, 3]]))
+    assert d[0] == pytest.approx(np.degrees(np.arccos(1 / np.sqrt(3))))
+
+
+def _run(tmp, name, overrides=()):
+    from stages.pipeline import run_pipeline
+    return run_pipeline(compose([f"input={DEMO}", *overrides]), tmp / name)
+
+
+def test_run_directory_has_manifest_csv_and_a_self_contained_html(tmp_path):
+    rep = _run(tmp_path, "a")
+    d = tmp_path / "a"
+    man = json.loads((d / "manifest.json").read_text())
+    assert man["input"]["sha256"] == rep["input"]["sha256"] and man["config"]["input"] == str(DEMO)
+    assert man["outputs"]["bunny_5k_holes_dde.ply"] == rep["output"]["sha256"]
+    assert "numpy" in man["versions"] and "commit" in man["git"]
+    rows = (d / "metrics.csv").read_text().splitlines()
+    assert len(rows) == 2 and "metrics.curvature_energy.after" in rows[0].split(",")
+    html = (d / "report.html").read_text()
+    assert html.count("data:image/png;base64,") >= 10  # 5 holes x (plots, renders, trace)
+    assert "http://" not in html and "https://" not in html and "<script" not in html and "<link" not in html
+    m = rep["metrics"]
+    assert m["curvature_energy"]["before"] > 0 and m["distance_to_input"]["input_to_output_max"] == 0.0
+    assert sum(m["new_triangle_aspect_ratio"]["histogram"].values()) == m["new_triangle_aspect_ratio"]["count"]
+    assert m["g1_at_fill_rims"]["ratio"] > 0 and len(m["charts"]) >= 1
+    assert all(s["peak_rss_mb"] > 0 for s in rep["stages"])
+
+
+def test_two_runs_are_identical_and_reproduce_reports_no_difference(tmp_path):
+    from stages.provenance import VOLATILE
+    a = _run(tmp_path, "a")
+    b = _run(tmp_path, "b")
+    assert a["output"]["sha256"] == b["output"]["sha256"]
+
+    def strip(d):
+        if isinstance(d, dict):
+            return {k: strip(v) for k, v in d.items() if not any(t in k for t in VOLATILE + ("config",))}
+        return [strip(x) for x in d] if isinstance(d, list) else d
+    assert strip(a) == strip(b)
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce.py"), str(tmp_path / "a"),
+                        "--keep", str(tmp_path / "c")], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "reproduced" in p.stdout
+
+
+def test_aggregate_writes_one_row_per_run(tmp_path):
+    _run(tmp_path, "sweep/0_a")
+    _run(tmp_path, "sweep/1_b", ["optimize=sqp"])
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "aggregate.py"), str(tmp_path / "sweep")],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    csv_rows = (tmp_path / "sweep" / "summary.csv").read_text().splitlines()
+    assert len(csv_rows) == 3
+    md = (tmp_path / "sweep" / "summary.md").read_text()
+    assert "2 ok, 0 failed" in md and md.count("bunny_5k_holes.ply") == 2
+
+
+def test_python_api_returns_the_cli_mesh(tmp_path):
+    import open3d as o3d
+    from stages.api import repair
+    from stages.io import read_mesh
+    rep = _run(tmp_path, "cli")
+    Vc, Fc, _, _ = read_mesh(rep["output"]["path"])
+    mesh = o3d.io.read_triangle_mesh(str(DEMO))
+    out, rep2 = repair(mesh)
+    V = np.asarray(out.vertices)
+    F = np.asarray(out.triangles)
+    assert np.array_equal(F, Fc) and np.allclose(V, Vc, rtol=0, atol=1e-12 * np.ptp(Vc))
+    assert rep2["metrics"]["holes_filled"] == 5 and not (tmp_path / "api").exists()
+    out3, rep3 = repair(o3d.t.geometry.TriangleMesh.from_legacy(mesh), output_dir=tmp_path / "api")
+    assert (tmp_path / "api" / "report.json").exists() and np.array_equal(np.asarray(out3.triangles), Fc)
+
+
+def test_python_api_refuses_what_is_not_a_mesh():
+    from dde.errors import InputError
+    from stages.api import repair
+    with pytest.raises(InputError, match="TriangleMesh"):
+        repair(np.zeros((3, 3)))
