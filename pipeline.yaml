@@ -1,6 +1,7 @@
 # Primary Hydra config of the DDE repair stage (Lévy 2003, Dual Domain Extrapolation).
 # Every value can be overridden on the command line:  dde-pipeline input=scan.ply fill.min_angle_deg=25
 defaults:
+  - dataset: single        # configs/dataset/     single (input=) | folder (a multirun over a folder's meshes)
   - cleanup: default       # configs/cleanup/   Open3D mesh repair
   - holes: default         # configs/holes/     which boundary loops are holes to fill
   - charts: auto           # configs/charts/    auto | global | per_hole
@@ -15,6 +16,7 @@ defaults:
 input: ???                 # the mesh to repair: PLY, OBJ, OFF or STL
 output_dir: outputs/${stem:${oc.select:input,null}}/${now:%Y-%m-%d_%H-%M-%S}  # run directory
 debug: false               # print tracebacks with errors
+resume: false              # multirun: skip the inputs whose run directory already holds a successful report
 
 # the stage chain, in the order in which the data flows (stages/<name>.py)
 stages: [load, cleanup, holes, charts, dde, merge, extrapolate, smooth, metrics, save]

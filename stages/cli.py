@@ -20,7 +20,43 @@ from dde.errors import DDEError
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG_DIR = ROOT / "configs"
 log = logging.getLogger("dde")
-_status = {"code": 0, "failed": 0, "ok": 0}
+_status = {"code": 0, "failed": 0, "ok": 0, "skipped": 0}
+
+
+def _done(out_dir: Path) -> bool:
+    """A run directory that holds a successful report and its output mesh."""
+    import json
+    try:
+        rep = json.loads((out_dir / "report.json").read_text())
+    except (OSError, ValueError):
+        return False
+    out = rep.get("output", {}).get("path")
+    return rep.get("status") == "ok" and bool(out) and Path(out).is_file()
+
+
+def _quote(f) -> str:
+    """A path as a quoted Hydra override value."""
+    return "'" + str(f).replace("\\", "\\\\").replace("'", "\\'") + "'"
+
+
+def _folder_inputs(args: list[str]) -> list[str]:
+    """``dataset=folder``: the meshes of ``dataset.path`` (``dataset.glob``, ``;``-separated
+    patterns; ``dataset.recursive``), sorted, as one ``input=`` sweep override."""
+    from dde.errors import ConfigError
+    kv = {a.split("=", 1)[0].lstrip("+"): a.split("=", 1)[1] for a in args if "=" in a}
+    path = kv.get("dataset.path")
+    if not path:
+        raise ConfigError("dataset=folder needs dataset.path=<folder>")
+    root = Path(path.strip("'\""))
+    if not root.is_dir():
+        raise ConfigError(f"dataset.path: no such folder: {root}")
+    pats = [p for p in kv.get("dataset.glob", "*.ply;*.obj;*.off;*.stl").strip("'\"").split(";") if p]
+    rec = kv.get("dataset.recursive", "false").lower() in ("true", "1", "yes")
+    files = sorted({f for p in pats for f in (root.rglob(p) if rec else root.glob(p)) if f.is_file()})
+    if not files:
+        raise ConfigError(f"dataset.path: no mesh matches {pats} in {root}")
+    return [a for a in args if not a.startswith("input=")] + ["input=" + ",".join(_quote(f) for f in files)]
+
 
 
 def _stem(path) -> str:
@@ -39,6 +75,11 @@ def task(cfg: DictConfig) -> None:
     from .pipeline import run_pipeline
 
     out_dir = Path(HydraConfig.get().runtime.output_dir)
+    if cfg.get("resume", False) and _done(out_dir):
+        _status["skipped"] += 1
+        (out_dir / ".skipped").write_text("resume: a successful report was already here\n")
+        print(f"skipped (resume): {cfg.get('input')} -> {out_dir}")
+        return
     try:
         report = run_pipeline(cfg, out_dir)
     except DDEError as exc:
@@ -76,13 +117,56 @@ def main(argv: list[str] | None = None) -> int:
     # configs/ holds the config groups next to pipeline.yaml
     if not any(a.startswith("hydra.searchpath") for a in args):
         args.append(f"hydra.searchpath=[file://{CONFIG_DIR}]")
+    multirun = any(a in ("-m", "--multirun") for a in args)
+    if "dataset=folder" in args:
+        try:
+            args = _folder_inputs(args)
+        except DDEError as exc:
+            print(f"dde-pipeline: error: {exc}", file=sys.stderr)
+            return exc.exit_code
+        if not multirun:
+            args.insert(0, "--multirun")
+            multirun = True
+    if any(a.startswith("hydra/launcher=") and not a.endswith("=basic") for a in args):
+        import os  # parallel jobs: one BLAS thread each, or they fight over the cores
+        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
+    sweep_dir = None
+    if multirun:  # a known sweep folder, for the summary at the end
+        given = [a for a in args if a.startswith("hydra.sweep.dir=")]
+        if given:
+            sweep_dir = Path(given[-1].split("=", 1)[1])
+        else:
+            import time
+            sweep_dir = Path("multirun") / time.strftime("%Y-%m-%d_%H-%M-%S")
+            args.append(f"hydra.sweep.dir={sweep_dir}")
     sys.argv = [sys.argv[0]] + args
     app = hydra.main(version_base="1.3", config_path=str(ROOT), config_name="pipeline")(task)
     try:
         app()
     except SystemExit as exc:  # hydra exits on config errors and --help
         return int(exc.code or 0)
+    if sweep_dir is not None:
+        return _sweep_summary(sweep_dir)
     return _status["code"]
+
+
+def _sweep_summary(sweep_dir: Path) -> int:
+    """After a multirun (jobs may have run in other processes): count the reports, write
+    the batch summary (:mod:`stages.aggregate`), print one line; 1 if a job failed."""
+    from .aggregate import aggregate
+    skipped = list(sweep_dir.rglob(".skipped"))
+    for s in skipped:  # the markers of this sweep's resumed jobs
+        s.unlink()
+    try:
+        res = aggregate(sweep_dir)
+    except Exception as exc:  # the summary must not hide the jobs' results
+        print(f"dde-pipeline: could not summarize {sweep_dir}: {exc}", file=sys.stderr)
+        return 1
+    ok = res["ok"] - len(skipped)
+    print(f"sweep: {ok} ok, {res['failed']} failed, {len(skipped)} skipped (resume); "
+          f"summary: {sweep_dir / 'summary.md'}")
+    return 1 if res["failed"] else 0
 
 
 def entry() -> None:

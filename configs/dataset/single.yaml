@@ -1,0 +1,2 @@
+# One mesh: dde-pipeline input=<mesh>
+kind: single
