@@ -23,6 +23,21 @@ log = logging.getLogger("dde")
 _status = {"code": 0, "failed": 0, "ok": 0, "skipped": 0}
 
 
+def _progress() -> str:
+    """``[k/N] `` in a sweep (the job's number, the sweep's size), else ``""``."""
+    import os
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+        hc = HydraConfig.get()
+        if hc.mode != RunMode.MULTIRUN:
+            return ""
+        total = os.environ.get("DDE_SWEEP_SIZE")
+        return f"[{hc.job.num + 1}/{total}] " if total else f"[job {hc.job.num}] "
+    except Exception:  # outside Hydra
+        return ""
+
+
 def _done(out_dir: Path) -> bool:
     """A run directory that holds a successful report and its output mesh."""
     import json
@@ -55,6 +70,8 @@ def _folder_inputs(args: list[str]) -> list[str]:
     files = sorted({f for p in pats for f in (root.rglob(p) if rec else root.glob(p)) if f.is_file()})
     if not files:
         raise ConfigError(f"dataset.path: no mesh matches {pats} in {root}")
+    import os
+    os.environ["DDE_SWEEP_SIZE"] = str(len(files))  # for the jobs' progress lines
     return [a for a in args if not a.startswith("input=")] + ["input=" + ",".join(_quote(f) for f in files)]
 
 
@@ -85,6 +102,7 @@ def task(cfg: DictConfig) -> None:
     except DDEError as exc:
         _status["failed"] += 1
         _status["code"] = max(_status["code"], exc.exit_code)
+        print(f"{_progress()}failed: {cfg.get('input')}", flush=True)
         print(f"dde-pipeline: error: {exc}", file=sys.stderr)
         if cfg.get("debug", False):
             traceback.print_exc()
@@ -100,7 +118,7 @@ def task(cfg: DictConfig) -> None:
     _status["ok"] += 1
     filled = sum(h["filled"] for h in report.get("holes", []))
     total = len(report.get("holes", []))
-    print(f"filled {filled} of {total} holes in {report['seconds_total']:.2f} s")
+    print(f"{_progress()}filled {filled} of {total} holes in {report['seconds_total']:.2f} s")
     print(f"repaired mesh: {report['output']['path']}")
     tex = report["output"].get("texture")
     if tex and not tex.get("written"):
