@@ -19,7 +19,7 @@ debug: false               # print tracebacks with errors
 resume: false              # multirun: skip the inputs whose run directory already holds a successful report
 
 # the stage chain, in the order in which the data flows (stages/<name>.py)
-stages: [load, cleanup, holes, charts, dde, merge, extrapolate, smooth, metrics, save]
+chain: [load, cleanup, holes, charts, dde, merge, extrapolate, smooth, metrics, save]  # override: chain=[load,cleanup,holes,smooth,metrics,save] (not "stages": Hydra would read the stages/ package as a config group)
 
 hydra:
   run:

@@ -54,7 +54,7 @@ def bench(path: Path, repeat: int) -> dict:
         with tempfile.TemporaryDirectory() as d:
             ctx = {"input": str(path), "out_dir": Path(d)}
             st = None
-            for name in cfg.stages:
+            for name in cfg.chain:
                 t0 = time.perf_counter()
                 st = STAGES[name](st, cfg, ctx)
                 dt = time.perf_counter() - t0

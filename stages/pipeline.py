@@ -80,7 +80,7 @@ def repair_arrays(V, F, cfg: DictConfig, *, colors=None, normals=None, name: str
                       colors=colors, normals=normals)
     ctx = {"input": name, "out_dir": None}
     report: dict = {"stages": []}
-    for stage in [s for s in cfg.stages if s not in ("load", "save")]:  # one iteration per stage
+    for stage in [s for s in cfg.chain if s not in ("load", "save")]:  # one iteration per stage
         t0 = time.perf_counter()
         state = STAGES[stage](state, cfg, ctx)
         report["stages"].append({"name": stage, "seconds": time.perf_counter() - t0})
@@ -110,9 +110,9 @@ def run_pipeline(cfg: DictConfig, out_dir: str | Path) -> dict:
         if inp is None or inp == "???" or OmegaConf.is_missing(cfg, "input"):
             raise ConfigError("no input mesh given: run `dde-pipeline input=<mesh>`")
         ctx = {"input": str(inp), "out_dir": out_dir}
-        for name in cfg.stages:  # one iteration per stage
+        for name in cfg.chain:  # one iteration per stage
             if name not in STAGES:
-                raise ConfigError(f"unknown stage {name!r} in `stages`; known: {', '.join(STAGES)}")
+                raise ConfigError(f"unknown stage {name!r} in `chain`; known: {', '.join(STAGES)}")
             t0 = time.perf_counter()
             state = STAGES[name](state, cfg, ctx)
             report["stages"].append({"name": name, "seconds": time.perf_counter() - t0,

@@ -43,7 +43,7 @@ def _noisy(Vc, F, sigma_edges=0.3, seed=0):
 def _smooth_arrays(V, F, overrides=()):
     from stages.pipeline import repair_arrays
     cfg = compose(["input=x.ply", "smooth=region", "smooth.region=all", *overrides])
-    cfg.stages = ["cleanup", "holes", "smooth", "metrics"]  # smoothing only (no fill)
+    cfg.chain = ["cleanup", "holes", "smooth", "metrics"]  # smoothing only (no fill)
     st, rep = repair_arrays(V, F, cfg)
     return st, rep
 
