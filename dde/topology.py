@@ -422,6 +422,8 @@ def orient_faces(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray
     h1 = order[starts[two]]
     h2 = order[starts[two] + 1]
     f1, f2 = h1 // 3, h2 // 3
+    if two.size == 0:  # no interior edge: every face is its own component, nothing to orient
+        return F.copy(), np.zeros((0, 2), dtype=np.int64)
     flip = (src[h1] == src[h2]).astype(np.int8)  # same direction: orientations disagree
     # a super-root (node m) joined to one face per component makes one BFS
     ncomp, lab = face_components(F, n_vertices)
