@@ -23,6 +23,24 @@ log = logging.getLogger("dde")
 _status = {"code": 0, "failed": 0, "ok": 0, "skipped": 0}
 
 
+PATH_KEYS = ("input", "output_dir", "hydra.run.dir", "hydra.sweep.dir", "dataset.path",
+             "extrapolate.polygon_file", "smooth.indices_file")
+
+
+def _quote_paths(args: list[str]) -> list[str]:
+    """Quote the values of path overrides that Hydra's override grammar would misread
+    (spaces, parentheses, commas, quotes, non-ASCII...): ``input=my scan (2).ply``."""
+    import re
+    out = []
+    for a in args:
+        k, sep, v = a.partition("=")
+        if sep and k.lstrip("+~") in PATH_KEYS and v and v[0] not in "'\"" \
+                and not re.fullmatch(r"[A-Za-z0-9_./:@%+-]*", v) and "${" not in v:
+            a = f"{k}={_quote(v)}"
+        out.append(a)
+    return out
+
+
 def _progress() -> str:
     """``[k/N] `` in a sweep (the job's number, the sweep's size), else ``""``."""
     import os
@@ -135,6 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     # configs/ holds the config groups next to pipeline.yaml
     if not any(a.startswith("hydra.searchpath") for a in args):
         args.append(f"hydra.searchpath=[file://{CONFIG_DIR}]")
+    args = _quote_paths(args)
     multirun = any(a in ("-m", "--multirun") for a in args)
     if "dataset=folder" in args:
         try:
