@@ -97,10 +97,16 @@ def read_mesh_textured(path: str | os.PathLike):
     except Exception as exc:
         raise InputError(f"cannot read mesh: {exc}", str(p)) from None
     reader_error = " ".join(l.strip() for l in cap.text.splitlines() if l.strip())
-    if reader_error and ("error" in reader_error.lower() or "fail" in reader_error.lower()):
+    poly = None
+    if ext == ".obj" and (len(mesh.vertices) == 0 or len(mesh.triangles) == 0):
+        poly = read_obj_polygons(p)  # Open3D reads no polygon with more than 3 corners
+    if poly is None and reader_error and ("error" in reader_error.lower() or "fail" in reader_error.lower()):
         raise InputError(f"cannot parse the file ({reader_error[:300]})", str(p))
-    V = np.asarray(mesh.vertices, dtype=np.float64)
-    F = np.asarray(mesh.triangles, dtype=np.int64)
+    if poly is not None:
+        V, F = poly
+    else:
+        V = np.asarray(mesh.vertices, dtype=np.float64)
+        F = np.asarray(mesh.triangles, dtype=np.int64)
     if V.shape[0] == 0:
         raise EmptyMeshError("no vertices could be read (empty or unreadable file)", str(p))
     if F.shape[0] == 0:
@@ -112,10 +118,43 @@ def read_mesh_textured(path: str | os.PathLike):
     if F.min() < 0 or F.max() >= V.shape[0]:
         nb = int(np.sum((F < 0) | (F >= V.shape[0])))
         raise InvalidMeshError(f"{nb} face indices are out of range [0, {V.shape[0] - 1}]", str(p))
+    if poly is not None:  # positions only
+        return V, F, None, None, None
     colors = np.asarray(mesh.vertex_colors, dtype=np.float64) if mesh.has_vertex_colors() else None
     normals = np.asarray(mesh.vertex_normals, dtype=np.float64) if mesh.has_vertex_normals() else None
     from .texture import read_texture
     return V, F, colors, normals, read_texture(p, mesh)
+
+
+def read_obj_polygons(p: Path):
+    """``(V, F)`` of an OBJ with polygons (quads, n-gons), each split into a fan of
+    triangles; ``None`` when the file has no polygon.  Positions only (no texture): the
+    fallback for what Open3D's reader drops."""
+    Vs, Fs = [], []
+    try:
+        lines = p.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError:
+        return None
+    for ln in lines:  # text parsing, one line at a time
+        t = ln.split()
+        if not t:
+            continue
+        if t[0] == "v" and len(t) >= 4:
+            try:
+                Vs.append([float(t[1]), float(t[2]), float(t[3])])
+            except ValueError:
+                return None
+        elif t[0] == "f" and len(t) >= 4:
+            try:
+                idx = [int(x.split("/")[0]) for x in t[1:]]
+            except ValueError:
+                return None
+            n = len(Vs)
+            idx = [i - 1 if i > 0 else n + i for i in idx]
+            Fs += [[idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1)]
+    if not Vs or not Fs:
+        return None
+    return np.asarray(Vs, dtype=np.float64), np.asarray(Fs, dtype=np.int64)
 
 
 def to_o3d(V, F, colors=None, normals=None):
