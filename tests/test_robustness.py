@@ -1,0 +1,187 @@
+"""Hostile inputs: a corpus generated here, each with its expected outcome.
+
+Every case ends with a repaired mesh (status 0) or one line ``dde-pipeline: error:
+<file>: <problem>`` with exit status 2; never a traceback, a hang or a silent bad
+result.  The input file is untouched (same sha256) and a failed run leaves no mesh.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import DATA
+
+TIMEOUT = 300
+
+
+def _cli(*args, cwd):
+    return subprocess.run([sys.executable, "-c", "from stages.cli import entry; entry()", *map(str, args)],
+                          cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT)
+
+
+def _ply(path: Path, V, F):
+    lines = ["ply", "format ascii 1.0", f"element vertex {len(V)}", "property float x", "property float y",
+             "property float z", f"element face {len(F)}", "property list uchar int vertex_indices", "end_header"]
+    lines += [" ".join(repr(float(c)) if np.isfinite(c) else ("nan" if np.isnan(c) else ("inf" if c > 0 else "-inf"))
+                       for c in v) for v in V]
+    lines += ["3 " + " ".join(str(int(i)) for i in f) for f in F]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _grid(n=8):
+    u, v = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    V = np.c_[u.ravel(), v.ravel(), np.zeros(n * n)].astype(float)
+    i, j = np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij")
+    a, b = (i * n + j).ravel(), ((i + 1) * n + j).ravel()
+    F = np.r_[np.c_[a, b, b + 1], np.c_[a, b + 1, a + 1]]
+    return V, F
+
+
+def _bunny():
+    from stages.io import read_mesh
+    return read_mesh(DATA / "bunny_5k_holes.ply")[:2]
+
+
+def corpus(d: Path) -> dict:
+    """name -> (path, expected): "error" (exit 2, one line naming the file) or "ok"."""
+    cases = {}
+    (d / "empty.ply").write_bytes(b"")
+    cases["empty file"] = (d / "empty.ply", "error")
+    V, F = _grid()
+    p = _ply(d / "truncated.ply", V, F)
+    p.write_text("\n".join(p.read_text().splitlines()[:30]) + "\n")  # the header announces more
+    cases["truncated PLY"] = (p, "error")
+    (d / "garbage.ply").write_bytes(np.random.default_rng(0).integers(0, 256, 4096, dtype=np.uint8).tobytes())
+    cases["binary garbage"] = (d / "garbage.ply", "error")
+    Vn = V.copy()
+    Vn[3] = [np.nan, 0, 0]
+    Vn[5] = [np.inf, 1, 0]
+    cases["NaN and Inf vertices"] = (_ply(d / "nan.ply", Vn, F), "error")
+    Fo = F.copy()
+    Fo[0] = [0, 1, len(V) + 7]
+    cases["out-of-range index"] = (_ply(d / "oob.ply", V, Fo), "error")
+    Fd = np.r_[F, F[:5], [[0, 0, 1], [2, 2, 2]]]  # duplicated faces, repeated indices
+    cases["duplicated and degenerate faces"] = (_ply(d / "dup.ply", V, Fd), "ok")
+    Vf = np.r_[V, [[3.5, 3.5, 2.0]]]
+    e = F[10]
+    cases["non-manifold fin"] = (_ply(d / "fin.ply", Vf, np.r_[F, [[e[0], e[1], len(V)]]]), "ok")
+    cases["isolated vertices"] = (_ply(d / "isolated.ply", np.r_[V, [[50, 50, 50], [60, 60, 60]]], F), "ok")
+    Vz = np.r_[V, [[0.5, 0.0, 0.0]]]
+    cases["zero-area triangle"] = (_ply(d / "zero_area.ply", Vz, np.r_[F, [[0, len(V), 1]]]), "ok")
+    Fflip = F.copy()
+    Fflip[::7] = Fflip[::7, ::-1]
+    cases["flipped patches"] = (_ply(d / "flipped.ply", V, Fflip), "ok")
+    cases["one triangle"] = (_ply(d / "one.ply", np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]), [[0, 1, 2]]),
+                             "ok")  # kept: cleanup never removes the last component
+    Vb, Fb = _bunny()
+    cases["large scale (1e9)"] = (_ply(d / "big.ply", Vb * 1e9 / np.ptp(Vb), Fb), "ok")
+    cases["small scale (1e-9)"] = (_ply(d / "small.ply", Vb * 1e-9 / np.ptp(Vb), Fb), "ok")
+    # two holes that share a vertex: remove two faces that touch at one vertex of a grid
+    Vg, Fg = _grid(10)
+    cen = Vg[Fg].mean(axis=1)
+    drop = (np.linalg.norm(cen - [4.33, 4.66, 0], axis=1) < 0.4) | (np.linalg.norm(cen - [4.66, 5.33, 0], axis=1) < 0.4)
+    cases["two holes sharing a vertex"] = (_ply(d / "shared_vertex.ply", Vg, Fg[~drop]), "ok")
+    # quads and a pentagon in OBJ
+    obj = ["v 0 0 0", "v 1 0 0", "v 1 1 0", "v 0 1 0", "v 2 0 0", "v 2 1 0", "v 1.5 2 0",
+           "f 1 2 3 4", "f 2 5 6 3", "f 3 6 7 4"]
+    (d / "quads.obj").write_text("\n".join(obj) + "\n")
+    cases["quads and polygons in OBJ"] = (d / "quads.obj", "ok")
+    obj2 = ["mtllib missing.mtl", "v 0 0 0", "v 1 0 0", "v 0 1 0", "v 1 1 0", "vt 0 0", "vt 1 0", "vt 0 1",
+            "vt 1 1", "usemtl nothing", "f 1/1 2/2 3/3", "f 3/3 2/2 4/4"]
+    (d / "no_mtl.obj").write_text("\n".join(obj2) + "\n")
+    cases["OBJ whose MTL is missing"] = (d / "no_mtl.obj", "ok")
+    sub = d / "dossier ÿ été"
+    sub.mkdir()
+    cases["non-ASCII path with spaces"] = (_ply(sub / "scan ünïcode.ply", *_bunny()), "ok")
+    (d / "mesh.xyz").write_text("0 0 0\n")
+    cases["unsupported extension"] = (d / "mesh.xyz", "error")
+    cases["missing file"] = (d / "nothing_here.ply", "error")
+    return cases
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("corpus")
+    out = {}
+    for name, (path, expected) in corpus(d).items():  # one CLI run per case
+        before = hashlib.sha256(path.read_bytes()).hexdigest() if path.exists() else None
+        run_dir = d / "runs" / name.replace(" ", "_")
+        t0 = time.perf_counter()
+        p = _cli(f"input={path}", f"output_dir={run_dir}", "report_html=false", cwd=d)
+        after = hashlib.sha256(path.read_bytes()).hexdigest() if path.exists() else None
+        out[name] = (p, expected, before, after, run_dir, time.perf_counter() - t0, path)
+    return out
+
+
+CASES = ["empty file", "truncated PLY", "binary garbage", "NaN and Inf vertices", "out-of-range index",
+         "duplicated and degenerate faces", "non-manifold fin", "isolated vertices", "zero-area triangle",
+         "flipped patches", "one triangle", "large scale (1e9)", "small scale (1e-9)", "two holes sharing a vertex",
+         "quads and polygons in OBJ", "OBJ whose MTL is missing", "non-ASCII path with spaces",
+         "unsupported extension", "missing file"]
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_hostile_input(runs, name):
+    p, expected, before, after, run_dir, seconds, path = runs[name]
+    assert "Traceback" not in p.stderr and "internal error" not in p.stderr, p.stderr[-2000:]
+    assert before == after  # the input is never touched
+    if expected == "error":
+        assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
+        err = [l for l in p.stderr.splitlines() if l.startswith("dde-pipeline: error:")]
+        assert len(err) == 1 and path.name in err[0], p.stderr
+        assert not list(run_dir.glob("*_dde.*")) if run_dir.exists() else True  # no partial output
+        if (run_dir / "report.json").exists():
+            assert json.loads((run_dir / "report.json").read_text())["status"] == "failed"
+    else:
+        assert p.returncode == 0, (p.stdout, p.stderr)
+        rep = json.loads((run_dir / "report.json").read_text())
+        assert rep["status"] == "ok" and rep["output"]["edge_manifold"] is True
+        from stages.io import read_mesh
+        V, F, _, _ = read_mesh(rep["output"]["path"])
+        assert np.all(np.isfinite(V)) and F.shape[0] > 0
+    assert not list(run_dir.glob(".*.tmp*")) if run_dir.exists() else True  # no temporary file left
+
+
+def test_a_job_killed_mid_run_leaves_no_partial_output_and_is_redone_on_resume(tmp_path):
+    """SIGKILL a sweep while it runs; the run directories hold whole files or none, and
+    resume redoes only what did not finish."""
+    import shutil
+    folder = tmp_path / "scans"
+    folder.mkdir()
+    for i in range(4):
+        shutil.copy(DATA / "bunny_5k_holes.ply", folder / f"{i}.ply")
+    sweep = tmp_path / "sw"
+    args = [sys.executable, "-c", "from stages.cli import entry; entry()", "-m", "dataset=folder",
+            f"dataset.path={folder}", f"hydra.sweep.dir={sweep}"]
+    proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list(sweep.glob("*/report.json")):  # until the first job is done
+        time.sleep(0.05)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    from stages.io import read_mesh
+    done = []
+    for d in sweep.glob("*_*"):
+        if not d.is_dir():
+            continue
+        assert not list(d.glob(".*")) or all(x.name == ".hydra" for x in d.glob(".*"))  # no temporary files
+        mesh = list(d.glob("*_dde.ply"))
+        if mesh:
+            read_mesh(mesh[0])  # whole, readable
+        rep = d / "report.json"
+        if rep.exists() and json.loads(rep.read_text()).get("status") == "ok":
+            done.append(d.name)
+    assert 1 <= len(done) < 4
+    p = subprocess.run(args + ["resume=true"], cwd=tmp_path, capture_output=True, text=True, timeout=TIMEOUT)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert f"{4 - len(done)} ok, 0 failed, {len(done)} skipped" in p.stdout
