@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import DDEError, ParameterizationError, TriangulationError
+from .errors import DDEError, OptimizationError, ParameterizationError, TriangulationError
 from .laplacian import harmonic_interpolation
 from .fairness import smooth_parameterization
 from .geometry import face_areas
@@ -83,6 +83,7 @@ class HoleFill:
     parameterization: str = "lscm"  # "lscm", "lscm_inverted" (invert_uv), "projection" or "tutte"
     skinny: dict | None = None      # what step 6 did, when it ran
     refinements: list = field(default_factory=list)  # re-minimizations after steps 6 and §2.4
+    fallback: str = ""              # set when the configured optimizer failed and SQP filled it
 
     @property
     def energy_final(self) -> float:
@@ -148,7 +149,16 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
     for h, loop in enumerate(holes):  # one iteration per hole
         loop = np.asarray(loop, dtype=np.int64)
         try:
-            r = _fill_one(V, F, UV, A, h, loop, attributes, options, ids, keys, lscm_error)
+            try:
+                r = _fill_one(V, F, UV, A, h, loop, attributes, options, ids, keys, lscm_error)
+            except OptimizationError as exc:
+                if options.method == "sqp":
+                    raise
+                # the numerical guard's last resort: SQP's SPD model instead of Newton / BFGS
+                import dataclasses
+                r = _fill_one(V, F, UV, A, h, loop, attributes, dataclasses.replace(options, method="sqp"),
+                              ids, keys, lscm_error)
+                r.fallback = f"sqp after {options.method} failed: {exc.message}"
             results.append(r)
             keys = merge_edge_keys(keys, new_chord_keys(r.faces, n, ids))  # later holes must not reuse them
         except DDEError as exc:

@@ -15,6 +15,7 @@ other holes are still filled.
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections import deque
 
 import numpy as np
@@ -64,7 +65,15 @@ def chart_attributes(state: MeshState, chart) -> np.ndarray | None:
 def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, retry: bool) -> None:
     """Fill the holes of the queued charts; failed holes are retried in smaller per-hole
     charts when ``retry``.  ``reasons`` maps every unfilled hole to why."""
+    budget = cfg.fill.get("time_budget_s")
     while queue:  # one iteration per chart (retries included)
+        if budget is not None and time.perf_counter() - ctx["t0"] > float(budget):
+            for c in queue:  # the resource guard: the holes left are reported, not attempted
+                for h in c.holes:
+                    reasons.setdefault(h, f"not attempted: the dde stage's time budget "
+                                          f"(fill.time_budget_s={budget}) was used up")
+            queue.clear()
+            break
         chart = queue.popleft()
         chart.id = len(ctx["done"])
         ctx["done"].append(chart)
@@ -110,7 +119,7 @@ def run(state: MeshState, cfg) -> MeshState:
     for L in state.loops:  # one iteration per loop
         if L.kind == "hole":
             at_hole[L.vertices] = True
-    ctx = {"keys": edge_keys(state.F[at_hole[state.F].any(axis=1)]), "done": []}
+    ctx = {"keys": edge_keys(state.F[at_hole[state.F].any(axis=1)]), "done": [], "t0": time.perf_counter()}
     # pass 1: LSCM charts only, retried in smaller per-hole charts; pass 2: the holes left,
     # in their per-hole chart, with the fallback parameterizations (planar projection, Tutte)
     strict = dataclasses.replace(opts, projection_fallback=False)

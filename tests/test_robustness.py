@@ -185,3 +185,39 @@ def test_a_job_killed_mid_run_leaves_no_partial_output_and_is_redone_on_resume(t
     p = subprocess.run(args + ["resume=true"], cwd=tmp_path, capture_output=True, text=True, timeout=TIMEOUT)
     assert p.returncode == 0, p.stdout + p.stderr
     assert f"{4 - len(done)} ok, 0 failed, {len(done)} skipped" in p.stdout
+
+
+def test_time_budget_reports_the_holes_left(tmp_path):
+    from stages.pipeline import run_pipeline
+    from conftest import compose
+    rep = run_pipeline(compose([f"input={DATA / 'bunny_5k_holes.ply'}", "fill.time_budget_s=0",
+                                "charts=per_hole", "report_html=false"]), tmp_path / "r")
+    assert rep["status"] == "ok"
+    left = [h for h in rep["holes"] if not h["filled"]]
+    assert left and all("time budget" in h["reason"] for h in left)
+
+
+def test_newton_failure_falls_back_to_sqp(monkeypatch):
+    """The numerical guard: a hole whose Newton minimization fails is filled with SQP."""
+    import dde.optimize as opt
+    from dde.errors import OptimizationError
+    from dde.fill import FillOptions, fill_holes_in_chart
+    from dde.topology import boundary_loops
+    from conftest import disc
+    UV, F = disc(1.0, 0.01)
+    V = np.c_[UV, 0.1 * UV[:, 0] ** 2]
+    keep = np.linalg.norm(V[F].mean(axis=1)[:, :2], axis=1) > 0.3
+    F = F[keep]
+    used = np.unique(F)
+    remap = np.full(len(V), -1)
+    remap[used] = np.arange(used.size)
+    V, F = V[used], remap[F]
+    hole = [L.vertices for L in boundary_loops(F, len(V))][1]
+    real = opt._newton
+
+    def broken(*a, **k):
+        raise OptimizationError("injected failure")
+    monkeypatch.setattr(opt, "_newton", broken)
+    _, (r,) = fill_holes_in_chart(V, F, [hole], options=FillOptions(method="newton", skinny_max_rounds=0))
+    monkeypatch.setattr(opt, "_newton", real)
+    assert r.optimizer.method == "sqp" and "sqp after newton failed" in r.fallback

@@ -11,3 +11,4 @@ skinny_score: area         # area: A_3D / target area (decreases under refinemen
 skinny_round_iterations: 5 # SQP iterations after each step-6 round (a count); the final mesh then gets a full minimization
 inner_fairness: false      # paper §2.4: smooth the hole's triangulation in parameter space, then re-minimize MES
 inner_fairness_iterations: 50  # damped umbrella-smoothing iterations in parameter space (a count)
+time_budget_s: null         # resource guard: holes not started within this many seconds of the dde stage are reported, not attempted (null: none)
