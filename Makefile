@@ -2,7 +2,7 @@
 PYTHON ?= python3
 BIN := .venv/bin
 
-.PHONY: setup run test bench clean
+.PHONY: setup run test test-ray bench clean
 setup:
 	@bash scripts/setup.sh $(PYTHON)
 
@@ -11,6 +11,10 @@ run: setup
 
 test: setup
 	$(BIN)/python -m pytest
+
+test-ray: setup  # the Ray launcher is large: an extra, tested here (make test skips its test)
+	$(BIN)/python -m pip install -q -e ".[ray]"
+	$(BIN)/python -m pytest tests/test_batch.py
 
 bench: setup
 	$(BIN)/python scripts/bench_pipeline.py

@@ -88,3 +88,17 @@ def test_parameter_sweep(tmp_path):
     assert "sweep: 2 ok, 0 failed" in p.stdout
     methods = sorted(json.loads(r.read_text())["holes"][0]["optimizer"]["method"] for r in sweep.glob("*/report.json"))
     assert methods == ["newton", "sqp"]
+
+
+def test_ray_launcher_gives_the_same_meshes(folder, tmp_path):
+    """Hydra's Ray launcher on a local Ray instance (`make test-ray` installs it)."""
+    pytest.importorskip("hydra_plugins.hydra_ray_launcher", reason="hydra-ray-launcher is not installed "
+                        "(`make test-ray` or `pip install -e .[ray]`)")
+    runs = {}
+    for name, extra in (("basic", []), ("ray", ["hydra/launcher=ray", "+hydra.launcher.ray.init.num_cpus=2"])):
+        sweep = tmp_path / name
+        p = _cli("-m", "dataset=folder", f"dataset.path={folder}", f"hydra.sweep.dir={sweep}", "report_html=false",
+                 *extra, cwd=tmp_path)
+        assert p.returncode == 0, p.stdout + p.stderr
+        runs[name] = {m.parent.name: _sha(m) for m in sweep.glob("*/*_dde.ply")}
+    assert len(runs["ray"]) == 3 and runs["basic"] == runs["ray"]
