@@ -398,6 +398,7 @@ def _run_joint(state: MeshState, s, opts, V0, free, w, D, info, t0) -> MeshState
         at = build_atlas(Xz, Fz, target_chart_faces=int(s.get("atlas_chart_faces", 20000)))
         cuv, labels, kinds = _zone_uv(state, faces, Fz, Xz, at, str(s.parameterization))
         fz = free[used]
+        cuv_input = cuv.copy()  # the input's parameterization: the metrics are against it
         reps = int(s.reparameterize) if "texture" not in kinds else 0
         for rnd in range(1 + reps):  # LSCM of the charts refreshed on the smoothed zone
             en, nseam = atlas_energy(Xz, Fz, labels, cuv, weighting=opts.weighting, free=fz)
@@ -413,7 +414,7 @@ def _run_joint(state: MeshState, s, opts, V0, free, w, D, info, t0) -> MeshState
                         pass
         X[used[fz]] = r.X[fz]
         from dde.metrics import conformal_distortion
-        zuv = cuv.reshape(-1, 2)
+        zuv = cuv_input.reshape(-1, 2)
         Fc = np.arange(3 * Fz.shape[0]).reshape(-1, 3)
         d_in = conformal_distortion(V0[used][Fz].reshape(-1, 3), zuv, Fc)
         d_out = conformal_distortion(X[used][Fz].reshape(-1, 3), zuv, Fc)
