@@ -141,7 +141,7 @@ def write_report_html(out_dir: Path, state, report: dict, max_holes: int = 8) ->
              f"{_g((m.get('distance_to_input') or {}).get('hausdorff_rel_diag'))} / "
              f"{_g((m.get('distance_to_input') or {}).get('rms_rel_diag'))}"),
             ("self-intersections with new faces", (m.get("self_intersections") or {}).get("self_intersections")),
-            ("output topology", html.escape(str(m.get("topology")))),
+            ("output topology", _topology(m.get("topology") or {})),
             ("time (s)", _g(report.get("seconds_total")))]
     if sm:
         rows.append(("smoothing: moved vertices, RMS to input (× diag), texture stretch mean",
@@ -165,6 +165,11 @@ def write_report_html(out_dir: Path, state, report: dict, max_holes: int = 8) ->
         if tmp.exists():
             tmp.unlink()
     return dest
+
+
+def _topology(t: dict) -> str:
+    return (f"{t.get('components')} component(s), {t.get('boundary_loops')} boundary loop(s), genus "
+            f"{t.get('genus')}, edge-manifold: {t.get('edge_manifold')}, pinched vertices: {t.get('pinched_vertices')}")
 
 
 def _g(x) -> str:

@@ -123,3 +123,20 @@ def test_python_api_refuses_what_is_not_a_mesh():
     from stages.api import repair
     with pytest.raises(InputError, match="TriangleMesh"):
         repair(np.zeros((3, 3)))
+
+
+def test_report_html_renders_in_headless_chromium(tmp_path):
+    import shutil as sh
+    chromium = sh.which("chromium") or sh.which("chromium-browser")
+    if chromium is None:
+        pytest.skip("no Chromium here (Debian: apt-get install chromium) to render report.html in a real browser")
+    _run(tmp_path, "a")
+    shot = tmp_path / "report.png"
+    p = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", f"--screenshot={shot}",
+                        "--window-size=1100,1800", (tmp_path / "a" / "report.html").as_uri()],
+                       capture_output=True, text=True, timeout=120)
+    assert shot.exists() and shot.stat().st_size > 50_000, p.stderr[-1000:]
+    from stages.io import _o3d
+    img = np.asarray(_o3d().io.read_image(str(shot)))
+    assert img.shape[0] >= 1000 and img.std() > 10  # a page with pictures, not a blank one
+    print(f"screenshot: {shot}")
