@@ -66,7 +66,10 @@ def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, re
     """Fill the holes of the queued charts; failed holes are retried in smaller per-hole
     charts when ``retry``.  ``reasons`` maps every unfilled hole to why."""
     budget = cfg.fill.get("time_budget_s")
+    from .progress import Progress
+    prog = Progress(len(queue), "dde: charts")
     while queue:  # one iteration per chart (retries included)
+        prog.update()
         if budget is not None and time.perf_counter() - ctx["t0"] > float(budget):
             for c in queue:  # the resource guard: the holes left are reported, not attempted
                 for h in c.holes:
@@ -107,6 +110,8 @@ def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, re
                 queue.extend(new)
                 for h, why in fails.items():
                     reasons.setdefault(h, f"no smaller chart: {why}")
+                prog.grow(len(new))
+    prog.close()
 
 
 def run(state: MeshState, cfg) -> MeshState:

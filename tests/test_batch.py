@@ -102,3 +102,16 @@ def test_ray_launcher_gives_the_same_meshes(folder, tmp_path):
         assert p.returncode == 0, p.stdout + p.stderr
         runs[name] = {m.parent.name: _sha(m) for m in sweep.glob("*/*_dde.ply")}
     assert len(runs["ray"]) == 3 and runs["basic"] == runs["ray"]
+
+
+def test_progress_prints_a_few_plain_lines_without_a_terminal(capsys):
+    from stages.progress import Progress
+    p = Progress(50, "dde: charts")
+    for _ in range(50):
+        p.update()
+    p.close()
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines[-1] == "dde: charts: 50/50" and 5 <= len(lines) <= 11
+    q = Progress(5, "small")  # small jobs say nothing
+    q.update()
+    assert capsys.readouterr().err == ""
