@@ -68,8 +68,9 @@ def _done(out_dir: Path) -> bool:
 
 
 def _quote(f) -> str:
-    """A path as a quoted Hydra override value."""
-    return "'" + str(f).replace("\\", "\\\\").replace("'", "\\'") + "'"
+    """A path as a quoted Hydra override value, taken literally: ``${`` is escaped, so a
+    file named ``scan_${oc.env:HOME}.ply`` is never interpolated (no code from data)."""
+    return "'" + str(f).replace("\\", "\\\\").replace("'", "\\'").replace("${", "\\${") + "'"
 
 
 def _folder_inputs(args: list[str]) -> list[str]:
@@ -95,9 +96,13 @@ def _folder_inputs(args: list[str]) -> list[str]:
 
 
 def _stem(path) -> str:
+    """The input's file stem for run-directory names, with anything but letters, digits,
+    ``. - _`` and spaces made ``_`` (a resolver's result could otherwise be interpolated
+    again, and a name must not leave its folder)."""
+    import re
     if path is None or str(path) in ("", "???", "None"):
         return "run"
-    return Path(str(path)).stem or "run"
+    return re.sub(r"[^\w.\- ]", "_", Path(str(path)).stem) or "run"
 
 
 def register_resolvers() -> None:

@@ -102,6 +102,21 @@ def corpus(d: Path) -> dict:
     sub = d / "dossier ÿ été"
     sub.mkdir()
     cases["non-ASCII path with spaces"] = (_ply(sub / "scan ünïcode.ply", *_bunny()), "ok")
+    # two sheets that cross each other (self-intersecting input)
+    Va, Fa = _grid(8)
+    Vb2 = Va[:, [0, 2, 1]] + [0.0, 3.5, -3.5]
+    cases["self-intersecting input"] = (_ply(d / "crossing.ply", np.r_[Va, Vb2], np.r_[Fa, Fa + len(Va)]), "ok")
+    # a hole as large as the mesh: a thin ring of faces around a big opening
+    t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    ring = np.r_[np.c_[np.cos(t), np.sin(t), np.zeros(64)], np.c_[1.05 * np.cos(t), 1.05 * np.sin(t), np.zeros(64)]]
+    k = np.arange(64)
+    Fr = np.r_[np.c_[k, (k + 1) % 64, 64 + k], np.c_[(k + 1) % 64, 64 + (k + 1) % 64, 64 + k]]
+    cases["a hole as large as the mesh"] = (_ply(d / "big_hole.ply", ring, Fr), "ok")
+    (d / "tex.mtl").write_text("newmtl m\nKd 1 1 1\nmap_Kd no_such_image.png\n")
+    obj3 = ["mtllib tex.mtl"] + [f"v {x} {y} {z}" for x, y, z in Vb[:200]] + ["vt 0 0", "vt 1 0", "vt 0 1"]
+    obj3 += ["usemtl m"] + [f"f {a + 1}/1 {b + 1}/2 {c + 1}/3" for a, b, c in Fb[np.all(Fb < 200, axis=1)]]
+    (d / "missing_image.obj").write_text("\n".join(obj3) + "\n")
+    cases["OBJ whose texture image is missing"] = (d / "missing_image.obj", "ok")
     (d / "mesh.xyz").write_text("0 0 0\n")
     cases["unsupported extension"] = (d / "mesh.xyz", "error")
     cases["missing file"] = (d / "nothing_here.ply", "error")
@@ -126,6 +141,7 @@ CASES = ["empty file", "truncated PLY", "binary garbage", "NaN and Inf vertices"
          "duplicated and degenerate faces", "non-manifold fin", "isolated vertices", "zero-area triangle",
          "flipped patches", "one triangle", "large scale (1e9)", "small scale (1e-9)", "two holes sharing a vertex",
          "quads and polygons in OBJ", "OBJ whose MTL is missing", "non-ASCII path with spaces",
+         "self-intersecting input", "a hole as large as the mesh", "OBJ whose texture image is missing",
          "unsupported extension", "missing file"]
 
 
@@ -221,3 +237,20 @@ def test_newton_failure_falls_back_to_sqp(monkeypatch):
     _, (r,) = fill_holes_in_chart(V, F, [hole], options=FillOptions(method="newton", skinny_max_rounds=0))
     monkeypatch.setattr(opt, "_newton", real)
     assert r.optimizer.method == "sqp" and "sqp after newton failed" in r.fallback
+
+
+def test_file_names_are_data_not_code(tmp_path):
+    """A mesh whose name looks like an interpolation is read under its own name, and its
+    outputs stay in the sweep folder."""
+    import shutil
+    folder = tmp_path / "scans"
+    folder.mkdir()
+    odd = folder / "scan_${oc.env:HOME}.ply"
+    shutil.copy(DATA / "bunny_5k_holes.ply", odd)
+    sweep = tmp_path / "sw"
+    p = _cli("-m", "dataset=folder", f"dataset.path={folder}", f"hydra.sweep.dir={sweep}", "report_html=false",
+             cwd=tmp_path)
+    assert p.returncode == 0, p.stdout + p.stderr
+    rep = json.loads(next(sweep.glob("*/report.json")).read_text())
+    assert rep["input"]["path"] == str(odd)
+    assert Path(rep["output"]["path"]).resolve().is_relative_to(sweep.resolve())
