@@ -80,7 +80,7 @@ class HoleFill:
     local_vertices: np.ndarray  # (nl,) chart ids of its old vertices; new ones follow
     local_faces: np.ndarray     # (ml, 3) into [old local vertices, new vertices]
     local_uv: np.ndarray        # (nl + k, 2) the parameterization used
-    parameterization: str = "lscm"  # "lscm", "lscm_inverted" (invert_uv), "projection" or "tutte"
+    parameterization: str = "lscm"  # "lscm", "lscm_inverted" (invert_uv), "projection", "tutte" or "slim"
     skinny: dict | None = None      # what step 6 did, when it ran
     refinements: list = field(default_factory=list)  # re-minimizations after steps 6 and §2.4
     fallback: str = ""              # set when the configured optimizer failed and SQP filled it
@@ -383,7 +383,7 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
               lscm_error: DDEError | None = None) -> HoleFill:
     """Fill one hole with the chart's LSCM; on failure (or when LSCM failed for the
     whole chart) with a planar projection of the hole's ring, then with Tutte's
-    embedding of the capped chart."""
+    embedding of the capped chart, then with that embedding refined by SLIM."""
     if lscm_error is not None and not opt.projection_fallback:
         raise lscm_error
     first = lscm_error
@@ -409,8 +409,15 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
         return _fill_in_uv(V, F, UVt, np.abs(signed_areas(UVt, F)), h, loop, attributes, opt, ids, keys,
                            kind="tutte")
     except (TriangulationError, ParameterizationError) as exc:
+        third = exc
+    try:  # last: Tutte's map refined by SLIM (flip-free, less distorted than Tutte alone)
+        from .parameterize import slim_map
+        UVs = slim_map(V, F, hole=loop)
+        return _fill_in_uv(V, F, UVs, np.abs(signed_areas(UVs, F)), h, loop, attributes, opt, ids, keys,
+                           kind="slim")
+    except (TriangulationError, ParameterizationError) as exc:
         raise TriangulationError(f"{first.message}; with a planar projection: {second.message}; "
-                                 f"with a Tutte embedding: {exc.message}") from None
+                                 f"with a Tutte embedding: {third.message}; with SLIM: {exc.message}") from None
 
 
 def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *, kind: str,

@@ -103,18 +103,19 @@ def lscm(V: np.ndarray, F: np.ndarray, *, pinned: tuple[int, int] | None = None,
     return UV
 
 
-def slim_map(V: np.ndarray, F: np.ndarray, *, iterations: int = 30) -> np.ndarray:
+def slim_map(V: np.ndarray, F: np.ndarray, *, iterations: int = 30, hole: np.ndarray | None = None) -> np.ndarray:
     """A flip-free parameterization of a disc: Tutte's embedding (uniform weights, the
     boundary on a circle by arc length) refined by libigl's SLIM on the symmetric
     Dirichlet energy, which keeps every triangle positive while lowering the
-    distortion.  The fallback for charts whose LSCM flips.  Returns ``(n, 2)``, checked
-    with :func:`check_parameterization`."""
+    distortion.  The fallback for charts whose LSCM flips (and, with ``hole``, the last
+    one of a hole fill: the hole's loop is never the outer boundary of the Tutte map).
+    Returns ``(n, 2)``, checked with :func:`check_parameterization`."""
     import igl
     from .fill import tutte_disc_map
 
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int64)
-    UV0 = tutte_disc_map(V, F)
+    UV0 = tutte_disc_map(V, F, hole)
     check_parameterization(UV0, F, what="Tutte embedding")
     try:
         data = igl.slim_precompute(np.asfortranarray(V), np.asfortranarray(F.astype(np.int32)),

@@ -254,3 +254,31 @@ def test_file_names_are_data_not_code(tmp_path):
     rep = json.loads(next(sweep.glob("*/report.json")).read_text())
     assert rep["input"]["path"] == str(odd)
     assert Path(rep["output"]["path"]).resolve().is_relative_to(sweep.resolve())
+
+
+def test_slim_is_the_last_parameterization_of_a_hole_fill(monkeypatch):
+    """The fallback order of a hole fill: LSCM, a planar projection, Tutte, then Tutte
+    refined by SLIM; with the first three made to fail, SLIM fills the hole."""
+    import dde.fill as fill
+    from dde.errors import ParameterizationError
+    from dde.topology import boundary_loops
+    from conftest import disc
+    UV, F = disc(1.0, 0.01)
+    V = np.c_[UV, 0.2 * UV[:, 0] ** 2]
+    keep = np.linalg.norm(V[F].mean(axis=1)[:, :2] - [0.2, 0.0], axis=1) > 0.3
+    F = F[keep]
+    used = np.unique(F)
+    remap = np.full(len(V), -1)
+    remap[used] = np.arange(used.size)
+    V, F = V[used], remap[F]
+    hole = [L.vertices for L in boundary_loops(F, len(V))][1]
+    real = fill._fill_in_uv
+
+    def only_slim(*a, kind, **k):
+        if kind != "slim":
+            raise ParameterizationError(f"{kind} made to fail")
+        return real(*a, kind=kind, **k)
+    monkeypatch.setattr(fill, "_fill_in_uv", only_slim)
+    _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=fill.FillOptions(skinny_max_rounds=0))
+    assert isinstance(r, fill.HoleFill) and r.parameterization == "slim"
+    assert np.all(np.isfinite(r.points)) and r.points.shape[0] > 10
