@@ -112,7 +112,6 @@ def triangulate_polygon(P: np.ndarray, max_area: float, *, min_angle_deg: float 
         when the polygon is degenerate or self-intersecting, the estimate exceeds
         ``max_new_vertices``, or Triangle put a point on the boundary.
     """
-    import triangle as tr
 
     P = np.asarray(P, dtype=np.float64)
     L = P.shape[0]
@@ -134,36 +133,53 @@ def triangulate_polygon(P: np.ndarray, max_area: float, *, min_angle_deg: float 
         raise TriangulationError(f"hole outline intersects itself in parameter space ({nx} crossings)")
     seg = np.stack([np.arange(L), (np.arange(L) + 1) % L], 1)
     pts = P if interior_points is None or len(interior_points) == 0 else np.vstack([P, interior_points])
-    # Triangle's switch parser reads no exponent ("a8e-05" would mean 8), so the polygon is
-    # moved to a unit frame where the area is written in plain fixed-point digits.
-    c = 0.5 * (P.min(axis=0) + P.max(axis=0))
-    scale = float(np.max(P.max(axis=0) - P.min(axis=0)))
-    pts_n = (pts - c) / scale
-    area_n = max_area / scale**2
-    opts = "pYzQ" + (f"q{min_angle_deg:.6f}" if min_angle_deg > 0 else "") + f"a{area_n:.17f}"
-    if area_n < 1e-15:
-        raise TriangulationError(f"target area {max_area!r} is too small for the hole's size")
-    try:
-        out = tr.triangulate({"vertices": pts_n, "segments": seg}, opts)
-    except Exception as exc:  # Triangle aborts with a message for bad input
-        raise TriangulationError(f"Triangle failed: {exc}") from None
-    if "triangles" not in out or len(out["triangles"]) == 0:
-        raise TriangulationError("Triangle returned no triangles")
-    Vn = np.asarray(out["vertices"], dtype=np.float64)
-    T = np.asarray(out["triangles"], dtype=np.int64)
-    if Vn.shape[0] < pts.shape[0] or not np.array_equal(Vn[:pts.shape[0]], pts_n):
-        raise TriangulationError("Triangle changed or dropped boundary vertices (duplicate points?)")
-    Vout = np.vstack([pts, Vn[pts.shape[0]:] * scale + c])  # input points exactly as given
+    Vout, T = _run_triangle(pts, seg, P, max_area, min_angle_deg)
     new = Vout[L:]
     if new.size:
         ins = points_in_polygon(new, P)
         if not np.all(ins):
             raise TriangulationError(f"{int(np.sum(~ins))} new points are not strictly inside the hole")
-    # Triangle returns counter-clockwise triangles; make sure
-    q = Vout[T]
-    sa = (q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1]) - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0])
-    T = np.where((sa < 0)[:, None], T[:, [0, 2, 1]], T)
     return PolygonTriangulation(points=new, faces=T)
+
+
+def _run_triangle(pts: np.ndarray, seg: np.ndarray, frame: np.ndarray, max_area: float, min_angle_deg: float,
+                  hole: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Triangle's constrained Delaunay refinement of the PSLG ``(pts, seg)`` (``-pYzQ``,
+    quality ``q``, area ``a``; ``hole`` a point inside a hole, or none), with the input
+    points kept first and exactly as given; triangles counter-clockwise.  Messages name
+    a band when there is a hole point, a hole otherwise.
+
+    Triangle's switch parser reads no exponent ("a8e-05" would mean 8), so the points
+    are moved to the unit frame of ``frame`` (the outer polygon), where the area is
+    written in plain fixed-point digits."""
+    import triangle as tr
+
+    what, on = ("band", " on the band") if hole is not None else ("hole", "")
+    c = 0.5 * (frame.min(axis=0) + frame.max(axis=0))
+    scale = float(np.max(frame.max(axis=0) - frame.min(axis=0)))
+    pts_n = (pts - c) / scale
+    area_n = max_area / scale**2
+    if area_n < 1e-15:
+        raise TriangulationError(f"target area {max_area!r} is too small for the {what}'s size")
+    opts = "pYzQ" + (f"q{min_angle_deg:.6f}" if min_angle_deg > 0 else "") + f"a{area_n:.17f}"
+    data = {"vertices": pts_n, "segments": seg}
+    if hole is not None:
+        data["holes"] = ((hole - c) / scale)[None]
+    try:
+        out = tr.triangulate(data, opts)
+    except Exception as exc:  # Triangle aborts with a message for bad input
+        raise TriangulationError(f"Triangle failed{on}: {exc}") from None
+    if "triangles" not in out or len(out["triangles"]) == 0:
+        raise TriangulationError("Triangle returned no triangles" + (" for the band" if hole is not None else ""))
+    Vn = np.asarray(out["vertices"], dtype=np.float64)
+    T = np.asarray(out["triangles"], dtype=np.int64)
+    if Vn.shape[0] < pts.shape[0] or not np.array_equal(Vn[:pts.shape[0]], pts_n):
+        raise TriangulationError(f"Triangle changed or dropped {'band' if hole is not None else 'boundary'} "
+                                 "vertices (duplicate points?)")
+    Vout = np.vstack([pts, Vn[pts.shape[0]:] * scale + c])  # input points exactly as given
+    q = Vout[T]  # Triangle returns counter-clockwise triangles; make sure
+    sa = (q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1]) - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0])
+    return Vout, np.where((sa < 0)[:, None], T[:, [0, 2, 1]], T)
 
 
 @dataclass
@@ -221,7 +237,6 @@ def triangulate_band(old: np.ndarray, new: np.ndarray, max_area: float, *, new_i
         or Triangle fails.
     """
     import shapely
-    import triangle as tr
 
     old = np.asarray(old, dtype=np.float64)
     new = np.asarray(new, dtype=np.float64)
@@ -249,26 +264,7 @@ def triangulate_band(old: np.ndarray, new: np.ndarray, max_area: float, *, new_i
     pts = np.vstack([old, new, extra])
     seg = np.vstack([np.stack([np.arange(L), (np.arange(L) + 1) % L], 1),
                      L + np.stack([np.arange(m), (np.arange(m) + 1) % m], 1)])
-    # unit frame: Triangle's switch parser reads no exponent (see triangulate_polygon)
-    c = 0.5 * (outer.min(axis=0) + outer.max(axis=0))
-    scale = float(np.max(outer.max(axis=0) - outer.min(axis=0)))
-    pts_n = (pts - c) / scale
-    area_n = max_area / scale**2
-    if area_n < 1e-15:
-        raise TriangulationError(f"target area {max_area!r} is too small for the band's size")
-    hole = (point_inside(inner) - c) / scale
-    opts = "pYzQ" + (f"q{min_angle_deg:.6f}" if min_angle_deg > 0 else "") + f"a{area_n:.17f}"
-    try:
-        out = tr.triangulate({"vertices": pts_n, "segments": seg, "holes": hole[None]}, opts)
-    except Exception as exc:  # Triangle aborts with a message for bad input
-        raise TriangulationError(f"Triangle failed on the band: {exc}") from None
-    if "triangles" not in out or len(out["triangles"]) == 0:
-        raise TriangulationError("Triangle returned no triangles for the band")
-    Vn = np.asarray(out["vertices"], dtype=np.float64)
-    T = np.asarray(out["triangles"], dtype=np.int64)
-    if Vn.shape[0] < pts.shape[0] or not np.array_equal(Vn[:pts.shape[0]], pts_n):
-        raise TriangulationError("Triangle changed or dropped band vertices (duplicate points?)")
-    Vout = np.vstack([pts, Vn[pts.shape[0]:] * scale + c])
+    Vout, T = _run_triangle(pts, seg, outer, max_area, min_angle_deg, hole=point_inside(inner))
     added = Vout[L + m + extra.shape[0]:]
     if added.size:
         ok = points_in_polygon(added, outer) & ~points_in_polygon(added, inner)
@@ -278,7 +274,4 @@ def triangulate_band(old: np.ndarray, new: np.ndarray, max_area: float, *, new_i
     used[T.reshape(-1)] = True
     if not used[:L + m].all():
         raise TriangulationError("the band's triangulation misses border vertices")
-    q = Vout[T]
-    sa = (q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1]) - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0])
-    T = np.where((sa < 0)[:, None], T[:, [0, 2, 1]], T)
     return BandTriangulation(points=Vout[L:], faces=T, n_outline=m)
