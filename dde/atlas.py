@@ -35,7 +35,7 @@ from scipy.sparse.csgraph import dijkstra
 from .errors import DDEError
 from .metrics import conformal_distortion
 from .parameterize import lscm, slim_map
-from .topology import boundary_loops, face_components, split_pinched_vertices, unique_edges
+from .topology import face_components, local_chart, unique_edges
 
 
 @dataclass
@@ -109,16 +109,8 @@ def _rank(pos: np.ndarray, src: np.ndarray) -> np.ndarray:
 
 def _chart(V: np.ndarray, F: np.ndarray, faces: np.ndarray, max_distortion: float,
            fallback: bool = False) -> Chart:
-    Fg = F[faces]
-    used, inv = np.unique(Fg.reshape(-1), return_inverse=True)
-    Fl = inv.reshape(-1, 3)
-    F2, origin = split_pinched_vertices(Fl, used.size)
-    verts = used[origin]
-    nv = verts.size
-    ncomp, _ = face_components(F2, nv)
-    loops = boundary_loops(F2, nv)
-    E, _, _ = unique_edges(F2)
-    chi = nv - E.shape[0] + F2.shape[0]
+    lc = local_chart(F, faces)
+    F2, verts, ncomp, loops, chi = lc.F, lc.vertices, lc.components, lc.loops, lc.euler
     ch = Chart(faces=faces, vertices=verts, F=F2, UV=None, distortion_p95=np.inf, distortion_max=np.inf)
     if ncomp != 1 or chi != 1 or len(loops) != 1:
         ch.reason = f"not a disc (components {ncomp}, χ {chi}, boundary loops {len(loops)})"

@@ -295,6 +295,31 @@ def split_pinched_vertices(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, 
     return F2, origin
 
 
+@dataclass(frozen=True)
+class LocalChart:
+    """A face subset as its own mesh: pinched vertices split, with its topology."""
+
+    F: np.ndarray          # (m_c, 3) local faces
+    vertices: np.ndarray   # (n_c,) global vertex of each local vertex (pinched ones repeated)
+    components: int
+    loops: list            # boundary loops (local ids)
+    euler: int             # V - E + F
+
+
+def local_chart(F: np.ndarray, faces: np.ndarray) -> LocalChart:
+    """The faces ``faces`` of ``F`` renumbered locally, pinched vertices split (one copy
+    per fan), with their components, boundary loops and Euler characteristic: what a
+    chart check needs (a disc: one component, χ = 1, one loop; a disc with holes:
+    χ = 2 - loops)."""
+    used, inv = np.unique(np.asarray(F)[faces].reshape(-1), return_inverse=True)
+    F2, origin = split_pinched_vertices(inv.reshape(-1, 3), used.size)
+    nv = origin.size
+    ncomp, _ = face_components(F2, nv)
+    E, _, _ = unique_edges(F2)
+    return LocalChart(F=F2, vertices=used[origin], components=int(ncomp), loops=boundary_loops(F2, nv),
+                      euler=int(nv - E.shape[0] + F2.shape[0]))
+
+
 def count_pinched_vertices(F: np.ndarray, n_vertices: int) -> int:
     """Number of vertices with more than one fan."""
     if len(F) == 0:

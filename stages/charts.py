@@ -25,8 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from dde.topology import (boundary_loops, face_components, ring_faces, split_pinched_vertices,
-                          vertex_face_incidence, edge_face_counts)
+from dde.topology import face_components, local_chart, ring_faces, vertex_face_incidence
 from .state import Chart, MeshState
 
 STRATEGIES = ("auto", "global", "per_hole")
@@ -39,18 +38,10 @@ def extract_chart(state: MeshState, face_mask: np.ndarray, hole_ids: list[int]):
     Returns ``(faces, vertices, F_local, hole_loops)`` or ``(None, reason)``.
     """
     faces = np.nonzero(face_mask)[0]
-    Fg = state.F[faces]
-    used, inv = np.unique(Fg.reshape(-1), return_inverse=True)
-    Fl = inv.reshape(-1, 3)
-    F2, origin = split_pinched_vertices(Fl, used.size)
-    vertices = used[origin]
-    nv = vertices.size
-    ncomp, _ = face_components(F2, nv)
-    if ncomp != 1:
-        return None, f"chart has {ncomp} components"
-    loops = boundary_loops(F2, nv)
-    counts = edge_face_counts(F2)
-    chi = nv - counts["edges"] + F2.shape[0]
+    lc = local_chart(state.F, faces)
+    F2, vertices, loops, chi = lc.F, lc.vertices, lc.loops, lc.euler
+    if lc.components != 1:
+        return None, f"chart has {lc.components} components"
     if chi != 2 - len(loops):
         return None, f"chart is not a disc with holes (genus {(2 - len(loops) - chi) / 2:g})"
     # local half-edge of each hole: global face -> local face
