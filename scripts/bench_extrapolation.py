@@ -64,6 +64,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 sys.path.insert(0, str(ROOT / "tests"))
+from stages.io import json_default  # noqa: E402
 
 SHARED = Path(os.environ.get("DDE_SHARED_DATA", ROOT.parent / "shared" / "data"))  # as tests/conftest.py
 
@@ -486,14 +487,9 @@ def markdown(rows, tg, meta, width) -> str:
 
 
 def _versions() -> dict:
-    import importlib.metadata as md
-    vers = {"python": sys.version.split()[0]}
-    for pkg in ("dde-pipeline", "numpy", "scipy", "open3d", "libigl", "triangle", "cholespy", "shapely",
-                "hydra-core"):
-        try:
-            vers[pkg] = md.version(pkg)
-        except md.PackageNotFoundError:
-            vers[pkg] = None
+    from stages.pipeline import versions
+    vers = versions(("dde-pipeline", "numpy", "scipy", "open3d",
+                     "libigl", "triangle", "cholespy", "shapely", "hydra-core"), with_platform=False)
     try:
         import peers
         vers.update({f"peer {k}": v for k, v in peers.versions().items()})
@@ -557,25 +553,13 @@ def main(argv=None) -> int:
     (out / "extrapolation.json").write_text(json.dumps({"meta": meta, "targets": tg, "rows": rows,
                                                         "issue_reference": {f"{k[0]}/{k[1]}": v for k, v in
                                                                             ISSUE_REFERENCE.items()}},
-                                                       indent=1, default=_json_default))
+                                                       indent=1, default=json_default))
     print()
     print(md_text)
     print("targets:")
     for t in tg:
         print(f"  {'met   ' if t['met'] else 'MISSED'}  {t['target']}: {t['measured']}")
     return 0
-
-
-def _json_default(x):
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.floating,)):
-        return float(x)
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    return str(x)
 
 
 if __name__ == "__main__":

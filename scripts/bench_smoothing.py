@@ -93,6 +93,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 sys.path.insert(0, str(ROOT / "tests"))
+from stages.io import json_default  # noqa: E402
 
 SHARED = Path(os.environ.get("DDE_SHARED_DATA", ROOT.parent / "shared" / "data"))  # as tests/conftest.py
 
@@ -337,7 +338,7 @@ def run_dde(case: Case, attachment: float, extra=()) -> dict:
     res["seconds"] = secs["smooth"]
     res["stage_seconds"] = secs
     rep = st.report.get("smoothing", {})
-    res["report"] = json.loads(json.dumps(rep, default=_json_default))  # the stage's whole report
+    res["report"] = json.loads(json.dumps(rep, default=json_default))  # the stage's whole report
     # vertex order: cleanup must keep it (nothing to merge or drop in these inputs); else map back
     n = case.V0.shape[0]
     vmap = st.input_vertex_map
@@ -876,14 +877,9 @@ def _b(s, on):
 
 
 def _versions() -> dict:
-    import importlib.metadata as md
-    vers = {"python": sys.version.split()[0]}
-    for pkg in ("dde-pipeline", "numpy", "scipy", "open3d", "pymeshlab", "libigl", "cholespy", "hydra-core",
-                "matplotlib"):
-        try:
-            vers[pkg] = md.version(pkg)
-        except md.PackageNotFoundError:
-            vers[pkg] = None
+    from stages.pipeline import versions
+    vers = versions(("dde-pipeline", "numpy", "scipy", "open3d",
+                     "pymeshlab", "libigl", "cholespy", "hydra-core", "matplotlib"), with_platform=False)
     return vers
 
 
@@ -899,18 +895,6 @@ def _code_state() -> dict:
     except Exception:
         out.update({"head": "?", "dirty": []})
     return out
-
-
-def _json_default(x):
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.floating,)):
-        return float(x)
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    return str(x)
 
 
 def main(argv=None) -> int:
@@ -1008,7 +992,7 @@ def main(argv=None) -> int:
     md_text = markdown(rows, tg, meta)
     (out / "smoothing.md").write_text(md_text)
     (out / "smoothing.json").write_text(json.dumps({"meta": meta, "targets": tg, "rows": rows}, indent=1,
-                                                   default=_json_default))
+                                                   default=json_default))
     print()
     print(md_text)
     print("targets:")

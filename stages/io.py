@@ -7,6 +7,7 @@ a reader never sees a half-written file.
 from __future__ import annotations
 
 import hashlib
+from contextlib import contextmanager
 import json
 import os
 import sys
@@ -187,6 +188,36 @@ def _atomic_target(dest: Path) -> Path:
     return Path(tmp)
 
 
+@contextmanager
+def atomic_path(dest: Path):
+    """A temporary path next to ``dest`` to write into; renamed over ``dest`` when the
+    block ends without error, removed in any case (no half-written output)."""
+    tmp = _atomic_target(Path(dest))
+    try:
+        yield tmp
+        os.replace(tmp, dest)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_text(dest: str | os.PathLike, text: str) -> Path:
+    """Write a UTF-8 text file atomically."""
+    dest = Path(dest)
+    with atomic_path(dest) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return dest
+
+
+def copy_file(src: str | os.PathLike, dest: str | os.PathLike) -> Path:
+    """Copy a file atomically."""
+    import shutil
+    dest = Path(dest)
+    with atomic_path(dest) as tmp:
+        shutil.copyfile(src, tmp)
+    return dest
+
+
 def write_mesh(dest: str | os.PathLike, V, F, colors=None, normals=None, *, ascii: bool = False) -> Path:
     """Write a mesh atomically with Open3D; the format follows the extension."""
     dest = Path(dest)
@@ -195,18 +226,13 @@ def write_mesh(dest: str | os.PathLike, V, F, colors=None, normals=None, *, asci
         raise OutputError(f"unsupported output format {fmt!r}; one of {WRITE_FORMATS}", str(dest))
     o3d = _o3d()
     mesh = to_o3d(V, F, colors, normals)
-    tmp = _atomic_target(dest)
-    try:
+    with atomic_path(dest) as tmp:
         ok = o3d.io.write_triangle_mesh(str(tmp), mesh, write_ascii=ascii, compressed=False,
                                         write_vertex_normals=normals is not None,
                                         write_vertex_colors=colors is not None,
                                         write_triangle_uvs=False, print_progress=False)
         if not ok:
             raise OutputError("Open3D could not write the mesh", str(dest))
-        os.replace(tmp, dest)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return dest
 
 
@@ -229,18 +255,26 @@ def _jsonable(o):
     return o
 
 
+def json_default(x):
+    """``json.dumps``'s ``default=`` for numpy values (NaN kept, unlike :func:`write_json`)."""
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.floating,)):
+        return float(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    return str(x)
+
+
 def write_json(dest: str | os.PathLike, data: dict) -> Path:
     """Write JSON atomically (non-finite floats become null)."""
     dest = Path(dest)
-    tmp = _atomic_target(dest)
-    try:
+    with atomic_path(dest) as tmp:
         with open(tmp, "w", encoding="utf-8") as f:
             json.dump(_jsonable(data), f, indent=2, sort_keys=False, allow_nan=False)
             f.write("\n")
-        os.replace(tmp, dest)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return dest
 
 
@@ -248,12 +282,7 @@ def write_png(dest: str | os.PathLike, image: np.ndarray) -> Path:
     """Write an ``(h, w, 3)`` uint8 image as PNG atomically, with Open3D."""
     dest = Path(dest)
     o3d = _o3d()
-    tmp = _atomic_target(dest)
-    try:
+    with atomic_path(dest) as tmp:
         if not o3d.io.write_image(str(tmp), o3d.geometry.Image(np.ascontiguousarray(image, dtype=np.uint8))):
             raise OutputError("Open3D could not write the image", str(dest))
-        os.replace(tmp, dest)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return dest

@@ -34,11 +34,18 @@ STAGES = {
 }
 
 
-def versions() -> dict:
+PACKAGES = ("dde-pipeline", "numpy", "scipy", "open3d", "libigl", "triangle", "hydra-core", "omegaconf",
+            "pymeshlab")
+
+
+def versions(packages=PACKAGES, with_platform: bool = True) -> dict:
+    """The Python version, the platform and the versions of ``packages`` (None when not
+    installed), for reports and benchmark records."""
     import importlib.metadata as md
-    out = {"python": sys.version.split()[0], "platform": platform.platform()}
-    for pkg in ("dde-pipeline", "numpy", "scipy", "open3d", "libigl", "triangle", "hydra-core",
-                "omegaconf", "pymeshlab"):
+    out = {"python": sys.version.split()[0]}
+    if with_platform:
+        out["platform"] = platform.platform()
+    for pkg in packages:
         try:
             out[pkg] = md.version(pkg)
         except md.PackageNotFoundError:

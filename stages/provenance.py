@@ -15,7 +15,7 @@ import os
 import subprocess
 from pathlib import Path
 
-from .io import _atomic_target, sha256, write_json
+from .io import sha256, write_json, write_text
 
 ROOT = Path(__file__).resolve().parent.parent
 # keys that measure time or memory: they differ between runs by nature
@@ -91,12 +91,4 @@ def write_metrics_csv(out_dir: Path, report: dict) -> Path:
     w = csv.DictWriter(buf, fieldnames=list(row))
     w.writeheader()
     w.writerow(row)
-    dest = Path(out_dir) / "metrics.csv"
-    tmp = _atomic_target(dest)
-    try:
-        tmp.write_text(buf.getvalue(), encoding="utf-8")
-        os.replace(tmp, dest)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return dest
+    return write_text(Path(out_dir) / "metrics.csv", buf.getvalue())

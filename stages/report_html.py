@@ -13,12 +13,11 @@ from __future__ import annotations
 import base64
 import html
 import io
-import os
 from pathlib import Path
 
 import numpy as np
 
-from .io import _atomic_target
+from .io import write_text
 
 
 def _png(fig) -> str:
@@ -156,15 +155,7 @@ def write_report_html(out_dir: Path, state, report: dict, max_holes: int = 8) ->
     if len(state.fills) > max_holes:
         parts.append(f"<p>{len(state.fills) - max_holes} more holes are in report.json.</p>")
     parts.append("</body></html>")
-    dest = Path(out_dir) / "report.html"
-    tmp = _atomic_target(dest)
-    try:
-        tmp.write_text("\n".join(parts), encoding="utf-8")
-        os.replace(tmp, dest)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return dest
+    return write_text(Path(out_dir) / "report.html", "\n".join(parts))
 
 
 def _topology(t: dict) -> str:

@@ -23,14 +23,13 @@ material names and image files.  The UVs live per face corner (``Texture.uv``,
 """
 from __future__ import annotations
 
-import os
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from dde.errors import OutputError
+from .io import copy_file, write_text
 
 
 @dataclass
@@ -159,17 +158,6 @@ def vertex_uv(F: np.ndarray, uv: np.ndarray, n: int, tol: float = 1e-6) -> tuple
     return U, seam
 
 
-def _atomic_copy(src: Path, dest: Path) -> None:
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dest.with_name(f".{dest.name}.tmp{os.getpid()}")
-    try:
-        shutil.copyfile(src, tmp)
-        os.replace(tmp, dest)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def write_textured_obj(dest: Path, V: np.ndarray, F: np.ndarray, tex: Texture,
                        normals: np.ndarray | None = None) -> dict:
     """Write ``dest`` (OBJ with ``vt`` per corner and ``usemtl`` groups), ``<stem>.mtl`` and
@@ -188,7 +176,7 @@ def write_textured_obj(dest: Path, V: np.ndarray, F: np.ndarray, tex: Texture,
             if target.resolve() == Path(src).resolve():
                 raise OutputError("refusing to overwrite the input texture", str(target))
             if local not in img_map.values():
-                _atomic_copy(Path(src), target)
+                copy_file(src, target)
                 written["images"].append(str(target))
             img_map[name] = local
     lines = [f"# written by dde-pipeline from {tex.source.name}"]
@@ -201,7 +189,7 @@ def write_textured_obj(dest: Path, V: np.ndarray, F: np.ndarray, tex: Texture,
                 parts[-1] = img_map[parts[-1]]
                 ln = " ".join(parts)
             lines.append(ln)
-    _atomic_text(dest.with_suffix(".mtl"), "\n".join(lines) + "\n")
+    write_text(dest.with_suffix(".mtl"), "\n".join(lines) + "\n")
     # one vt per distinct corner UV
     uv = tex.uv.reshape(-1, 2)
     uq, uinv = np.unique(uv, axis=0, return_inverse=True)
@@ -218,16 +206,5 @@ def write_textured_obj(dest: Path, V: np.ndarray, F: np.ndarray, tex: Texture,
         if 0 <= mid < len(tex.materials):
             parts.append(f"usemtl {tex.materials[int(mid)].name}")
         parts.append("\n".join(fmt.format(*r) for r in rows[tex.material == mid].tolist()))
-    _atomic_text(dest, "\n".join(parts) + "\n")
+    write_text(dest, "\n".join(parts) + "\n")
     return written
-
-
-def _atomic_text(dest: Path, text: str) -> None:
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dest.with_name(f".{dest.name}.tmp{os.getpid()}")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, dest)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
