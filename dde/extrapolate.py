@@ -48,7 +48,7 @@ from .errors import ConfigError, ParameterizationError, TriangulationError
 from .geometry import face_areas
 from .laplacian import harmonic_interpolation
 from .metrics import triangle_min_angles
-from .optimize import Convergence, OptimizeResult, minimize_mes
+from .optimize import Convergence, OptimizeResult, minimize_kwargs, minimize_mes
 from .parameterize import check_parameterization, lscm, signed_areas
 from .skinny import (distance_to_polygon, interpolate_points, locate_points, mes_reoptimizer,
                      remove_skinny_triangles)
@@ -427,9 +427,7 @@ def extend_border(V: np.ndarray, F: np.ndarray, loop: np.ndarray, *, UV: np.ndar
     nl = vids.size
     lmap = np.full(n, -1, dtype=np.int64)
     lmap[vids] = np.arange(nl)
-    min_kw = dict(method=options.method, weighting=options.weighting, convergence=options.convergence,
-                  backend=options.backend, dof=options.dof, reuse_factorization=options.reuse_factorization,
-                  bfgs_preconditioner=options.bfgs_preconditioner)
+    min_kw = minimize_kwargs(options)
 
     def system(bd, Xn, free_n):
         k = bd.points.shape[0]
@@ -507,7 +505,7 @@ def _border_widths(X_outline: np.ndarray, outline_uv: np.ndarray, X_border: np.n
     that are nobody's nearest take their loop neighbours' value)."""
     from scipy.spatial import cKDTree
 
-    d = point_polyline_distance(X_outline, X_border)
+    d = distance_to_polygon(X_outline, X_border)
     _, owner = cKDTree(P).query(outline_uv)
     L = P.shape[0]
     tot = np.bincount(owner, weights=d, minlength=L)
@@ -518,20 +516,6 @@ def _border_widths(X_outline: np.ndarray, outline_uv: np.ndarray, X_border: np.n
         idx = np.nonzero(has)[0]
         w = np.interp(np.arange(L), np.r_[idx - L, idx, idx + L], np.r_[w[idx], w[idx], w[idx]])
     return w
-
-
-def point_polyline_distance(Q: np.ndarray, P: np.ndarray, chunk: int = 1024) -> np.ndarray:
-    """Distance ``(q,)`` in 3D from the points ``Q`` to the closed polyline ``P (L, 3)``."""
-    A = P[None]
-    E = (np.roll(P, -1, axis=0) - P)[None]
-    EE = np.maximum(np.sum(E * E, axis=2), 1e-300)
-    out = np.empty(Q.shape[0])
-    for s in range(0, Q.shape[0], chunk):  # chunks of points
-        q = Q[s:s + chunk][:, None]
-        t = np.clip(np.sum((q - A) * E, axis=2) / EE, 0.0, 1.0)
-        d = q - (A + t[..., None] * E)
-        out[s:s + chunk] = np.sqrt(np.min(np.sum(d * d, axis=2), axis=1))
-    return out
 
 
 def _initial_guess(V, UV, inner, band, on_old, X0, Jv, options) -> np.ndarray:

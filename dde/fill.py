@@ -26,7 +26,7 @@ from .fairness import smooth_parameterization
 from .geometry import face_areas
 from .metrics import triangle_min_angles
 from .skinny import interpolate_points, mes_reoptimizer, remove_skinny_triangles
-from .optimize import Convergence, OptimizeResult, minimize_mes
+from .optimize import Convergence, OptimizeResult, minimize_kwargs, minimize_mes
 from .parameterize import check_parameterization, lscm, signed_areas
 from .topology import ring_faces
 from .triangulate import points_in_polygon, polygon_signed_area, triangulate_polygon
@@ -471,11 +471,7 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     local[vids] = np.arange(nl)
     Fl_old = local[oldF]
     poly_local = local[loop]
-    min_kw = dict(method=opt.method, weighting=opt.weighting, convergence=opt.convergence,
-                  sqp_first_norms=opt.sqp_first_norms, backend=opt.backend,
-                  warm_start_sqp_iterations=opt.warm_start_sqp_iterations, dof=opt.dof,
-                  reuse_factorization=opt.reuse_factorization,
-                  bfgs_preconditioner=opt.bfgs_preconditioner)
+    min_kw = minimize_kwargs(opt)
 
     def system(points_uv, faces_poly):
         """UV, faces and free mask of the local system for one triangulation of the hole."""

@@ -640,6 +640,16 @@ def _bfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
     return Xo, st["it"], E0, trace, kinds, g0, st["g"], st["converged"], st["reason"]
 
 
+_OPTION_KEYS = ("method", "weighting", "convergence", "backend", "dof", "reuse_factorization",
+                "bfgs_preconditioner", "sqp_first_norms", "warm_start_sqp_iterations")
+
+
+def minimize_kwargs(options) -> dict:
+    """The :func:`minimize_mes` arguments an options object carries (the optimizer fields
+    of :class:`~dde.fill.FillOptions`, ``ExtendOptions``, ``SmoothOptions``)."""
+    return {k: getattr(options, k) for k in _OPTION_KEYS if hasattr(options, k)}
+
+
 def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray, *,
                  method: str = "sqp", weighting: str = "paper",
                  convergence: Convergence = Convergence(), sqp_first_norms: str = "current",

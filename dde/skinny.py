@@ -123,7 +123,8 @@ def circumcenters(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def distance_to_polygon(Q: np.ndarray, P: np.ndarray, chunk: int = 2048) -> np.ndarray:
-    """Distance ``(k,)`` of points ``Q (k, 2)`` to the edges of the closed polygon ``P``."""
+    """Distance ``(k,)`` of points ``Q (k, d)`` to the edges of the closed polygon (or 3D
+    polyline) ``P (L, d)``, in any dimension ``d``."""
     out = np.empty(Q.shape[0])
     A = P[None]
     E = (np.roll(P, -1, axis=0) - P)[None]

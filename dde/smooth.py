@@ -38,7 +38,7 @@ import scipy.sparse as sp
 
 from .geometry import face_areas, vertex_normals
 from .metrics import singular_values, triangle_min_angles
-from .optimize import Convergence, OptimizeResult, minimize_mes
+from .optimize import Convergence, OptimizeResult, minimize_kwargs, minimize_mes
 
 
 @dataclass(frozen=True)
@@ -187,11 +187,7 @@ def smooth_patch(V: np.ndarray, F: np.ndarray, UV: np.ndarray | None, free: np.n
     guard = options.guard_min_angle_deg
     rounds = 0
     for rounds in range(options.guard_rounds + 1):  # a few rounds: stiffen where faces collapse
-        res = minimize_mes(V, UV, F, free, method=options.method, weighting=options.weighting,
-                           convergence=options.convergence, backend=options.backend, dof=options.dof,
-                           reuse_factorization=options.reuse_factorization,
-                           bfgs_preconditioner=options.bfgs_preconditioner,
-                           warm_start_sqp_iterations=options.warm_start_sqp_iterations if options.method != "sqp" else 0,
+        res = minimize_mes(V, UV, F, free, **minimize_kwargs(options),
                            attachment=(w, V), directions=directions, energy=energy)
         # the MES energy does not resist a face collapsing (it depends on directions only):
         # faces that fall below the guard angle get their vertices pulled harder, and again

@@ -27,6 +27,17 @@ from .charts import per_hole_charts, ring_widths
 from .state import MeshState
 
 
+def optimizer_options(o) -> dict:
+    """The optimizer fields of the options of every operator (fill, extrapolate, smooth),
+    from the ``optimize`` group: method, weighting, dof, backend, solver reuse, BFGS
+    preconditioner and the shared convergence test."""
+    return dict(method=str(o.method), weighting=str(o.weighting), dof=str(o.dof), backend=str(o.backend),
+                reuse_factorization=bool(o.get("reuse_factorization", True)),
+                bfgs_preconditioner=str(o.get("bfgs_preconditioner", "sqp")),
+                convergence=Convergence(rel_decrease=float(o.rel_decrease), rel_gradient=float(o.rel_gradient),
+                                        max_iterations=int(o.max_iterations)))
+
+
 def fill_options(cfg) -> FillOptions:
     f, o = cfg.fill, cfg.optimize
     return FillOptions(
@@ -37,13 +48,8 @@ def fill_options(cfg) -> FillOptions:
         skinny_score=str(f.skinny_score), skinny_round_iterations=int(f.skinny_round_iterations),
         inner_fairness=bool(f.inner_fairness),
         inner_fairness_iterations=int(f.inner_fairness_iterations),
-        method=str(o.method), weighting=str(o.weighting),
-        sqp_first_norms=str(o.sqp_first_norms), backend=str(o.backend),
-        warm_start_sqp_iterations=int(o.get("warm_start_sqp_iterations", 0)), dof=str(o.dof),
-        reuse_factorization=bool(o.get("reuse_factorization", True)),
-        bfgs_preconditioner=str(o.get("bfgs_preconditioner", "sqp")),
-        convergence=Convergence(rel_decrease=float(o.rel_decrease), rel_gradient=float(o.rel_gradient),
-                                max_iterations=int(o.max_iterations)))
+        sqp_first_norms=str(o.sqp_first_norms),
+        warm_start_sqp_iterations=int(o.get("warm_start_sqp_iterations", 0)), **optimizer_options(o))
 
 
 def chart_attributes(state: MeshState, chart) -> np.ndarray | None:

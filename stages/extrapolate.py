@@ -38,12 +38,12 @@ from pathlib import Path
 import numpy as np
 
 from dde.errors import ConfigError, DDEError, InputError, TopologyError, TriangulationError
-from dde.extrapolate import ExtendOptions, chart_parameterization, extend_border, point_polyline_distance
+from dde.extrapolate import ExtendOptions, chart_parameterization, extend_border
+from dde.skinny import distance_to_polygon
 from dde.geometry import vertex_normals
-from dde.optimize import Convergence
 from dde.topology import edge_face_counts, face_components
 from .charts import per_hole_charts
-from .dde import chart_attributes
+from .dde import chart_attributes, optimizer_options
 from .merge import new_face_texture
 from .io import write_json, write_png
 from .state import MeshState
@@ -60,12 +60,7 @@ def extend_options(cfg) -> ExtendOptions:
         extrapolation_neighbours=int(e.extrapolation_neighbours), initial_guess=str(e.initial_guess),
         calibration_iterations=int(e.calibration_iterations), side=str(e.side),
         min_new_angle_deg=float(e.min_new_angle_deg), skinny_max_rounds=int(e.skinny_max_rounds),
-        skinny_round_iterations=int(e.skinny_round_iterations),
-        method=str(o.method), weighting=str(o.weighting), dof=str(o.dof), backend=str(o.backend),
-        reuse_factorization=bool(o.get("reuse_factorization", True)),
-        bfgs_preconditioner=str(o.get("bfgs_preconditioner", "sqp")),
-        convergence=Convergence(rel_decrease=float(o.rel_decrease), rel_gradient=float(o.rel_gradient),
-                                max_iterations=int(o.max_iterations)))
+        skinny_round_iterations=int(e.skinny_round_iterations), **optimizer_options(o))
 
 
 def select_borders(state: MeshState, spec) -> list[int]:
@@ -387,7 +382,7 @@ def _quality(Vc: np.ndarray, Fc: np.ndarray, loop: np.ndarray, ext, diag: float)
     from dde.parameterize import signed_areas
 
     m = ext.outline_uv.shape[0]
-    moved = point_polyline_distance(ext.points[:m], Vc[loop]) if ext.removed_faces.sum() == 0 else None
+    moved = distance_to_polygon(ext.points[:m], Vc[loop]) if ext.removed_faces.sum() == 0 else None
     Xall = np.vstack([Vc, ext.points])
     UVall = np.vstack([ext.chart_uv, ext.uv])
     out = {"conformal_distortion_new_faces": summarize(conformal_distortion(Xall, UVall, ext.faces)),

@@ -46,13 +46,13 @@ import numpy as np
 
 from dde.errors import ConfigError, DDEError, InputError
 from dde.metrics import conformal_distortion, summarize
-from dde.optimize import Convergence
 from dde.parameterize import lscm
 from dde.smooth import (SmoothOptions, area_change, box_region, free_and_weights, noise_region,
                         ring_distance, signed_volume, smooth_patch, smoothed_normals, sphere_region,
                         texture_stretch)
 from dde.topology import boundary_loops, face_components
 from .charts import extract_chart
+from .dde import optimizer_options
 from .state import MeshState
 
 REGIONS = ("all", "indices", "sphere", "box", "rings", "noise")
@@ -62,13 +62,9 @@ def smooth_options(cfg) -> SmoothOptions:
     s, o = cfg.smooth, cfg.optimize
     return SmoothOptions(
         attachment=float(s.attachment), falloff_rings=int(s.falloff_rings), normal_rings=int(s.normal_rings),
-        method=str(o.method), weighting=str(o.weighting), dof=str(s.dof), backend=str(o.backend),
-        reuse_factorization=bool(o.get("reuse_factorization", True)),
-        bfgs_preconditioner=str(o.get("bfgs_preconditioner", "sqp")),
         warm_start_sqp_iterations=int(s.warm_start_sqp_iterations),
         guard_min_angle_deg=float(s.guard_min_angle_deg), guard_rounds=int(s.guard_rounds),
-        convergence=Convergence(rel_decrease=float(o.rel_decrease), rel_gradient=float(o.rel_gradient),
-                                max_iterations=int(o.max_iterations)))
+        **{**optimizer_options(o), "dof": str(s.dof)})  # smoothing has its own dof
 
 
 def load_indices(path, n_input: int) -> np.ndarray:
@@ -310,36 +306,16 @@ def run(state: MeshState, cfg) -> MeshState:
                 dist_out.append(conformal_distortion(X[verts], UV, Fl))
                 kinds.append(how)
         sweep += 1
-    moved = np.any(X != V0, axis=1)
-    mf = moved[F].any(axis=1)
     cat = lambda xs: np.concatenate(xs) if xs else np.zeros(0)
-    if state.texture is not None and mf.any():
-        stretch = texture_stretch(V0, X, None, F[mf], corner_uv=state.texture.uv[mf])
-        rep["texture_degenerate_faces"] = int(np.sum(np.isnan(stretch)))
-        stretch = stretch[np.isfinite(stretch)]
-    else:
-        stretch = np.zeros(0)
-    hd = _surface_distances(V0, X, F) if moved.any() else {"rms": 0.0, "hausdorff": 0.0}
-    diag = max(state.diag, 1e-300)
     rep.update({
         "patches": len(patches), "sweeps": sweeps,
         "parameterization": sorted(set(kinds)), "patch_failures": failed, "optimizer_iterations": iters,
-        "moved_vertices": int(moved.sum()), "guard_rounds": guarded, "collapsed_faces": collapsed,
+        "guard_rounds": guarded, "collapsed_faces": collapsed,
         "conformal_distortion_input": summarize(cat(dist_in)),
         "conformal_distortion_output": summarize(cat(dist_out)),
-        "texture_stretch": summarize(stretch) if stretch.size else None,
-        "distance_to_input": {**hd, "rms_rel_diag": hd["rms"] / diag, "hausdorff_rel_diag": hd["hausdorff"] / diag},
-        "volume_change_rel": _rel(signed_volume(X, F), signed_volume(V0, F)),
-        "area_change_rel": area_change(V0, X, F),
         "mes_energy": {"before": e_before, "after": e_after},
-        "seconds": time.perf_counter() - t0,
     })
-    state.V = X
-    if state.normals is not None and moved.any():
-        from dde.geometry import vertex_normals
-        Nv = vertex_normals(X, F)
-        state.normals = np.where(moved[:, None] | core_mask(n, np.unique(F[mf]))[:, None], Nv, state.normals)
-    state.report["smoothing"] = rep
+    _finish(state, rep, V0, X, t0)
     return state
 
 
@@ -493,15 +469,8 @@ def _patch_uv(state: MeshState, faces: np.ndarray, Fl: np.ndarray, verts: np.nda
 
 
 def _surface_distances(V0: np.ndarray, V1: np.ndarray, F: np.ndarray) -> dict:
-    """Symmetric distances between the input and output surfaces (Open3D's
-    RaycastingScene, vertices of each against the other): RMS and Hausdorff."""
-    import open3d as o3d
-
-    def dist(P, V, Fx):
-        sc = o3d.t.geometry.RaycastingScene()
-        sc.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(Fx.astype(np.uint32)))
-        return sc.compute_distance(o3d.core.Tensor(P.astype(np.float32))).numpy().astype(np.float64)
-    a = dist(V1, V0, F)
-    b = dist(V0, V1, F)
-    d = np.concatenate([a, b])
-    return {"rms": float(np.sqrt(np.mean(d ** 2))), "hausdorff": float(d.max())}
+    """RMS and Hausdorff distances between the input and output surfaces (the metrics
+    stage's :func:`~stages.metrics.distances_to_input`)."""
+    from .metrics import distances_to_input
+    d = distances_to_input(V0, F, V1, F)
+    return {"rms": d["rms"], "hausdorff": d["hausdorff"]}

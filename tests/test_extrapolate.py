@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 import triangle
 
-from dde.extrapolate import (ExtendOptions, border_turning, chart_parameterization, extend_border,
-                             point_polyline_distance, variable_offset)
+from dde.extrapolate import border_turning, chart_parameterization, extend_border, variable_offset
+from dde.skinny import distance_to_polygon
 from dde.topology import boundary_loops, edge_face_counts, is_edge_manifold
 from dde.triangulate import points_in_polygon, polygon_self_intersections, triangulate_band
 
@@ -140,7 +140,7 @@ def test_height_field_is_recovered_near_the_old_border(height_field):
     V, F, loop, ext = height_field
     X = ext.points
     err = np.abs(X[:, 2] - _height(X[:, 0], X[:, 1]))  # vertical distance >= true distance
-    dist = point_polyline_distance(X, V[loop])
+    dist = distance_to_polygon(X, V[loop])
     diag = np.linalg.norm(np.ptp(np.vstack([V, X]), axis=0))
     first = dist < 0.1
     assert first.sum() > 50
@@ -149,7 +149,7 @@ def test_height_field_is_recovered_near_the_old_border(height_field):
     assert bins[0] < bins[1] < bins[2]
     # the band is 0.3 wide in 3D: its new border is 0.3 from the old one
     m = ext.outline_uv.shape[0]
-    w = point_polyline_distance(X[:m], V[loop])
+    w = distance_to_polygon(X[:m], V[loop])
     assert np.median(w) == pytest.approx(0.3, rel=0.05)
 
 
@@ -240,7 +240,7 @@ def test_polygon_outside_extends_and_colours_extend_smoothly():
     assert not ext.removed_faces.any() and ext.free.all()
     assert np.allclose(ext.attributes, [0.2, 0.5, 0.8])  # a constant extends as the constant
     X = ext.points
-    dist = point_polyline_distance(X, V[loop])
+    dist = distance_to_polygon(X, V[loop])
     assert np.abs(X[:, 2] - _height(X[:, 0], X[:, 1]))[dist < 0.05].mean() < 2e-3
 
 
