@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import DATA, ROOT, shared
+from conftest import DATA, shared
 
 
 def _cli(*args, cwd):
@@ -31,6 +31,15 @@ def folder(tmp_path):
 
 def _sha(p: Path) -> str:
     return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def _sweep_meshes(folder: Path, sweep: Path, extra: list) -> dict:
+    """Sweep ``folder`` into ``sweep`` with the launcher overrides ``extra``; the sha256 of
+    every output mesh by run directory."""
+    p = _cli("-m", "dataset=folder", f"dataset.path={folder}", f"hydra.sweep.dir={sweep}", "report_html=false",
+             *extra, cwd=sweep.parent)
+    assert p.returncode == 0, p.stdout + p.stderr
+    return {m.parent.name: _sha(m) for m in sweep.glob("*/*_dde.ply")}
 
 
 def test_folder_sweep_on_joblib_isolates_a_corrupt_file_and_resumes(folder, tmp_path):
@@ -62,13 +71,8 @@ def test_folder_sweep_on_joblib_isolates_a_corrupt_file_and_resumes(folder, tmp_
 
 def test_joblib_and_the_basic_launcher_give_byte_identical_meshes(folder, tmp_path):
     pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
-    runs = {}
-    for name, extra in (("basic", []), ("joblib", ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"])):
-        sweep = tmp_path / name
-        p = _cli("-m", "dataset=folder", f"dataset.path={folder}", f"hydra.sweep.dir={sweep}", "report_html=false",
-                 *extra, cwd=tmp_path)
-        assert p.returncode == 0, p.stdout + p.stderr
-        runs[name] = {m.parent.name: _sha(m) for m in sweep.glob("*/*_dde.ply")}
+    runs = {name: _sweep_meshes(folder, tmp_path / name, extra)
+            for name, extra in (("basic", []), ("joblib", ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]))}
     assert len(runs["basic"]) == 3 and runs["basic"] == runs["joblib"]
 
 
@@ -94,13 +98,8 @@ def test_ray_launcher_gives_the_same_meshes(folder, tmp_path):
     """Hydra's Ray launcher on a local Ray instance (`make test-ray` installs it)."""
     pytest.importorskip("hydra_plugins.hydra_ray_launcher", reason="hydra-ray-launcher is not installed "
                         "(`make test-ray` or `pip install -e .[ray]`)")
-    runs = {}
-    for name, extra in (("basic", []), ("ray", ["hydra/launcher=ray", "+hydra.launcher.ray.init.num_cpus=2"])):
-        sweep = tmp_path / name
-        p = _cli("-m", "dataset=folder", f"dataset.path={folder}", f"hydra.sweep.dir={sweep}", "report_html=false",
-                 *extra, cwd=tmp_path)
-        assert p.returncode == 0, p.stdout + p.stderr
-        runs[name] = {m.parent.name: _sha(m) for m in sweep.glob("*/*_dde.ply")}
+    runs = {name: _sweep_meshes(folder, tmp_path / name, extra)
+            for name, extra in (("basic", []), ("ray", ["hydra/launcher=ray", "+hydra.launcher.ray.init.num_cpus=2"]))}
     assert len(runs["ray"]) == 3 and runs["basic"] == runs["ray"]
 
 

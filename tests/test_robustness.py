@@ -203,6 +203,20 @@ def test_a_job_killed_mid_run_leaves_no_partial_output_and_is_redone_on_resume(t
     assert f"{4 - len(done)} ok, 0 failed, {len(done)} skipped" in p.stdout
 
 
+def _disc_with_hole(bend: float, centre):
+    """A bent unit disc with a round hole of radius 0.3 at ``centre``: (V, F, the hole's loop)."""
+    from conftest import disc
+    from dde.topology import boundary_loops
+    UV, F = disc(1.0, 0.01)
+    V = np.c_[UV, bend * UV[:, 0] ** 2]
+    F = F[np.linalg.norm(V[F].mean(axis=1)[:, :2] - np.asarray(centre), axis=1) > 0.3]
+    used = np.unique(F)
+    remap = np.full(len(V), -1)
+    remap[used] = np.arange(used.size)
+    V, F = V[used], remap[F]
+    return V, F, [L.vertices for L in boundary_loops(F, len(V))][1]
+
+
 def test_time_budget_reports_the_holes_left(tmp_path):
     from stages.pipeline import run_pipeline
     from conftest import compose
@@ -218,17 +232,7 @@ def test_newton_failure_falls_back_to_sqp(monkeypatch):
     import dde.optimize as opt
     from dde.errors import OptimizationError
     from dde.fill import FillOptions, fill_holes_in_chart
-    from dde.topology import boundary_loops
-    from conftest import disc
-    UV, F = disc(1.0, 0.01)
-    V = np.c_[UV, 0.1 * UV[:, 0] ** 2]
-    keep = np.linalg.norm(V[F].mean(axis=1)[:, :2], axis=1) > 0.3
-    F = F[keep]
-    used = np.unique(F)
-    remap = np.full(len(V), -1)
-    remap[used] = np.arange(used.size)
-    V, F = V[used], remap[F]
-    hole = [L.vertices for L in boundary_loops(F, len(V))][1]
+    V, F, hole = _disc_with_hole(0.1, (0.0, 0.0))
     real = opt._newton
 
     def broken(*a, **k):
@@ -261,17 +265,7 @@ def test_slim_is_the_last_parameterization_of_a_hole_fill(monkeypatch):
     refined by SLIM; with the first three made to fail, SLIM fills the hole."""
     import dde.fill as fill
     from dde.errors import ParameterizationError
-    from dde.topology import boundary_loops
-    from conftest import disc
-    UV, F = disc(1.0, 0.01)
-    V = np.c_[UV, 0.2 * UV[:, 0] ** 2]
-    keep = np.linalg.norm(V[F].mean(axis=1)[:, :2] - [0.2, 0.0], axis=1) > 0.3
-    F = F[keep]
-    used = np.unique(F)
-    remap = np.full(len(V), -1)
-    remap[used] = np.arange(used.size)
-    V, F = V[used], remap[F]
-    hole = [L.vertices for L in boundary_loops(F, len(V))][1]
+    V, F, hole = _disc_with_hole(0.2, (0.2, 0.0))
     real = fill._fill_in_uv
 
     def only_slim(*a, kind, **k):
