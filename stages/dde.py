@@ -61,11 +61,18 @@ def chart_attributes(state: MeshState, chart) -> np.ndarray | None:
     parts = []
     if state.colors is not None:
         parts.append(state.colors[chart.vertices])
-    if state.texture is not None:
-        from .texture import vertex_uv
-        chart.tex_uv, chart.tex_seam = vertex_uv(chart.F, state.texture.uv[chart.faces], chart.vertices.size)
+    if chart_texture(state, chart):
         parts.append(chart.tex_uv)
     return np.hstack(parts) if parts else None
+
+
+def chart_texture(state: MeshState, chart) -> bool:
+    """Set ``chart.tex_uv`` and ``chart.tex_seam`` from the mesh's texture; False without one."""
+    if state.texture is None:
+        return False
+    from .texture import vertex_uv
+    chart.tex_uv, chart.tex_seam = vertex_uv(chart.F, state.texture.uv[chart.faces], chart.vertices.size)
+    return True
 
 
 def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, retry: bool) -> None:

@@ -43,7 +43,7 @@ from dde.skinny import distance_to_polygon
 from dde.geometry import vertex_normals
 from dde.topology import edge_face_counts, face_components
 from .charts import per_hole_charts
-from .dde import chart_attributes, optimizer_options
+from .dde import chart_texture, optimizer_options
 from .merge import new_face_texture
 from .io import write_json, write_png
 from .state import MeshState
@@ -361,7 +361,7 @@ def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, r
         out.update({"chart": chart, "loop": loop, "V": Vc, "UV": UV, "kind": kind})
         if mode == "none":
             return out
-        chart_attributes(state, chart)  # sets chart.tex_uv, chart.tex_seam
+        chart_texture(state, chart)
         att = state.colors[chart.vertices] if state.colors is not None else None
         try:
             out["ext"] = extend_border(Vc, chart.F, loop, UV=UV, uv_kind=kind, distance=dist,
