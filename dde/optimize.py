@@ -163,8 +163,13 @@ def _start(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, d: np.ndarray | N
 
 
 def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergence,
-             candidates, max_backtracks: int = 12, d: np.ndarray | None = None):
+             candidates, max_backtracks: int = 12, d: np.ndarray | None = None,
+             g_ref: float | None = None):
     """The loop shared by SQP and Newton: steps, Armijo backtracking, stopping test.
+
+    The relative-gradient test compares with ``g_ref`` when given (after an SQP warm
+    start: the gradient at the harmonic guess, so that the warm start and Newton stop
+    on one criterion), else with the gradient at ``X``.
 
     ``candidates(X, G, it)`` yields ``(kind, step)`` pairs, ``step`` a ``(k, 3)`` array
     over ``fidx``, to try in turn until the line search accepts one; it is told
@@ -177,6 +182,7 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
     trace, kinds = [E0], []
     floor = _energy_floor(energy)
     E, gnorm, it = E0, g0, 0
+    g_stop = conv.rel_gradient * (g0 if g_ref is None else g_ref)
     reason, converged = "max_iterations", False
     while it < conv.max_iterations:
         gf = G[fidx]
@@ -223,7 +229,7 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
         if E <= floor:
             reason, converged = "energy_zero", True
             break
-        if gnorm <= conv.rel_gradient * g0:
+        if gnorm <= g_stop:
             reason, converged = "rel_gradient", True
             break
         if rel < conv.rel_decrease:
@@ -234,16 +240,19 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
 
 def _sqp(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
          first_norms: str, backend: str, max_backtracks: int = 12, d: np.ndarray | None = None,
-         stats: dict | None = None, reuse_factorization: bool = True, tol: float = 1e-4):
+         stats: dict | None = None, reuse_factorization: bool = True, tol: float = 1e-4,
+         lin: "_ReusedFactorization | None" = None, g_ref: float | None = None):
     """SQP (see the module docstring).  Every iteration solves ``2Q_ff s = -∇F_f`` with
     ``Q`` frozen at the current positions; with ``reuse_factorization`` the solve is by
     conjugate gradients (to ``tol``, relative) preconditioned by the last factorized
-    ``2Q_ff``, which changes little from one iteration to the next."""
+    ``2Q_ff``, which changes little from one iteration to the next.  ``lin`` shares the
+    factorizations with a following Newton run (the SQP warm start)."""
     fidx = np.nonzero(free)[0]
     st = {"factorizations": 0, "cg_iterations": 0} if stats is None else stats
     st.setdefault("factorizations", 0)
     st.setdefault("cg_iterations", 0)
-    lin = _ReusedFactorization(backend, st, enabled=reuse_factorization)
+    if lin is None:
+        lin = _ReusedFactorization(backend, st, enabled=reuse_factorization)
     sqp_matrix = _SQPMatrix(energy, fidx, d)
 
     def candidates(X, G, it):
@@ -260,7 +269,7 @@ def _sqp(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
             step = -gf if d is None else -np.einsum("kc,kc->k", gf, d)[:, None] * d
         yield "sqp", step
 
-    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d)
+    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d, g_ref)
 
 
 def _free_dofs(fidx: np.ndarray) -> np.ndarray:
@@ -397,7 +406,8 @@ class _ReusedFactorization:
 def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
             backend: str, max_backtracks: int = 12, regularization: float = 1e-12,
             max_damping_tries: int = 8, d: np.ndarray | None = None,
-            stats: dict | None = None, reuse_factorization: bool = True, max_cg: int = 20):
+            stats: dict | None = None, reuse_factorization: bool = True, max_cg: int = 20,
+            lin: "_ReusedFactorization | None" = None, g_ref: float | None = None):
     fidx = np.nonzero(free)[0]
     k = fidx.size
     fmap = np.full(X.shape[0], -1, dtype=np.int64)
@@ -416,8 +426,9 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
     st = {"factorizations": 0, "cg_iterations": 0} if stats is None else stats
     st.setdefault("factorizations", 0)
     st.setdefault("cg_iterations", 0)
-    lin = _ReusedFactorization(backend, st, enabled=reuse_factorization, max_cg=max_cg)
-    gref = {"g0": None}
+    if lin is None:
+        lin = _ReusedFactorization(backend, st, enabled=reuse_factorization, max_cg=max_cg)
+    gref = {"g0": g_ref}
 
     def expand(step):  # a step in the free variables as (k, 3) displacements
         return step.reshape(-1, 3) if d is None else step[:, None] * d
@@ -471,7 +482,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
             mu *= 10.0
         state["mu"] = mu
 
-    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d)
+    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d, g_ref)
 
 
 class _SQPMatrix:
@@ -734,18 +745,23 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
         raise OptimizationError("a free vertex has no normal (degenerate initial surface)")
     warm = None
     stats = {"factorizations": 0, "cg_iterations": 0}
+    # with an SQP warm start, Newton's first systems are solved by CG preconditioned with
+    # the warm start's factorization of 2Q_ff (the paper's approximation of ∇²F), and
+    # both stop on the gradient relative to the harmonic guess
+    lin, g_ref = None, None
     if method != "sqp" and warm_start_sqp_iterations > 0:
         wc = Convergence(rel_decrease=convergence.rel_decrease, rel_gradient=convergence.rel_gradient,
                          max_iterations=int(warm_start_sqp_iterations))
+        lin = _ReusedFactorization(backend, stats, enabled=reuse_factorization)
         warm = _sqp(energy, X, free, wc, sqp_first_norms, backend, d=d, stats=stats,
-                    reuse_factorization=reuse_factorization)
-        X = warm[0]
+                    reuse_factorization=reuse_factorization, lin=lin)
+        X, g_ref = warm[0], warm[5]
     if method == "sqp":
         out = _sqp(energy, X, free, convergence, sqp_first_norms, backend, d=d, stats=stats,
                    reuse_factorization=reuse_factorization)
     elif method == "newton":
         out = _newton(energy, X, free, convergence, backend, d=d, stats=stats,
-                      reuse_factorization=reuse_factorization)
+                      reuse_factorization=reuse_factorization, lin=lin, g_ref=g_ref)
     else:
         if bfgs_preconditioner == "sqp":
             out = _lbfgs(energy, X, free, convergence, backend, d=d, stats=stats)

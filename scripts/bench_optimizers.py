@@ -278,6 +278,13 @@ class LocalSystem:
 RUN = {"dof": "normal", "backend": "cholespy"}
 
 
+def pipeline_warm_start(method: str) -> int:
+    """``warm_start_sqp_iterations`` of ``configs/optimize/<method>.yaml``: the method runs
+    as the pipeline runs it (Newton starts with SQP iterations, counted in its total)."""
+    from omegaconf import OmegaConf
+    return int(OmegaConf.load(ROOT / "configs" / "optimize" / f"{method}.yaml").get("warm_start_sqp_iterations", 0))
+
+
 def local_system(case: Case, UV: np.ndarray, *, area_scale: float | None = None,
                  weighting: str = "paper") -> LocalSystem:
     from dde.fill import FillOptions, HoleFill, fill_holes_in_chart
@@ -345,6 +352,7 @@ def run_methods(sysm: LocalSystem, weighting: str, repeat: int, methods=METHODS 
     out = {}
     for name in methods:
         m, extra = VARIANTS.get(name, (name, {}))
+        extra = {"warm_start_sqp_iterations": pipeline_warm_start(m), **extra}
         conv = Convergence(rel_decrease=REL_DECREASE, rel_gradient=REL_GRADIENT, max_iterations=CAPS[m])
         runs = []
         for _ in range(repeat):  # a run longer than LONG_RUN seconds is not repeated
@@ -473,7 +481,11 @@ def markdown(recs: list[dict], tg: list[dict], meta: dict) -> str:
              "Convergence test shared by the three methods: relative gradient "
              f"{REL_GRADIENT:g} (|grad F_f| / its value at the harmonic guess), relative decrease "
              f"{REL_DECREASE:g} (off: the line search measures decreases exactly), caps newton {CAPS['newton']}, bfgs {CAPS['bfgs']}, sqp {CAPS['sqp']}. "
-             "The bracket after the iteration count is the relative gradient reached.", "",
+             "The bracket after the iteration count is the relative gradient reached.  "
+             "Each method runs with its pipeline config (`configs/optimize/<method>.yaml`): warm start "
+             + ", ".join(f"{m} {pipeline_warm_start(m)}" for m in METHODS) +
+             " SQP iterations, counted in the method's iterations and time (Newton's first systems are "
+             "then solved by CG preconditioned with the SQP factorization).", "",
              "The floor is the time of one `dde.linalg.factorize` (backend " + f"`{meta.get('backend', RUN['backend'])}`"
              + ") of the Newton Hessian of the free variables at the harmonic guess: " +
              ("one displacement along the normal per free vertex (k x k, `dof=normal`, the pipeline's default)"
