@@ -298,3 +298,25 @@ def test_preconditioned_lbfgs_needs_far_fewer_iterations_than_scipys(case):
     assert pre.iterations * 5 <= raw.iterations  # measured 16 vs 300+
     assert pre.energy_final == pytest.approx(newton.energy_final, rel=1e-9)
     assert np.abs(pre.X - newton.X).max() <= 1e-6 * diag
+
+
+def test_sqp_warm_start_shares_its_factorization_with_newton(case):
+    """Newton after 2 SQP iterations (the pipeline's default) reaches the same minimum as
+    Newton from the harmonic guess; the SQP steps are counted, the stopping test is
+    relative to the harmonic guess's gradient, and Newton's systems are solved by CG
+    preconditioned with the SQP factorization (no second factorization here)."""
+    V, _, fills, diag = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    conv = Convergence(rel_decrease=0.0, rel_gradient=1e-9, max_iterations=50)
+    kw = dict(method="newton", convergence=conv, dof="normal", backend="superlu")
+    cold = minimize_mes(X0, UV, F, free, **kw)
+    warm = minimize_mes(X0, UV, F, free, warm_start_sqp_iterations=2, **kw)
+    assert cold.converged and warm.converged and warm.stop_reason == "rel_gradient"
+    assert warm.step_kinds[:2] == ["sqp", "sqp"] and set(warm.step_kinds[2:]) == {"exact"}
+    assert warm.iterations == len(warm.step_kinds) == len(warm.energy_trace) - 1
+    assert warm.gradient_initial == pytest.approx(cold.gradient_initial, rel=1e-12)
+    assert warm.gradient_final <= 1e-9 * warm.gradient_initial
+    assert warm.factorizations == 1 and warm.cg_iterations > 0
+    assert warm.energy_final == pytest.approx(cold.energy_final, rel=1e-10)
+    assert np.abs(warm.X - cold.X).max() <= 1e-7 * diag
+    assert np.all(np.diff(warm.energy_trace) <= 0)
