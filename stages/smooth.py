@@ -28,7 +28,10 @@ neighbours' current positions), so the zone shows no seam where patches meet.  E
 patch is parameterized by the input's own texture coordinates when it has them
 without a seam (``parameterization: auto``), else by LSCM of the input, recomputed
 ``reparameterize`` times on the smoothed result (LSCM of a noisy patch carries the
-noise; the texture's own coordinates are never changed).
+noise; the texture's own coordinates are never changed).  With ``patching: joint``,
+``parameterization: unfold`` builds no atlas: every edge's §2.3 energy is taken on the
+isometric unfolding of its own two triangles (of the input, then of the smoothed zone
+when re-parameterized), so no seam layout can change the result.
 
 Connectivity, colours and texture coordinates are untouched.  The report has, for the
 zone: the conformal distortion of the result with respect to the kept
@@ -371,17 +374,27 @@ def _run_joint(state: MeshState, s, opts, V0, free, w, D, info, t0) -> MeshState
         used, inv = np.unique(F[faces].reshape(-1), return_inverse=True)
         Fz = inv.reshape(-1, 3)
         Xz = V0[used]
-        at = build_atlas(Xz, Fz, target_chart_faces=int(s.get("atlas_chart_faces", 20000)))
-        cuv, labels, kinds = _zone_uv(state, faces, Fz, Xz, at, str(s.parameterization))
+        choice = str(s.parameterization)
+        if choice not in ("auto", "lscm", "texture", "unfold"):
+            raise ConfigError(f"smooth.parameterization must be auto, lscm, texture or unfold, got {choice!r}")
+        if choice == "unfold":  # no charts: every edge on the unfolding of its two triangles
+            from dde.geometry import flatten_triangles
+            at, labels, kinds = None, np.arange(Fz.shape[0]), ["unfolded"]
+            cuv = flatten_triangles(Xz, Fz)
+        else:
+            at = build_atlas(Xz, Fz, target_chart_faces=int(s.get("atlas_chart_faces", 20000)))
+            cuv, labels, kinds = _zone_uv(state, faces, Fz, Xz, at, choice)
         fz = free[used]
         cuv_input = cuv.copy()  # the input's parameterization: the metrics are against it
         reps = int(s.reparameterize) if "texture" not in kinds else 0
-        for rnd in range(1 + reps):  # LSCM of the charts refreshed on the smoothed zone
-            en, nseam = atlas_energy(Xz, Fz, labels, cuv, weighting=opts.weighting, free=fz)
+        Xp = Xz  # the positions the parameterization (and the seams' unfolding) comes from
+        for rnd in range(1 + reps):  # the parameterization refreshed on the smoothed zone
+            en, nseam = atlas_energy(Xp, Fz, labels, cuv, weighting=opts.weighting, free=fz)
             r = smooth_patch(Xz, Fz, None, fz, w[used], opts, directions=D[used], energy=en)
             if rnd < reps:
+                Xp = r.X
                 from dde.parameterize import lscm
-                for ch in at.charts:  # one iteration per chart: its LSCM on the smoothed positions
+                for ch in (at.charts if at is not None else ()):  # one iteration per chart: its LSCM on the smoothed positions
                     if ch.UV is None or kinds and ch.method == "slim":
                         continue
                     try:
@@ -394,7 +407,8 @@ def _run_joint(state: MeshState, s, opts, V0, free, w, D, info, t0) -> MeshState
         Fc = np.arange(3 * Fz.shape[0]).reshape(-1, 3)
         d_in = conformal_distortion(V0[used][Fz].reshape(-1, 3), zuv, Fc)
         d_out = conformal_distortion(X[used][Fz].reshape(-1, 3), zuv, Fc)
-        rep.update({"charts": len(at.charts), "seam_edges": nseam, "atlas_seconds": at.seconds,
+        rep.update({"charts": len(at.charts) if at is not None else 0, "seam_edges": nseam,
+                    "atlas_seconds": at.seconds if at is not None else 0.0,
                     "parameterization": sorted(set(kinds)),
                     "optimizer_iterations": r.optimizer.iterations if r.optimizer else 0,
                     "optimizer": r.optimizer.summary() if r.optimizer else None,
@@ -444,7 +458,8 @@ def _patch_uv(state: MeshState, faces: np.ndarray, Fl: np.ndarray, verts: np.nda
     """The patch's parameterization: the input's texture coordinates (``texture``, or
     ``auto`` when the patch has them without a seam), else LSCM of the input."""
     if choice not in ("auto", "lscm", "texture"):
-        raise ConfigError(f"smooth.parameterization must be auto, lscm or texture, got {choice!r}")
+        raise ConfigError(f"smooth.parameterization must be auto, lscm or texture with patching "
+                          f"split or atlas (unfold needs patching=joint), got {choice!r}")
     if choice != "lscm" and state.texture is not None:
         from dde.parameterize import signed_areas
         from .texture import vertex_uv

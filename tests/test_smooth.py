@@ -110,22 +110,47 @@ def test_closed_surface_is_smoothed_in_patches_without_a_seam():
     assert per_band.max() <= 2.0 * np.sqrt(np.mean(err ** 2))
 
 
-def test_seam_independence_two_chart_layouts_give_the_same_surface():
-    """The same zone smoothed with two atlases (charts of 800 and 3000 faces): the MES
-    energy is continuous across seams, so the surfaces agree to 0.1 % of the diagonal
-    (measured 0.056 % at most, 0.009 % RMS); patches solved in turn differ by 0.3 %."""
+def _sphere_noisy():
     import open3d as o3d
     m = o3d.geometry.TriangleMesh.create_icosahedron(radius=1.0).subdivide_loop(4)
     Vc = np.asarray(m.vertices)
     Vc = Vc / np.linalg.norm(Vc, axis=1, keepdims=True)
     F = np.asarray(m.triangles).astype(np.int64)
-    Vn = _noisy(Vc, F, 0.25)
-    a, ra = _smooth_arrays(Vn, F, ["smooth.atlas_chart_faces=800", "smooth.attachment=0.1"])
-    b, rb = _smooth_arrays(Vn, F, ["smooth.atlas_chart_faces=3000", "smooth.attachment=0.1"])
+    return Vc, F, _noisy(Vc, F, 0.25)
+
+
+def test_seam_independence_two_chart_layouts_give_the_same_surface():
+    """The same zone smoothed with two atlases (charts of 800 and 3000 faces): the MES
+    energy is continuous across seams, so the surfaces agree to 0.05 % of the diagonal
+    (issue 7's bound; measured 0.038 % at most); patches solved in turn differ by 0.3 %."""
+    Vc, F, Vn = _sphere_noisy()
+    kw = ["smooth.attachment=0.1", "smooth.parameterization=lscm"]
+    a, ra = _smooth_arrays(Vn, F, ["smooth.atlas_chart_faces=800"] + kw)
+    b, rb = _smooth_arrays(Vn, F, ["smooth.atlas_chart_faces=3000"] + kw)
     assert ra["smoothing"]["charts"] != rb["smoothing"]["charts"]
+    assert ra["smoothing"]["seam_edges"] > 0 and rb["smoothing"]["seam_edges"] > 0
     diag = np.linalg.norm(np.ptp(Vc, axis=0))
-    assert np.abs(a.V - b.V).max() <= 1e-3 * diag
-    assert np.sqrt(np.mean(np.sum((a.V - b.V) ** 2, axis=1))) <= 2e-4 * diag
+    assert np.abs(a.V - b.V).max() <= 5e-4 * diag
+    assert np.sqrt(np.mean(np.sum((a.V - b.V) ** 2, axis=1))) <= 1e-4 * diag
+
+
+def test_unfolded_parameterization_has_no_seams_to_depend_on():
+    """``parameterization=unfold``: every edge's energy is taken on the isometric
+    unfolding of its own two input triangles, so no atlas is built and the chart size
+    cannot change the result (equal to round-off); it smooths as much as the charts."""
+    Vc, F, Vn = _sphere_noisy()
+    kw = ["smooth.attachment=0.1", "smooth.parameterization=unfold"]
+    a, ra = _smooth_arrays(Vn, F, ["smooth.atlas_chart_faces=800"] + kw)
+    b, _ = _smooth_arrays(Vn, F, ["smooth.atlas_chart_faces=3000"] + kw)
+    s = ra["smoothing"]
+    assert s["charts"] == 0 and s["parameterization"] == ["unfolded"]
+    diag = np.linalg.norm(np.ptp(Vc, axis=0))
+    assert np.abs(a.V - b.V).max() <= 1e-12 * diag
+    err = lambda X: np.sqrt(np.mean((np.linalg.norm(X, axis=1) - 1) ** 2))
+    assert err(Vn) / err(a.V) >= 4.0  # measured 4.21 (LSCM charts: 4.22)
+    # the distortion is measured against the input's own triangles: 1 before smoothing
+    assert s["conformal_distortion_input"]["mean"] == pytest.approx(1.0, abs=1e-6)
+    assert s["conformal_distortion_output"]["mean"] < 1.2
 
 
 def test_attachment_gradient_and_hessian_match_finite_differences():
