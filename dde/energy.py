@@ -143,6 +143,29 @@ class MESEnergy:
         return cls(stencils=ijkl, alpha=alpha, beta=beta, weight=w / (6.0 * delta), n_vertices=n)
 
     # -- evaluation -----------------------------------------------------------------
+    def _maps(self):
+        """The linear maps ``x -> a`` and ``x -> b`` as sparse ``(E, n)`` matrices (rows
+        ``α_e``, ``β_e`` on the stencil), and their transposes for the gradient's
+        scatter; built on first use (after any change of ``stencils``) and kept."""
+        m = self.__dict__.get("_maps_cache")
+        if m is None or m[4] is not self.stencils:
+            E = self.stencils.shape[0]
+            # four entries per row (distinct stencil vertices): CSR arrays directly
+            indptr = np.arange(0, 4 * E + 1, 4, dtype=np.int64)
+            cols = self.stencils.reshape(-1).astype(np.int64)
+            shape = (E, self.n_vertices)
+            Ma = sp.csr_matrix((self.alpha.reshape(-1), cols, indptr), shape=shape)
+            Mb = sp.csr_matrix((self.beta.reshape(-1), cols, indptr), shape=shape)
+            m = (Ma, Mb, Ma.T, Mb.T, self.stencils)  # transposes: CSC views, no copy
+            self.__dict__["_maps_cache"] = m
+        return m[0], m[1]
+
+    def _scatter(self, ga: np.ndarray, gb: np.ndarray) -> np.ndarray:
+        """``Σ_e α_ep ga_e + β_ep gb_e`` onto the stencil vertices, ``(n, 3)``."""
+        self._maps()
+        m = self.__dict__["_maps_cache"]
+        return m[2] @ ga + m[3] @ gb
+
     def _ab(self, X: np.ndarray):
         """``a_e``, ``b_e`` and their norms at ``X``.  The last evaluation is kept (with
         a copy of ``X``, compared exactly), since an optimizer asks for the value, the
@@ -150,9 +173,9 @@ class MESEnergy:
         c = self.__dict__.get("_last")
         if c is not None and c[0].shape == X.shape and np.array_equal(c[0], X):
             return c[1]
-        P = X[self.stencils]  # (E, 4, 3)
-        a = np.einsum("ep,epc->ec", self.alpha, P)
-        b = np.einsum("ep,epc->ec", self.beta, P)
+        Ma, Mb = self._maps()
+        a = Ma @ X
+        b = Mb @ X
         na = np.maximum(np.sqrt(np.einsum("ec,ec->e", a, a)), _TINY)
         nb = np.maximum(np.sqrt(np.einsum("ec,ec->e", b, b)), _TINY)
         out = (a, b, na, nb)
@@ -179,9 +202,9 @@ class MESEnergy:
         ``ΔF = Σ ω (δd)·(2d + δd)`` with ``d = â - b̂``, accurate relative to ΔF.
         """
         a, b, na, nb = self._ab(X)
-        Q = S[self.stencils]
-        da = np.einsum("ep,epc->ec", self.alpha, Q)
-        db = np.einsum("ep,epc->ec", self.beta, Q)
+        Ma, Mb = self._maps()
+        da = Ma @ S
+        db = Mb @ S
 
         def dunit(x, nx, dx):
             x2 = x + dx
@@ -203,13 +226,7 @@ class MESEnergy:
         gb = 2.0 * (-diff - bh * np.einsum("ec,ec->e", bh, -diff)[:, None]) / nb[:, None]
         ga *= self.weight[:, None]
         gb *= self.weight[:, None]
-        contrib = self.alpha[:, :, None] * ga[:, None, :] + self.beta[:, :, None] * gb[:, None, :]
-        out = np.zeros((self.n_vertices, 3))
-        idx = self.stencils.reshape(-1)
-        c = contrib.reshape(-1, 3)
-        for k in range(3):  # three coordinates, not a loop over mesh elements
-            out[:, k] = np.bincount(idx, weights=c[:, k], minlength=self.n_vertices)
-        return out
+        return self._scatter(ga, gb)
 
     def attachment_diagonal(self, fidx: np.ndarray, d: np.ndarray | None) -> np.ndarray | None:
         """Extra diagonal Hessian of the free variables (none for the plain energy; see
@@ -259,8 +276,9 @@ class MESEnergy:
         ``α_p β_q D_p·D_q`` and ``β_p β_q D_p·D_q``, each ``(E, 4, 4)``."""
         G = np.einsum("epc,eqc->epq", D, D)
         al, be = self.alpha, self.beta
-        return {"D": D, "GAA": al[:, :, None] * al[:, None, :] * G,
-                "GAB": al[:, :, None] * be[:, None, :] * G,
+        GAB = al[:, :, None] * be[:, None, :] * G
+        return {"D": D, "GAA": al[:, :, None] * al[:, None, :] * G, "GAB": GAB,
+                "GABs": GAB + np.swapaxes(GAB, 1, 2),
                 "GBB": be[:, :, None] * be[:, None, :] * G}
 
     def reduced_hessian_blocks(self, X: np.ndarray, D: np.ndarray,
@@ -284,20 +302,25 @@ class MESEnergy:
         a, b, na, nb = self._ab(X)
         ah = a / na[:, None]
         bh = b / nb[:, None]
-        c = np.einsum("ec,ec->e", ah, bh)[:, None, None]
+        c = np.einsum("ec,ec->e", ah, bh)
         u = np.einsum("epc,ec->ep", S["D"], ah)
         v = np.einsum("epc,ec->ep", S["D"], bh)
         al, be = self.alpha, self.beta
-        au, av, bu, bv = al * u, al * v, be * u, be * v
-
-        def o(x, y):
-            return x[:, :, None] * y[:, None, :]
-        t = o(av, au)
-        Raa = (2.0 / na**2)[:, None, None] * (t + np.swapaxes(t, 1, 2) + c * (S["GAA"] - 3.0 * o(au, au)))
-        t = o(bu, bv)
-        Rbb = (2.0 / nb**2)[:, None, None] * (t + np.swapaxes(t, 1, 2) + c * (S["GBB"] - 3.0 * o(bv, bv)))
-        Rab = (-2.0 / (na * nb))[:, None, None] * (S["GAB"] - o(au, bu) - o(av, bv) + c * o(au, bv))
-        return self.weight[:, None, None] * (Raa + Rbb + Rab + np.swapaxes(Rab, 1, 2))
+        # every outer-product term at once: R = Pᵀ C P with the rows of P the four vectors
+        # A·â, A·b̂, B·â, B·b̂ (each over the stencil) and C their coefficients
+        P = np.stack([al * u, al * v, be * u, be * v], axis=1)  # (E, 4 vectors, 4 vertices)
+        ka, kb, kab = 2.0 / na**2, 2.0 / nb**2, -2.0 / (na * nb)
+        C = np.zeros((c.size, 4, 4))
+        C[:, 0, 1] = C[:, 1, 0] = ka
+        C[:, 0, 0] = -3.0 * c * ka
+        C[:, 2, 3] = C[:, 3, 2] = kb
+        C[:, 3, 3] = -3.0 * c * kb
+        C[:, 0, 2] = C[:, 2, 0] = C[:, 1, 3] = C[:, 3, 1] = -kab
+        C[:, 0, 3] = C[:, 3, 0] = kab * c
+        R = np.matmul(np.swapaxes(P, 1, 2), np.matmul(C, P))
+        R += ((c * ka)[:, None, None] * S["GAA"] + (c * kb)[:, None, None] * S["GBB"]
+              + kab[:, None, None] * S["GABs"])
+        return self.weight[:, None, None] * R
 
     def hessian(self, X: np.ndarray, blocks: np.ndarray | None = None) -> sp.csr_matrix:
         """Exact sparse Hessian, ``(3n, 3n)``, variables ordered ``3*v + c``."""
