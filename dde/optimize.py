@@ -326,6 +326,17 @@ class _FreeHessian:
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
 
 
+def _free_hessian(energy: MESEnergy, fmap: np.ndarray, k: int, reduced: bool) -> _FreeHessian:
+    """The :class:`_FreeHessian` pattern of ``energy``'s stencils for these free variables,
+    computed once per energy: an SQP warm start and the Newton run that follows (both
+    k x k along the normals) share it."""
+    cache = energy.__dict__.setdefault("_free_hessians", {})
+    key = (reduced, k, fmap.tobytes())
+    if key not in cache:
+        cache[key] = _FreeHessian(energy.stencils, fmap, k, reduced)
+    return cache[key]
+
+
 def _pcg(H: sp.csr_matrix, shift: float, b: np.ndarray, precond, tol: float, maxit: int):
     """Preconditioned conjugate gradients on ``(H + shift·I) x = b`` from ``x = 0``.
 
@@ -416,7 +427,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
         fi = fmap[energy.stencils]
         Dst = np.where((fi >= 0)[:, :, None], d[np.maximum(fi, 0)], 0.0)
         setup = energy.reduced_setup(Dst)
-    assemble = _FreeHessian(energy.stencils, fmap, k, reduced=d is not None)
+    assemble = _free_hessian(energy, fmap, k, reduced=d is not None)
     extra = energy.attachment_diagonal(fidx, d)
     # mu: LM damping of the projected model, relative to mean|diag H|;
     # exact_ok: the last exact step was accepted without backtracking (or a projected
@@ -495,7 +506,7 @@ class _SQPMatrix:
         fmap = np.full(energy.n_vertices, -1, dtype=np.int64)
         fmap[fidx] = np.arange(fidx.size)
         self.energy = energy
-        self.assemble = _FreeHessian(energy.stencils, fmap, fidx.size, reduced=True)
+        self.assemble = _free_hessian(energy, fmap, fidx.size, reduced=True)
         # per vertex: with xyz the k x k matrix is shared by the three coordinates
         ex = energy.attachment_diagonal(fidx, d)
         self.extra = None if ex is None else (ex[::3] if d is None else ex)
