@@ -682,11 +682,26 @@ def chart_parameterization(V: np.ndarray, F: np.ndarray, loop: np.ndarray,
 
 
 def _inside_domain(Q: np.ndarray, UV: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Mask of the points inside one of the faces ``F`` in parameter space."""
+    """Mask of the points inside one of the faces ``F`` in parameter space.
+
+    A point inside a face lies within the face's largest centroid-to-vertex distance
+    of its centroid, so only the points within the largest such radius ``R`` (uv units)
+    of some centroid are located; the others (the band's points beyond the old
+    border, most of an extension) are outside without the search of every face that
+    :func:`~dde.skinny.locate_points` does for a point no nearby face contains.
+    """
+    from scipy.spatial import cKDTree
+
     inside = np.zeros(Q.shape[0], dtype=bool)
     if Q.shape[0] and F.shape[0]:
-        _, lam = locate_points(Q, UV, F)
-        inside = lam.min(axis=1) > -1e-9
+        q = UV[F]
+        c = q.mean(axis=1)
+        R = float(np.sqrt(np.max(np.sum((q - c[:, None]) ** 2, axis=2)))) * (1.0 + 1e-6)
+        d, _ = cKDTree(c).query(Q)
+        near = np.nonzero(d <= R)[0]
+        if near.size:
+            _, lam = locate_points(Q[near], UV, F)
+            inside[near] = lam.min(axis=1) > -1e-9
     return inside
 
 

@@ -244,6 +244,25 @@ def test_polygon_outside_extends_and_colours_extend_smoothly():
     assert np.abs(X[:, 2] - _height(X[:, 0], X[:, 1]))[dist < 0.05].mean() < 2e-3
 
 
+def test_inside_domain_agrees_with_locating_every_point():
+    """The centroid-radius prefilter of _inside_domain changes nothing: the mask is the
+    one of locating every point (a disc with a hole, points inside, in the hole, just
+    outside the border and far away)."""
+    from dde.extrapolate import _inside_domain
+    from dde.skinny import locate_points
+    UV, F = _disc()
+    keep = np.linalg.norm(UV[F].mean(axis=1), axis=1) > 0.2  # a hole in the middle
+    F = F[keep]
+    rng = np.random.default_rng(3)
+    Q = np.vstack([rng.uniform(-1.2, 1.2, (3000, 2)), 0.701 * UV[_border(_disc()[1], len(UV))][:40],
+                   rng.uniform(5.0, 6.0, (50, 2))])
+    _, lam = locate_points(Q, UV, F)
+    brute = lam.min(axis=1) > -1e-9
+    got = _inside_domain(Q, UV, F)
+    assert np.array_equal(got, brute)
+    assert 0 < got.sum() < Q.shape[0]
+
+
 def test_a_polygon_that_crosses_itself_is_refused():
     from dde.errors import ConfigError
     UV, F = _disc()
