@@ -208,7 +208,17 @@ def export_chart(out_dir: Path, bid: int, chart, UV: np.ndarray, loop: np.ndarra
     return {"json": str(js), "png": str(png)}
 
 
-def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
+def run(state: MeshState, cfg, *, out_dir: Path | None = None, given_polygon=None,
+        prepared: dict | None = None) -> MeshState:
+    """Extend or move the selected borders (see the module docstring).
+
+    ``given_polygon``: in polygon mode, ``(uv, border id or None, chart rings or None)`` to use
+    instead of reading ``polygon_file`` (what :func:`load_polygon` returns; the border
+    editor, :mod:`stages.edit`, passes the polygon it holds).  ``prepared``: border id ->
+    the chart and parameterization :func:`prepare_border` computed for it, reused
+    instead of cutting and parameterizing the chart again (the same arrays, so the same
+    result).  ``state`` is updated in place and returned.
+    """
     e = cfg.get("extrapolate")
     mode = "none" if e is None else str(e.mode)
     if mode not in MODES:
@@ -221,7 +231,8 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
     ids = select_borders(state, e.borders)
     polygon, poly_border, poly_rings = None, None, None
     if mode == "polygon":
-        polygon, poly_border, poly_rings = load_polygon(e.polygon_file)
+        polygon, poly_border, poly_rings = (given_polygon if given_polygon is not None
+                                                 else load_polygon(e.polygon_file))
         if poly_border is not None:
             if e.borders != "longest" and not (len(ids) == 1 and ids[0] == poly_border):
                 raise ConfigError(f"the polygon file names border {poly_border}, extrapolate.borders "
@@ -246,7 +257,8 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
         L = state.loops[bid]
         rec = {"id": bid, "edges": L.edges, "perimeter": L.perimeter, "extended": False}
         rep["borders"].append(rec)
-        got = _extend_one(state, bid, e, mode, dist, polygon, opts, poly_rings if mode == "polygon" else None)
+        got = _extend_one(state, bid, e, mode, dist, polygon, opts, poly_rings if mode == "polygon" else None,
+                          (prepared or {}).get(bid))
         rec["attempts"] = got["attempts"]
         if "chart" in got:
             chart, loop, Vc, UV, kind = got["chart"], got["loop"], got["V"], got["UV"], got["kind"]
@@ -335,32 +347,47 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
     return state
 
 
-def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, rings=None) -> dict:
+def prepare_border(state: MeshState, bid: int, w: int, opts: ExtendOptions) -> tuple[dict | None, str]:
+    """The ring chart of ``w`` face rings (a count of edges) around border ``bid`` and its
+    parameterization (:func:`dde.extrapolate.chart_parameterization`): ``({"chart",
+    "loop", "V", "UV", "kind"}, "ok")``, or ``(None, reason)``.  Needs
+    ``state.face_component`` (set by :func:`run`, or by the caller)."""
+    charts, fails = per_hole_charts(state, [bid], [w], 0)
+    if not charts:
+        return None, f"no chart: {fails.get(bid, 'no valid chart')}"
+    chart = charts[0]
+    loop = chart.hole_loops[0]
+    Vc = state.V[chart.vertices]
+    try:
+        UV, kind, side = chart_parameterization(Vc, chart.F, loop, rings=opts.local_rings, side=opts.side)
+    except DDEError as exc:
+        return None, f"{type(exc).__name__}: {exc.message}"
+    return {"chart": chart, "loop": loop, "V": Vc, "UV": UV, "kind": kind}, "ok"
+
+
+def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, rings=None,
+                prepared: dict | None = None) -> dict:
     """Chart, parameterize and extend one border, trying the chart widths in turn: a
     ring too narrow puts the caps of :func:`dde.extrapolate.capped_lscm` next to the
     border, one too wide can overlap itself.  Returns the last chart tried and the
-    extension (``None`` on failure), with every attempt's reason."""
+    extension (``None`` on failure), with every attempt's reason.  A ``prepared`` chart
+    (:func:`prepare_border`) is used as it is, without trying widths."""
     attempts: list = []
     out: dict = {"attempts": attempts}
     widths = chart_widths(e)
     if mode == "polygon":  # the polygon is drawn in one chart's parameter space: that chart only
         widths = [int(rings or e.chart_rings)]
+    if prepared is not None:
+        widths = [int(prepared["chart"].ring_width)]
     for w in widths:  # a handful of widths
-        charts, fails = per_hole_charts(state, [bid], [w], 0)
-        if not charts:
-            attempts.append({"chart_rings": w, "reason": f"no chart: {fails.get(bid, 'no valid chart')}"})
+        got, reason = (prepared, "ok") if prepared is not None else prepare_border(state, bid, w, opts)
+        if got is None:
+            attempts.append({"chart_rings": w, "reason": reason})
             continue
-        chart = charts[0]
-        loop = chart.hole_loops[0]
-        Vc = state.V[chart.vertices]
-        try:
-            UV, kind, side = chart_parameterization(Vc, chart.F, loop, rings=opts.local_rings, side=opts.side)
-        except DDEError as exc:
-            attempts.append({"chart_rings": w, "reason": f"{type(exc).__name__}: {exc.message}"})
-            continue
-        out.update({"chart": chart, "loop": loop, "V": Vc, "UV": UV, "kind": kind})
+        out.update(got)
         if mode == "none":
             return out
+        chart, loop, Vc, UV, kind = got["chart"], got["loop"], got["V"], got["UV"], got["kind"]
         chart_texture(state, chart)
         att = state.colors[chart.vertices] if state.colors is not None else None
         try:
