@@ -26,8 +26,11 @@ step 6 (skinny triangles) then refines the band as it does a hole.
   outside it (or within a margin of it) are cropped; the band between what is kept
   and the polygon is triangulated; new vertices that fall inside the old surface's
   parameter domain are placed on the old surface (barycentric interpolation) and
-  stay fixed, so a crop follows the scan exactly; the others are extrapolated and
-  optimized.
+  stay fixed, so a crop follows the scan exactly (and so do the new border's points
+  within the crop margin outside the old border, on the plane of the nearest face: a polygon
+  drawn along the old border, as an edit that extends and crops back gives, would
+  otherwise leave free points a hair from fixed ones, and slivers); the others are
+  extrapolated and optimized.
 
 Arrays in, arrays out; the caller (``stages/extrapolate.py``) cuts the chart around
 the border and merges the result.
@@ -412,8 +415,13 @@ def extend_border(V: np.ndarray, F: np.ndarray, loop: np.ndarray, *, UV: np.ndar
                                 min_angle_deg=options.min_angle_deg,
                                 max_new_vertices=options.max_new_vertices)
         # new points inside the old surface's parameter domain lie on it (a crop) and stay fixed
-        # (in any chart face, cropped ones included: the crop follows the old surface)
+        # (in any chart face, cropped ones included: the crop follows the old surface); so do
+        # the new border's points within the margin outside the old border, on the continuation
+        # of the nearest face (left free where a polygon runs along the old border, they end in
+        # slivers)
         on_old = _inside_domain(band.points, UV, F)
+        m = band.n_outline
+        on_old[:m] |= distance_to_polygon(band.points[:m], P) < margin
         X0 = np.zeros((band.points.shape[0], 3))
         if on_old.any():
             X0[on_old] = interpolate_points(band.points[on_old], UV, V, F)

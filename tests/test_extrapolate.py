@@ -263,6 +263,26 @@ def test_inside_domain_agrees_with_locating_every_point():
     assert 0 < got.sum() < Q.shape[0]
 
 
+def test_a_polygon_along_the_old_border_gives_no_slivers():
+    """An edit that extends and crops back draws a polygon that weaves a hair in and out
+    of the old border: its points just outside are put on the old surface's continuation,
+    not left free beside fixed ones (which gave 0.2° triangles on the face scan)."""
+    UV, F = _disc()
+    V = np.c_[UV, _height(UV[:, 0], UV[:, 1])]
+    loop = _border(F, len(V))
+    UVc, _, _ = chart_parameterization(V, F, loop)
+    P = UVc[loop]
+    c = P.mean(axis=0)
+    h = np.median(np.linalg.norm(P - np.roll(P, -1, axis=0), axis=1))
+    r = np.linalg.norm(P - c, axis=1)
+    wobble = 0.02 * h * np.where(np.arange(len(P)) % 2 == 0, 1.0, -1.0)  # in, out, in, out...
+    poly = c + (P - c) * ((r + wobble) / r)[:, None]
+    ext = extend_border(V, F, loop, UV=UVc, polygon_uv=poly)
+    assert ext.info["min_new_angle_deg"] > 5.0
+    X = ext.points  # every new point lies on (or within the margin of) the old surface
+    assert np.abs(X[:, 2] - _height(X[:, 0], X[:, 1])).max() < 5e-3
+
+
 def test_a_polygon_that_crosses_itself_is_refused():
     from dde.errors import ConfigError
     UV, F = _disc()
