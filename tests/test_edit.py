@@ -158,6 +158,18 @@ def test_offset_all_moves_the_border_by_the_distance(served):
     assert code == 422 and "non-zero" in bad["error"]
 
 
+def test_extend_then_crop_back_on_a_real_scan():
+    """The way a user tries it: the face scan's border moved out, then back in past where it
+    was; both accepted, the second a crop with no new triangle thinner than the guard."""
+    s = _session(shared("face_scan.off"))
+    out = s.offset(2.0)
+    assert out.info["new_vertices"] > 0 and out.info["removed_faces"] == 0
+    back = s.offset(-3.0)
+    assert back.info["removed_faces"] > 0
+    ext = next(x for b, _, x in back.state.extensions if b == s.border)
+    assert ext.info["min_new_angle_deg"] >= s.opts.min_new_angle_deg
+
+
 def test_refused_borders_keep_the_last_good_state(disc_scan, tmp_path):
     from stages.edit_server import EditServer
     s = _session(disc_scan, ["extrapolate.chart_rings=20", "extrapolate.max_chart_rings=20"])  # the whole disc
