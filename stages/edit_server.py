@@ -172,7 +172,8 @@ def main(argv: list[str] | None = None) -> int:
     overrides = _quote_paths(overrides)
     try:
         cfg = compose_config(["extrapolate=polygon", *overrides])
-        print(f"dde-edit: preparing {cfg.input} (steps 1 to 6, once) ...", flush=True)
+        print(f"dde-edit: preparing {cfg.input} (the stages before extrapolate and the border's chart, "
+              "once) ...", flush=True)
         session = EditSession(cfg, overrides)
     except DDEError as exc:
         print(f"dde-edit: error: {exc}", file=sys.stderr)

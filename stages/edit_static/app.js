@@ -87,13 +87,13 @@ function showState(s) {
   }
 }
 
-function describe(s) {
-  if (!s.edited) return "the scan as repaired, border not edited yet";
+function describe(s, verb = "updated") {
+  if (!s.edited) return (verb === "updated" ? "" : verb + ": ") + "the scan as repaired, border not edited yet";
   const i = s.info, parts = [`${s.seconds.toFixed(2)} s`];
   if (i.new_vertices !== undefined) parts.push(`${i.new_vertices} new vertices`);
   if (i.removed_faces) parts.push(`${i.removed_faces} faces cropped`);
   if (i.border_moved) parts.push(`border moved ${(100 * i.border_moved.median_rel_diag).toFixed(2)} % of the diagonal (median)`);
-  return "updated: " + parts.join(", ");
+  return verb + ": " + parts.join(", ");
 }
 
 async function run(path, body) {  // one server round trip, the progress indicator on
@@ -105,7 +105,10 @@ async function run(path, body) {  // one server round trip, the progress indicat
       dde.saved = s.saved; showState(s.state);
       status(`saved: ${s.saved.mesh}, ${s.saved.polygon}, ${s.saved.report}` +
              (s.saved.matches_session ? "" : " (note: the replayed mesh differs from the session's)"));
-    } else { showState(s); status(describe(s)); }
+    } else {
+      showState(s);
+      status(describe(s, path === "/api/undo" ? "undone" : path === "/api/redo" ? "redone" : "updated"));
+    }
     dde.lastError = null;
   } catch (e) {
     dde.lastError = e.message;
