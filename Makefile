@@ -2,7 +2,7 @@
 PYTHON ?= python3
 BIN := .venv/bin
 
-.PHONY: setup run test test-ray bench clean
+.PHONY: setup run test test-ray test-browser bench clean
 setup:
 	@bash scripts/setup.sh $(PYTHON)
 
@@ -15,6 +15,11 @@ test: setup
 test-ray: setup  # the Ray launcher is large: an extra, tested here (make test skips its test)
 	$(BIN)/python -m pip install -q -e ".[ray]"
 	$(BIN)/python -m pytest tests/test_batch.py
+
+test-browser: setup  # the border editor's tests with a real headless Chromium (Debian's package)
+	@command -v chromium >/dev/null 2>&1 || { if [ "$$(id -u)" = 0 ]; then apt-get update -qq && apt-get install -y -qq chromium; \
+	  else echo "install Chromium: sudo apt-get install -y chromium" >&2; exit 1; fi; }
+	$(BIN)/python -m pytest tests/test_edit.py
 
 bench: setup
 	$(BIN)/python scripts/bench_pipeline.py
