@@ -20,6 +20,7 @@ import urllib.request
 import numpy as np
 import pytest
 
+from _browser import find_chromium
 from conftest import ROOT, compose, disc, shared
 
 
@@ -290,13 +291,13 @@ def test_dde_edit_command_errors_are_one_line_with_status_2(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------------------- the browser
+@pytest.mark.skipif(find_chromium() is None,
+                    reason="headless Chromium is not installed (Debian: apt-get install chromium, or "
+                           "`make test-browser`; or set DDE_CHROMIUM=/path/to/chrome): the end-to-end "
+                           "browser test drives it over the DevTools protocol")
 def test_in_a_real_browser_a_dragged_point_moves_the_border_and_save_writes(served, record_property, capsys):
-    from _browser import Chromium, find_chromium
+    from _browser import Chromium
     exe = find_chromium()
-    if exe is None:
-        pytest.skip("headless Chromium is not installed (Debian: apt-get install chromium; or set "
-                    "DDE_CHROMIUM=/path/to/chrome): the end-to-end browser test drives it over the "
-                    "DevTools protocol")
     s, api, tmp = served
     srv_url = api.url + "/"
     with Chromium(exe) as b:
