@@ -96,7 +96,7 @@ class EditSession:
         self.user_overrides = [o for o in overrides if not o.split("=", 1)[0].lstrip("+~").startswith(
             ("input", "extrapolate.polygon_file", "extrapolate.borders", "extrapolate.mode", "output_dir"))
             and o != "extrapolate=polygon"]
-        self.lock = threading.Lock()
+        self.lock = threading.RLock()  # one edit at a time; views read a consistent state
         t0 = time.perf_counter()
         state = None
         ctx = {"input": self.input, "out_dir": None}
@@ -272,7 +272,8 @@ class EditSession:
         from .io import read_mesh
         from .pipeline import run_pipeline
 
-        snap = self.current
+        with self.lock:
+            snap = self.current
         if snap.polygon is None:
             raise EditRefused("nothing to save: the border has not been edited yet")
         out = Path(out_dir)
@@ -322,10 +323,12 @@ class EditSession:
         (the chart's uv then the new points; the cropped chart faces), the 3D mesh."""
         import base64
 
-        snap = self.current
+        with self.lock:
+            snap, pos, last = self.current, self.pos, len(self.history) - 1
         st = snap.state
-        out = {"polygon": self.polygon.tolist(), "edited": snap.polygon is not None, "pos": self.pos,
-               "can_undo": self.pos > 0, "can_redo": self.pos < len(self.history) - 1,
+        poly = self.original if snap.polygon is None else snap.polygon
+        out = {"polygon": poly.tolist(), "edited": snap.polygon is not None, "pos": pos,
+               "can_undo": pos > 0, "can_redo": pos < last,
                "edits": self.edits, "seconds": snap.seconds, "info": snap.info,
                "band": None, "removed": []}
         ext = next((x for b, _, x in st.extensions if b == self.border), None)

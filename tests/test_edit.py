@@ -255,6 +255,17 @@ def test_save_writes_a_polygon_that_dde_pipeline_replays(served):
     assert np.array_equal(V1, s.current.state.V)
 
 
+def test_a_saved_polygon_starts_a_new_session_where_the_last_one_stopped(served, disc_scan):
+    s, api, tmp = served
+    api.call("/api/edit", {"polygon": _wavy(s).tolist()})
+    _, r = api.call("/api/save", {"output_dir": str(tmp / "first")})
+    s2 = _session(disc_scan, [f"extrapolate.polygon_file={r['saved']['polygon']}"])
+    assert s2.edits == 1 and s2.pos == 1 and np.array_equal(s2.current.polygon, s.current.polygon)
+    assert np.array_equal(s2.current.state.V, s.current.state.V)
+    assert np.array_equal(s2.current.state.F, s.current.state.F)
+    assert s2.undo().polygon is None  # undo goes back to the scan before the edit
+
+
 def test_the_server_answers_only_loopback_hosts_and_json_posts(served):
     s, api, _ = served
     code, r = api.call("/api/state", headers={"Host": "evil.example:80"})
