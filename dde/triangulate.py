@@ -145,7 +145,8 @@ def triangulate_polygon(P: np.ndarray, max_area: float, *, min_angle_deg: float 
 def _run_triangle(pts: np.ndarray, seg: np.ndarray, frame: np.ndarray, max_area: float, min_angle_deg: float,
                   hole: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Triangle's constrained Delaunay refinement of the PSLG ``(pts, seg)`` (``-pYzQ``,
-    quality ``q``, area ``a``; ``hole`` a point inside a hole, or none), with the input
+    quality ``q``, area ``a``; ``hole`` a point inside a hole, or ``(h, 2)`` points inside
+    several, or none), with the input
     points kept first and exactly as given; triangles counter-clockwise.  Messages name
     a band when there is a hole point, a hole otherwise.
 
@@ -164,7 +165,7 @@ def _run_triangle(pts: np.ndarray, seg: np.ndarray, frame: np.ndarray, max_area:
     opts = "pYzQ" + (f"q{min_angle_deg:.6f}" if min_angle_deg > 0 else "") + f"a{area_n:.17f}"
     data = {"vertices": pts_n, "segments": seg}
     if hole is not None:
-        data["holes"] = ((hole - c) / scale)[None]
+        data["holes"] = np.atleast_2d((np.asarray(hole, dtype=np.float64) - c) / scale)
     try:
         out = tr.triangulate(data, opts)
     except Exception as exc:  # Triangle aborts with a message for bad input
