@@ -3,6 +3,7 @@
 defaults:
   - dataset: single        # configs/dataset/     single (input=) | folder (a multirun over a folder's meshes)
   - cleanup: default       # configs/cleanup/   Open3D mesh repair
+  - blend: none            # configs/blend/     join fragments across thin gaps: none | auto | manual
   - holes: default         # configs/holes/     which boundary loops are holes to fill
   - charts: auto           # configs/charts/    auto | global | per_hole
   - fill: default          # configs/fill/      parameter-space triangulation (steps 3-4)
@@ -19,7 +20,7 @@ debug: false               # print tracebacks with errors
 resume: false              # multirun: skip the inputs whose run directory already holds a successful report
 
 # the stage chain, in the order in which the data flows (stages/<name>.py)
-chain: [load, cleanup, holes, charts, dde, merge, extrapolate, smooth, metrics, save]  # override: chain=[load,cleanup,holes,smooth,metrics,save] (not "stages": Hydra would read the stages/ package as a config group)
+chain: [load, cleanup, blend, holes, charts, dde, merge, extrapolate, smooth, metrics, save]  # override: chain=[load,cleanup,holes,smooth,metrics,save] (not "stages": Hydra would read the stages/ package as a config group)
 
 hydra:
   run:

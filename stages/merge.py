@@ -90,9 +90,11 @@ def run(state: MeshState, cfg) -> MeshState:
     # Checks, local to the fills: every face that touches a vertex of a new face holds all
     # the faces of every edge of a new face, so the counts there are exact, and edges
     # elsewhere did not change (the input was checked by the cleanup stage).
+    before = state.new_faces if state.new_faces is not None and state.new_faces.size == m0 else \
+        np.zeros(m0, dtype=bool)  # faces that an earlier stage (blend) added stay new
     if not state.fills:
         state.n_old_vertices, state.V, state.F = n0, V, F
-        state.new_faces = np.zeros(F.shape[0], dtype=bool)
+        state.new_faces = before.copy()
         return state
     touched = np.zeros(V.shape[0], dtype=bool)
     touched[F[m0:].reshape(-1)] = True
@@ -111,7 +113,6 @@ def run(state: MeshState, cfg) -> MeshState:
             raise TopologyError(f"hole {hid} is not closed after the merge", str(state.path))
         L.filled = True
     state.n_old_vertices, state.V, state.F = n0, V, F
-    state.new_faces = np.zeros(F.shape[0], dtype=bool)
-    state.new_faces[m0:] = True
-    state.new_face_groups = groups
+    state.new_faces = np.r_[before, np.ones(F.shape[0] - m0, dtype=bool)]
+    state.new_face_groups = list(state.new_face_groups or []) + groups
     return state

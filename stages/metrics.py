@@ -161,7 +161,10 @@ def quality_metrics(state: MeshState, cfg) -> dict:
     per = []
     for chart in state.charts:  # per-chart LSCM quality on the input geometry
         if chart.UV is not None:
-            Vc = state.clean_V[chart.vertices] if state.clean_V is not None else V[chart.vertices]
+            Vc = V[chart.vertices]
+            if state.clean_V is not None:  # the input geometry where the vertex is an input one (not blended)
+                inp = chart.vertices < state.clean_V.shape[0]
+                Vc[inp] = state.clean_V[chart.vertices[inp]]
             d = conformal_distortion(Vc, chart.UV, chart.F)
             per.append({"id": chart.id, "strategy": chart.strategy, **{k: v for k, v in summarize(d).items()},
                         "lscm_energy_normalized": lscm_energy_normalized(Vc, chart.UV, chart.F)})

@@ -16,13 +16,14 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from dde.errors import ConfigError, DDEError
-from . import charts, cleanup, dde as dde_stage, extrapolate, holes, load, merge, metrics, save, smooth
+from . import blend, charts, cleanup, dde as dde_stage, extrapolate, holes, load, merge, metrics, save, smooth
 from .io import write_json
 from .state import MeshState
 
 STAGES = {
     "load": lambda st, cfg, ctx: load.run(st, cfg.get("load"), path=ctx["input"]),
     "cleanup": lambda st, cfg, ctx: cleanup.run(st, cfg.cleanup),
+    "blend": lambda st, cfg, ctx: blend.run(st, cfg, out_dir=ctx["out_dir"]),
     "holes": lambda st, cfg, ctx: holes.run(st, cfg.holes, borders=extrapolate.listed_borders(cfg)),
     "charts": lambda st, cfg, ctx: charts.run(st, cfg.charts),
     "dde": lambda st, cfg, ctx: dde_stage.run(st, cfg),

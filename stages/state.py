@@ -68,6 +68,7 @@ class MeshState:
     new_faces: np.ndarray | None = None    # (m,) bool, after merge: face is new
     new_face_groups: list = field(default_factory=list)  # face ids of each fill / extension, in order
     extensions: list = field(default_factory=list)  # (loop id, Chart, BorderExtension), set by extrapolate
+    blends: list = field(default_factory=list)  # dde.blend.BlendResult of every blend, set by the blend stage
     face_component: np.ndarray | None = None  # (m,) int, set by the charts stage
     outputs: dict = field(default_factory=dict)
     report: dict = field(default_factory=dict)

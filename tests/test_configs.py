@@ -15,4 +15,4 @@ def test_defaults_and_overrides():
     cfg = compose(["input=a.ply", "fill.min_angle_deg=25", "charts=per_hole", "optimize.max_iterations=3"])
     assert cfg.fill.min_angle_deg == 25 and cfg.charts.strategy == "per_hole"
     assert cfg.optimize.max_iterations == 3
-    assert list(cfg.chain) == ["load", "cleanup", "holes", "charts", "dde", "merge", "extrapolate", "smooth", "metrics", "save"]
+    assert list(cfg.chain) == ["load", "cleanup", "blend", "holes", "charts", "dde", "merge", "extrapolate", "smooth", "metrics", "save"]

@@ -34,7 +34,7 @@ def test_demo_scan_all_five_holes_filled(demo_scan, tmp_path):
     m = on_disk["metrics"]
     assert m["mes_energy"]["after"] < m["mes_energy"]["before"]
     assert 1.0 <= m["conformal_distortion"]["mean"] < 2.0
-    assert [s["name"] for s in on_disk["stages"]] == ["load", "cleanup", "holes", "charts", "dde", "merge",
+    assert [s["name"] for s in on_disk["stages"]] == ["load", "cleanup", "blend", "holes", "charts", "dde", "merge",
                                                        "extrapolate", "smooth", "metrics", "save"]
 
 

@@ -1,0 +1,225 @@
+"""Stage *blend*: join scan fragments separated by thin gaps into one surface.
+
+Runs after *cleanup* and before *holes*, so the later stages see the joined mesh: the
+holes inside the fragments, and the holes that a gap region leaves where three
+fragments meet, are filled in the same run, and the joined outer outline is a border.
+:func:`dde.blend.blend_group` does the work (Lévy 2003, §1.2 and Figure 6):
+
+* ``mode: auto``: the edge-connected components with at least ``min_fragment_faces``
+  faces whose borders come within ``max_gap_rel_diag`` (relative to the bounding-box
+  diagonal) or ``max_gap_mean_edges`` (in mean edge lengths) of each other are grouped;
+  each group is mapped to one parameter space (each fragment's LSCM placed by the
+  similarity that best fits its projection on the group's principal plane, weighted
+  toward the gaps), the gaps are triangulated there and the new vertices minimize the
+  MES energy with every old vertex fixed;
+* ``mode: manual``: one group, the components and 2D similarities of ``placement_file``
+  (JSON ``{"fragments": [{"component": c, "scale": s, "rotation_deg": a,
+  "translation": [u, v]}, ...]}``), applied to each fragment's own map (the
+  ``uv_own`` of ``blend/placement_<i>.json``, which an ``auto`` run writes in this
+  form, so it can be edited and run again);
+* ``mode: none``: nothing (the default).
+
+Component ids are those of ``blend.components`` in ``report.json`` (edge-connected
+components of the cleaned mesh, numbered by their first face).  A group that cannot be
+blended is reported with its reason and left as it was (``manual``: an error).  Old
+vertices never move; a fragment whose faces are oriented against the others is
+reversed (reported).  The result is checked: edge-manifold and consistently oriented
+around the new faces.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from dde.blend import BlendOptions, Similarity, blend_group, fragment_groups
+from dde.errors import ConfigError, DDEError, InputError, TopologyError
+from dde.geometry import vertex_normals
+from dde.topology import edge_face_counts, face_components
+from .dde import optimizer_options
+from .io import write_json
+from .state import MeshState
+
+MODES = ("none", "auto", "manual")
+
+
+def max_gap_model_units(state: MeshState, b) -> tuple[float, str]:
+    rel, edges = b.get("max_gap_rel_diag"), b.get("max_gap_mean_edges")
+    if (rel is None) == (edges is None):
+        raise ConfigError("set exactly one of blend.max_gap_rel_diag and blend.max_gap_mean_edges (the other null)")
+    if rel is not None:
+        return float(rel) * state.diag, f"{float(rel):g} x the bounding-box diagonal"
+    return float(edges) * state.mean_edge_length, f"{float(edges):g} mean edge lengths"
+
+
+def blend_options(cfg, max_gap: float) -> BlendOptions:
+    b = cfg.blend
+    return BlendOptions(
+        max_gap=float(max_gap), closing_scale=float(b.closing_scale), gap_weight_scale=float(b.gap_weight_scale),
+        area_scale=float(b.area_scale), local_rings=int(b.local_rings), min_angle_deg=float(b.min_angle_deg),
+        max_new_vertices=int(b.max_new_vertices), spacing_scale=float(b.spacing_scale),
+        margin_rel_spacing=float(b.margin_rel_spacing), min_new_angle_deg=float(b.min_new_angle_deg),
+        **optimizer_options(cfg.optimize))
+
+
+def load_placement(path) -> dict:
+    """A manual placement file: ``{component: Similarity}``, in the file's order."""
+    p = Path(str(path))
+    if not p.is_file():
+        raise InputError("blend placement file not found", str(p))
+    try:
+        d = json.loads(p.read_text(encoding="utf-8"))
+        out = {}
+        for rec in d["fragments"]:  # one per fragment (a few)
+            t = [float(x) for x in rec.get("translation", [0.0, 0.0])]
+            sim = Similarity(float(rec.get("scale", 1.0)), float(rec.get("rotation_deg", 0.0)), (t[0], t[1]))
+            if len(t) != 2 or not (sim.scale > 0 and np.isfinite([sim.scale, sim.rotation_deg, *t]).all()):
+                raise ValueError(f"component {rec.get('component')}: the scale must be positive and finite, "
+                                 "the translation two finite numbers")
+            out[int(rec["component"])] = sim
+    except (ValueError, KeyError, TypeError, json.JSONDecodeError) as exc:
+        raise InputError(f"cannot read the blend placement: {type(exc).__name__}: {exc}", str(p)) from None
+    if len(out) < 2:
+        raise InputError(f"the blend placement lists {len(out)} fragment(s); a blend joins two or more", str(p))
+    return out
+
+
+def export_placement(out_dir: Path, i: int, res) -> str:
+    data = {"note": "uv' = scale * R(rotation_deg) * uv_own + translation per fragment; edit and pass as "
+                    "blend=manual blend.placement_file=<this file>",
+            "fragments": [{"component": f.component, **f.placement.as_dict(), "parameterization": f.parameterization,
+                           "flipped": f.flipped, "vertex_ids": f.vertices, "faces": f.F, "uv_own": f.uv_own}
+                          for f in res.fragments]}
+    return str(write_json(Path(out_dir) / "blend" / f"placement_{i}.json", data))
+
+
+def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
+    b = cfg.get("blend")
+    mode = "none" if b is None else str(b.mode)
+    if mode not in MODES:
+        raise ConfigError(f"blend.mode must be one of {MODES}, got {mode!r}")
+    rep: dict = {"mode": mode, "blends": []}
+    state.report["blend"] = rep
+    if mode == "none":
+        return state
+    V, F = state.V, state.F
+    n0, m0 = V.shape[0], F.shape[0]
+    ncomp, lab = face_components(F, n0)
+    sizes = np.bincount(lab, minlength=ncomp)
+    rep["components_before"] = int(ncomp)
+    rep["components"] = [{"id": int(c), "faces": int(s)} for c, s in enumerate(sizes)]
+    gap, note = max_gap_model_units(state, b)
+    rep.update({"max_gap": gap, "max_gap_unit": note})
+    placements = None
+    if mode == "manual":
+        placements = load_placement(b.placement_file)
+        bad = [c for c in placements if not 0 <= c < ncomp]
+        if bad:
+            raise ConfigError(f"the blend placement names components {bad}; the mesh has 0..{ncomp - 1} "
+                              "(see blend.components in report.json)")
+        groups = [list(placements)]
+    else:
+        groups, close = fragment_groups(V, F, lab, gap, int(b.min_fragment_faces))
+        rep["close_pairs"] = [{"components": list(k), "border_distance": d} for k, d in sorted(close.items())]
+    opts = blend_options(cfg, gap)
+    results = []
+    for gi, comps in enumerate(groups):  # one iteration per group of fragments (a few)
+        rec = {"id": gi, "components": comps, "faces": [int(sizes[c]) for c in comps], "blended": False}
+        rep["blends"].append(rec)
+        att = _attributes(state)
+        try:
+            res = blend_group(V, F, lab, comps, options=opts, placements=placements, attributes=att)
+        except DDEError as exc:
+            rec["reason"] = f"{type(exc).__name__}: {exc.message}"
+            if mode == "manual":
+                raise type(exc)(f"the manual blend failed: {exc.message}", str(state.path)) from None
+            continue
+        info = {k: v for k, v in res.info.items() if k != "attributes"}
+        rec.update({"blended": True, **info, "target_area_uv": res.target_area,
+                    "optimizer": res.optimizer.summary(),
+                    "placements": [{"component": f.component, "parameterization": f.parameterization,
+                                    **f.placement.as_dict()} for f in res.fragments]})
+        if out_dir is not None and bool(b.get("export_placement", True)):
+            rec["placement_file"] = export_placement(out_dir, gi, res)
+        results.append((rec, res))
+    if not results:
+        rep["components_after"] = int(ncomp)
+        return state
+    _apply(state, [r for _, r in results], m0)
+    rep["components_after"] = int(face_components(state.F, state.V.shape[0])[0])
+    rep["new_vertices"] = int(state.V.shape[0] - n0)
+    return state
+
+
+def _attributes(state: MeshState) -> np.ndarray | None:
+    """Per-vertex values the new vertices get harmonically: colours, then the mean of each
+    vertex's texture-coordinate corners."""
+    parts = []
+    if state.colors is not None:
+        parts.append(state.colors[:, :3])
+    if state.texture is not None:
+        n = state.V.shape[0]
+        f = state.F.reshape(-1)
+        cnt = np.maximum(np.bincount(f, minlength=n), 1)
+        uv = state.texture.uv.reshape(-1, 2)
+        parts.append(np.c_[np.bincount(f, weights=uv[:, 0], minlength=n),
+                           np.bincount(f, weights=uv[:, 1], minlength=n)] / cnt[:, None])
+    return np.hstack(parts) if parts else None
+
+
+def _apply(state: MeshState, results: list, m0: int) -> None:
+    """Append every blend's vertices and faces (reversing the flipped fragments), check
+    the result, and set the new-face marks and the per-vertex attributes."""
+    n0 = state.V.shape[0]
+    F = state.F.copy()
+    Vs, Fs, atts, groups = [state.V], [], [], []
+    base, mbase = n0, m0
+    for res in results:  # a few blends
+        if res.flip_faces.size:
+            F[res.flip_faces] = F[res.flip_faces][:, [0, 2, 1]]
+        k = res.points.shape[0]
+        faces = np.where(res.faces >= n0, res.faces - n0 + base, res.faces)
+        Vs.append(res.points)
+        Fs.append(faces)
+        atts.append(res.info.get("attributes"))
+        groups.append(mbase + np.arange(faces.shape[0]))
+        base += k
+        mbase += faces.shape[0]
+    V = np.vstack(Vs)
+    Fall = np.vstack([F] + Fs).astype(np.int64)
+    touched = np.zeros(V.shape[0], dtype=bool)
+    touched[Fall[m0:].reshape(-1)] = True
+    sub = np.nonzero(touched[Fall].any(axis=1))[0]
+    ec = edge_face_counts(Fall[sub])
+    if ec["non_manifold_edges"] or ec["misoriented_edges"]:
+        raise TopologyError(f"blending produced {ec['non_manifold_edges']} non-manifold and "
+                            f"{ec['misoriented_edges']} misoriented edges", str(state.path))
+    if state.texture is not None:
+        tex = state.texture
+        flip = np.concatenate([r.flip_faces for r in results])
+        if flip.size:
+            tex.uv[flip] = tex.uv[flip][:, [0, 2, 1]]
+        dcol = 3 if state.colors is not None else 0
+        tuv = np.vstack([a[:, dcol:dcol + 2] for a in atts])
+        Tall = np.vstack(Fs)
+        uvc = np.vstack([np.zeros((n0, 2)), tuv])[Tall]
+        old = Tall < n0
+        mean_uv = _attributes(state)[:, dcol:dcol + 2]
+        uvc[old] = mean_uv[Tall[old]]
+        vals, cnt = np.unique(tex.material, return_counts=True)
+        mat = np.full(Tall.shape[0], int(vals[np.argmax(cnt)]) if vals.size else -1, dtype=np.int64)
+        state.texture = tex.append(uvc, mat)
+    if state.colors is not None:
+        state.colors = np.vstack([state.colors] + [np.clip(a[:, :3], 0.0, 1.0) for a in atts])
+    if state.normals is not None:
+        Nv = vertex_normals(V, Fall)
+        N = np.vstack([state.normals, Nv[n0:]])
+        N[touched] = Nv[touched]
+        state.normals = N
+    state.V, state.F = V, Fall
+    mask = np.zeros(Fall.shape[0], dtype=bool)
+    mask[m0:] = True
+    state.new_faces = mask
+    state.new_face_groups = groups
+    state.blends = results
