@@ -6,7 +6,9 @@ the summary numbers, and for each filled hole (the first ``max_holes``) and each
 extended border: the parameter-space plot of its local system (old triangles grey, new
 ones blue, the rim red), the conformal distortion of the new triangles as a heat map in
 parameter space, before/after renderings of the region, and the optimizer's energy
-trace.  A smoothed zone gets before/after renderings too.
+trace.  Each blend gets the plot of its common parameter space (the fragments' outlines,
+the gap's triangles and outline) and the same region figures.  A smoothed zone gets
+before/after renderings too.
 """
 from __future__ import annotations
 
@@ -121,6 +123,9 @@ def write_report_html(out_dir: Path, state, report: dict, max_holes: int = 8) ->
         trace = ext.optimizer.energy_trace if ext.optimizer is not None else None
         sections.append((f"Border {bid}", _region_figs(Vl, Fl, newm, UVl, d, trace,
                                                        f"border {bid}: {ext.points.shape[0]} new vertices")))
+    for gi, res in enumerate(getattr(state, "blends", [])[:max_holes]):  # one section per blend
+        sections.append((f"Blend {gi}: components {', '.join(map(str, res.components))}",
+                         _blend_figs(state, res, conformal_distortion)))
     sm = report.get("smoothing")
     parts = ["<!DOCTYPE html><html><head><meta charset='utf-8'><title>dde-pipeline report</title></head><body>",
              f"<h1>dde-pipeline report: {html.escape(str(report.get('input', {}).get('path', '')))}</h1>",
@@ -142,6 +147,10 @@ def write_report_html(out_dir: Path, state, report: dict, max_holes: int = 8) ->
             ("self-intersections with new faces", (m.get("self_intersections") or {}).get("self_intersections")),
             ("output topology", _topology(m.get("topology") or {})),
             ("time (s)", _g(report.get("seconds_total")))]
+    bl = report.get("blend") or {}
+    if bl.get("mode", "none") != "none":
+        rows.append(("blend: components before / after, new vertices",
+                     f"{bl.get('components_before')} / {bl.get('components_after')}, {bl.get('new_vertices', 0)}"))
     if sm:
         rows.append(("smoothing: moved vertices, RMS to input (× diag), texture stretch mean",
                      f"{sm.get('moved_vertices')}, {_g(sm.get('distance_to_input', {}).get('rms_rel_diag'))}, "
@@ -156,6 +165,44 @@ def write_report_html(out_dir: Path, state, report: dict, max_holes: int = 8) ->
         parts.append(f"<p>{len(state.fills) - max_holes} more holes are in report.json.</p>")
     parts.append("</body></html>")
     return write_text(Path(out_dir) / "report.html", "\n".join(parts))
+
+
+def _blend_figs(state, res, conformal_distortion, rings: int = 4) -> list:
+    """The common parameter space of one blend (every fragment's outer outline in its own
+    colour, the gap's new triangles blue, the gap outlines red), then the region figures
+    of the faces within ``rings`` of the gap."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+    from dde.topology import ring_faces
+
+    UV, Fl = res.local_uv, res.local_faces
+    nold = Fl.shape[0] - res.faces.shape[0]
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.add_collection(PolyCollection(UV[Fl[nold:]], facecolors=(0.55, 0.7, 1.0, 1), edgecolors=(0, 0, 0.5, 0.4),
+                                     linewidths=0.3))
+    for i, f in enumerate(res.fragments):  # a few fragments
+        P = f.uv[np.r_[f.outer, f.outer[:1]]]
+        ax.plot(P[:, 0], P[:, 1], lw=1.0, color=plt.cm.tab10(i % 10), label=f"component {f.component} ({f.parameterization})")
+    for P in res.outline_uv:  # the gap outlines
+        Q = np.vstack([P, P[:1]])
+        ax.plot(Q[:, 0], Q[:, 1], lw=0.8, color=(0.85, 0.1, 0.1))
+    ax.set_aspect("equal")
+    ax.autoscale()
+    ax.legend(fontsize=7, loc="best")
+    ax.set_title("common parameter space: fragments' outlines, gap triangles (blue), gap outline (red)", fontsize=8)
+    imgs = [_png(fig)]
+    Vl = state.V[res.local_vertices]
+    seeds = np.unique(Fl[nold:].reshape(-1))
+    near = ring_faces(Fl, Vl.shape[0], seeds, rings)
+    near[nold:] = True
+    sub = Fl[near]
+    newm = np.nonzero(near)[0] >= nold
+    d = conformal_distortion(Vl, UV, sub)[newm]
+    imgs += _region_figs(Vl, sub, newm, UV, d, res.optimizer.energy_trace,
+                         f"blend: {res.points.shape[0]} new vertices")
+    return imgs
 
 
 def _topology(t: dict) -> str:

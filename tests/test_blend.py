@@ -1,0 +1,212 @@
+"""Surface blending (dde/blend.py, stages/blend.py): fragments joined across thin gaps."""
+import json
+
+import numpy as np
+import pytest
+
+from conftest import compose, cut, grid, run, shared
+
+
+def wave(x, y):
+    return 0.25 * np.sin(2.0 * x) * np.cos(1.5 * y)
+
+
+def wave_normal_distance(X):
+    """Distance of points to the surface z = wave(x, y), to first order (|dz| / |(∇f, -1)|)."""
+    gx = 0.5 * np.cos(2.0 * X[:, 0]) * np.cos(1.5 * X[:, 1])
+    gy = -0.375 * np.sin(2.0 * X[:, 0]) * np.sin(1.5 * X[:, 1])
+    return np.abs(X[:, 2] - wave(X[:, 0], X[:, 1])) / np.sqrt(1.0 + gx**2 + gy**2)
+
+
+def three_fragments(gap_rel=0.02, hole=False, n=61):
+    """The analytic surface z = wave(x, y) over the unit square, cut into 3 fragments by two
+    strips ``gap_rel`` of the diagonal wide (faces whose centroid is in a strip are
+    removed); with ``hole``, a small disc hole inside the first fragment."""
+    UV, F = grid(n, n, 1 / (n - 1), 1 / (n - 1))
+    V = np.c_[UV, wave(UV[:, 0], UV[:, 1])]
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    w = gap_rel * diag
+    c = V[F].mean(1)
+    drop = (np.abs(c[:, 0] - 0.35) < w / 2) | ((np.abs(c[:, 1] - 0.5) < w / 2) & (c[:, 0] > 0.35))
+    if hole:
+        drop |= np.linalg.norm(c[:, :2] - [0.15, 0.5], axis=1) < 0.05
+    Vk, Fk, _ = cut(V, F, ~drop)
+    return Vk, Fk, diag
+
+
+def _valid(st):
+    from dde.topology import edge_face_counts, topology_summary
+    ec = edge_face_counts(st.F)
+    assert ec["non_manifold_edges"] == 0 and ec["misoriented_edges"] == 0
+    return topology_summary(st.F, st.V.shape[0])
+
+
+def test_three_fragments_of_an_analytic_surface_become_one_within_tolerance():
+    from stages.pipeline import repair_arrays
+    from dde.topology import face_components
+
+    V, F, diag = three_fragments(hole=True)
+    assert face_components(F, V.shape[0])[0] == 3
+    st, rep = repair_arrays(V, F, compose(["input=x", "blend=auto"]))
+    b = rep["blend"]
+    assert b["components_before"] == 3 and b["components_after"] == 1
+    rec = b["blends"][0]
+    assert rec["blended"] and sorted(rec["components"]) == [0, 1, 2]
+    assert rec["flipped_uv_triangles"] == 0
+    assert rec["energy_final"] < rec["energy_initial"]
+    topo = _valid(st)
+    assert topo.components == 1 and topo.boundary_loops == 1  # the hole was filled in the same run
+    assert rep["metrics"]["holes_filled"] == 1
+    n_clean = st.clean_V.shape[0]
+    assert np.array_equal(st.V[:n_clean], st.clean_V)  # no old vertex moved
+    blended = st.V[n_clean:n_clean + b["new_vertices"]]
+    assert blended.shape[0] > 50
+    assert wave_normal_distance(blended).max() < 0.002 * diag
+    # the gap is ~2% of the diagonal wide, as cut
+    assert 0.015 * diag < rec["gap_width"]["median"] < 0.04 * diag
+
+
+def test_fragments_farther_than_max_gap_stay_apart():
+    from stages.pipeline import repair_arrays
+
+    V, F, diag = three_fragments(gap_rel=0.05)
+    st, rep = repair_arrays(V, F, compose(["input=x", "blend=auto", "blend.max_gap_rel_diag=0.02"]))
+    assert rep["blend"]["blends"] == [] and rep["blend"]["components_after"] == 3
+    assert st.V.shape[0] == st.clean_V.shape[0]
+
+
+def test_fragment_groups_threshold():
+    from dde.blend import fragment_groups
+    from dde.topology import face_components
+
+    UV, F = grid(11, 11, 0.1, 0.1)
+    V = np.c_[UV, np.zeros(len(UV))]
+    V2 = V + [1.25, 0, 0]  # a second square 0.25 to the right
+    VV, FF = np.vstack([V, V2]), np.vstack([F, F + len(V)])
+    _, lab = face_components(FF, len(VV))
+    assert fragment_groups(VV, FF, lab, 0.24)[0] == []
+    groups, close = fragment_groups(VV, FF, lab, 0.26)
+    assert groups == [[0, 1]] and close[(0, 1)] == pytest.approx(0.25)
+
+
+def test_fit_similarity_recovers_a_known_similarity():
+    from dde.blend import Similarity, fit_similarity
+
+    rng = np.random.default_rng(3)
+    P = rng.normal(size=(40, 2))
+    s = Similarity(1.7, 33.0, (0.4, -2.0))
+    got = fit_similarity(P, s.apply(P), rng.uniform(0.1, 1.0, 40))
+    assert got.scale == pytest.approx(1.7) and got.rotation_deg == pytest.approx(33.0)
+    assert np.allclose(got.translation, (0.4, -2.0))
+
+
+def test_lscm_matrix_vanishes_exactly_on_similarities():
+    from dde.blend import lscm_matrix
+
+    UV, F = grid(6, 5, 0.2, 0.3)
+    R = np.linalg.qr(np.random.default_rng(0).normal(size=(3, 3)))[0]
+    X = np.c_[UV, np.zeros(len(UV))] @ R.T  # the plane, rotated in 3D
+    M = lscm_matrix(X, F, len(UV))
+    sim = 2.5 * UV @ np.array([[0.6, 0.8], [-0.8, 0.6]]) + [1.0, 2.0]  # conformal, orientation kept
+    assert np.linalg.norm(M @ np.r_[sim[:, 0], sim[:, 1]]) < 1e-10
+    mirrored = UV * [1, -1]  # anti-conformal
+    stretched = UV * [2.0, 1.0]  # not conformal
+    for bad in (mirrored, stretched):
+        assert np.linalg.norm(M @ np.r_[bad[:, 0], bad[:, 1]]) > 0.1
+
+
+def test_a_reversed_fragment_is_flipped_to_agree():
+    from dde.blend import BlendOptions, blend_group
+    from dde.topology import edge_face_counts, face_components
+
+    V, F, diag = three_fragments()
+    _, lab = face_components(F, len(V))
+    F = F.copy()
+    F[lab == 1] = F[lab == 1][:, [0, 2, 1]]
+    res = blend_group(V, F, lab, [0, 1, 2], options=BlendOptions(max_gap=0.03 * diag))
+    assert np.array_equal(np.sort(res.flip_faces), np.nonzero(lab == 1)[0])
+    F2 = F.copy()
+    F2[res.flip_faces] = F2[res.flip_faces][:, [0, 2, 1]]
+    allF = np.vstack([F2, res.faces])
+    ec = edge_face_counts(allF)
+    assert ec["non_manifold_edges"] == 0 and ec["misoriented_edges"] == 0
+    assert face_components(allF, len(V) + len(res.points))[0] == 1
+
+
+def test_manual_placement_reproduces_the_exported_one(tmp_path):
+    from dde.errors import ConfigError, InputError
+    from stages import blend, cleanup
+    from stages.state import MeshState
+    from pathlib import Path
+
+    V, F, diag = three_fragments()
+
+    def blended(overrides, out):
+        cfg = compose(["input=x"] + overrides)
+        st = cleanup.run(MeshState(path=Path("x"), V=V, F=F), cfg.cleanup)
+        return blend.run(st, cfg, out_dir=out)
+
+    a = blended(["blend=auto"], tmp_path)
+    pf = tmp_path / "blend" / "placement_0.json"
+    data = json.loads(pf.read_text())
+    assert {f["component"] for f in data["fragments"]} == {0, 1, 2}
+    kinds = {f["parameterization"] for f in data["fragments"]}
+    assert kinds == {"lscm"}  # placed by similarities, so a manual run can reproduce them
+    b = blended(["blend=manual", f"blend.placement_file={pf}"], tmp_path / "m")
+    assert np.allclose(a.V, b.V, atol=1e-9 * diag) and np.array_equal(a.F, b.F)
+    data["fragments"][0]["component"] = 7
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(data))
+    with pytest.raises(ConfigError, match="components \\[7\\]"):
+        blended(["blend=manual", f"blend.placement_file={bad}"], tmp_path / "b")
+    bad.write_text("{\"fragments\": [{\"component\": 0, \"scale\": -1}]}")
+    with pytest.raises(InputError, match="bad.json"):
+        blended(["blend=manual", f"blend.placement_file={bad}"], tmp_path / "b")
+
+
+def face_scan_in_two(V, F, gap_rel=0.02):
+    """The face scan cut into two fragments along a wavy curve across it."""
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    c = V[F].mean(1)
+    lo, ext = V.min(0), V.max(0) - V.min(0)
+    a, b = np.argsort(ext)[2], np.argsort(ext)[1]
+    t = (c[:, a] - lo[a]) / ext[a]
+    s = (c[:, b] - lo[b]) / ext[b]
+    keep = np.abs(s - (0.5 + 0.08 * np.sin(2 * np.pi * t))) > gap_rel * diag / ext[b] / 2
+    return cut(V, F, keep)
+
+
+def test_face_scan_cut_in_two_is_one_component_with_one_border_again():
+    from stages.io import read_mesh
+    from stages.pipeline import repair_arrays
+    from dde.topology import face_components
+
+    V, F, _, _ = read_mesh(shared("face_scan.off"))
+    Vk, Fk, _ = face_scan_in_two(V, F)
+    assert face_components(Fk, len(Vk))[0] == 2
+    st, rep = repair_arrays(Vk, Fk, compose(["input=x", "blend=auto"]))
+    assert rep["blend"]["blends"][0]["blended"]
+    topo = _valid(st)
+    assert topo.components == 1 and topo.boundary_loops == 1
+    n_clean = st.clean_V.shape[0]
+    assert np.array_equal(st.V[:n_clean], st.clean_V)
+
+
+def test_rangemap_with_blend_auto_has_fewer_components(tmp_path):
+    from stages.io import read_mesh
+    from dde.topology import edge_face_counts, face_components
+
+    rep = run(shared("rangemap_head_000.ply"), tmp_path, ["blend=auto"])
+    assert rep["status"] == "ok"
+    b = rep["blend"]
+    assert b["components_after"] < b["components_before"]
+    assert any(x["blended"] for x in b["blends"])
+    assert rep["metrics"]["topology"]["edge_manifold"]
+    assert rep["metrics"]["self_intersections"]["self_intersections"] == 0
+    V, F, _, _ = read_mesh(rep["output"]["path"])
+    ec = edge_face_counts(F)
+    assert ec["non_manifold_edges"] == 0 and ec["misoriented_edges"] == 0
+    assert face_components(F, len(V))[0] == b["components_after"]
+    html = (tmp_path / "report.html").read_text()
+    assert "Blend 0" in html
+    assert (tmp_path / "blend" / "placement_0.json").exists()
