@@ -46,6 +46,7 @@ import numpy as np
 
 from .errors import ConfigError, ParameterizationError, TopologyError, TriangulationError
 from .extrapolate import capped_lscm, poisson_extrapolation, resample_closed, vertex_jacobians
+from .geometry import vertex_normals
 from .laplacian import harmonic_interpolation
 from .metrics import conformal_distortion, summarize, triangle_min_angles
 from .optimize import Convergence, OptimizeResult, minimize_kwargs, minimize_mes
@@ -420,15 +421,24 @@ def bridging_triangles(V: np.ndarray, frs: list, max_gap: float, off: np.ndarray
         mid = 0.5 * (V[f.vertices[p]] + V[f.vertices[p2]])
         d, k = cKDTree(V[gv]).query(mid, distance_upper_bound=max_gap)
         ok = np.isfinite(d)
-        out.append(np.c_[off[i] + p2[ok], off[i] + p[ok], ids[k[ok]]])
+        T = np.c_[p2[ok], p[ok]]
+        Q = gv[k[ok]]
+        # only the triangles that lie on the gap's side, facing like the fragment
+        Nv = vertex_normals(V[f.vertices], f.F)
+        nt = np.cross(V[f.vertices[T[:, 1]]] - V[f.vertices[T[:, 0]]], V[Q] - V[f.vertices[T[:, 0]]])
+        nt /= np.maximum(np.linalg.norm(nt, axis=1, keepdims=True), 1e-300)
+        good = np.einsum("ij,ij->i", nt, Nv[T[:, 0]] + Nv[T[:, 1]]) > 0.5 * np.linalg.norm(
+            Nv[T[:, 0]] + Nv[T[:, 1]], axis=1)
+        out.append(np.c_[off[i] + T[good], ids[k[ok]][good]])
     return np.vstack(out) if out else np.zeros((0, 3), dtype=np.int64)
 
 
-def lscm_matrix(X: np.ndarray, T: np.ndarray, n: int):
+def lscm_matrix(X: np.ndarray, T: np.ndarray, n: int, weights: np.ndarray | None = None):
     """The LSCM energy's least-squares matrix ``M (2t, 2n)`` of Lévy et al. 2002:
     ``|M [u; v]|²`` is the conformal energy ``Σ_T |Σ_j W_{T,j} U_j|² / A_T`` of the
     triangles ``T`` (any set: they need not form a manifold), ``W_{T,j}`` the complex
-    opposite-edge vector of corner ``j`` in the triangle's own orthonormal frame."""
+    opposite-edge vector of corner ``j`` in the triangle's own orthonormal frame (each
+    term times ``weights``, default 1; degenerate triangles are left out)."""
     import scipy.sparse as sp
 
     q = X[T]
@@ -436,13 +446,15 @@ def lscm_matrix(X: np.ndarray, T: np.ndarray, n: int):
     nrm = np.cross(e1, q[:, 2] - q[:, 0])
     A = 0.5 * np.linalg.norm(nrm, axis=1)
     ok = A > 1e-14 * max(float(A.max()) if A.size else 0.0, 1e-300)
-    T, q, e1, nrm, A = T[ok], q[ok], e1[ok], nrm[ok], A[ok]
+    w = np.ones(T.shape[0]) if weights is None else np.asarray(weights, dtype=np.float64)
+    T, q, e1, nrm, A, w = T[ok], q[ok], e1[ok], nrm[ok], A[ok], w[ok]
     e1 = e1 / np.linalg.norm(e1, axis=1, keepdims=True)
     e2 = np.cross(nrm / (2 * A)[:, None], e1)
     rel = q - q[:, :1]
     x, y = np.einsum("tjk,tk->tj", rel, e1), np.einsum("tjk,tk->tj", rel, e2)
-    Wr = (np.roll(x, -2, axis=1) - np.roll(x, -1, axis=1)) / np.sqrt(A)[:, None]
-    Wi = (np.roll(y, -2, axis=1) - np.roll(y, -1, axis=1)) / np.sqrt(A)[:, None]
+    s = np.sqrt(w / A)[:, None]
+    Wr = (np.roll(x, -2, axis=1) - np.roll(x, -1, axis=1)) * s
+    Wi = (np.roll(y, -2, axis=1) - np.roll(y, -1, axis=1)) * s
     t = T.shape[0]
     r = np.repeat(np.arange(t), 3)
     c = T.reshape(-1)
@@ -453,11 +465,13 @@ def lscm_matrix(X: np.ndarray, T: np.ndarray, n: int):
     return sp.csr_matrix((vals, (rows, cols)), shape=(2 * t, 2 * n))
 
 
-def joint_lscm(V: np.ndarray, frs: list, max_gap: float, backend: str = "superlu") -> None:
+def joint_lscm(V: np.ndarray, frs: list, max_gap: float, backend: str = "superlu",
+               bridge_weight: float = 1.0) -> None:
     """One LSCM map of all the fragments of a group (in place): the conformal energy of
     their faces plus that of the :func:`bridging_triangles` across the gaps, with two
     far-apart border vertices of the largest fragment pinned where its placement put
-    them.  The bridge stands for the missing surface, so the fragments come out
+    them; the bridge's terms weigh ``bridge_weight`` times a face's, so the gap keeps its
+    3D shape where the fragments' maps would rather bend into it.  The bridge stands for the missing surface, so the fragments come out
     arranged as in 3D: the "LSCM of a coarse bridging mesh" proxy.  Raises
     :class:`ParameterizationError` when a fragment's faces flip."""
     from .linalg import factorize
@@ -470,7 +484,8 @@ def joint_lscm(V: np.ndarray, frs: list, max_gap: float, backend: str = "superlu
     B = bridging_triangles(V, frs, max_gap, off)
     if B.shape[0] == 0:
         raise ParameterizationError("no bridging triangle across the gaps")
-    M = lscm_matrix(Xs, np.vstack([Fs, B]), S).tocsc()
+    M = lscm_matrix(Xs, np.vstack([Fs, B]), S, weights=np.r_[np.ones(Fs.shape[0]),
+                                                              np.full(B.shape[0], float(bridge_weight))]).tocsc()
     g = int(np.argmax([f.faces.size for f in frs]))
     a, b = farthest_boundary_pair(V[frs[g].vertices], frs[g].outer)
     pins = np.array([off[g] + a, off[g] + b])
