@@ -478,17 +478,23 @@ def joint_lscm(V: np.ndarray, frs: list, max_gap: float, backend: str = "superlu
     from .parameterize import farthest_boundary_pair
 
     off = np.r_[0, np.cumsum([f.vertices.size for f in frs])]
-    S = int(off[-1])
-    Xs = V[np.concatenate([f.vertices for f in frs])]
-    Fs = np.vstack([f.F + off[i] for i, f in enumerate(frs)])
+    gv = np.concatenate([f.vertices for f in frs])
+    # the copies of one mesh vertex (fragments that share it, a pinched vertex) are one
+    # unknown: the fragments touch there in the common parameter space too
+    uniq, inv = np.unique(gv, return_inverse=True)
+    S = int(uniq.size)
+    Xs = V[uniq]
+    Fs = inv[np.vstack([f.F + off[i] for i, f in enumerate(frs)])]
     B = bridging_triangles(V, frs, max_gap, off)
     if B.shape[0] == 0:
         raise ParameterizationError("no bridging triangle across the gaps")
-    M = lscm_matrix(Xs, np.vstack([Fs, B]), S, weights=np.r_[np.ones(Fs.shape[0]),
-                                                              np.full(B.shape[0], float(bridge_weight))]).tocsc()
+    M = lscm_matrix(Xs, np.vstack([Fs, inv[B]]), S, weights=np.r_[np.ones(Fs.shape[0]),
+                                                                   np.full(B.shape[0], float(bridge_weight))]).tocsc()
     g = int(np.argmax([f.faces.size for f in frs]))
     a, b = farthest_boundary_pair(V[frs[g].vertices], frs[g].outer)
-    pins = np.array([off[g] + a, off[g] + b])
+    pins = inv[np.array([off[g] + a, off[g] + b])]
+    if pins[0] == pins[1]:
+        raise ParameterizationError("the joint LSCM's two pinned vertices are one")
     pin_uv = frs[g].uv[[a, b]]
     pdof = np.r_[pins, S + pins]
     pval = np.r_[pin_uv[:, 0], pin_uv[:, 1]]
@@ -500,7 +506,7 @@ def joint_lscm(V: np.ndarray, frs: list, max_gap: float, backend: str = "superlu
     x = np.zeros(2 * S)
     x[~free] = pval[order]
     x[free] = factorize((Mf.T @ Mf).tocsc(), backend=backend)(rhs)
-    UV = np.c_[x[:S], x[S:]]
+    UV = np.c_[x[:S], x[S:]][inv]
     for i, f in enumerate(frs):  # a few fragments
         uv = UV[off[i]:off[i + 1]]
         check_parameterization(uv, f.F, what=f"the joint LSCM of component {f.component}")
@@ -630,6 +636,7 @@ def blend_group(V: np.ndarray, F: np.ndarray, labels: np.ndarray, comps: list, *
                                  f"(closing radius {closing:.3g} uv)")
     pts_old, pts_new, segs, holes, outlines = [], [], [], [], []
     seen: dict = {}
+    tol_uv = 1e-9 * float(np.max(UVs.max(0) - UVs.min(0)))
     frag_touch = set()
     nseg_base = 0
     rings_all = []
@@ -640,12 +647,13 @@ def blend_group(V: np.ndarray, F: np.ndarray, labels: np.ndarray, comps: list, *
             for kind, val in ring:  # the ring's vertices
                 if kind == "old":
                     sid = int(off[val[0]] + val[1])
-                    if sid in seen:
-                        raise TriangulationError("a gap outline passes twice through a fragment vertex "
-                                                 "(the fragments touch there)")
-                    seen[sid] = len(pts_old)
-                    pts_old.append(sid)
-                    ids.append(("o", seen[sid]))
+                    # one outline point per mesh vertex where its copies coincide in uv
+                    # (fragments that touch there); copies apart in uv stay apart
+                    key = (int(gvert[sid]), tuple(np.round(UVs[sid] / tol_uv).astype(np.int64)))
+                    if key not in seen:
+                        seen[key] = len(pts_old)
+                        pts_old.append(sid)
+                    ids.append(("o", seen[key]))
                 else:
                     pts_new.append(val)
                     ids.append(("n", len(pts_new) - 1))

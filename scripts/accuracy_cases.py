@@ -36,6 +36,10 @@ Two kinds of :class:`Case`, both with an exact ground truth:
     subset mode): the scan is the subset of the ground-truth faces seen by some view,
     its holes are all its boundary loops, the ground-truth patch is the unseen faces.
 
+``fragments`` (:func:`fragment_cases`)
+    A complete open mesh cut into 2 or 3 fragments by wavy strips 1-2 % of the diagonal
+    wide (the blending operator's cases); the ground-truth patch is the removed strips.
+
 Every case carries the holed mesh (``V_holed``, ``F_holed``, vertices in the order of
 the complete mesh, compacted), its hole loops (in ``V_holed``'s numbering), the
 removed patch as a mesh (``gt_V``, ``gt_F``), the complete mesh (``full_V``,
@@ -275,6 +279,50 @@ def virtual_cases(names=VIRTUAL, views: int = 3, *, noise_rel: float = 0.0, **sc
 
 # ---------------------------------------------------------------------------- API
 LAST_REJECTIONS: list = []
+
+
+# ---------------------------------------------------------------------------- fragments
+FRAGMENT_MESHES = ("face_scan",)
+FRAGMENT_GAPS = (0.01, 0.02)
+
+
+def cut_strips(V, F, gap_rel: float, pieces: int = 2):
+    """Cut a mesh into fragments along wavy strips ``gap_rel`` of the diagonal wide (the
+    faces whose centroid lies in a strip are removed): one strip across the longest
+    extent (2 pieces), and with ``pieces=3`` a second one across one of the halves.
+    Returns ``(removed_mask, V2, F2, kept_ids)``."""
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    c = V[F].mean(1)
+    lo, ext = V.min(0), V.max(0) - V.min(0)
+    a, b = np.argsort(ext)[2], np.argsort(ext)[1]
+    t = (c[:, a] - lo[a]) / ext[a]
+    s = (c[:, b] - lo[b]) / ext[b]
+    strip = np.abs(s - (0.5 + 0.08 * np.sin(2 * np.pi * t))) < gap_rel * diag / ext[b] / 2
+    if pieces == 3:
+        strip |= (np.abs(t - (0.5 + 0.05 * np.sin(2 * np.pi * s))) < gap_rel * diag / ext[a] / 2) & (s > 0.5)
+    V2, F2, kept = bo._compact(V, F[~strip])
+    return strip, V2, F2, kept
+
+
+def fragment_cases(names=FRAGMENT_MESHES, gaps=FRAGMENT_GAPS, pieces=(2, 3)) -> list[Case]:
+    """Blending cases: complete meshes cut into 2 or 3 fragments by strips ``gaps`` of the
+    diagonal wide (:func:`cut_strips`); the removed strips are the ground truth.
+    ``holes`` is empty (the fragments have no hole of the cut: the gaps are open)."""
+    from dde.topology import face_components
+
+    out = []
+    for name in names:  # a few meshes
+        V, F = load_mesh(name)
+        diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+        for g in gaps:
+            for k in pieces:
+                removed, V2, F2, kept = cut_strips(V, F, g, k)
+                gV, gF, _ = bo._compact(V, F[removed])
+                nfrag = face_components(F2, V2.shape[0])[0]
+                out.append(Case(name=f"{name}_frag{k}_g{g:g}", mesh=name, radius_rel=g, V_holed=V2, F_holed=F2,
+                                holes=[], gt_V=gV, gt_F=gF, diag=diag, kind="fragments", full_V=V, full_F=F,
+                                kept_vertex_ids=kept, info={"fragments": int(nfrag), "gap_rel_diag": g}))
+    return out
 
 
 def make_cases(names=None, radii=RADII, k: int = K_SEEDS, *, virtual=None, views: int = 3,

@@ -13,6 +13,13 @@ default config, filling exactly the case's holes) and by every peer of
 fill and back (‰ of the diagonal), mean normal deviation, minimum angle of the new
 triangles, self-intersections, validity, and the time of the fill call.
 
+Fragment cases (``accuracy_cases.fragment_cases``, ``--fragments``): complete scans cut
+into 2 or 3 fragments by strips 1-2 % of the diagonal wide, joined by DDE's ``blend``
+stage and measured against the removed strips; no peer bridges fragments (each fills
+the holes of one fragment), so their column is the distance from the strips to the
+fragments left as they are.  ``--fragments-only`` runs just these (no peer needed) and
+writes ``benchmarks/accuracy_fragments.md`` / ``.json``.
+
 Writes ``benchmarks/accuracy.md`` (medians per mesh and radius, the targets next to the
 measured values, versions) and ``benchmarks/accuracy.json`` (every case and method).
 Nothing is tuned to flatter DDE: a method that fails or leaves a hole open is counted as
@@ -108,6 +115,100 @@ def bench(cases, methods, timeout):
             print(f"{c.name:28s} {m:20s} rms={rec.get('gt_to_fill_rms_permille', float('nan')):8.3f}‰ "
                   f"valid={rec.get('valid')} t={sec:.3f}s {('ERROR ' + err) if err else ''}", flush=True)
     return rows
+
+
+OPEN_GAP = "peers (gap left open)"
+
+
+def dde_blend(V, F, overrides=()):
+    """Join the fragments with the pipeline's *blend* stage (``blend=auto``, defaults).
+    Returns ``(V_out, F_out, new_face_mask, seconds, error, report)``."""
+    from dde.errors import DDEError
+    from stages.pipeline import repair_arrays
+
+    cfg = _config(("blend=auto", "chain=[blend]") + tuple(overrides))
+    t0 = time.perf_counter()
+    try:
+        st, rep = repair_arrays(V, F, cfg)
+    except DDEError as exc:
+        return None, None, None, time.perf_counter() - t0, f"{type(exc).__name__}: {exc.message}", {}
+    dt = time.perf_counter() - t0
+    b = rep["blend"]
+    err = None if b["components_after"] == 1 else \
+        f"{b['components_after']} components left ({[x.get('reason') for x in b['blends'] if not x['blended']]})"
+    mask = st.new_faces if st.new_faces is not None else np.zeros(st.F.shape[0], dtype=bool)
+    return st.V, st.F, mask, dt, err, b
+
+
+def bench_fragments(cases):
+    """The fragment cases: DDE's blend measured against the removed strips, and the
+    distance from the strips to the fragments as they are (what every peer leaves: a
+    hole filler closes holes of one fragment, none bridges two)."""
+    from dde.topology import face_components
+
+    rows = []
+    for c in cases:  # one iteration per case
+        V, F, mask, sec, err, b = dde_blend(c.V_holed, c.F_holed, DDE_OVERRIDES)
+        rec = {"case": c.name, "mesh": c.mesh, "kind": c.kind, "gap_rel": c.radius_rel,
+               "fragments": c.info.get("fragments"), "method": "dde", "error": err, "seconds": sec}
+        if V is not None:
+            try:
+                m = am.measure(c, V, F, new_face_mask=mask, seconds=sec, only_at_holes=False)
+                comps = face_components(F, V.shape[0])[0]
+                m["components_out"] = int(comps)
+                # valid for a blend: one component, edge-manifold, oriented, nothing old moved or lost
+                m["valid"] = bool(comps == 1 and m["edge_manifold"] and m["oriented"] and m["moved_old_vertices"] == 0
+                                  and m["old_faces_missing"] == 0 and m["self_intersections"] == 0)
+                rec.update({k: m[k] for k in ("gt_to_fill_rms_permille", "gt_to_fill_max_permille",
+                                              "fill_to_gt_rms_permille", "fill_to_gt_max_permille",
+                                              "hausdorff_permille", "normal_deviation_mean_deg", "min_angle_deg",
+                                              "new_vertices", "new_faces", "components_out", "valid",
+                                              "self_intersections")})
+                done = [x for x in b.get("blends", []) if x.get("blended")]
+                rec["gap_width_median_permille"] = (done[0]["gap_width"]["median"] * 1000.0 / c.diag
+                                                    if done and done[0]["gap_width"]["median"] is not None else None)
+            except Exception as exc:  # a result the metrics cannot read is a failure
+                rec["error"] = (err + "; " if err else "") + f"measure failed: {exc}"
+        rows.append(rec)
+        # the gap left open: distance from the removed strips to the fragments themselves
+        Pg, _, wg = am._weighted_samples(c.gt_V, c.gt_F, am.SAMPLES)
+        dg = am.distances_to_mesh(Pg, c.V_holed, c.F_holed, samples=am.SAMPLES)
+        pm = 1000.0 / c.diag
+        rows.append({"case": c.name, "mesh": c.mesh, "kind": c.kind, "gap_rel": c.radius_rel,
+                     "fragments": c.info.get("fragments"), "method": OPEN_GAP,
+                     "error": "no peer bridges fragments (they fill the holes of one fragment)",
+                     "gt_to_output_rms_permille": am._rms(dg, wg) * pm,
+                     "gt_to_output_max_permille": float(dg.max()) * pm,
+                     "components_out": c.info.get("fragments"), "valid": False})
+        print(f"{c.name:28s} dde rms={rec.get('gt_to_fill_rms_permille', float('nan')):8.3f}‰ "
+              f"valid={rec.get('valid')} t={sec:.3f}s {('ERROR ' + err) if err else ''}", flush=True)
+    return rows
+
+
+def fragments_markdown(rows) -> list:
+    if not rows:
+        return []
+    lines = ["## Fragments: blending across gaps (paper §1.2, Figure 6)", "",
+             "Complete scans cut into 2 or 3 fragments by wavy strips (gap = strip width, ‰ of the diagonal "
+             "as measured between the borders); ground truth: the removed strips. DDE: the `blend=auto` stage. "
+             "No peer bridges fragments: each one only fills the holes of a single fragment, so every peer "
+             "leaves the gap open; its column is the distance from the removed strip to the fragments as they "
+             "are (the surface nearest to the ground truth when nothing is added).", "",
+             "| case | fragments | gap (‰) | DDE valid | DDE GT→fill RMS / max (‰) | DDE fill→GT RMS / max (‰) "
+             "| DDE new vertices | DDE s | peers: GT→output RMS / max, gap open (‰) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    by = {}
+    for r in rows:
+        by.setdefault(r["case"], {})[r["method"]] = r
+    for name, d in by.items():
+        a, o = d.get("dde", {}), d.get(OPEN_GAP, {})
+        lines.append(f"| {name} | {a.get('fragments')} | {fmt(a.get('gap_width_median_permille'), 1)} | "
+                     f"{a.get('valid')}{' (' + a['error'] + ')' if a.get('error') else ''} | "
+                     f"{fmt(a.get('gt_to_fill_rms_permille'))} / {fmt(a.get('gt_to_fill_max_permille'), 2)} | "
+                     f"{fmt(a.get('fill_to_gt_rms_permille'))} / {fmt(a.get('fill_to_gt_max_permille'), 2)} | "
+                     f"{a.get('new_vertices', '–')} | {fmt(a.get('seconds'), 2)} | "
+                     f"{fmt(o.get('gt_to_output_rms_permille'))} / {fmt(o.get('gt_to_output_max_permille'), 2)} |")
+    return lines + [""]
 
 
 def _median(vals):
@@ -264,6 +365,9 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", nargs="+", default=None, help="dde and peers (default: dde + every available peer)")
     ap.add_argument("--timeout", type=float, default=120.0, help="seconds per peer fill")
     ap.add_argument("--dde-overrides", nargs="*", default=[], help="pipeline overrides for DDE, e.g. charts.ring_width_edges=5")
+    ap.add_argument("--fragments", nargs="*", default=None,
+                    help="meshes cut into fragments for the blend cases (default: accuracy_cases')")
+    ap.add_argument("--fragments-only", action="store_true", help="run the blend cases only (no peer needed)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks"))
     ap.add_argument("--report-only", action="store_true", help="rewrite accuracy.md from accuracy.json")
     a = ap.parse_args(argv)
@@ -284,6 +388,20 @@ def main(argv=None) -> int:
         if why is not None:
             print(f"peer {p} unavailable: {why}", file=sys.stderr)
     names = a.meshes if a.meshes is not None else None
+    frag_rows = bench_fragments(ac.fragment_cases(tuple(a.fragments) if a.fragments is not None
+                                                  else ac.FRAGMENT_MESHES))
+    if a.fragments_only:
+        out = Path(a.out)
+        out.mkdir(parents=True, exist_ok=True)
+        text = "\n".join(["# Blending fragments against ground truth", "",
+                           f"Produced by `python scripts/bench_accuracy.py {' '.join(sys.argv[1:] if argv is None else argv)}`"
+                           f" on {platform.platform()}, {time.strftime('%Y-%m-%d %H:%M')}.", ""]
+                          + fragments_markdown(frag_rows))
+        (out / "accuracy_fragments.md").write_text(text)
+        (out / "accuracy_fragments.json").write_text(json.dumps({"rows": frag_rows}, indent=1, default=float))
+        print()
+        print(text)
+        return 0
     cases = ac.make_cases(names, radii=tuple(a.radii), k=a.k, virtual=a.virtual)
     print(f"{len(cases)} cases, methods: {', '.join(methods)}", flush=True)
     rows = bench(cases, methods, a.timeout)
@@ -300,11 +418,12 @@ def main(argv=None) -> int:
     meta = {"command": "python scripts/bench_accuracy.py " + " ".join(sys.argv[1:] if argv is None else argv),
             "platform": platform.platform(), "cpus": __import__("os").cpu_count(),
             "date": time.strftime("%Y-%m-%d %H:%M"), "versions": vers}
-    md_text = markdown(summ, tg, methods, meta)
+    md_text = markdown(summ, tg, methods, meta) + "\n".join(fragments_markdown(frag_rows))
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "accuracy.md").write_text(md_text)
-    (out / "accuracy.json").write_text(json.dumps({"meta": meta, "summary": summ, "targets": tg, "rows": rows},
+    (out / "accuracy.json").write_text(json.dumps({"meta": meta, "summary": summ, "targets": tg, "rows": rows,
+                                                   "fragment_rows": frag_rows},
                                                   indent=1, default=float))
     print()
     print(md_text)
