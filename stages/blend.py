@@ -103,53 +103,96 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
     state.report["blend"] = rep
     if mode == "none":
         return state
-    V, F = state.V, state.F
-    n0, m0 = V.shape[0], F.shape[0]
-    ncomp, lab = face_components(F, n0)
-    sizes = np.bincount(lab, minlength=ncomp)
+    n0, m0 = state.V.shape[0], state.F.shape[0]
+    ncomp, lab0 = face_components(state.F, n0)
+    sizes = np.bincount(lab0, minlength=ncomp)
     rep["components_before"] = int(ncomp)
     rep["components"] = [{"id": int(c), "faces": int(s)} for c, s in enumerate(sizes)]
     gap, note = max_gap_model_units(state, b)
     rep.update({"max_gap": gap, "max_gap_unit": note})
-    placements = None
+    opts = blend_options(cfg, gap)
+    state.new_faces = np.zeros(m0, dtype=bool)
+    state.new_face_groups = []
     if mode == "manual":
         placements = load_placement(b.placement_file)
         bad = [c for c in placements if not 0 <= c < ncomp]
         if bad:
             raise ConfigError(f"the blend placement names components {bad}; the mesh has 0..{ncomp - 1} "
                               "(see blend.components in report.json)")
-        groups = [list(placements)]
-    else:
-        groups, close = fragment_groups(V, F, lab, gap, int(b.min_fragment_faces))
-        rep["close_pairs"] = [{"components": list(k), "border_distance": d} for k, d in sorted(close.items())]
-    opts = blend_options(cfg, gap)
-    results = []
-    for gi, comps in enumerate(groups):  # one iteration per group of fragments (a few)
-        rec = {"id": gi, "components": comps, "faces": [int(sizes[c]) for c in comps], "blended": False}
-        rep["blends"].append(rec)
-        att = _attributes(state)
         try:
-            res = blend_group(V, F, lab, comps, options=opts, placements=placements, attributes=att)
+            _attempt(state, rep, lab0, lab0, list(placements), opts, placements, out_dir, b)
         except DDEError as exc:
-            rec["reason"] = f"{type(exc).__name__}: {exc.message}"
-            if mode == "manual":
-                raise type(exc)(f"the manual blend failed: {exc.message}", str(state.path)) from None
-            continue
-        info = {k: v for k, v in res.info.items() if k != "attributes"}
-        rec.update({"blended": True, **info, "target_area_uv": res.target_area,
-                    "optimizer": res.optimizer.summary(),
-                    "placements": [{"component": f.component, "parameterization": f.parameterization,
-                                    **f.placement.as_dict()} for f in res.fragments]})
-        if out_dir is not None and bool(b.get("export_placement", True)):
-            rec["placement_file"] = export_placement(out_dir, gi, res)
-        results.append((rec, res))
-    if not results:
-        rep["components_after"] = int(ncomp)
-        return state
-    _apply(state, [r for _, r in results], m0)
+            raise type(exc)(f"the manual blend failed: {exc.message}", str(state.path)) from None
+    else:
+        _auto(state, rep, lab0, gap, opts, out_dir, b)
     rep["components_after"] = int(face_components(state.F, state.V.shape[0])[0])
     rep["new_vertices"] = int(state.V.shape[0] - n0)
     return state
+
+
+def _auto(state: MeshState, rep: dict, lab0: np.ndarray, gap: float, opts, out_dir, b) -> None:
+    """Blend the groups of close fragments, one at a time on the mesh as the previous ones
+    left it: a whole group first; when it fails, each of its close pairs (nearest first),
+    so that what can be joined is.  A component is known by its smallest face id (stable:
+    blends only append faces), and a set of components that failed is not tried again."""
+    failed: set = set()
+    first = True
+    while True:  # one round per successful blend (each joins two components or more)
+        n, m = state.V.shape[0], state.F.shape[0]
+        _, lab = face_components(state.F, n)
+        key = np.full(int(lab.max()) + 1, m, dtype=np.int64)
+        np.minimum.at(key, lab, np.arange(m))
+        groups, close = fragment_groups(state.V, state.F, lab, gap, int(b.min_fragment_faces))
+        if first:
+            rep["close_pairs"] = [{"components": list(k), "border_distance": d} for k, d in sorted(close.items())]
+            first = False
+        cands = []
+        for g in groups:  # a few groups
+            cands.append(g)
+            if len(g) > 2:
+                cands += [list(k) for k, _ in sorted(close.items(), key=lambda kv: kv[1])
+                          if k[0] in g and k[1] in g]
+        done = False
+        for comps in cands:  # in turn, until one blends
+            ks = frozenset(int(key[c]) for c in comps)
+            if ks in failed:
+                continue
+            try:
+                _attempt(state, rep, lab, lab0, comps, opts, None, out_dir, b)
+                done = True
+                break
+            except DDEError:
+                failed.add(ks)
+        if not done:
+            return
+
+
+def _attempt(state: MeshState, rep: dict, lab: np.ndarray, lab0: np.ndarray, comps: list, opts, placements,
+             out_dir, b) -> None:
+    """One blend of the components ``comps`` (labels ``lab`` of the current faces), recorded
+    in the report with the input's component ids (``lab0``); applied on success, the
+    error re-raised after recording it on failure."""
+    m = state.F.shape[0]
+    m_in = lab0.size
+    orig = [sorted(int(x) for x in np.unique(lab0[np.nonzero(lab[:m_in] == c)[0]])) for c in comps]
+    gi = len(rep["blends"])
+    rec = {"id": gi, "components": sorted(x for o in orig for x in o), "fragments": orig,
+           "faces": [int(np.sum(lab == c)) for c in comps], "blended": False}
+    rep["blends"].append(rec)
+    try:
+        res = blend_group(state.V, state.F, lab, comps, options=opts, placements=placements,
+                          attributes=_attributes(state))
+    except DDEError as exc:
+        rec["reason"] = f"{type(exc).__name__}: {exc.message}"
+        raise
+    info = {k: v for k, v in res.info.items() if k != "attributes"}
+    rec.update({"blended": True, **info, "target_area_uv": res.target_area,
+                "optimizer": res.optimizer.summary(),
+                "placements": [{"component": f.component, "parameterization": f.parameterization,
+                                **f.placement.as_dict()} for f in res.fragments]})
+    if out_dir is not None and bool(b.get("export_placement", True)):
+        rec["placement_file"] = export_placement(out_dir, gi, res)
+    _apply(state, res, m)
 
 
 def _attributes(state: MeshState) -> np.ndarray | None:
@@ -168,26 +211,16 @@ def _attributes(state: MeshState) -> np.ndarray | None:
     return np.hstack(parts) if parts else None
 
 
-def _apply(state: MeshState, results: list, m0: int) -> None:
-    """Append every blend's vertices and faces (reversing the flipped fragments), check
-    the result, and set the new-face marks and the per-vertex attributes."""
+def _apply(state: MeshState, res, m0: int) -> None:
+    """Append one blend's vertices and faces (reversing the flipped fragments), check the
+    result, and extend the new-face marks and the per-vertex attributes."""
     n0 = state.V.shape[0]
     F = state.F.copy()
-    Vs, Fs, atts, groups = [state.V], [], [], []
-    base, mbase = n0, m0
-    for res in results:  # a few blends
-        if res.flip_faces.size:
-            F[res.flip_faces] = F[res.flip_faces][:, [0, 2, 1]]
-        k = res.points.shape[0]
-        faces = np.where(res.faces >= n0, res.faces - n0 + base, res.faces)
-        Vs.append(res.points)
-        Fs.append(faces)
-        atts.append(res.info.get("attributes"))
-        groups.append(mbase + np.arange(faces.shape[0]))
-        base += k
-        mbase += faces.shape[0]
-    V = np.vstack(Vs)
-    Fall = np.vstack([F] + Fs).astype(np.int64)
+    if res.flip_faces.size:
+        F[res.flip_faces] = F[res.flip_faces][:, [0, 2, 1]]
+    att = res.info.get("attributes")
+    V = np.vstack([state.V, res.points])
+    Fall = np.vstack([F, res.faces]).astype(np.int64)
     touched = np.zeros(V.shape[0], dtype=bool)
     touched[Fall[m0:].reshape(-1)] = True
     sub = np.nonzero(touched[Fall].any(axis=1))[0]
@@ -197,29 +230,22 @@ def _apply(state: MeshState, results: list, m0: int) -> None:
                             f"{ec['misoriented_edges']} misoriented edges", str(state.path))
     if state.texture is not None:
         tex = state.texture
-        flip = np.concatenate([r.flip_faces for r in results])
-        if flip.size:
-            tex.uv[flip] = tex.uv[flip][:, [0, 2, 1]]
+        if res.flip_faces.size:
+            tex.uv[res.flip_faces] = tex.uv[res.flip_faces][:, [0, 2, 1]]
         dcol = 3 if state.colors is not None else 0
-        tuv = np.vstack([a[:, dcol:dcol + 2] for a in atts])
-        Tall = np.vstack(Fs)
-        uvc = np.vstack([np.zeros((n0, 2)), tuv])[Tall]
-        old = Tall < n0
-        mean_uv = _attributes(state)[:, dcol:dcol + 2]
-        uvc[old] = mean_uv[Tall[old]]
+        uvc = np.vstack([_attributes(state)[:, dcol:dcol + 2], att[:, dcol:dcol + 2]])[res.faces]
         vals, cnt = np.unique(tex.material, return_counts=True)
-        mat = np.full(Tall.shape[0], int(vals[np.argmax(cnt)]) if vals.size else -1, dtype=np.int64)
+        mat = np.full(res.faces.shape[0], int(vals[np.argmax(cnt)]) if vals.size else -1, dtype=np.int64)
         state.texture = tex.append(uvc, mat)
     if state.colors is not None:
-        state.colors = np.vstack([state.colors] + [np.clip(a[:, :3], 0.0, 1.0) for a in atts])
+        state.colors = np.vstack([state.colors, np.clip(att[:, :3], 0.0, 1.0)])
     if state.normals is not None:
         Nv = vertex_normals(V, Fall)
         N = np.vstack([state.normals, Nv[n0:]])
         N[touched] = Nv[touched]
         state.normals = N
     state.V, state.F = V, Fall
-    mask = np.zeros(Fall.shape[0], dtype=bool)
-    mask[m0:] = True
-    state.new_faces = mask
-    state.new_face_groups = groups
-    state.blends = results
+    old = state.new_faces if state.new_faces is not None and state.new_faces.size == m0 else np.zeros(m0, bool)
+    state.new_faces = np.r_[old, np.ones(res.faces.shape[0], dtype=bool)]
+    state.new_face_groups = list(state.new_face_groups or []) + [m0 + np.arange(res.faces.shape[0])]
+    state.blends = list(state.blends or []) + [res]
