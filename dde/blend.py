@@ -18,7 +18,8 @@ moved to minimize the §2.3 MES energy, the old ones fixed.  Here:
    instead (the paper's user arranges the patches by hand).  When the placed fragments
    overlap, the proxy projection itself is tried as the fragments' map (it is flip-free
    for height fields, such as range maps).
-3. The gap region is ``closing(U) − U``, ``U`` the union of the fragments' outer outlines
+3. The gap region is ``closing(U) − U``, ``U`` the union of the fragments' regions (outer
+   outline minus the inner loops, so a fragment in another's hole is handled)
    and the closing (dilation then erosion, shapely) of radius ``closing_uv`` closing
    every gap narrower than twice that radius; only its parts that touch two fragments or
    more are kept, so a fragment's border that faces away from the gaps stays open.  Its
@@ -110,6 +111,7 @@ class Fragment:
     uv_own: np.ndarray         # (n_f, 2) its own map, before the placement
     uv: np.ndarray             # (n_f, 2) placed in the common parameter space
     outer: np.ndarray          # (L,) local vertices of its outer boundary loop
+    loops: list                # every boundary loop (local vertices), the outer one included
     parameterization: str      # lscm | lscm_capped | slim | proxy
     placement: Similarity
     flipped: bool              # its faces were reversed to agree with the group
@@ -251,6 +253,85 @@ def fit_similarity(UV: np.ndarray, Q: np.ndarray, w: np.ndarray) -> Similarity:
     return Similarity.from_complex(a, qm - a * zm)
 
 
+def relative_orientations(V: np.ndarray, charts: list, max_gap: float) -> np.ndarray:
+    """Orientation of every fragment relative to the largest one, ``(k,)`` in {+1, -1, 0}
+    (0: no pair across a gap decides).  Across a gap, the borders of two consistently
+    oriented fragments run in opposite directions (each has its faces on its left), so
+    the sum of the dot products of their unit border tangents at the pairs of nearest
+    border vertices within ``max_gap`` (weighted by ``1 / (d + h)²``, ``h`` the median
+    border edge) is negative; positive means one of them is reversed; below 0.3 of the
+    weights in magnitude it decides nothing.
+    Unlike a comparison of normals, this holds on a closed surface cut in two."""
+    from scipy.spatial import cKDTree
+
+    k = len(charts)
+    tang, pos = [], []
+    for ch in charts:  # a few fragments
+        P, T = [], []
+        for L in ch.loops:
+            v = L.vertices
+            X = V[ch.vertices[v]]
+            P.append(X)
+            t = np.roll(X, -1, axis=0) - np.roll(X, 1, axis=0)
+            T.append(t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300))
+        pos.append(np.vstack(P))
+        tang.append(np.vstack(T))
+    h = float(np.median(np.concatenate([np.linalg.norm(np.diff(P, axis=0), axis=1) for P in pos])))
+    trees = [cKDTree(P) for P in pos]
+    S, W = np.zeros((k, k)), np.zeros((k, k))
+    for i in range(k):  # pairs of a few fragments
+        for j in range(k):
+            if i != j:
+                d, idx = trees[j].query(pos[i], distance_upper_bound=max_gap)
+                ok = np.isfinite(d)
+                w = 1.0 / (d[ok] + h) ** 2  # the pairs nearest across the gap decide
+                S[i, j] = float(np.sum(w * np.einsum("ij,ij->i", tang[i][ok], tang[j][idx[ok]])))
+                W[i, j] = float(w.sum())
+    S, W = S + S.T, W + W.T
+    S[np.abs(S) < 0.3 * W] = 0.0  # undecided: the borders do not run along each other
+    sign = np.zeros(k, dtype=np.int64)
+    sign[int(np.argmax([ch.F.shape[0] for ch in charts]))] = 1
+    for _ in range(k):  # propagate from the decided fragments (a few rounds)
+        for i in np.nonzero(sign == 0)[0]:
+            j = [j for j in np.nonzero(sign)[0] if S[i, j] != 0]
+            if j:
+                jj = max(j, key=lambda t: abs(S[i, t]))
+                sign[i] = -sign[jj] if S[i, jj] > 0 else sign[jj]
+    return sign
+
+
+def _face_the_gap(f: dict, d: np.ndarray, max_gap: float, share: float = 0.8) -> None:
+    """When a fragment's outer loop in parameter space lies almost all along a gap (more
+    than ``share`` of its vertices within ``max_gap`` of another fragment, ``d`` the
+    distances) and another of its loops lies away from every gap (less than ``1 - share``),
+    the fragment is mapped again with that loop outside (LSCM with the other loops
+    capped; Tutte + SLIM with that loop on the circle when LSCM flips): the gap's side
+    becomes a hole of the fragment, into which the other
+    fragments are placed (the bottom of a bust whose head was cut off).  In place."""
+    outer = _outer_loop(f["UV"], f["loops"])
+    near = lambda L: float(np.mean(d[L] <= max_gap))
+    if len(f["loops"]) < 2 or near(outer) <= share:
+        return
+    free = [L.vertices for L in f["loops"] if near(L.vertices) < 1.0 - share]
+    if not free:
+        return
+    border = max(free, key=lambda L: L.size)
+    for kind in ("lscm_gap_inside", "slim_gap_inside"):  # LSCM with caps, else Tutte + SLIM (flip-free)
+        try:
+            if kind == "lscm_gap_inside":
+                UV = capped_lscm(f["V"], f["F"], border)
+                if np.sum(signed_areas(UV, f["F"])) < 0:
+                    UV[:, 1] = -UV[:, 1]
+                check_parameterization(UV, f["F"], what="capped LSCM")
+            else:
+                UV = slim_map(f["V"], f["F"], hole=outer)
+        except ParameterizationError:
+            continue
+        if _outer_loop(UV, f["loops"]) is border:
+            f["UV"], f["kind"] = UV, kind
+            return
+
+
 def _outer_loop(UV: np.ndarray, loops: list) -> np.ndarray:
     """The loop with the largest signed (counter-clockwise) area in parameter space."""
     return max(loops, key=lambda L: polygon_signed_area(UV[L.vertices])).vertices
@@ -263,19 +344,29 @@ def build_fragments(V: np.ndarray, F: np.ndarray, labels: np.ndarray, comps: lis
     from scipy.spatial import cKDTree
 
     faces_of = [np.nonzero(labels == c)[0] for c in comps]
-    allf = np.concatenate(faces_of)
-    c0, frame, _ = proxy_frame(V, F[allf])
-    info: dict = {"proxy": "plane", "proxy_normal": frame[2].tolist()}
-    frs = []
+    charts = []
     for comp, fi in zip(comps, faces_of):  # one iteration per fragment (a few)
         ch = local_chart(F, fi)
         if ch.components != 1 or ch.euler != 2 - len(ch.loops) or not ch.loops:
             raise TopologyError(f"component {comp} is not a disc with holes (Euler characteristic "
                                 f"{ch.euler}, {len(ch.loops)} boundary loops)")
+        charts.append(ch)
+    sign = relative_orientations(V, charts, max_gap)
+    ref = int(np.argmax([fi.size for fi in faces_of]))
+    # the proxy plane, its normal turned like the largest fragment's faces
+    allf = np.concatenate(faces_of)
+    c0, frame, _ = proxy_frame(V, F[allf])
+    q = V[F[faces_of[ref]]]
+    if float(np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]).sum(axis=0) @ frame[2]) < 0:
+        frame = np.stack([frame[1], frame[0], -frame[2]])
+    info: dict = {"proxy": "plane", "proxy_normal": frame[2].tolist()}
+    frs = []
+    for comp, fi, ch, sg in zip(comps, faces_of, charts, sign):  # one iteration per fragment (a few)
         Vf = V[ch.vertices]
         q = Vf[ch.F]
-        s = np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]).sum(axis=0)
-        flipped = bool(s @ frame[2] < 0)
+        if sg == 0:  # no pair across a gap decides: the proxy's normal does
+            sg = 1 if float(np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]).sum(axis=0) @ frame[2]) >= 0 else -1
+        flipped = bool(sg * sign[ref] < 0) if sign[ref] != 0 else bool(sg < 0)
         Ff = ch.F[:, [0, 2, 1]] if flipped else ch.F
         loops = ch.loops if not flipped else local_chart(Ff, np.arange(Ff.shape[0])).loops
         UV, kind = fragment_map(Vf, Ff, loops)
@@ -289,6 +380,7 @@ def build_fragments(V: np.ndarray, F: np.ndarray, labels: np.ndarray, comps: lis
         for j, t in enumerate(trees):
             if j != i:
                 d = np.minimum(d, t.query(f["V"])[0])
+        _face_the_gap(f, d, max_gap)
         if placements is not None:
             if f["comp"] not in placements:
                 raise ConfigError(f"the manual placement gives no similarity for component {f['comp']}")
@@ -299,6 +391,7 @@ def build_fragments(V: np.ndarray, F: np.ndarray, labels: np.ndarray, comps: lis
             sim = fit_similarity(f["UV"], Q, w)
         out.append(Fragment(component=f["comp"], faces=f["faces"], vertices=f["vertices"], F=f["F"],
                             uv_own=f["UV"], uv=sim.apply(f["UV"]), outer=_outer_loop(f["UV"], f["loops"]),
+                            loops=[L.vertices for L in f["loops"]],
                             parameterization=f["kind"], placement=sim, flipped=f["flipped"]))
     if placements is None and len(out) > 1:
         refine_placements(V, out, max_gap)
@@ -332,23 +425,45 @@ def build_fragments(V: np.ndarray, F: np.ndarray, labels: np.ndarray, comps: lis
     return out, info
 
 
+def _border(f) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every boundary vertex of a fragment (local ids), the next one along its loop, and
+    its loop's index."""
+    v = np.concatenate(f.loops)
+    nxt = np.concatenate([np.roll(L, -1) for L in f.loops])
+    lid = np.concatenate([np.full(L.size, k) for k, L in enumerate(f.loops)])
+    return v, nxt, lid
+
+
+def _facing(V: np.ndarray, f, tree, lid: np.ndarray, loop_of_p: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Mask of the points ``Q`` (3D) whose nearest boundary vertex of ``f`` (``tree`` over
+    its border, loop indices ``lid``) lies on the loop ``loop_of_p``: the pair faces the
+    gap from that loop (not across the fragment from another of its loops)."""
+    return lid[tree.query(Q)[1]] == loop_of_p
+
+
 def gap_pairs(V: np.ndarray, frs: list, max_gap: float) -> list:
-    """Pairs across the gaps: every outer-border vertex of a fragment within ``max_gap``
-    (model units) of another fragment's outer border, with its nearest vertex there.
+    """Pairs across the gaps: every boundary vertex of a fragment within ``max_gap``
+    (model units) of another fragment's boundary, with its nearest vertex there, when
+    that vertex's nearest boundary vertex of the first fragment is on the same loop.
     Returns ``[(i, j, a, b)]``, local vertex arrays ``a`` of fragment ``i`` and ``b`` of ``j``."""
     from scipy.spatial import cKDTree
 
     out = []
-    trees = [cKDTree(V[f.vertices[f.outer]]) for f in frs]
+    bords = [_border(f) for f in frs]
+    trees = [cKDTree(V[f.vertices[b[0]]]) for f, b in zip(frs, bords)]
     for i, f in enumerate(frs):  # a few fragments
-        P = V[f.vertices[f.outer]]
+        bv, _, lid = bords[i]
+        P = V[f.vertices[bv]]
         for j, t in enumerate(trees):
             if j == i:
                 continue
             d, idx = t.query(P, distance_upper_bound=max_gap)
-            ok = np.isfinite(d)
-            if ok.any():
-                out.append((i, j, f.outer[ok], frs[j].outer[idx[ok]]))
+            ok = np.nonzero(np.isfinite(d))[0]
+            if ok.size:
+                q = bords[j][0][idx[ok]]
+                ok = ok[_facing(V, f, trees[i], lid, lid[ok], V[frs[j].vertices[q]])]
+                if ok.size:
+                    out.append((i, j, bv[ok], bords[j][0][idx[ok]]))
     return out
 
 
@@ -413,14 +528,16 @@ def bridging_triangles(V: np.ndarray, frs: list, max_gap: float, off: np.ndarray
     from scipy.spatial import cKDTree
 
     out = []
+    bords = [_border(f) for f in frs]
     for i, f in enumerate(frs):  # a few fragments
         others = [j for j in range(len(frs)) if j != i]
-        ids = np.concatenate([off[j] + frs[j].outer for j in others])
-        gv = np.concatenate([frs[j].vertices[frs[j].outer] for j in others])
-        p, p2 = f.outer, np.roll(f.outer, -1)
+        ids = np.concatenate([off[j] + bords[j][0] for j in others])
+        gv = np.concatenate([frs[j].vertices[bords[j][0]] for j in others])
+        p, p2, lid = bords[i]
         mid = 0.5 * (V[f.vertices[p]] + V[f.vertices[p2]])
         d, k = cKDTree(V[gv]).query(mid, distance_upper_bound=max_gap)
         ok = np.isfinite(d)
+        ok[ok] = _facing(V, f, cKDTree(V[f.vertices[p]]), lid, lid[ok], V[gv[k[ok]]])
         T = np.c_[p2[ok], p[ok]]
         Q = gv[k[ok]]
         # only the triangles that lie on the gap's side, facing like the fragment
@@ -515,9 +632,21 @@ def joint_lscm(V: np.ndarray, frs: list, max_gap: float, backend: str = "superlu
         f.parameterization = "joint_lscm"
 
 
-def _overlap(frs: list) -> bool:
+def fragment_polygon(f):
+    """The fragment's region in the common parameter space: its outer loop with its inner
+    loops as holes (so a fragment can lie in another's hole), or the outer loop alone
+    when the loops overlap there.  Returns ``(polygon, loops used)``."""
     import shapely
-    polys = [shapely.Polygon(f.uv[f.outer]) for f in frs]
+    inner = [L for L in f.loops if L is not f.outer and not np.array_equal(L, f.outer)]
+    if inner:
+        poly = shapely.Polygon(f.uv[f.outer], [f.uv[L] for L in inner if L.size >= 3])
+        if poly.is_valid:
+            return poly, [f.outer] + [L for L in inner if L.size >= 3]
+    return shapely.Polygon(f.uv[f.outer]), [f.outer]
+
+
+def _overlap(frs: list) -> bool:
+    polys = [fragment_polygon(f)[0] for f in frs]
     if not all(p.is_valid for p in polys):
         return True
     for i in range(len(polys)):  # pairs of a few fragments
@@ -548,14 +677,16 @@ def gap_outlines(frs: list, closing_uv: float, spacing: float, margin: float) ->
     import shapely
     from scipy.spatial import cKDTree
 
-    polys = [shapely.Polygon(f.uv[f.outer]) for f in frs]
+    pr = [fragment_polygon(f) for f in frs]
+    polys = [p for p, _ in pr]
     U = shapely.union_all(polys)
     C = shapely.union(U.buffer(closing_uv, quad_segs=16).buffer(-closing_uv, quad_segs=16), U)
     G = shapely.difference(C, U)
     parts = list(G.geoms) if hasattr(G, "geoms") else [G]
-    P_all = np.vstack([f.uv[f.outer] for f in frs])
-    owner = np.concatenate([np.full(f.outer.size, i) for i, f in enumerate(frs)])
-    local = np.concatenate([f.outer for f in frs])
+    rings_used = [np.concatenate(r) for _, r in pr]
+    P_all = np.vstack([f.uv[r] for f, r in zip(frs, rings_used)])
+    owner = np.concatenate([np.full(r.size, i) for i, r in enumerate(rings_used)])
+    local = np.concatenate(rings_used)
     tree = cKDTree(P_all)
     span = float(np.max(P_all.max(0) - P_all.min(0)))
     tol = 1e-9 * span
@@ -787,7 +918,7 @@ def blend_group(V: np.ndarray, F: np.ndarray, labels: np.ndarray, comps: list, *
 
 
 def _gap_widths(V: np.ndarray, frs: list, old_sid: np.ndarray, off: np.ndarray) -> dict:
-    """3D distance from every rim vertex of the gap to the nearest outer-border vertex of
+    """3D distance from every rim vertex of the gap to the nearest boundary vertex of
     another fragment: the gap's width, model units."""
     from scipy.spatial import cKDTree
 
@@ -799,7 +930,7 @@ def _gap_widths(V: np.ndarray, frs: list, old_sid: np.ndarray, off: np.ndarray) 
         others = [g for j, g in enumerate(frs) if j != i]
         if not mine.any() or not others:
             continue
-        P = V[np.concatenate([g.vertices[g.outer] for g in others])]
+        P = V[np.concatenate([g.vertices[_border(g)[0]] for g in others])]
         d[mine] = cKDTree(P).query(V[gl[mine]])[0]
     d = d[np.isfinite(d)]
     if d.size == 0:

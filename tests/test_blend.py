@@ -210,3 +210,45 @@ def test_rangemap_with_blend_auto_has_fewer_components(tmp_path):
     html = (tmp_path / "report.html").read_text()
     assert "Blend 0" in html
     assert (tmp_path / "blend" / "placement_0.json").exists()
+
+
+def test_an_island_in_a_hole_is_joined_across_the_ring():
+    """A fragment inside another's hole (an annular gap): the gap region is a ring with
+    a hole marker, and the result is one disc with the outer border only."""
+    from stages.pipeline import repair_arrays
+
+    UV, F = grid(61, 61, 1 / 60, 1 / 60)
+    z = lambda P: 0.3 * (P[:, 0] - 0.5) ** 2 - 0.2 * (P[:, 1] - 0.5) ** 2
+    V = np.c_[UV, z(UV)]
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    c = V[F].mean(1)
+    Vk, Fk, _ = cut(V, F, np.abs(np.linalg.norm(c[:, :2] - 0.5, axis=1) - 0.25) > 0.01 * diag)
+    st, rep = repair_arrays(Vk, Fk, compose(["input=x", "blend=auto"]))
+    rec = rep["blend"]["blends"][0]
+    assert rec["blended"] and rec["gap_holes"] == 1
+    topo = _valid(st)
+    assert topo.components == 1 and topo.boundary_loops == 1
+    n = st.clean_V.shape[0]
+    X = st.V[n:n + rep["blend"]["new_vertices"]]
+    assert np.abs(X[:, 2] - z(X)).max() < 0.002 * diag
+
+
+def test_a_bust_whose_head_was_cut_off_is_joined_again():
+    """A closed-off surface cut in two (the bust's head, and its body with the open base):
+    the border tangents decide the fragments agree (their normals' sums are opposite);
+    the body is mapped with the base outside, so the head goes into the cut's hole."""
+    from stages.io import read_mesh
+    from stages.pipeline import repair_arrays
+
+    V, F, _, _ = read_mesh(shared("demosthenes_bust.obj"))
+    c = V[F].mean(1)
+    lo, ext = V.min(0), V.max(0) - V.min(0)
+    diag = float(np.linalg.norm(ext))
+    Vk, Fk, _ = cut(V, F, np.abs((c[:, 1] - lo[1]) / ext[1] - 0.6) > 0.01 * diag / ext[1])
+    st, rep = repair_arrays(Vk, Fk, compose(["input=x", "blend=auto"]))
+    rec = rep["blend"]["blends"][0]
+    assert rec["blended"] and rec["flipped_fragments"] == [] and rec["flipped_uv_triangles"] == 0
+    topo = _valid(st)
+    assert topo.components == 1
+    n = st.clean_V.shape[0]
+    assert np.array_equal(st.V[:n], st.clean_V)
