@@ -7,17 +7,26 @@ between them are triangulated there (constrained Delaunay), and the new vertices
 moved to minimize the §2.3 MES energy, the old ones fixed.  Here:
 
 1. Every fragment (an edge-connected component, a topological disc possibly with holes)
-   gets its own LSCM map (§2.1; a capped LSCM, then Tutte + SLIM, when LSCM flips).
+   gets its own LSCM map (§2.1; a capped LSCM, then Tutte + SLIM, when LSCM flips).  A
+   fragment whose outer loop lies all along a gap while another of its loops is free is
+   mapped with that free loop outside, so the gap is one of its holes (a body whose head
+   was cut off).  The fragments' relative orientation comes from their border tangents
+   across the gap (two consistently oriented fragments run their borders in opposite
+   directions there); a reversed fragment is reported and its faces reversed.
 2. Common parameter space.  Each fragment's map is placed by the 2D similarity
    ``uv' = a·uv + b`` (``a`` a complex number: scale and rotation, no reflection) that
    best fits, in the weighted least-squares sense, its vertices' projection on a smooth
-   proxy of the whole group: the plane of its principal axes, with the normal that the
-   faces agree on.  The weights favour the vertices near the other fragments (the
-   refinement: the placement is exact where the gaps are), so the gap's width and shape
-   in parameter space follow the 3D ones.  A ``manual`` placement gives the similarities
-   instead (the paper's user arranges the patches by hand).  When the placed fragments
-   overlap, the proxy projection itself is tried as the fragments' map (it is flip-free
-   for height fields, such as range maps).
+   proxy of the whole group: the plane of its principal axes, the normal turned like the
+   largest fragment's faces; the weights favour the vertices near the other fragments.
+   The placements are then refined on the gap: for the pairs of border vertices across
+   it, the placed offset must be the 3D offset seen through the map's Jacobian (a linear
+   least-squares problem in complex numbers), so the borders face each other like jigsaw
+   pieces.  When the placed maps still overlap, one LSCM of all the fragments is solved,
+   coupled by "bridging" triangles across the gap (the LSCM of a coarse bridging mesh),
+   copies of a vertex that fragments share being one unknown; when that flips too, the
+   proxy projection itself is tried (flip-free for height fields, such as range maps).
+   A ``manual`` placement gives the similarities instead (the paper's user arranges the
+   patches by hand).
 3. The gap region is ``closing(U) − U``, ``U`` the union of the fragments' regions (outer
    outline minus the inner loops, so a fragment in another's hole is handled)
    and the closing (dilation then erosion, shapely) of radius ``closing_uv`` closing
@@ -31,13 +40,15 @@ moved to minimize the §2.3 MES energy, the old ones fixed.  Here:
 4. The new vertices start from a gradient-domain interpolation (the fragments'
    Jacobians extended harmonically, :func:`dde.extrapolate.poisson_extrapolation`) and
    minimize the MES energy with every old vertex fixed (step 5; the outline across the
-   gap is free, a natural boundary).
+   gap is free, a natural boundary).  Triangles that join two copies of one vertex (two
+   fragments touching at a point, apart in parameter space) are dropped; a new vertex
+   in no edge's stencil carries no energy term and stays at its initial position.
 
 Arrays in, arrays out (``stages/blend.py`` is the glue).  Not handled: a fragment that is
-not a disc with holes (a closed or higher-genus part), fragments whose placed maps
-overlap each other and whose proxy projection folds, and fragments nested in another's
-hole (the gap would be a ring around an island).  These raise typed errors the caller
-reports.
+not a disc with holes (a closed or higher-genus part); a closed surface cut into discs
+only (a tube or a sphere cut across: every fragment's only loop faces the gap, so no
+planar arrangement exists without inverting one map); fragments whose maps overlap in
+every arrangement tried.  These raise typed errors the caller reports.
 """
 from __future__ import annotations
 
