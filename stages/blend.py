@@ -135,6 +135,8 @@ def _auto(state: MeshState, rep: dict, lab0: np.ndarray, gap: float, opts, out_d
     left it: a whole group first; when it fails, each of its close pairs (nearest first),
     so that what can be joined is.  A component is known by its smallest face id (stable:
     blends only append faces), and a set of components that failed is not tried again."""
+    from shapely.errors import ShapelyError
+
     failed: set = set()
     first = True
     while True:  # one round per successful blend (each joins two components or more)
@@ -163,6 +165,11 @@ def _auto(state: MeshState, rep: dict, lab0: np.ndarray, gap: float, opts, out_d
                 break
             except DDEError:
                 failed.add(ks)
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError, RuntimeError, ShapelyError) as exc:
+                # auto is best effort: a geometry library's error on one group (shapely,
+                # Triangle, a singular solve) leaves that group as it was, reported
+                rep["blends"][-1]["reason"] = f"internal {type(exc).__name__}: {exc}"
+                failed.add(ks)
         if not done:
             return
 
@@ -184,6 +191,9 @@ def _attempt(state: MeshState, rep: dict, lab: np.ndarray, lab0: np.ndarray, com
                           attributes=_attributes(state))
     except DDEError as exc:
         rec["reason"] = f"{type(exc).__name__}: {exc.message}"
+        raise
+    except Exception as exc:  # recorded, then handled by the caller (auto) or raised (manual)
+        rec["reason"] = f"internal {type(exc).__name__}: {exc}"
         raise
     info = {k: v for k, v in res.info.items() if k != "attributes"}
     rec.update({"blended": True, **info, "target_area_uv": res.target_area,

@@ -252,3 +252,38 @@ def test_a_bust_whose_head_was_cut_off_is_joined_again():
     assert topo.components == 1
     n = st.clean_V.shape[0]
     assert np.array_equal(st.V[:n], st.clean_V)
+
+
+def test_blend_carries_colours_and_texture_and_is_deterministic():
+    """Colours and texture coordinates reach the new vertices (harmonic from the rim);
+    two runs give the same arrays bit for bit; the report has every figure of a blend."""
+    from pathlib import Path
+    from stages import blend, cleanup
+    from stages.state import MeshState
+    from stages.texture import Texture
+
+    V, F, diag = three_fragments()
+    col = np.c_[V[:, 0], V[:, 1], np.full(len(V), 0.5)]  # linear colours: harmonic reproduces them
+
+    def once():
+        cfg = compose(["input=x", "blend=auto"])
+        st = MeshState(path=Path("x"), V=V, F=F, colors=col.copy())
+        st = cleanup.run(st, cfg.cleanup)
+        st.texture = Texture(uv=st.V[st.F][:, :, :2].copy(), material=np.zeros(len(st.F), np.int64),
+                             materials=[], source=Path("x"))
+        return blend.run(st, cfg, out_dir=None)
+    a, b = once(), once()
+    assert np.array_equal(a.V, b.V) and np.array_equal(a.F, b.F) and np.array_equal(a.colors, b.colors)
+    n = a.clean_V.shape[0]
+    assert a.colors.shape == (a.V.shape[0], 3) and a.texture.uv.shape == (a.F.shape[0], 3, 2)
+    # the new vertices' colours follow their (x, y) to within the gap's curvature of the map
+    assert np.abs(a.colors[n:, :2] - a.V[n:, :2]).max() < 0.02
+    new = a.new_faces
+    assert new.sum() == len(a.F) - len(a.clean_F)
+    assert np.abs(a.texture.uv[new] - a.V[a.F[new]][:, :, :2]).max() < 0.02
+    rec = a.report["blend"]["blends"][0]
+    for k in ("components", "gap_width", "new_vertices", "new_faces", "energy_initial", "energy_final",
+              "conformal_distortion_new_faces", "conformal_distortion_fragments", "flipped_uv_triangles",
+              "placements", "optimizer"):
+        assert k in rec
+    assert 1.0 <= rec["conformal_distortion_new_faces"]["mean"] < 1.5

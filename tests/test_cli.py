@@ -106,3 +106,9 @@ def test_failed_run_writes_failed_report_and_no_mesh(tmp_path):
     rep = json.loads((tmp_path / "o" / "report.json").read_text())
     assert rep["status"] == "failed" and rep["error"]["type"] == "MeshFileNotFoundError"
     assert not list((tmp_path / "o").glob("*.ply"))
+
+
+def test_blend_placement_file_missing_is_one_line(tmp_path, demo_scan):
+    p = cli(f"input={demo_scan}", "blend=manual", f"blend.placement_file={tmp_path / 'nope.json'}",
+            f"output_dir={tmp_path / 'out'}")
+    _one_line_error(p, "nope.json")
