@@ -653,7 +653,11 @@ def fragment_polygon(f):
         poly = shapely.Polygon(f.uv[f.outer], [f.uv[L] for L in inner if L.size >= 3])
         if poly.is_valid:
             return poly, [f.outer] + [L for L in inner if L.size >= 3]
-    return shapely.Polygon(f.uv[f.outer]), [f.outer]
+    poly = shapely.Polygon(f.uv[f.outer])
+    if not poly.is_valid:  # an outline that touches itself (at a pinched vertex's copies)
+        poly = shapely.union_all([g for g in getattr(shapely.make_valid(poly), "geoms", [shapely.make_valid(poly)])
+                                  if g.geom_type in ("Polygon", "MultiPolygon")])
+    return poly, [f.outer]
 
 
 def _overlap(frs: list) -> bool:
