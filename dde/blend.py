@@ -349,9 +349,13 @@ def _outer_loop(UV: np.ndarray, loops: list) -> np.ndarray:
 
 
 def build_fragments(V: np.ndarray, F: np.ndarray, labels: np.ndarray, comps: list, max_gap: float,
-                    options: BlendOptions, placements: dict | None = None) -> tuple[list, dict]:
+                    options: BlendOptions, placements: dict | None = None,
+                    cache: dict | None = None) -> tuple[list, dict]:
     """The fragments of one group, each mapped and placed in the common parameter space
-    (auto: fit to the proxy plane; manual: the given similarities ``{component: Similarity}``)."""
+    (auto: fit to the proxy plane; manual: the given similarities ``{component: Similarity}``).
+    ``cache``: a dict that keeps each fragment's own map between calls on the same mesh
+    (keyed by its faces and orientation), so that retrying a fragment in another group does
+    not solve its LSCM again."""
     from scipy.spatial import cKDTree
 
     faces_of = [np.nonzero(labels == c)[0] for c in comps]
@@ -380,7 +384,13 @@ def build_fragments(V: np.ndarray, F: np.ndarray, labels: np.ndarray, comps: lis
         flipped = bool(sg * sign[ref] < 0) if sign[ref] != 0 else bool(sg < 0)
         Ff = ch.F[:, [0, 2, 1]] if flipped else ch.F
         loops = ch.loops if not flipped else local_chart(Ff, np.arange(Ff.shape[0])).loops
-        UV, kind = fragment_map(Vf, Ff, loops)
+        ck = (int(fi[0]), int(fi[-1]), int(fi.size), flipped)
+        if cache is not None and ck in cache:
+            UV, kind = cache[ck]
+        else:
+            UV, kind = fragment_map(Vf, Ff, loops)
+            if cache is not None:
+                cache[ck] = (UV, kind)
         frs.append(dict(comp=comp, faces=fi, vertices=ch.vertices, F=Ff, UV=UV, kind=kind, loops=loops,
                         flipped=flipped, V=Vf))
     # distance of every fragment vertex to the other fragments (placement weights)
@@ -750,11 +760,12 @@ def gap_outlines(frs: list, closing_uv: float, spacing: float, margin: float) ->
 # ----------------------------------------------------------------------------- operator
 def blend_group(V: np.ndarray, F: np.ndarray, labels: np.ndarray, comps: list, *,
                 options: BlendOptions, placements: dict | None = None,
-                attributes: np.ndarray | None = None) -> BlendResult:
+                attributes: np.ndarray | None = None, cache: dict | None = None) -> BlendResult:
     """Blend the fragments ``comps`` (component labels ``labels`` of the faces ``F``) into
     one surface.  See the module docstring.  ``placements``: the manual similarities
     ``{component: Similarity}`` (default: fitted).  ``attributes``: optional ``(n, d)``
-    per-vertex values (colours) that the new vertices get harmonically.
+    per-vertex values (colours) that the new vertices get harmonically.  ``cache``: see
+    :func:`build_fragments` (the fragments' own maps, reused between calls on one mesh).
 
     Raises TopologyError, ParameterizationError, TriangulationError, OptimizationError.
     """
@@ -763,7 +774,7 @@ def blend_group(V: np.ndarray, F: np.ndarray, labels: np.ndarray, comps: list, *
     n = V.shape[0]
     if not (options.max_gap > 0 and np.isfinite(options.max_gap)):
         raise ConfigError(f"the blend's max gap must be positive, got {options.max_gap!r}")
-    frs, info = build_fragments(V, F, labels, comps, options.max_gap, options, placements)
+    frs, info = build_fragments(V, F, labels, comps, options.max_gap, options, placements, cache)
     # stacked local ids: fragment i's local vertex j is off[i] + j
     off = np.r_[0, np.cumsum([f.vertices.size for f in frs])]
     S = int(off[-1])

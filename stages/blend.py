@@ -138,6 +138,7 @@ def _auto(state: MeshState, rep: dict, lab0: np.ndarray, gap: float, opts, out_d
     from shapely.errors import ShapelyError
 
     failed: set = set()
+    cache: dict = {}  # the fragments' own maps, kept between attempts (faces only ever appended)
     first = True
     while True:  # one round per successful blend (each joins two components or more)
         n, m = state.V.shape[0], state.F.shape[0]
@@ -160,7 +161,7 @@ def _auto(state: MeshState, rep: dict, lab0: np.ndarray, gap: float, opts, out_d
             if ks in failed:
                 continue
             try:
-                _attempt(state, rep, lab, lab0, comps, opts, None, out_dir, b)
+                _attempt(state, rep, lab, lab0, comps, opts, None, out_dir, b, cache)
                 done = True
                 break
             except DDEError:
@@ -175,7 +176,7 @@ def _auto(state: MeshState, rep: dict, lab0: np.ndarray, gap: float, opts, out_d
 
 
 def _attempt(state: MeshState, rep: dict, lab: np.ndarray, lab0: np.ndarray, comps: list, opts, placements,
-             out_dir, b) -> None:
+             out_dir, b, cache: dict | None = None) -> None:
     """One blend of the components ``comps`` (labels ``lab`` of the current faces), recorded
     in the report with the input's component ids (``lab0``); applied on success, the
     error re-raised after recording it on failure."""
@@ -188,7 +189,7 @@ def _attempt(state: MeshState, rep: dict, lab: np.ndarray, lab0: np.ndarray, com
     rep["blends"].append(rec)
     try:
         res = blend_group(state.V, state.F, lab, comps, options=opts, placements=placements,
-                          attributes=_attributes(state))
+                          attributes=_attributes(state), cache=cache)
     except DDEError as exc:
         rec["reason"] = f"{type(exc).__name__}: {exc.message}"
         raise
