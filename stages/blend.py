@@ -20,8 +20,10 @@ fragments meet, are filled in the same run, and the joined outer outline is a bo
 * ``mode: none``: nothing (the default).
 
 Component ids are those of ``blend.components`` in ``report.json`` (edge-connected
-components of the cleaned mesh, numbered by their first face).  A group that cannot be
-blended is reported with its reason and left as it was (``manual``: an error).  Old
+components of the cleaned mesh, numbered by their first face).  ``auto`` blends one group
+at a time on the mesh as the previous blends left it; a group that fails is retried pair
+by pair (nearest first).  What cannot be blended is reported with its reason and left
+as it was (``manual``: an error).  Old
 vertices never move; a fragment whose faces are oriented against the others is
 reversed (reported).  The result is checked: edge-manifold and consistently oriented
 around the new faces.

@@ -287,3 +287,24 @@ def test_blend_carries_colours_and_texture_and_is_deterministic():
               "placements", "optimizer"):
         assert k in rec
     assert 1.0 <= rec["conformal_distortion_new_faces"]["mean"] < 1.5
+
+
+def test_a_single_view_range_scan_in_fragments_loses_some(tmp_path):
+    """A one-view virtual range scan of the bunny (depth jumps split it into 4 parts):
+    blend=auto joins what it can, the rest is reported with its reason, the output valid."""
+    import sys
+    from conftest import ROOT
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import virtual_scan as vs
+    from stages.io import write_mesh
+
+    V, F = vs.load_complete(shared("bunny_zipper.ply"))
+    _, (Vs, Fs) = vs.range_scan(V, F, 1, width=200)
+    p = write_mesh(tmp_path / "scan.ply", Vs, Fs)
+    rep = run(p, tmp_path / "out", ["blend=auto"])
+    b = rep["blend"]
+    assert rep["status"] == "ok" and b["components_after"] < b["components_before"]
+    assert all(x["blended"] or x.get("reason") for x in b["blends"])
+    t = rep["metrics"]["topology"]
+    assert t["edge_manifold"] and t["components"] == b["components_after"]
+    assert rep["metrics"]["self_intersections"]["self_intersections"] == 0
