@@ -66,5 +66,10 @@ class OptimizationError(DDEError):
     """The MES minimization produced non-finite positions or a singular system."""
 
 
+class ResourceError(DDEError):
+    """A resource guard refused the work: the memory estimate of a sparse factorization
+    above ``optimize.max_memory_gb``, ... (see the README's robustness section)."""
+
+
 class OutputError(DDEError):
     """The output could not be written."""

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import DDEError, OptimizationError, ParameterizationError, TriangulationError
+from .errors import DDEError, OptimizationError, ParameterizationError, ResourceError, TriangulationError
 from .laplacian import harmonic_interpolation
 from .fairness import smooth_parameterization
 from .geometry import face_areas
@@ -58,6 +58,7 @@ class FillOptions:
     bfgs_preconditioner: str = "sqp"     # BFGS: "sqp" or "none" (scipy L-BFGS-B)
     convergence: Convergence = field(default_factory=Convergence)
     backend: str = "superlu"
+    max_memory_gb: float | None = None   # resource guard of every sparse factorization (GB; None: no limit)
 
 
 @dataclass
@@ -95,6 +96,7 @@ class HoleFill:
 class HoleFailure:
     hole: int
     reason: str
+    resource: bool = False  # a resource guard refused it (max_new_vertices, max_memory_gb): not to be retried
 
 
 def edge_keys(F: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
@@ -162,7 +164,8 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
             results.append(r)
             keys = merge_edge_keys(keys, new_chord_keys(r.faces, n, ids))  # later holes must not reuse them
         except DDEError as exc:
-            results.append(HoleFailure(hole=h, reason=f"{type(exc).__name__}: {exc.message}"))
+            results.append(HoleFailure(hole=h, reason=f"{type(exc).__name__}: {exc.message}",
+                                       resource=isinstance(exc, ResourceError)))
     return UV, results
 
 

@@ -38,7 +38,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from .errors import ConfigError, OptimizationError
+from .errors import ConfigError, OptimizationError, ResourceError
 
 BACKENDS = ("superlu", "cholespy", "cholmod", "auto")
 # fastest first, as measured by scripts/bench_solvers.py (benchmarks/solvers.md)
@@ -197,8 +197,51 @@ def _cholespy(A) -> Solve:
 
 _FACTORIZERS = {"superlu": _superlu, "cholmod": _cholmod, "cholespy": _cholespy}
 
+# bytes per stored entry of the factor: the Cholesky backends keep L (8-byte values,
+# supernodal indices), SuperLU keeps L and U with their row indices; measured resident
+# memory after factorizing the MES systems of scripts/bench_memory_estimate.py
+# (benchmarks/memory_estimate.md): cholespy 7.5-8.0 B, SuperLU 25 B per entry of L
+_BYTES_PER_FACTOR_ENTRY = {"superlu": 26.0, "cholespy": 10.0, "cholmod": 10.0}
 
-def factorize(A: sp.spmatrix, *, backend: str = "superlu") -> Solve:
+
+def factor_fill_ratio(n: int) -> float:
+    """The estimated ``nnz(L) / nnz(tril(A))`` of a sparse Cholesky factorization of an
+    ``n x n`` matrix with the sparsity of a triangle mesh (a 2-manifold's vertex or
+    coordinate graph) under a minimum-degree ordering: ``max(2, 2.9 log2 n - 23)``.
+
+    Fitted, as an upper envelope, to the fill of SuperLU's symmetric minimum-degree
+    ordering on MES systems of grid patches from 784 to 451 584 unknowns (measured
+    ratios 4.7 to 29.8; the fit is 0-35% above them from 2 000 unknowns on,
+    ``benchmarks/memory_estimate.md``).  Nested dissection on planar graphs gives
+    ``O(n log n)`` fill, so this grows like ``log n``.
+    """
+    return max(2.0, 2.9 * float(np.log2(max(n, 2))) - 23.0)
+
+
+def factor_memory_estimate(A: sp.spmatrix, backend: str = "superlu") -> float:
+    """Estimated memory of :func:`factorize` on ``A`` in bytes, before factorizing: the
+    factor's entries (``nnz(tril(A))`` × :func:`factor_fill_ratio`, capped by a dense
+    triangle) times the backend's bytes per entry, plus the matrix itself.  O(1): it
+    needs only ``A``'s shape and number of entries."""
+    n = int(A.shape[0])
+    nnz_low = (int(A.nnz) + n) / 2.0
+    entries = min(nnz_low * factor_fill_ratio(n), n * (n + 1) / 2.0)
+    return entries * _BYTES_PER_FACTOR_ENTRY[resolve_backend(backend)] + 12.0 * A.nnz
+
+
+def check_factor_memory(A: sp.spmatrix, backend: str, max_memory_gb: float | None) -> float:
+    """:func:`factor_memory_estimate` of ``A`` in bytes; raises :class:`ResourceError`
+    when it is above ``max_memory_gb`` (GB = 1e9 bytes; ``None``: no limit)."""
+    est = factor_memory_estimate(A, backend)
+    if max_memory_gb is not None and est > float(max_memory_gb) * 1e9:
+        raise ResourceError(f"the sparse factorization of a {A.shape[0]}x{A.shape[1]} system "
+                            f"({A.nnz} entries, {resolve_backend(backend)}) would need about "
+                            f"{est / 1e9:.2f} GB (estimate), above optimize.max_memory_gb={max_memory_gb}")
+    return est
+
+
+def factorize(A: sp.spmatrix, *, backend: str = "superlu", max_memory_gb: float | None = None,
+              stats: dict | None = None) -> Solve:
     """Factorize a square sparse matrix and return ``solve(b)`` for ``(n,)`` or ``(n, k)`` b.
 
     Parameters
@@ -206,6 +249,10 @@ def factorize(A: sp.spmatrix, *, backend: str = "superlu") -> Solve:
     A : (n, n) sparse matrix; symmetric positive definite for ``"cholespy"``,
         ``"cholmod"`` and ``"auto"`` when it resolves to one of them.
     backend : one of :data:`BACKENDS` (see the module docstring).
+    max_memory_gb : the resource guard: refuse, before factorizing, a matrix whose
+        :func:`factor_memory_estimate` is above this many GB (``None``: no limit).
+    stats : optional dict; its ``"memory_estimate_mb"`` is raised to this matrix's
+        estimate (the largest factorization of a solve, for the report).
 
     Returns
     -------
@@ -216,6 +263,8 @@ def factorize(A: sp.spmatrix, *, backend: str = "superlu") -> Solve:
     OptimizationError
         when the matrix is singular, or not positive definite for a Cholesky backend,
         and when a solve returns non-finite values.
+    ResourceError
+        when the memory estimate is above ``max_memory_gb``.
     MissingBackendError
         (an ImportError and a ConfigError) when ``backend`` names an optional package
         that does not import; never for ``"auto"``.
@@ -224,4 +273,7 @@ def factorize(A: sp.spmatrix, *, backend: str = "superlu") -> Solve:
     """
     name = resolve_backend(backend)
     _check_square(A)
+    est = check_factor_memory(A, name, max_memory_gb)
+    if stats is not None:
+        stats["memory_estimate_mb"] = max(stats.get("memory_estimate_mb", 0.0), est / 1e6)
     return _FACTORIZERS[name](A)

@@ -61,7 +61,14 @@ of 1e-6 to 1e-7 before it).
 All methods share one convergence test (:class:`Convergence`): stop when the relative
 energy decrease of an accepted step falls below ``rel_decrease``, or the gradient norm
 over the free vertices falls below ``rel_gradient`` times its initial value, or after
-``max_iterations`` iterations.  When no step lowers F any more (round-off near the
+``max_iterations`` iterations, or (a stage's time budget) once ``time.perf_counter()``
+passes ``deadline`` (``stop_reason="time_budget"``, the last accepted iterate).
+
+Resource guard: before every sparse factorization, its memory is estimated from the
+matrix's size and number of entries (:func:`dde.linalg.factor_memory_estimate`); above
+``max_memory_gb`` a :class:`~dde.errors.ResourceError` is raised instead of factorizing
+(it is not an :class:`~dde.errors.OptimizationError`, so no fallback step retries it).
+The largest estimate of a minimization is ``memory_estimate_mb`` in its result.  When no step lowers F any more (round-off near the
 minimum), the method stops with ``stop_reason="no_descent"``, converged when the
 gradient is below ``1e-6`` times its initial value.
 
@@ -80,7 +87,7 @@ import scipy.optimize as so
 import scipy.sparse as sp
 
 from .energy import AttachedEnergy, MESEnergy, as_mask
-from .errors import OptimizationError
+from .errors import OptimizationError, ResourceError  # noqa: F401 (ResourceError: raised by linalg)
 from .geometry import vertex_normals
 from .linalg import factorize
 
@@ -96,6 +103,7 @@ class Convergence:
     rel_decrease: float = 1e-7
     rel_gradient: float = 1e-8
     max_iterations: int = 100
+    deadline: float | None = None  # a time.perf_counter() value: stop there (a stage's time budget)
 
 
 @dataclass
@@ -118,6 +126,7 @@ class OptimizeResult:
     # factorization, see ``reuse_factorization``)
     factorizations: int = 0
     cg_iterations: int = 0
+    memory_estimate_mb: float = 0.0  # the largest factorization's estimate (dde.linalg.factor_memory_estimate)
 
     def summary(self) -> dict:
         return {
@@ -133,6 +142,7 @@ class OptimizeResult:
             "seconds": self.seconds,
             "factorizations": self.factorizations,
             "cg_iterations": self.cg_iterations,
+            "memory_estimate_mb": self.memory_estimate_mb,
         }
 
 
@@ -185,6 +195,9 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
     g_stop = conv.rel_gradient * (g0 if g_ref is None else g_ref)
     reason, converged = "max_iterations", False
     while it < conv.max_iterations:
+        if conv.deadline is not None and time.perf_counter() > conv.deadline:
+            reason = "time_budget"
+            break
         gf = G[fidx]
         accepted = False
         gen = candidates(X, G, it)
@@ -379,7 +392,10 @@ class _ReusedFactorization:
     """Solves a sequence of SPD-like systems ``A_k x = b`` whose matrices change slowly
     (Newton's exact Hessians, SQP's ``2Q``): by conjugate gradients preconditioned
     with the factorization of an earlier ``A_j`` when they converge within ``max_cg``
-    iterations, else by factorizing ``A_k``, which becomes the new preconditioner."""
+    iterations, else by factorizing ``A_k``, which becomes the new preconditioner.
+    ``stats["max_memory_gb"]`` is the memory guard of every factorization (a
+    :class:`~dde.errors.ResourceError` propagates), ``stats["memory_estimate_mb"]``
+    the largest estimate."""
 
     def __init__(self, backend: str, stats: dict, enabled: bool = True, max_cg: int = 20):
         self.backend, self.stats, self.enabled, self.max_cg = backend, stats, enabled, max_cg
@@ -388,7 +404,8 @@ class _ReusedFactorization:
     def factorize(self, A, keep: bool = True):
         """A fresh factorization (counted), or ``None`` when it fails."""
         try:
-            solve = factorize(A, backend=self.backend)
+            solve = factorize(A, backend=self.backend, max_memory_gb=self.stats.get("max_memory_gb"),
+                              stats=self.stats)
         except OptimizationError:  # singular or not SPD: the caller falls back
             return None
         self.stats["factorizations"] += 1
@@ -544,7 +561,9 @@ def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence
     accepted, the history is cleared and ``-M⁻¹g`` is tried.
     """
     fidx = np.nonzero(free)[0]
-    solve_k = factorize(_SQPMatrix(energy, fidx, d)(X), backend=backend)
+    st = {} if stats is None else stats
+    solve_k = factorize(_SQPMatrix(energy, fidx, d)(X), backend=backend, max_memory_gb=st.get("max_memory_gb"),
+                        stats=st)
 
     def solve(q):  # M⁻¹q; with xyz, M = I3 ⊗ 2Q_ff: one k x k solve, three columns
         return solve_k(q) if d is not None else solve_k(q.reshape(-1, 3)).reshape(-1)
@@ -642,6 +661,8 @@ def _bfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
             st["reason"], st["converged"] = "rel_decrease", True
         elif st["it"] >= conv.max_iterations:
             st["reason"], st["converged"] = "max_iterations", False
+        elif conv.deadline is not None and time.perf_counter() > conv.deadline:
+            st["reason"], st["converged"] = "time_budget", False
         else:
             return
         raise _Stop
@@ -663,7 +684,7 @@ def _bfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
 
 
 _OPTION_KEYS = ("method", "weighting", "convergence", "backend", "dof", "reuse_factorization",
-                "bfgs_preconditioner", "sqp_first_norms", "warm_start_sqp_iterations")
+                "bfgs_preconditioner", "sqp_first_norms", "warm_start_sqp_iterations", "max_memory_gb")
 
 
 def minimize_kwargs(options) -> dict:
@@ -677,7 +698,7 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
                  convergence: Convergence = Convergence(), sqp_first_norms: str = "current",
                  backend: str = "superlu", warm_start_sqp_iterations: int = 0,
                  dof: str = "xyz", reuse_factorization: bool = True,
-                 bfgs_preconditioner: str = "sqp",
+                 bfgs_preconditioner: str = "sqp", max_memory_gb: float | None = None,
                  attachment: tuple | None = None,
                  directions: np.ndarray | None = None, energy=None) -> OptimizeResult:
     """Minimize F(x) of §2.3 over the free vertices; the others stay exactly in place.
@@ -721,6 +742,9 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
         iterations (a count).  F is not convex: from the harmonic guess of a large hole,
         Newton and BFGS can fall into a basin with collapsed triangles that SQP's
         conservative model avoids (measured on the base of ``demosthenes_bust.obj``).
+    max_memory_gb : the resource guard: a sparse factorization whose memory estimate
+        (:func:`dde.linalg.factor_memory_estimate`) is above this many GB raises
+        :class:`~dde.errors.ResourceError` before it starts (``None``: no limit).
 
     Returns
     -------
@@ -732,6 +756,8 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     ------
     OptimizationError
         when a solve fails or the result is not finite.
+    ResourceError
+        when a factorization's memory estimate is above ``max_memory_gb``.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -755,14 +781,14 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     if d is not None and not np.all(np.linalg.norm(d, axis=1) > 0.5):
         raise OptimizationError("a free vertex has no normal (degenerate initial surface)")
     warm = None
-    stats = {"factorizations": 0, "cg_iterations": 0}
+    stats = {"factorizations": 0, "cg_iterations": 0, "max_memory_gb": max_memory_gb, "memory_estimate_mb": 0.0}
     # with an SQP warm start, Newton's first systems are solved by CG preconditioned with
     # the warm start's factorization of 2Q_ff (the paper's approximation of ∇²F), and
     # both stop on the gradient relative to the harmonic guess
     lin, g_ref = None, None
     if method != "sqp" and warm_start_sqp_iterations > 0:
         wc = Convergence(rel_decrease=convergence.rel_decrease, rel_gradient=convergence.rel_gradient,
-                         max_iterations=int(warm_start_sqp_iterations))
+                         max_iterations=int(warm_start_sqp_iterations), deadline=convergence.deadline)
         lin = _ReusedFactorization(backend, stats, enabled=reuse_factorization)
         warm = _sqp(energy, X, free, wc, sqp_first_norms, backend, d=d, stats=stats,
                     reuse_factorization=reuse_factorization, lin=lin)
@@ -791,4 +817,5 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
                           gradient_final=g1, converged=conv, stop_reason=reason,
                           seconds=time.perf_counter() - t0, step_kinds=kinds,
                           factorizations=stats["factorizations"],
-                          cg_iterations=stats["cg_iterations"])
+                          cg_iterations=stats["cg_iterations"],
+                          memory_estimate_mb=float(stats["memory_estimate_mb"]))

@@ -57,6 +57,7 @@ class SmoothOptions:
     guard_factor: float = 10.0         # ... gets its vertices' attachment multiplied by this ...
     guard_rounds: int = 4              # ... and the patch is solved again, at most this many times (a count)
     convergence: Convergence = field(default_factory=Convergence)
+    max_memory_gb: float | None = None   # resource guard of every sparse factorization (GB; None: no limit)
 
 
 @dataclass
@@ -193,8 +194,8 @@ def smooth_patch(V: np.ndarray, F: np.ndarray, UV: np.ndarray | None, free: np.n
         # faces that fall below the guard angle get their vertices pulled harder, and again
         ang = triangle_min_angles(res.X, F)
         bad = (ang < guard) & (ang < 0.5 * ang0)
-        if guard <= 0 or not bad.any() or rounds == options.guard_rounds:
-            break
+        if guard <= 0 or not bad.any() or rounds == options.guard_rounds or res.stop_reason == "time_budget":
+            break  # (a guard round after the time budget would restart from V and stop at once)
         idx = np.unique(F[bad])
         w[idx] = np.maximum(w[idx], 1e-12) * options.guard_factor
     en = MESEnergy.build(UV, F, weighting=options.weighting, free=free) if energy is None else energy

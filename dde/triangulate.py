@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import TriangulationError
+from .errors import ResourceError, TriangulationError
 
 
 def polygon_signed_area(P: np.ndarray) -> float:
@@ -109,8 +109,11 @@ def triangulate_polygon(P: np.ndarray, max_area: float, *, min_angle_deg: float 
     Raises
     ------
     TriangulationError
-        when the polygon is degenerate or self-intersecting, the estimate exceeds
-        ``max_new_vertices``, or Triangle put a point on the boundary.
+        when the polygon is degenerate or self-intersecting,
+        or Triangle put a point on the boundary.
+    ResourceError
+        when the estimated number of new vertices is above ``max_new_vertices``
+        (the resource guard: the hole is skipped, not retried).
     """
 
     P = np.asarray(P, dtype=np.float64)
@@ -126,7 +129,7 @@ def triangulate_polygon(P: np.ndarray, max_area: float, *, min_angle_deg: float 
         raise TriangulationError(f"invalid target area {max_area!r}")
     est = area / max_area / 2.0
     if max_new_vertices is not None and est > max_new_vertices:
-        raise TriangulationError(
+        raise ResourceError(
             f"hole would get about {int(est)} new vertices, above max_new_vertices={max_new_vertices}")
     nx = polygon_self_intersections(P)
     if nx:
@@ -259,7 +262,7 @@ def triangulate_band(old: np.ndarray, new: np.ndarray, max_area: float, *, new_i
         raise TriangulationError(f"invalid target area {max_area!r}")
     est = area / max_area / 2.0
     if max_new_vertices is not None and est > max_new_vertices:
-        raise TriangulationError(
+        raise ResourceError(
             f"the band would get about {int(est)} new vertices, above max_new_vertices={max_new_vertices}")
     extra = np.zeros((0, 2)) if interior_points is None else np.asarray(interior_points, float).reshape(-1, 2)
     pts = np.vstack([old, new, extra])

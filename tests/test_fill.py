@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from conftest import cut, disc
-from dde.errors import TriangulationError
+from dde.errors import ResourceError, TriangulationError
 from dde.fill import HoleFill, fill_holes_in_chart
 from dde.topology import boundary_loops, is_edge_manifold
 from dde.triangulate import triangulate_polygon
@@ -96,7 +96,7 @@ def test_self_intersecting_outline_is_refused():
 
 def test_resource_guard_refuses_huge_holes():
     th = np.linspace(0, 2 * np.pi, 30, endpoint=False)
-    with pytest.raises(TriangulationError, match="max_new_vertices"):
+    with pytest.raises(ResourceError, match="max_new_vertices"):
         triangulate_polygon(np.c_[np.cos(th), np.sin(th)], 1e-6, max_new_vertices=1000)
 
 
