@@ -20,20 +20,42 @@ from collections import deque
 
 import numpy as np
 
-from dde.errors import DDEError
+from dde.errors import ConfigError, DDEError
 from dde.fill import FillOptions, HoleFill, edge_keys, fill_holes_in_chart, merge_edge_keys, new_chord_keys
 from dde.optimize import Convergence
 from .charts import per_hole_charts, ring_widths
 from .state import MeshState
 
 
+def max_memory_gb(o) -> float | None:
+    """``optimize.max_memory_gb``, the limit of the memory estimate of every sparse
+    factorization in GB: a number, ``null`` (no limit) or ``auto`` (80% of this machine's
+    physical memory)."""
+    v = o.get("max_memory_gb", "auto")
+    if v is None or str(v).lower() in ("none", "null"):
+        return None
+    if str(v).lower() == "auto":
+        import os
+        try:
+            return round(0.8 * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 1e9, 2)
+        except (ValueError, OSError, AttributeError):  # no sysconf: no limit
+            return None
+    try:
+        gb = float(v)
+    except ValueError:
+        raise ConfigError(f"optimize.max_memory_gb must be a number of GB, auto or null, got {v!r}") from None
+    if not gb > 0:
+        raise ConfigError(f"optimize.max_memory_gb must be positive, got {v!r}")
+    return gb
+
+
 def optimizer_options(o) -> dict:
     """The optimizer fields of the options of every operator (fill, extrapolate, smooth),
     from the ``optimize`` group: method, weighting, dof, backend, solver reuse, BFGS
-    preconditioner and the shared convergence test."""
+    preconditioner, the memory guard and the shared convergence test."""
     return dict(method=str(o.method), weighting=str(o.weighting), dof=str(o.dof), backend=str(o.backend),
                 reuse_factorization=bool(o.get("reuse_factorization", True)),
-                bfgs_preconditioner=str(o.get("bfgs_preconditioner", "sqp")),
+                bfgs_preconditioner=str(o.get("bfgs_preconditioner", "sqp")), max_memory_gb=max_memory_gb(o),
                 convergence=Convergence(rel_decrease=float(o.rel_decrease), rel_gradient=float(o.rel_gradient),
                                         max_iterations=int(o.max_iterations)))
 
@@ -114,7 +136,10 @@ def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, re
             else:
                 if r is not None:
                     reasons[hid] = f"chart {chart.id} ({chart.strategy}): {r.reason}"
-                failed.append(hid)
+                if r is not None and r.resource:  # a resource guard said no: skipped, not retried
+                    ctx["refused"].add(hid)
+                else:
+                    failed.append(hid)
         if failed and retry:
             below = chart.ring_width if chart.strategy == "per_hole" else None
             widths = ring_widths(cfg.charts, below=below)
@@ -137,13 +162,14 @@ def run(state: MeshState, cfg) -> MeshState:
     for L in state.loops:  # one iteration per loop
         if L.kind == "hole":
             at_hole[L.vertices] = True
-    ctx = {"keys": edge_keys(state.F[at_hole[state.F].any(axis=1)]), "done": [], "t0": time.perf_counter()}
+    ctx = {"keys": edge_keys(state.F[at_hole[state.F].any(axis=1)]), "done": [], "t0": time.perf_counter(),
+           "refused": set()}
     # pass 1: LSCM charts only, retried in smaller per-hole charts; pass 2: the holes left,
     # in their per-hole chart, with the fallback parameterizations (planar projection, Tutte)
     strict = dataclasses.replace(opts, projection_fallback=False)
     _run_charts(state, cfg, deque(state.charts), strict, reasons, ctx, retry=bool(cfg.charts.retry_per_hole))
-    if opts.projection_fallback and reasons:
-        left = sorted(reasons)
+    if opts.projection_fallback and set(reasons) - ctx["refused"]:
+        left = sorted(set(reasons) - ctx["refused"])
         new, fails = per_hole_charts(state, left, ring_widths(cfg.charts), len(ctx["done"]))
         _run_charts(state, cfg, deque(new), opts, reasons, ctx, retry=False)
     state.charts = ctx["done"]

@@ -33,11 +33,12 @@ from __future__ import annotations
 
 import csv
 import json
+import time
 from pathlib import Path
 
 import numpy as np
 
-from dde.errors import ConfigError, DDEError, InputError, TopologyError, TriangulationError
+from dde.errors import ConfigError, DDEError, InputError, ResourceError, TopologyError, TriangulationError
 from dde.extrapolate import ExtendOptions, chart_parameterization, extend_border
 from dde.skinny import distance_to_polygon
 from dde.geometry import vertex_normals
@@ -253,10 +254,19 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None, given_polygon=Non
     removed = np.zeros(m0, dtype=bool)
     base, mbase = n0, m0
     exts, tex_parts = [], []
+    budget = e.get("time_budget_s")
+    rep["time_budget_s"] = budget
+    t0 = time.perf_counter()
     for bid in ids:  # one iteration per border
         L = state.loops[bid]
         rec = {"id": bid, "edges": L.edges, "perimeter": L.perimeter, "extended": False}
         rep["borders"].append(rec)
+        if budget is not None and time.perf_counter() - t0 > float(budget):
+            # the resource guard: the borders left are reported, not attempted
+            rec["reason"] = (f"not attempted: the extrapolate stage's time budget "
+                             f"(extrapolate.time_budget_s={budget}) was used up")
+            rec["attempts"] = []
+            continue
         got = _extend_one(state, bid, e, mode, dist, polygon, opts, poly_rings if mode == "polygon" else None,
                           (prepared or {}).get(bid))
         rec["attempts"] = got["attempts"]
@@ -398,6 +408,8 @@ def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, r
             return out
         except DDEError as exc:
             attempts.append({"chart_rings": w, "reason": f"{type(exc).__name__}: {exc.message}"})
+            if isinstance(exc, ResourceError):  # a resource guard said no: other widths would too
+                break
     return out
 
 

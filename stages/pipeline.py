@@ -94,6 +94,7 @@ def repair_arrays(V, F, cfg: DictConfig, *, colors=None, normals=None, name: str
         report["stages"].append({"name": stage, "seconds": time.perf_counter() - t0})
     report.update(state.report)
     report["holes"] = hole_reports(state)
+    report["resources"] = resource_report(cfg, report)
     return state, report
 
 
@@ -104,6 +105,9 @@ def run_pipeline(cfg: DictConfig, out_dir: str | Path) -> dict:
     :class:`~dde.errors.DDEError` of a failed stage after writing a failed report.
     """
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        from dde.errors import OutputError
+        raise OutputError("the run directory is an existing file, not a directory", str(out_dir))
     out_dir.mkdir(parents=True, exist_ok=True)
     report: dict = {"status": "running", "stages": [], "versions": versions()}
     try:
@@ -112,6 +116,7 @@ def run_pipeline(cfg: DictConfig, out_dir: str | Path) -> dict:
         report["config"] = OmegaConf.to_container(cfg, resolve=False)
     report["config"]["output_dir"] = str(out_dir)
     state = None
+    inp = None
     t_all = time.perf_counter()
     try:
         inp = OmegaConf.select(cfg, "input", throw_on_missing=False)
@@ -129,6 +134,8 @@ def run_pipeline(cfg: DictConfig, out_dir: str | Path) -> dict:
         report["holes"] = hole_reports(state)
         report["status"] = "ok"
     except DDEError as exc:
+        if exc.path is None and inp not in (None, "???"):  # every error names the file it is about
+            exc.path = str(inp)
         report["status"] = "failed"
         report["error"] = {"type": type(exc).__name__, "message": exc.message, "path": exc.path}
         if state is not None:
@@ -140,6 +147,7 @@ def run_pipeline(cfg: DictConfig, out_dir: str | Path) -> dict:
                            "traceback": traceback.format_exc()}
         raise
     finally:
+        report["resources"] = resource_report(cfg, report)
         report["seconds_total"] = time.perf_counter() - t_all
         report["peak_rss_mb"] = peak_rss_mb()
         write_json(out_dir / "report.json", report)
@@ -154,6 +162,45 @@ def run_pipeline(cfg: DictConfig, out_dir: str | Path) -> dict:
             report.setdefault("warnings", []).append(f"report files: {type(exc).__name__}: {exc}")
             write_json(out_dir / "report.json", report)
     return report
+
+
+def _largest(tree, key: str) -> float:
+    """The largest value of ``key`` anywhere in a nested report (0 when absent)."""
+    if isinstance(tree, dict):
+        own = tree.get(key)
+        own = float(own) if isinstance(own, (int, float)) else 0.0
+        return max([own] + [_largest(v, key) for k, v in tree.items() if k != key])
+    if isinstance(tree, list):
+        return max([0.0] + [_largest(v, key) for v in tree])
+    return 0.0
+
+
+def resource_report(cfg: DictConfig, report: dict) -> dict:
+    """The resource guards of the run as configured (``optimize.max_memory_gb`` resolved,
+    the stages' ``time_budget_s``, ``max_new_vertices``, ``optimize.max_iterations``) and
+    what they met: the largest sparse factorization's memory estimate, the holes and
+    borders a guard skipped, with their reasons."""
+    from .dde import max_memory_gb
+
+    def sel(key):
+        return OmegaConf.select(cfg, key, default=None)
+    try:
+        mem = max_memory_gb(cfg.optimize) if cfg.get("optimize") is not None else None
+    except ConfigError:
+        mem = None
+    guard_words = ("time budget", "max_new_vertices", "ResourceError", "max_memory_gb")
+    skipped = [{"hole": h["id"], "reason": h["reason"]} for h in report.get("holes", [])
+               if not h.get("filled") and any(w in (h.get("reason") or "") for w in guard_words)]
+    skipped += [{"border": b["id"], "reason": b["reason"]}
+                for b in (report.get("extrapolation") or {}).get("borders", [])
+                if not b.get("extended") and any(w in (b.get("reason") or "") for w in guard_words)]
+    return {"max_memory_gb": mem,
+            "largest_factorization_estimate_mb": _largest({k: v for k, v in report.items() if k != "config"},
+                                                          "memory_estimate_mb"),
+            "time_budget_s": {st: sel(f"{st}.time_budget_s") for st in ("fill", "extrapolate", "smooth")},
+            "max_new_vertices": {st: sel(f"{st}.max_new_vertices") for st in ("fill", "extrapolate")},
+            "max_iterations": sel("optimize.max_iterations"),
+            "skipped": skipped}
 
 
 def peak_rss_mb() -> float:

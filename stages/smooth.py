@@ -232,6 +232,11 @@ def run(state: MeshState, cfg) -> MeshState:
         raise ConfigError(f"smooth.mode must be none or region, got {mode!r}")
     t0 = time.perf_counter()
     opts = smooth_options(cfg)
+    budget = s.get("time_budget_s")
+    if budget is not None:  # the resource guard: every minimization stops at the stage's deadline
+        import dataclasses
+        opts = dataclasses.replace(opts, convergence=dataclasses.replace(
+            opts.convergence, deadline=t0 + float(budget)))
     V0 = state.V.copy()
     F = state.F
     n = V0.shape[0]
@@ -247,7 +252,8 @@ def run(state: MeshState, cfg) -> MeshState:
                        patching, int(s.get("atlas_chart_faces", 20000)))
     X = V0.copy()
     rep: dict = {"mode": mode, **info, "free_vertices": int(free.sum()),
-                 "attachment": opts.attachment, "falloff_rings": opts.falloff_rings}
+                 "attachment": opts.attachment, "falloff_rings": opts.falloff_rings, "time_budget_s": budget}
+    out_of_time = False
     sweeps = int(s.sweeps) if len(patches) > 1 else 1
     e_before = e_after = 0.0
     dist_in, dist_out = [], []
@@ -258,6 +264,11 @@ def run(state: MeshState, cfg) -> MeshState:
         while pi < len(patches):  # one iteration per patch (a patch LSCM folds is split in two)
             core_f, pf = patches[pi]
             pi += 1
+            if opts.convergence.deadline is not None and time.perf_counter() > opts.convergence.deadline:
+                failed.append(f"patch {pi - 1}: not attempted: the smooth stage's time budget "
+                              f"(smooth.time_budget_s={budget}) was used up")
+                out_of_time = True
+                continue
             mask = core_mask(F.shape[0], pf)
             got, why = extract_chart(state, mask, [])
             if got is None:
@@ -287,6 +298,7 @@ def run(state: MeshState, cfg) -> MeshState:
                 reps = int(s.reparameterize) if how.startswith("lscm") else 0
                 for rnd in range(1 + reps):  # LSCM refreshed on the smoothed patch
                     r = smooth_patch(Xl, Fl, UV, pfree, w[verts], opts, directions=D[verts])
+                    out_of_time |= r.optimizer is not None and r.optimizer.stop_reason == "time_budget"
                     if rnd < reps:
                         try:
                             UV = lscm(r.X, Fl)
@@ -313,7 +325,7 @@ def run(state: MeshState, cfg) -> MeshState:
     rep.update({
         "patches": len(patches), "sweeps": sweeps,
         "parameterization": sorted(set(kinds)), "patch_failures": failed, "optimizer_iterations": iters,
-        "guard_rounds": guarded, "collapsed_faces": collapsed,
+        "guard_rounds": guarded, "collapsed_faces": collapsed, "time_budget_used_up": out_of_time,
         "conformal_distortion_input": summarize(cat(dist_in)),
         "conformal_distortion_output": summarize(cat(dist_out)),
         "mes_energy": {"before": e_before, "after": e_after},
@@ -365,8 +377,10 @@ def _run_joint(state: MeshState, s, opts, V0, free, w, D, info, t0) -> MeshState
     F = state.F
     n = V0.shape[0]
     core = free[F].any(axis=1)
+    budget = s.get("time_budget_s")
     rep: dict = {"mode": "region", **info, "free_vertices": int(free.sum()), "patching": "joint",
-                 "attachment": opts.attachment, "falloff_rings": opts.falloff_rings}
+                 "attachment": opts.attachment, "falloff_rings": opts.falloff_rings, "time_budget_s": budget,
+                 "time_budget_used_up": False}
     X = V0.copy()
     if core.any():
         zone = ring_faces(F, n, np.unique(F[core]), int(s.support_rings)) | core
@@ -391,6 +405,9 @@ def _run_joint(state: MeshState, s, opts, V0, free, w, D, info, t0) -> MeshState
         for rnd in range(1 + reps):  # the parameterization refreshed on the smoothed zone
             en, nseam = atlas_energy(Xp, Fz, labels, cuv, weighting=opts.weighting, free=fz)
             r = smooth_patch(Xz, Fz, None, fz, w[used], opts, directions=D[used], energy=en)
+            if r.optimizer is not None and r.optimizer.stop_reason == "time_budget":
+                rep["time_budget_used_up"] = True
+                break  # the budget is used up: keep this round's result
             if rnd < reps:
                 Xp = r.X
                 from dde.parameterize import lscm

@@ -23,3 +23,4 @@ calibration_iterations: 2    # offset: rounds that rescale the offset so the ini
 skinny_max_rounds: 4         # paper step 6 on the band: rounds of inserting vertices where new triangles are large in 3D (a count; 0: off)
 skinny_round_iterations: 5   # SQP iterations after each round (a count)
 min_new_angle_deg: 0.5       # guard: an extension whose new 3D triangles have a smaller angle (degrees) fails
+time_budget_s: null          # resource guard: borders not started within this many seconds of the stage are reported, not attempted (null: none)

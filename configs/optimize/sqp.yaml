@@ -10,3 +10,4 @@ warm_start_sqp_iterations: 0   # newton/bfgs only: SQP iterations run first (a c
 dof: normal               # normal: each new vertex moves along the normal of the initial surface (1 variable) | xyz: free in 3D, as in the paper (can collapse triangles)
 reuse_factorization: true # newton/sqp: solve later systems by conjugate gradients preconditioned with the last factorization (same steps to the solve tolerance) | false: factorize every system
 bfgs_preconditioner: sqp  # bfgs only: sqp: L-BFGS preconditioned by 2Q_ff at the initial guess | none: scipy L-BFGS-B unpreconditioned (thousands of iterations on large holes)
+max_memory_gb: auto       # resource guard: a sparse factorization whose memory estimate is above this (GB; auto: 80% of the physical memory; null: none) is refused with a ResourceError
