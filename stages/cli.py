@@ -149,6 +149,20 @@ def task(cfg: DictConfig) -> None:
     print(f"report:        {out_dir / 'report.json'}")
 
 
+def _check_run_dirs(args: list[str]) -> None:
+    """A run or sweep directory given on the command line that exists and is not a
+    directory (the input file itself, say) is an error on one line, before Hydra tries
+    to create it."""
+    from dde.errors import OutputError
+    for a in args:
+        k, sep, v = a.partition("=")
+        if sep and k.lstrip("+~") in ("output_dir", "hydra.run.dir", "hydra.sweep.dir") and "${" not in v:
+            p = Path(v.strip("'\""))
+            if p.exists() and not p.is_dir():
+                raise OutputError(f"{k} is an existing file, not a directory: outputs are written into a "
+                                  "run directory", str(p))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point; returns the exit status."""
     import hydra
@@ -158,6 +172,11 @@ def main(argv: list[str] | None = None) -> int:
     # configs/ holds the config groups next to pipeline.yaml
     if not any(a.startswith("hydra.searchpath") for a in args):
         args.append(f"hydra.searchpath=[file://{CONFIG_DIR}]")
+    try:
+        _check_run_dirs(args)
+    except DDEError as exc:
+        print(f"dde-pipeline: error: {exc}", file=sys.stderr)
+        return exc.exit_code
     args = _quote_paths(args)
     multirun = any(a in ("-m", "--multirun") for a in args)
     if "dataset=folder" in args:

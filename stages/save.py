@@ -1,7 +1,10 @@
 """Stage *save*: write the repaired mesh into the run directory, atomically.
 
 The file is named after the input (``<stem><suffix>.<format>``).  The input is never
-overwritten: a destination that resolves to the input path is refused.  A textured
+overwritten: a destination that resolves to the input path is refused, and so is a
+``suffix`` that would take the file out of the run directory (a path separator, ``..``).
+A symbolic link already at the destination is replaced by the file, its target is not
+written (:func:`stages.io.atomic_path` renames over the link).  A textured
 input saved as OBJ is written with its texture coordinates, an MTL and copies of the
 images (:func:`stages.texture.write_textured_obj`); other formats drop the texture
 coordinates, which the report says.
@@ -17,8 +20,13 @@ from .state import MeshState
 
 def run(state: MeshState, cfg, *, out_dir: Path) -> MeshState:
     name = f"{state.path.stem}{cfg.suffix}.{cfg.format}"
+    if "/" in str(cfg.suffix) or "\\" in str(cfg.suffix) or "/" in str(cfg.format) or "\\" in str(cfg.format):
+        raise OutputError(f"save.suffix and save.format must not hold a path separator (got "
+                          f"{cfg.suffix!r}, {cfg.format!r}): outputs stay in the run directory", str(out_dir))
     dest = Path(out_dir) / name
-    if dest.resolve() == state.path.resolve():
+    if dest.parent.resolve() != Path(out_dir).resolve():
+        raise OutputError("the output would leave the run directory", str(dest))
+    if dest.resolve() == state.path.resolve() or (dest.exists() and dest.samefile(state.path)):
         raise OutputError("refusing to overwrite the input file", str(dest))
     tex_note = None
     if state.texture is not None and cfg.format == "obj" and cfg.get("write_texture", True):

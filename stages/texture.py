@@ -172,6 +172,8 @@ def write_textured_obj(dest: Path, V: np.ndarray, F: np.ndarray, tex: Texture,
     for m in tex.materials:
         for name, src in m.images.items():
             local = Path(name).name
+            if local in ("", ".", "..") or local.startswith("."):  # data, not a path: a plain name
+                local = f"image_{len(img_map)}{Path(src).suffix}"
             target = dest.parent / local
             if target.resolve() == Path(src).resolve():
                 raise OutputError("refusing to overwrite the input texture", str(target))
