@@ -75,6 +75,11 @@ def corpus(d: Path) -> dict:
     e = F[10]
     cases["non-manifold fin"] = (_ply(d / "fin.ply", Vf, np.r_[F, [[e[0], e[1], len(V)]]]), "ok")
     cases["isolated vertices"] = (_ply(d / "isolated.ply", np.r_[V, [[50, 50, 50], [60, 60, 60]]], F), "ok")
+    # a pinched vertex: two grids (a bowtie) whose only shared element is one corner vertex
+    V6, F6 = _grid(6)
+    V2 = V6 * [-1, -1, 1] + np.c_[np.zeros((len(V6), 2)), 0.3 * np.hypot(V6[:, 0], V6[:, 1])]
+    second = np.r_[0, len(V6) + np.arange(len(V6) - 1)]  # vertex 0 is shared
+    cases["pinched vertex"] = (_ply(d / "pinched.ply", np.r_[V6, V2[1:]], np.r_[F6, second[F6][:, ::-1]]), "ok")
     Vz = np.r_[V, [[0.5, 0.0, 0.0]]]
     cases["zero-area triangle"] = (_ply(d / "zero_area.ply", Vz, np.r_[F, [[0, len(V), 1]]]), "ok")
     Fflip = F.copy()
@@ -138,11 +143,46 @@ def runs(tmp_path_factory):
 
 
 CASES = ["empty file", "truncated PLY", "binary garbage", "NaN and Inf vertices", "out-of-range index",
-         "duplicated and degenerate faces", "non-manifold fin", "isolated vertices", "zero-area triangle",
+         "duplicated and degenerate faces", "non-manifold fin", "isolated vertices", "pinched vertex",
+         "zero-area triangle",
          "flipped patches", "one triangle", "large scale (1e9)", "small scale (1e-9)", "two holes sharing a vertex",
          "quads and polygons in OBJ", "OBJ whose MTL is missing", "non-ASCII path with spaces",
          "self-intersecting input", "a hole as large as the mesh", "OBJ whose texture image is missing",
          "unsupported extension", "missing file"]
+
+
+def _counts(rep):
+    return rep["cleanup"]["counts"]
+
+
+def _filled(rep):
+    return [h["filled"] for h in rep["holes"]]
+
+
+# the documented repair of every case that ends with a mesh: what the report must show
+REPAIRS = {
+    "duplicated and degenerate faces": lambda r: _counts(r)["duplicated_triangles"]["faces_removed"] == 5
+    and _counts(r)["degenerate_triangles"]["faces_removed"] == 2,
+    "non-manifold fin": lambda r: _counts(r)["non_manifold_edges"]["faces_removed"] == 1,
+    "isolated vertices": lambda r: _counts(r)["unreferenced_vertices"]["vertices_removed"] == 2,
+    # kept as it is: a pinched vertex is edge-manifold (the charts split it); both borders stay open
+    "pinched vertex": lambda r: r["output"]["faces"] == 100 and r["output"]["boundary_loops"] == 2,
+    "zero-area triangle": lambda r: r["output"]["faces"] == 99,  # kept: cleanup removes repeated indices only
+    # one consistent orientation: the 14 flipped faces, or the 84 others
+    "flipped patches": lambda r: _counts(r)["orientation"]["faces_flipped"] in (14, 84),
+    "one triangle": lambda r: r["output"]["faces"] == 1,
+    "large scale (1e9)": lambda r: _filled(r) == [True] * 5 and r["output"]["boundary_loops"] == 0,
+    "small scale (1e-9)": lambda r: _filled(r) == [True] * 5 and r["output"]["boundary_loops"] == 0,
+    # one loop through the shared vertex, filled; the grid's outer border stays open
+    "two holes sharing a vertex": lambda r: _filled(r) == [True] and r["output"]["boundary_loops"] == 1,
+    "quads and polygons in OBJ": lambda r: r["output"]["faces"] == 6,  # three quads, fan-triangulated
+    "OBJ whose MTL is missing": lambda r: r["output"]["faces"] == 2,
+    "non-ASCII path with spaces": lambda r: _filled(r) == [True] * 5,
+    "self-intersecting input": lambda r: r["output"]["boundary_loops"] == 2,  # two open sheets, kept
+    # both loops of the ring are borders (left open), none is a hole to fill
+    "a hole as large as the mesh": lambda r: r["holes"] == [] and r["output"]["boundary_loops"] == 2,
+    "OBJ whose texture image is missing": lambda r: r["output"]["faces"] > 0,
+}
 
 
 @pytest.mark.parametrize("name", CASES)
@@ -161,6 +201,7 @@ def test_hostile_input(runs, name):
         assert p.returncode == 0, (p.stdout, p.stderr)
         rep = json.loads((run_dir / "report.json").read_text())
         assert rep["status"] == "ok" and rep["output"]["edge_manifold"] is True
+        assert REPAIRS[name](rep), {k: rep.get(k) for k in ("cleanup", "holes", "output")}
         from stages.io import read_mesh
         V, F, _, _ = read_mesh(rep["output"]["path"])
         assert np.all(np.isfinite(V)) and F.shape[0] > 0
