@@ -551,6 +551,10 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         guess = harmonic(UVl, Fn, free, attributes)
     X_init = guess[nl:, :3]
     att_new = guess[nl:, 3:] if attributes is not None else None
+    nfold = folded_edges(np.vstack([V[vids], X_pts]), np.vstack([Fl_old, Fn]), Fl_old.shape[0])
+    if nfold:  # the numerical guard: an OptimizationError, so Newton / BFGS are retried with SQP
+        raise OptimizationError(f"the minimized surface folds over {nfold} edges (flipped triangles: "
+                                f"adjacent normals more than {FOLD_DEG:g}° apart)")
     ang = triangle_min_angles(np.vstack([V[vids], X_pts]), Fn)
     if ang.size and not np.min(ang) >= opt.min_new_angle_deg:
         raise TriangulationError(f"the minimized surface has degenerate triangles (min angle "
@@ -561,6 +565,27 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
                     optimizer=res, initial_points=X_init, target_area=target,
                     local_vertices=vids, local_faces=np.vstack([Fl_old, Fn]), local_uv=UVl,
                     parameterization=kind, skinny=skinny, refinements=refinements)
+
+
+FOLD_DEG = 120.0  # degrees between adjacent face normals beyond which a new triangle counts as flipped
+
+
+def folded_edges(X: np.ndarray, F: np.ndarray, first_new: int) -> int:
+    """The interior edges of ``(X, F)`` with a face of index ``>= first_new`` (a new face)
+    on either side whose two face normals are more than :data:`FOLD_DEG` apart: the
+    surface folds back over them (a flipped triangle).  Non-finite positions count as
+    folded everywhere."""
+    from .geometry import face_normals
+    from .topology import interior_edge_stencils
+    st = interior_edge_stencils(F, X.shape[0])
+    new = (st.faces >= first_new).any(axis=1)
+    if not new.any():
+        return 0
+    fa, fb = st.faces[new, 0], st.faces[new, 1]
+    N = face_normals(X, F)
+    N = N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
+    cos = np.einsum("ij,ij->i", N[fa], N[fb])
+    return int(np.sum(~(cos >= np.cos(np.radians(FOLD_DEG)))))
 
 
 def _initial_area_ratio(V, F, A, loop, rings) -> float:
