@@ -317,3 +317,78 @@ def test_slim_is_the_last_parameterization_of_a_hole_fill(monkeypatch):
     _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=fill.FillOptions(skinny_max_rounds=0))
     assert isinstance(r, fill.HoleFill) and r.parameterization == "slim"
     assert np.all(np.isfinite(r.points)) and r.points.shape[0] > 10
+
+
+def test_folded_edges_counts_the_flipped_triangles_only():
+    """The post-solve check: a flat grid has no fold; a vertex pushed across its
+    neighbours in the plane flips its triangles (normals opposite)."""
+    from conftest import grid
+    from dde.fill import folded_edges
+    UV, F = grid(5, 5)
+    X = np.c_[UV, np.zeros(len(UV))]
+    assert folded_edges(X, F, 0) == 0
+    Xf = X.copy()
+    Xf[12, :2] += [2.6, 0.0]  # the centre vertex thrown past its right-hand ring
+    assert folded_edges(Xf, F, 0) > 0
+    assert folded_edges(Xf, F, len(F)) == 0  # no new face: old folds are not the fill's
+    Xn = X.copy()
+    Xn[12] = np.nan
+    assert folded_edges(Xn, F, 0) > 0  # non-finite counts as folded
+
+
+def test_a_folded_newton_result_is_retried_with_sqp_then_a_typed_failure(monkeypatch):
+    """After every solve the result is checked for folds (flipped triangles): a fold is an
+    OptimizationError, so Newton's result is replaced by SQP's; when SQP folds too, the
+    hole fails with a typed reason and the others are still filled."""
+    import dde.fill as fill
+    V, F, hole = _disc_with_hole(0.1, (0.0, 0.0))
+    real = fill.minimize_mes
+    folding = {"newton"}
+
+    def folds(X0, UV, Fl, free, **kw):
+        r = real(X0, UV, Fl, free, **kw)
+        if kw.get("method") in folding:
+            k = np.nonzero(np.asarray(free))[0][0]
+            r.X[k] = r.X[k] + 50.0 * (r.X[k] - X0[~np.asarray(free)].mean(axis=0))  # thrown far out
+        return r
+    monkeypatch.setattr(fill, "minimize_mes", folds)
+    opts = fill.FillOptions(method="newton", skinny_max_rounds=0)
+    _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=opts)
+    assert isinstance(r, fill.HoleFill) and r.optimizer.method == "sqp" and "folds over" in r.fallback
+    folding.add("sqp")
+    _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=opts)
+    assert isinstance(r, fill.HoleFailure) and r.reason.startswith("OptimizationError") and "folds over" in r.reason
+
+
+def test_the_retry_order_of_a_hole_that_fails_in_its_chart(monkeypatch):
+    """The documented order: the hole's chart (LSCM), then smaller per-hole charts
+    (``charts.retry_per_hole``), then the per-hole chart again with the flip-free
+    fallback parameterizations (planar projection, Tutte, SLIM); SQP replaces Newton
+    within each attempt (above)."""
+    import stages.dde as sd
+    from stages.pipeline import repair_arrays
+    from conftest import compose
+    import dde.fill as fill
+    from dde.errors import ParameterizationError
+    V, F, _ = _disc_with_hole(0.1, (0.2, 0.0))
+    calls = []
+    real, real_uv = sd.fill_holes_in_chart, fill._fill_in_uv
+
+    def recorded(Vc, Fc, holes, *, options, **kw):
+        calls.append(options.projection_fallback)
+        return real(Vc, Fc, holes, options=options, **kw)
+
+    def lscm_fails(*a, kind, **k):  # every LSCM attempt fails
+        if kind.startswith("lscm"):
+            raise ParameterizationError("LSCM made to fail")
+        return real_uv(*a, kind=kind, **k)
+    monkeypatch.setattr(sd, "fill_holes_in_chart", recorded)
+    monkeypatch.setattr(fill, "_fill_in_uv", lscm_fails)
+    st, rep = repair_arrays(V, F, compose(["input=x.ply", "charts=global", "report_html=false"]))
+    strategies = [(c["strategy"], c["ring_width_edges"]) for c in rep["charts"]]
+    assert strategies[0] == ("global", None)
+    widths = [w for s, w in strategies[1:-1]]
+    assert all(s == "per_hole" for s, _ in strategies[1:]) and widths == sorted(widths, reverse=True)
+    assert calls == [False] * (len(strategies) - 1) + [True]
+    (h,) = rep["holes"]
+    assert h["filled"] and h["parameterization"] in ("projection", "tutte", "slim")
