@@ -44,6 +44,7 @@ class FillOptions:
     max_chord_splits: int = 8          # rounds of splitting chords that duplicate existing edges
     projection_fallback: bool = True   # retry a hole that fails with the chart's LSCM on a planar projection
     min_new_angle_deg: float = 0.5     # guard: a fill whose new 3D triangles have a smaller angle (degrees) fails
+    max_fold_deg: float | None = 120.0  # guard: normals of adjacent faces at a new face further apart (degrees) are a fold
     skinny_max_rounds: int = 4         # paper step 6: rounds of refinement (a count; 0 disables)
     skinny_score: str = "area"         # "area": A_3D / target area; "ratio": the paper's A_3D / A_uv
     skinny_round_iterations: int = 5   # SQP iterations after each round (a count); then one full minimization
@@ -151,16 +152,7 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
     for h, loop in enumerate(holes):  # one iteration per hole
         loop = np.asarray(loop, dtype=np.int64)
         try:
-            try:
-                r = _fill_one(V, F, UV, A, h, loop, attributes, options, ids, keys, lscm_error)
-            except OptimizationError as exc:
-                if options.method == "sqp":
-                    raise
-                # the numerical guard's last resort: SQP's SPD model instead of Newton / BFGS
-                import dataclasses
-                r = _fill_one(V, F, UV, A, h, loop, attributes, dataclasses.replace(options, method="sqp"),
-                              ids, keys, lscm_error)
-                r.fallback = f"sqp after {options.method} failed: {exc.message}"
+            r = _fill_one(V, F, UV, A, h, loop, attributes, options, ids, keys, lscm_error)
             results.append(r)
             keys = merge_edge_keys(keys, new_chord_keys(r.faces, n, ids))  # later holes must not reuse them
         except DDEError as exc:
@@ -382,18 +374,40 @@ def tutte_disc_map(V: np.ndarray, F: np.ndarray, hole: np.ndarray | None = None)
     return UV
 
 
+_RETRY = (TriangulationError, ParameterizationError, OptimizationError)
+
+
+def _solve_in(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *, kind: str,
+              region: np.ndarray | None = None) -> HoleFill:
+    """:func:`_fill_in_uv` with the configured optimizer; when its solve fails (a singular
+    system, non-finite positions, a folded result: :class:`OptimizationError`), once more
+    with SQP's SPD model instead of Newton / BFGS."""
+    try:
+        return _fill_in_uv(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind=kind, region=region)
+    except OptimizationError as exc:
+        if opt.method == "sqp":
+            raise
+        import dataclasses
+        r = _fill_in_uv(V, F, UV, A, h, loop, attributes, dataclasses.replace(opt, method="sqp"), ids, keys,
+                        kind=kind, region=region)
+        r.fallback = f"sqp after {opt.method} failed: {exc.message}"
+        return r
+
+
 def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
               lscm_error: DDEError | None = None) -> HoleFill:
     """Fill one hole with the chart's LSCM; on failure (or when LSCM failed for the
     whole chart) with a planar projection of the hole's ring, then with Tutte's
-    embedding of the capped chart, then with that embedding refined by SLIM."""
+    embedding of the capped chart, then with that embedding refined by SLIM.  In each
+    parameterization a failed solve is retried with SQP (:func:`_solve_in`) before the
+    next one is tried; the last failure raises the first one's type with every reason."""
     if lscm_error is not None and not opt.projection_fallback:
         raise lscm_error
     first = lscm_error
     if first is None:
         try:
-            return _fill_in_uv(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind="lscm")
-        except (TriangulationError, ParameterizationError) as exc:
+            return _solve_in(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind="lscm")
+        except _RETRY as exc:
             if not opt.projection_fallback:
                 raise
             first = exc
@@ -402,25 +416,25 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
     UVp = planar_projection(V, F, loop, near)
     try:
         check_parameterization(UVp, F[near], what="planar projection")
-        return _fill_in_uv(V, F, UVp, np.abs(signed_areas(UVp, F)), h, loop, attributes, opt, ids, keys,
-                           kind="projection", region=near)
-    except (TriangulationError, ParameterizationError) as exc:
+        return _solve_in(V, F, UVp, np.abs(signed_areas(UVp, F)), h, loop, attributes, opt, ids, keys,
+                         kind="projection", region=near)
+    except _RETRY as exc:
         second = exc
     try:
         UVt = tutte_disc_map(V, F, loop)
         check_parameterization(UVt, F, what="Tutte embedding")
-        return _fill_in_uv(V, F, UVt, np.abs(signed_areas(UVt, F)), h, loop, attributes, opt, ids, keys,
-                           kind="tutte")
-    except (TriangulationError, ParameterizationError) as exc:
+        return _solve_in(V, F, UVt, np.abs(signed_areas(UVt, F)), h, loop, attributes, opt, ids, keys,
+                         kind="tutte")
+    except _RETRY as exc:
         third = exc
     try:  # last: Tutte's map refined by SLIM (flip-free, less distorted than Tutte alone)
         from .parameterize import slim_map
         UVs = slim_map(V, F, hole=loop)
-        return _fill_in_uv(V, F, UVs, np.abs(signed_areas(UVs, F)), h, loop, attributes, opt, ids, keys,
-                           kind="slim")
-    except (TriangulationError, ParameterizationError) as exc:
-        raise TriangulationError(f"{first.message}; with a planar projection: {second.message}; "
-                                 f"with a Tutte embedding: {third.message}; with SLIM: {exc.message}") from None
+        return _solve_in(V, F, UVs, np.abs(signed_areas(UVs, F)), h, loop, attributes, opt, ids, keys,
+                         kind="slim")
+    except _RETRY as exc:
+        raise type(first)(f"{first.message}; with a planar projection: {second.message}; "
+                          f"with a Tutte embedding: {third.message}; with SLIM: {exc.message}") from None
 
 
 def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *, kind: str,
@@ -551,10 +565,11 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         guess = harmonic(UVl, Fn, free, attributes)
     X_init = guess[nl:, :3]
     att_new = guess[nl:, 3:] if attributes is not None else None
-    nfold = folded_edges(np.vstack([V[vids], X_pts]), np.vstack([Fl_old, Fn]), Fl_old.shape[0])
+    nfold = 0 if opt.max_fold_deg is None else folded_edges(
+        np.vstack([V[vids], X_pts]), np.vstack([Fl_old, Fn]), Fl_old.shape[0], opt.max_fold_deg)
     if nfold:  # the numerical guard: an OptimizationError, so Newton / BFGS are retried with SQP
         raise OptimizationError(f"the minimized surface folds over {nfold} edges (flipped triangles: "
-                                f"adjacent normals more than {FOLD_DEG:g}° apart)")
+                                f"adjacent normals more than max_fold_deg={opt.max_fold_deg:g}° apart)")
     ang = triangle_min_angles(np.vstack([V[vids], X_pts]), Fn)
     if ang.size and not np.min(ang) >= opt.min_new_angle_deg:
         raise TriangulationError(f"the minimized surface has degenerate triangles (min angle "
@@ -567,14 +582,11 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
                     parameterization=kind, skinny=skinny, refinements=refinements)
 
 
-FOLD_DEG = 120.0  # degrees between adjacent face normals beyond which a new triangle counts as flipped
-
-
-def folded_edges(X: np.ndarray, F: np.ndarray, first_new: int) -> int:
-    """The interior edges of ``(X, F)`` with a face of index ``>= first_new`` (a new face)
-    on either side whose two face normals are more than :data:`FOLD_DEG` apart: the
-    surface folds back over them (a flipped triangle).  Non-finite positions count as
-    folded everywhere."""
+def folded_edges(X: np.ndarray, F: np.ndarray, first_new: int, max_deg: float = 120.0) -> int:
+    """The number of interior edges of ``(X, F)`` with a face of index ``>= first_new`` (a
+    new face) on either side whose two face normals are more than ``max_deg`` degrees
+    apart: the surface folds back over them (a flipped triangle).  Non-finite positions
+    count as folded."""
     from .geometry import face_normals
     from .topology import interior_edge_stencils
     st = interior_edge_stencils(F, X.shape[0])
@@ -585,7 +597,7 @@ def folded_edges(X: np.ndarray, F: np.ndarray, first_new: int) -> int:
     N = face_normals(X, F)
     N = N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
     cos = np.einsum("ij,ij->i", N[fa], N[fb])
-    return int(np.sum(~(cos >= np.cos(np.radians(FOLD_DEG)))))
+    return int(np.sum(~(cos >= np.cos(np.radians(max_deg)))))
 
 
 def _initial_area_ratio(V, F, A, loop, rings) -> float:

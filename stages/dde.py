@@ -67,6 +67,7 @@ def fill_options(cfg) -> FillOptions:
         area_scale=float(f.area_scale), min_angle_deg=float(f.min_angle_deg),
         max_new_vertices=int(f.max_new_vertices), projection_fallback=bool(f.projection_fallback),
         min_new_angle_deg=float(f.min_new_angle_deg), skinny_max_rounds=int(f.skinny_max_rounds),
+        max_fold_deg=None if f.get("max_fold_deg", 120.0) is None else float(f.get("max_fold_deg", 120.0)),
         skinny_score=str(f.skinny_score), skinny_round_iterations=int(f.skinny_round_iterations),
         inner_fairness=bool(f.inner_fairness),
         inner_fairness_iterations=int(f.inner_fairness_iterations),

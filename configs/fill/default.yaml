@@ -6,6 +6,7 @@ min_angle_deg: 20.0     # Triangle's minimum-angle bound in degrees (0: none)
 max_new_vertices: 200000  # resource guard: holes needing more new vertices (a count) are skipped
 projection_fallback: true  # retry a hole whose chart LSCM fails on a planar projection of its ring
 min_new_angle_deg: 0.5     # guard: a hole whose optimized new triangles have a smaller angle (degrees) is reported as failed
+max_fold_deg: 120.0        # guard: normals of two adjacent faces at a new face more than this apart (degrees) are a fold (flipped triangles): retried with SQP, then the next parameterization, then reported (null: off)
 skinny_max_rounds: 4       # paper step 6: rounds of inserting vertices where new triangles are large in 3D (a count; 0: off)
 skinny_score: area         # area: A_3D / target area (decreases under refinement) | ratio: the paper's literal A_3D / A_uv
 skinny_round_iterations: 5 # SQP iterations after each step-6 round (a count); the final mesh then gets a full minimization
