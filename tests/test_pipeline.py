@@ -109,7 +109,8 @@ def test_bunny_zipper_full_resolution(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["drill_vrip.ply", "face_scan.off", "demosthenes_bust.obj",
-                                  "kitten_genus1.off", "bunny10k_textured/bunny10k_textured.obj"])
+                                  "kitten_genus1.off", "bunny10k_textured/bunny10k_textured.obj",
+                                  "rangemap_head_000.ply", "bunny_zipper_res4.ply"])
 def test_other_real_scans_end_with_a_valid_mesh(name, tmp_path):
     rep = run(shared(name), tmp_path)
     assert rep["status"] == "ok"
@@ -142,23 +143,32 @@ def test_step6_raises_the_minimum_angle_without_moving_the_surface(tmp_path):
     assert h["hausdorff"] < 2e-3 * diag  # measured 0.11 %: the level of the mesh dependence
 
 
-def test_virtual_scan_holes_are_filled(tmp_path):
+def test_virtual_scan_holes_are_filled_or_refused_as_folds(tmp_path):
     """A 3-view virtual scan of the kitten (self-occlusion holes, the paper's Figure 1
-    situation): rings around its large holes overlap in LSCM, and the Tutte fallback
-    fills them; the output is closed."""
+    situation): rings around its two large holes overlap in LSCM, and every fallback
+    parameterization's minimized surface folds there (adjacent normals up to 180° apart,
+    measured 179.7°).  The fold guard reports those two with a typed reason and fills
+    the six others; with the guard off (``fill.max_fold_deg=null``) all eight are filled
+    and the output is closed, folds included."""
     import sys
 
     from conftest import ROOT
+    from dde.fill import folded_edges
     sys.path.insert(0, str(ROOT / "scripts"))
     shared("kitten_genus1.off")
     import accuracy_cases as ac
     from bench_accuracy import dde_fill
 
     (case,) = ac.make_cases([], virtual=["kitten"])
+    n0, m0 = len(case.V_holed), len(case.F_holed)
     V, F, new, _, err = dde_fill(case.V_holed, case.F_holed, case.holes)
+    assert err == "2 of 8 holes not filled"
+    assert is_edge_manifold(F) and len(boundary_loops(F, len(V))) == 2
+    assert np.array_equal(V[:n0], case.V_holed) and folded_edges(V, F, m0) == 0
+    V, F, new, _, err = dde_fill(case.V_holed, case.F_holed, case.holes, ["fill.max_fold_deg=null"])
     assert err is None, err
     assert is_edge_manifold(F) and boundary_loops(F, len(V)) == []
-    assert np.array_equal(V[: len(case.V_holed)], case.V_holed)
+    assert np.array_equal(V[:n0], case.V_holed) and folded_edges(V, F, m0) > 0
 
 
 def test_self_intersections_of_new_faces_are_counted():

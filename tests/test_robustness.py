@@ -392,3 +392,41 @@ def test_the_retry_order_of_a_hole_that_fails_in_its_chart(monkeypatch):
     assert calls == [False] * (len(strategies) - 1) + [True]
     (h,) = rep["holes"]
     assert h["filled"] and h["parameterization"] in ("projection", "tutte", "slim")
+
+
+def test_a_real_scan_damaged_every_way_at_once_ends_repaired(tmp_path):
+    """A real range scan (bunny_zipper_res2: 150 non-manifold edges of its own) with more
+    damage: duplicated faces, fins on 20 edges, 40 stray one-triangle components, a small
+    sheet pinched to it at one vertex, and its vertices shuffled.  The run ends with an
+    edge-manifold, finite mesh; the cleanup report accounts for the damage."""
+    from conftest import compose, shared
+    from stages.io import read_mesh
+    from stages.pipeline import run_pipeline
+    V, F = read_mesh(shared("bunny_zipper_res2.ply"))[:2]
+    rng = np.random.default_rng(7)
+    n, diag = len(V), float(np.linalg.norm(np.ptp(V, axis=0)))
+    fins = F[rng.choice(len(F), 20, replace=False)]
+    tips = V[fins[:, :2]].mean(axis=1) + 0.02 * diag * rng.standard_normal((20, 3))
+    Ff = np.c_[fins[:, 0], fins[:, 1], n + np.arange(20)]
+    stray_c = V.min(0) - 0.5 * diag + diag * rng.random((40, 3))
+    stray_v = (stray_c[:, None, :] + 0.002 * diag * rng.standard_normal((40, 3, 3))).reshape(-1, 3)
+    Fs = n + 20 + np.arange(120).reshape(40, 3)
+    Vg, Fg = _grid(5)
+    Vg = V[0] + 0.005 * diag * Vg[:, [0, 2, 1]]
+    gid = np.r_[0, n + 140 + np.arange(len(Vg) - 1)]  # its corner is the scan's vertex 0
+    V2 = np.r_[V, tips, stray_v, Vg[1:]]
+    F2 = np.r_[F, F[:60], Ff, Fs, gid[Fg]]
+    perm = rng.permutation(len(V2))
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(len(perm))
+    path = _ply(tmp_path / "damaged res2.ply", V2[perm], inv[F2])
+    before = hashlib.sha256(path.read_bytes()).hexdigest()
+    rep = run_pipeline(compose([f"input={path}", "report_html=false"]), tmp_path / "run")
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == before
+    assert rep["status"] == "ok" and rep["output"]["edge_manifold"] is True
+    c = rep["cleanup"]["counts"]
+    assert c["duplicated_triangles"]["faces_removed"] >= 60 and c["non_manifold_edges"]["faces_removed"] >= 20
+    assert c["tiny_components"]["faces_removed"] >= 40
+    Vo, Fo = read_mesh(rep["output"]["path"])[:2]
+    assert np.all(np.isfinite(Vo))
+    assert all(h["filled"] or h["reason"] for h in rep["holes"]) and sum(h["filled"] for h in rep["holes"]) >= 5
