@@ -197,11 +197,13 @@ def _cholespy(A) -> Solve:
 
 _FACTORIZERS = {"superlu": _superlu, "cholmod": _cholmod, "cholespy": _cholespy}
 
-# bytes per stored entry of the factor: the Cholesky backends keep L (8-byte values,
-# supernodal indices), SuperLU keeps L and U with their row indices; measured resident
-# memory after factorizing the MES systems of scripts/bench_memory_estimate.py
-# (benchmarks/memory_estimate.md): cholespy 7.5-8.0 B, SuperLU 25 B per entry of L
-_BYTES_PER_FACTOR_ENTRY = {"superlu": 26.0, "cholespy": 10.0, "cholmod": 10.0}
+# bytes per stored entry of the factor: the Cholesky backends keep L (8-byte values and
+# indices), SuperLU keeps L and U with their row indices; the resident memory a
+# factorization of the MES systems of scripts/bench_memory_estimate.py adds
+# (benchmarks/memory_estimate.md) was 7.6-12.1 B (cholespy) and 25-27 B (SuperLU) per
+# entry of the minimum-degree L
+_BYTES_PER_FACTOR_ENTRY = {"superlu": 30.0, "cholespy": 14.0, "cholmod": 14.0}
+_FACTOR_BASE_BYTES = 8e6  # workspace and allocator granularity (measured: about 4 MB for small systems)
 
 
 def factor_fill_ratio(n: int) -> float:
@@ -211,7 +213,7 @@ def factor_fill_ratio(n: int) -> float:
 
     Fitted, as an upper envelope, to the fill of SuperLU's symmetric minimum-degree
     ordering on MES systems of grid patches from 784 to 451 584 unknowns (measured
-    ratios 4.7 to 29.8; the fit is 0-35% above them from 2 000 unknowns on,
+    ratios 4.7 to 29.8; the fit is 4-28% above them,
     ``benchmarks/memory_estimate.md``).  Nested dissection on planar graphs gives
     ``O(n log n)`` fill, so this grows like ``log n``.
     """
@@ -221,12 +223,16 @@ def factor_fill_ratio(n: int) -> float:
 def factor_memory_estimate(A: sp.spmatrix, backend: str = "superlu") -> float:
     """Estimated memory of :func:`factorize` on ``A`` in bytes, before factorizing: the
     factor's entries (``nnz(tril(A))`` × :func:`factor_fill_ratio`, capped by a dense
-    triangle) times the backend's bytes per entry, plus the matrix itself.  O(1): it
-    needs only ``A``'s shape and number of entries."""
+    triangle) times the backend's bytes per entry, plus the matrix itself and 8 MB of
+    workspace.  O(1): it needs only ``A``'s shape and number of entries.  The resident
+    memory the factorizations of ``scripts/bench_memory_estimate.py`` added stayed below
+    it from 784 to 451 584 unknowns (cholespy: 60-77% of it from 57 600 unknowns on, 52-59% on block systems;
+    SuperLU: 73-81%; ``benchmarks/memory_estimate.md``); on 3x3-block (``dof=xyz``)
+    systems the fill is overestimated 1.4-1.9 times."""
     n = int(A.shape[0])
     nnz_low = (int(A.nnz) + n) / 2.0
     entries = min(nnz_low * factor_fill_ratio(n), n * (n + 1) / 2.0)
-    return entries * _BYTES_PER_FACTOR_ENTRY[resolve_backend(backend)] + 12.0 * A.nnz
+    return entries * _BYTES_PER_FACTOR_ENTRY[resolve_backend(backend)] + 12.0 * A.nnz + _FACTOR_BASE_BYTES
 
 
 def check_factor_memory(A: sp.spmatrix, backend: str, max_memory_gb: float | None) -> float:
@@ -236,7 +242,7 @@ def check_factor_memory(A: sp.spmatrix, backend: str, max_memory_gb: float | Non
     if max_memory_gb is not None and est > float(max_memory_gb) * 1e9:
         raise ResourceError(f"the sparse factorization of a {A.shape[0]}x{A.shape[1]} system "
                             f"({A.nnz} entries, {resolve_backend(backend)}) would need about "
-                            f"{est / 1e9:.2f} GB (estimate), above optimize.max_memory_gb={max_memory_gb}")
+                            f"{est / 1e9:.3g} GB (estimate), above optimize.max_memory_gb={max_memory_gb}")
     return est
 
 
