@@ -585,19 +585,25 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
 def folded_edges(X: np.ndarray, F: np.ndarray, first_new: int, max_deg: float = 120.0) -> int:
     """The number of interior edges of ``(X, F)`` with a face of index ``>= first_new`` (a
     new face) on either side whose two face normals are more than ``max_deg`` degrees
-    apart: the surface folds back over them (a flipped triangle).  Non-finite positions
-    count as folded."""
+    apart: the surface folds back over them (a flipped triangle).  An edge between a new
+    face and an old face that is already folded against another old face (a fin or a
+    spike of the scan at the hole's rim) is the input's fold, not the fill's, and is not
+    counted.  Non-finite positions count as folded."""
     from .geometry import face_normals
     from .topology import interior_edge_stencils
     st = interior_edge_stencils(F, X.shape[0])
-    new = (st.faces >= first_new).any(axis=1)
-    if not new.any():
+    n_new = (st.faces >= first_new).sum(axis=1)
+    if not n_new.any():
         return 0
-    fa, fb = st.faces[new, 0], st.faces[new, 1]
     N = face_normals(X, F)
     N = N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
-    cos = np.einsum("ij,ij->i", N[fa], N[fb])
-    return int(np.sum(~(cos >= np.cos(np.radians(max_deg)))))
+    cos = np.einsum("ij,ij->i", N[st.faces[:, 0]], N[st.faces[:, 1]])
+    folded = ~(cos >= np.cos(np.radians(max_deg)))
+    old_folded = np.zeros(F.shape[0], dtype=bool)
+    old_folded[st.faces[folded & (n_new == 0)].reshape(-1)] = True
+    rim_old = np.where(st.faces[:, 0] < first_new, st.faces[:, 0], st.faces[:, 1])
+    inherited = (n_new == 1) & old_folded[rim_old] & np.isfinite(cos)
+    return int(np.sum(folded & (n_new > 0) & ~inherited))
 
 
 def _initial_area_ratio(V, F, A, loop, rings) -> float:

@@ -334,6 +334,12 @@ def test_folded_edges_counts_the_flipped_triangles_only():
     Xn = X.copy()
     Xn[12] = np.nan
     assert folded_edges(Xn, F, 0) > 0  # non-finite counts as folded
+    # an old fin at the rim: old face A is folded against old face B; new face C folds
+    # against A too, which is the input's fold, not the fill's
+    P = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.3, 0.2, 0.1], [0.3, 0.3, 0.1]], float)
+    T = np.array([[0, 1, 2], [1, 0, 3], [2, 1, 4]])  # A, B, C
+    assert folded_edges(P, T, 2) == 0
+    assert folded_edges(P, T, 1) == 2  # with B new as well, both folds are the fill's
 
 
 def test_a_folded_newton_result_is_retried_with_sqp_then_a_typed_failure(monkeypatch):
