@@ -88,6 +88,7 @@ class BlendOptions:
     reuse_factorization: bool = True
     bfgs_preconditioner: str = "sqp"
     convergence: Convergence = field(default_factory=Convergence)
+    max_memory_gb: float | None = None   # resource guard of every sparse factorization (GB; None: no limit)
 
 
 @dataclass
