@@ -61,14 +61,14 @@ from .extrapolate import capped_lscm, poisson_extrapolation, resample_closed, ve
 from .geometry import vertex_normals
 from .laplacian import harmonic_interpolation
 from .metrics import conformal_distortion, summarize, triangle_min_angles
-from .optimize import Convergence, OptimizeResult, minimize_kwargs, minimize_mes
+from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
 from .parameterize import check_parameterization, lscm, signed_areas, slim_map
 from .topology import interior_edge_stencils, local_chart, ring_faces
 from .triangulate import _run_triangle, point_inside, polygon_self_intersections, polygon_signed_area
 
 
-@dataclass(frozen=True)
-class BlendOptions:
+@dataclass(frozen=True, kw_only=True)
+class BlendOptions(OptimizerSettings):
     """Parameters of one blend; units are given with each one."""
 
     max_gap: float                     # fragments whose borders come this close are joined, model units
@@ -81,14 +81,6 @@ class BlendOptions:
     spacing_scale: float = 1.0         # outline spacing across the gaps = × median uv edge of the gap's old border
     margin_rel_spacing: float = 0.3    # closing-curve points nearer than this × spacing to a fragment are dropped
     min_new_angle_deg: float = 0.5     # guard: a blend whose new 3D triangles have a smaller angle fails
-    method: str = "newton"
-    weighting: str = "consistent"
-    dof: str = "normal"
-    backend: str = "cholespy"
-    reuse_factorization: bool = True
-    bfgs_preconditioner: str = "sqp"
-    convergence: Convergence = field(default_factory=Convergence)
-    max_memory_gb: float | None = None   # resource guard of every sparse factorization (GB; None: no limit)
 
 
 @dataclass

@@ -51,7 +51,7 @@ from .errors import ConfigError, ParameterizationError, TriangulationError
 from .geometry import face_areas
 from .laplacian import harmonic_interpolation
 from .metrics import triangle_min_angles
-from .optimize import Convergence, OptimizeResult, minimize_kwargs, minimize_mes
+from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
 from .parameterize import check_parameterization, lscm, signed_areas
 from .skinny import (distance_to_polygon, interpolate_points, locate_points, mes_reoptimizer,
                      remove_skinny_triangles)
@@ -63,7 +63,7 @@ MODES = ("offset", "polygon")
 
 
 @dataclass(frozen=True)
-class ExtendOptions:
+class ExtendOptions(OptimizerSettings):
     """Parameters of one border extension; units are given with each one."""
 
     area_scale: float = 1.0            # target area = area_scale × mean uv area of the faces along the border
@@ -81,14 +81,6 @@ class ExtendOptions:
     min_new_angle_deg: float = 0.5     # guard: a result whose new 3D triangles have a smaller angle fails
     skinny_max_rounds: int = 4         # paper step 6 on the band (a count; 0: off); offset bands and crops-free polygons
     skinny_round_iterations: int = 5   # SQP iterations after each round (a count)
-    method: str = "newton"
-    weighting: str = "consistent"
-    dof: str = "normal"
-    backend: str = "cholespy"
-    reuse_factorization: bool = True
-    bfgs_preconditioner: str = "sqp"
-    convergence: Convergence = field(default_factory=Convergence)
-    max_memory_gb: float | None = None   # resource guard of every sparse factorization (GB; None: no limit)
 
 
 @dataclass

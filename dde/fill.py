@@ -26,14 +26,14 @@ from .fairness import smooth_parameterization
 from .geometry import face_areas
 from .metrics import triangle_min_angles
 from .skinny import interpolate_points, mes_reoptimizer, remove_skinny_triangles
-from .optimize import Convergence, OptimizeResult, minimize_kwargs, minimize_mes
+from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
 from .parameterize import check_parameterization, lscm, signed_areas
 from .topology import ring_faces
 from .triangulate import points_in_polygon, polygon_signed_area, triangulate_polygon
 
 
 @dataclass(frozen=True)
-class FillOptions:
+class FillOptions(OptimizerSettings):
     """Parameters of the fill; units are given with each one."""
 
     area_reference: str = "local"      # "local": faces within local_rings of the hole; "chart": all chart faces
@@ -50,16 +50,8 @@ class FillOptions:
     skinny_round_iterations: int = 5   # SQP iterations after each round (a count); then one full minimization
     inner_fairness: bool = False       # §2.4: smooth the hole's triangulation in UV, re-minimize
     inner_fairness_iterations: int = 50  # damped umbrella iterations (a count)
-    method: str = "sqp"
-    weighting: str = "consistent"
-    sqp_first_norms: str = "current"
-    warm_start_sqp_iterations: int = 0   # Newton/BFGS: SQP iterations first (a count)
-    dof: str = "normal"                  # "normal" or "xyz" (the paper), see dde.optimize.minimize_mes
-    reuse_factorization: bool = True     # Newton/SQP: CG preconditioned by the last factorization
-    bfgs_preconditioner: str = "sqp"     # BFGS: "sqp" or "none" (scipy L-BFGS-B)
-    convergence: Convergence = field(default_factory=Convergence)
-    backend: str = "superlu"
-    max_memory_gb: float | None = None   # resource guard of every sparse factorization (GB; None: no limit)
+    method: str = "sqp"                # the dataclass default; the pipeline passes optimize.method
+    backend: str = "superlu"           # the dataclass default; the pipeline passes optimize.backend
 
 
 @dataclass

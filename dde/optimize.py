@@ -80,7 +80,7 @@ the harmonic guess, where it takes a handful).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import scipy.optimize as so
@@ -104,6 +104,25 @@ class Convergence:
     rel_gradient: float = 1e-8
     max_iterations: int = 100
     deadline: float | None = None  # a time.perf_counter() value: stop there (a stage's time budget)
+
+
+@dataclass(frozen=True)
+class OptimizerSettings:
+    """The :func:`minimize_mes` settings that every operator's options carry (hole
+    filling, border extrapolation, smoothing, blending: :class:`~dde.fill.FillOptions`,
+    ``ExtendOptions``, ``SmoothOptions``, ``BlendOptions`` derive from it and may change
+    a default); :func:`minimize_kwargs` passes them on."""
+
+    method: str = "newton"               # "newton", "bfgs" or "sqp"
+    weighting: str = "consistent"        # "consistent" or "paper", see dde.energy
+    sqp_first_norms: str = "current"     # SQP: "current" or "one" (the paper's first iteration)
+    warm_start_sqp_iterations: int = 0   # Newton/BFGS: SQP iterations first (a count)
+    dof: str = "normal"                  # "normal" or "xyz" (the paper)
+    reuse_factorization: bool = True     # Newton/SQP: CG preconditioned by the last factorization
+    bfgs_preconditioner: str = "sqp"     # BFGS: "sqp" or "none" (scipy L-BFGS-B)
+    convergence: Convergence = field(default_factory=Convergence)
+    backend: str = "cholespy"            # sparse factorization, see dde.linalg
+    max_memory_gb: float | None = None   # resource guard of every sparse factorization (GB; None: no limit)
 
 
 @dataclass
@@ -683,14 +702,13 @@ def _bfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
     return Xo, st["it"], E0, trace, kinds, g0, st["g"], st["converged"], st["reason"]
 
 
-_OPTION_KEYS = ("method", "weighting", "convergence", "backend", "dof", "reuse_factorization",
-                "bfgs_preconditioner", "sqp_first_norms", "warm_start_sqp_iterations", "max_memory_gb")
+_OPTION_KEYS = tuple(f.name for f in fields(OptimizerSettings))
 
 
 def minimize_kwargs(options) -> dict:
     """The :func:`minimize_mes` arguments an options object carries (the optimizer fields
     of :class:`~dde.fill.FillOptions`, ``ExtendOptions``, ``SmoothOptions``)."""
-    return {k: getattr(options, k) for k in _OPTION_KEYS if hasattr(options, k)}
+    return {k: getattr(options, k) for k in _OPTION_KEYS}
 
 
 def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray, *,

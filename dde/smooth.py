@@ -38,26 +38,18 @@ import scipy.sparse as sp
 
 from .geometry import face_areas, vertex_normals
 from .metrics import singular_values, triangle_min_angles
-from .optimize import Convergence, OptimizeResult, minimize_kwargs, minimize_mes
+from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
 
 
 @dataclass(frozen=True)
-class SmoothOptions:
+class SmoothOptions(OptimizerSettings):
     attachment: float = 0.05         # dimensionless: w_v = attachment / (mean edge length)²
     falloff_rings: int = 2           # rings outside the region, blended (a count)
     normal_rings: int = 2            # rings over which the move directions are averaged (a count)
-    method: str = "newton"
-    weighting: str = "consistent"
-    dof: str = "normal"
-    backend: str = "cholespy"
-    reuse_factorization: bool = True
-    bfgs_preconditioner: str = "sqp"
     warm_start_sqp_iterations: int = 10  # SQP first: from a noisy start Newton's Hessian is indefinite
     guard_min_angle_deg: float = 2.0   # a face whose smallest angle falls below this (and below half its input's) ...
     guard_factor: float = 10.0         # ... gets its vertices' attachment multiplied by this ...
     guard_rounds: int = 4              # ... and the patch is solved again, at most this many times (a count)
-    convergence: Convergence = field(default_factory=Convergence)
-    max_memory_gb: float | None = None   # resource guard of every sparse factorization (GB; None: no limit)
 
 
 @dataclass

@@ -50,10 +50,13 @@ def max_memory_gb(o) -> float | None:
 
 
 def optimizer_options(o) -> dict:
-    """The optimizer fields of the options of every operator (fill, extrapolate, smooth),
-    from the ``optimize`` group: method, weighting, dof, backend, solver reuse, BFGS
-    preconditioner, the memory guard and the shared convergence test."""
+    """The :class:`dde.optimize.OptimizerSettings` fields of every operator's options
+    (fill, extrapolate, smooth, blend), from the ``optimize`` group: method, weighting,
+    SQP first norms and warm start, dof, backend, solver reuse, BFGS preconditioner, the
+    memory guard and the shared convergence test."""
     return dict(method=str(o.method), weighting=str(o.weighting), dof=str(o.dof), backend=str(o.backend),
+                sqp_first_norms=str(o.get("sqp_first_norms", "current")),
+                warm_start_sqp_iterations=int(o.get("warm_start_sqp_iterations", 0)),
                 reuse_factorization=bool(o.get("reuse_factorization", True)),
                 bfgs_preconditioner=str(o.get("bfgs_preconditioner", "sqp")), max_memory_gb=max_memory_gb(o),
                 convergence=Convergence(rel_decrease=float(o.rel_decrease), rel_gradient=float(o.rel_gradient),
@@ -71,8 +74,7 @@ def fill_options(cfg) -> FillOptions:
         skinny_score=str(f.skinny_score), skinny_round_iterations=int(f.skinny_round_iterations),
         inner_fairness=bool(f.inner_fairness),
         inner_fairness_iterations=int(f.inner_fairness_iterations),
-        sqp_first_norms=str(o.sqp_first_norms),
-        warm_start_sqp_iterations=int(o.get("warm_start_sqp_iterations", 0)), **optimizer_options(o))
+        **optimizer_options(o))
 
 
 def chart_attributes(state: MeshState, chart) -> np.ndarray | None:

@@ -65,9 +65,10 @@ def smooth_options(cfg) -> SmoothOptions:
     s, o = cfg.smooth, cfg.optimize
     return SmoothOptions(
         attachment=float(s.attachment), falloff_rings=int(s.falloff_rings), normal_rings=int(s.normal_rings),
-        warm_start_sqp_iterations=int(s.warm_start_sqp_iterations),
         guard_min_angle_deg=float(s.guard_min_angle_deg), guard_rounds=int(s.guard_rounds),
-        **{**optimizer_options(o), "dof": str(s.dof)})  # smoothing has its own dof
+        # smoothing has its own dof and SQP warm start
+        **{**optimizer_options(o), "dof": str(s.dof),
+           "warm_start_sqp_iterations": int(s.warm_start_sqp_iterations)})
 
 
 def load_indices(path, n_input: int) -> np.ndarray:
