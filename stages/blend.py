@@ -31,6 +31,7 @@ around the new faces.
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -113,6 +114,13 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
     gap, note = max_gap_model_units(state, b)
     rep.update({"max_gap": gap, "max_gap_unit": note})
     opts = blend_options(cfg, gap)
+    budget = b.get("time_budget_s")
+    rep["time_budget_s"] = budget
+    deadline = None
+    if budget is not None:  # the resource guard: minimizations stop at the stage's deadline,
+        import dataclasses  # and no group is started after it (auto)
+        deadline = time.perf_counter() + float(budget)
+        opts = dataclasses.replace(opts, convergence=dataclasses.replace(opts.convergence, deadline=deadline))
     state.new_faces = np.zeros(m0, dtype=bool)
     state.new_face_groups = []
     if mode == "manual":
@@ -126,13 +134,14 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
         except DDEError as exc:
             raise type(exc)(f"the manual blend failed: {exc.message}", str(state.path)) from None
     else:
-        _auto(state, rep, lab0, gap, opts, out_dir, b)
+        _auto(state, rep, lab0, gap, opts, out_dir, b, deadline)
     rep["components_after"] = int(face_components(state.F, state.V.shape[0])[0])
     rep["new_vertices"] = int(state.V.shape[0] - n0)
     return state
 
 
-def _auto(state: MeshState, rep: dict, lab0: np.ndarray, gap: float, opts, out_dir, b) -> None:
+def _auto(state: MeshState, rep: dict, lab0: np.ndarray, gap: float, opts, out_dir, b,
+          deadline: float | None = None) -> None:
     """Blend the groups of close fragments, one at a time on the mesh as the previous ones
     left it: a whole group first; when it fails, each of its close pairs (nearest first),
     so that what can be joined is.  A component is known by its smallest face id (stable:
@@ -162,6 +171,12 @@ def _auto(state: MeshState, rep: dict, lab0: np.ndarray, gap: float, opts, out_d
             ks = frozenset(int(key[c]) for c in comps)
             if ks in failed:
                 continue
+            if deadline is not None and time.perf_counter() > deadline:
+                rep["time_budget_used_up"] = True
+                rep["not_attempted"] = [list(map(int, c)) for c in cands[cands.index(comps):]]
+                rep["not_attempted_reason"] = (f"not attempted: the blend stage's time budget "
+                                               f"(blend.time_budget_s={b.get('time_budget_s')}) was used up")
+                return
             try:
                 _attempt(state, rep, lab, lab0, comps, opts, None, out_dir, b, cache)
                 done = True

@@ -197,7 +197,7 @@ def resource_report(cfg: DictConfig, report: dict) -> dict:
     return {"max_memory_gb": mem,
             "largest_factorization_estimate_mb": _largest({k: v for k, v in report.items() if k != "config"},
                                                           "memory_estimate_mb"),
-            "time_budget_s": {st: sel(f"{st}.time_budget_s") for st in ("fill", "extrapolate", "smooth")},
+            "time_budget_s": {st: sel(f"{st}.time_budget_s") for st in ("blend", "fill", "extrapolate", "smooth")},
             "max_new_vertices": {st: sel(f"{st}.max_new_vertices") for st in ("fill", "extrapolate")},
             "max_iterations": sel("optimize.max_iterations"),
             "skipped": skipped}

@@ -308,3 +308,19 @@ def test_a_single_view_range_scan_in_fragments_loses_some(tmp_path):
     t = rep["metrics"]["topology"]
     assert t["edge_manifold"] and t["components"] == b["components_after"]
     assert rep["metrics"]["self_intersections"]["self_intersections"] == 0
+
+
+def test_blend_time_budget_stops_before_the_next_group():
+    """``blend.time_budget_s``: no group is started after the stage's budget (0 s: none),
+    and the report says which groups were left and why; the mesh is left as it was."""
+    from stages.pipeline import repair_arrays
+    from dde.topology import face_components
+
+    V, F, _ = three_fragments()
+    st, rep = repair_arrays(V, F, compose(["input=x", "blend=auto", "blend.time_budget_s=0"]))
+    b = rep["blend"]
+    assert b["time_budget_used_up"] and b["blends"] == []
+    assert b["not_attempted"] and "time budget" in b["not_attempted_reason"]
+    assert b["components_after"] == b["components_before"] == 3
+    assert face_components(st.F, st.V.shape[0])[0] == 3
+    assert rep["resources"]["time_budget_s"]["blend"] == 0

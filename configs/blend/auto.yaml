@@ -15,3 +15,4 @@ max_new_vertices: 200000     # resource guard per blend (a count of vertices)
 spacing_scale: 1.0           # vertex spacing of the outline across a gap = this x the median uv edge of the fragments' borders
 margin_rel_spacing: 0.3      # closing-curve points nearer a fragment than this x the spacing are dropped
 min_new_angle_deg: 0.5       # guard: a blend whose new 3D triangles have a smaller angle (degrees) fails
+time_budget_s: null           # seconds: no blend is started after it, and the minimizations stop there (null: none)
