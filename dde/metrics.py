@@ -70,18 +70,31 @@ def willmore_energy(V: np.ndarray, F: np.ndarray, vertices: np.ndarray | None = 
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     n = V.shape[0]
+    if vertices is not None:
+        # a vertex's term depends only on the faces around it (its row of L, its area,
+        # whether it is on a border): the star of the vertices gives the same values
+        m = np.zeros(n, dtype=bool)
+        m[np.asarray(vertices, dtype=np.int64)] = True
+        F = F[m[F].any(axis=1)]
+        if F.shape[0] == 0:
+            return 0.0
+        und = np.sort(np.stack([F, np.roll(F, -1, axis=1)], axis=2).reshape(-1, 2), axis=1)
+        k, cnt = np.unique(und[:, 0] * n + und[:, 1], return_counts=True)
+        border = np.zeros(n, dtype=bool)
+        border[k[cnt == 1] // n] = True
+        border[k[cnt == 1] % n] = True
+        keep_v = m & ~border
     L = cotangent_laplacian(V, F, n)
     a = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1) / 6.0
     A = np.bincount(F.reshape(-1), weights=np.repeat(a, 3), minlength=n)
     Hn = L @ V
     e = np.einsum("ij,ij->i", Hn, Hn) / (4.0 * np.maximum(A, 1e-300))
     keep = A > 0
+    if vertices is not None:
+        # a border vertex of the star that is not on the mesh's border is outside the set
+        return float(e[keep & keep_v].sum())
     for bl in boundary_loops(F, n):  # a few loops
         keep[bl.vertices] = False
-    if vertices is not None:
-        m = np.zeros(n, dtype=bool)
-        m[np.asarray(vertices, dtype=np.int64)] = True
-        keep &= m
     return float(e[keep].sum())
 
 
@@ -116,6 +129,11 @@ def dihedral_angles(V: np.ndarray, F: np.ndarray, edges: np.ndarray | None = Non
     of the given ``(e, 2)`` vertex pairs (NaN for a pair that is not an interior edge)."""
     from .topology import interior_edge_stencils
 
+    F = np.asarray(F, dtype=np.int64)
+    if edges is not None:  # only the faces at the edges' vertices matter
+        m = np.zeros(V.shape[0], dtype=bool)
+        m[np.asarray(edges, dtype=np.int64).reshape(-1)] = True
+        F = F[m[F].sum(axis=1) >= 2]
     st = interior_edge_stencils(F, V.shape[0])
     fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
     fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)

@@ -115,15 +115,33 @@ def lscm_energy_normalized(V: np.ndarray, UV: np.ndarray, F: np.ndarray) -> floa
 
 def distances_to_input(V0: np.ndarray, F0: np.ndarray, V1: np.ndarray, F1: np.ndarray) -> dict:
     """Hausdorff and RMS distances between the cleaned input and the output (Open3D's
-    RaycastingScene: the vertices of each against the other surface), model units."""
+    RaycastingScene: the vertices of each against the other surface), model units.
+    Vertices shared by both (same index and position, used by both) count as 0 and are
+    not cast."""
     import open3d as o3d
 
-    def dist(P, V, F):
-        sc = o3d.t.geometry.RaycastingScene()
-        sc.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(F.astype(np.uint32)))
-        return sc.compute_distance(o3d.core.Tensor(P.astype(np.float32))).numpy().astype(np.float64)
-    a = dist(V1, V0, F0)  # output -> input
-    b = dist(V0, V1, F1)  # input -> output
+    def dist(P, V, F, same):
+        """Distances of the points ``P`` to the surface ``(V, F)``; 0 where ``same`` (the
+        point is a vertex of that surface), so only the other points are cast."""
+        d = np.zeros(P.shape[0])
+        q = np.nonzero(~same)[0]
+        if q.size:
+            sc = o3d.t.geometry.RaycastingScene()
+            sc.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(F.astype(np.uint32)))
+            d[q] = sc.compute_distance(o3d.core.Tensor(P[q].astype(np.float32))).numpy()
+        return d
+
+    # a vertex at the same index and position in both meshes, used by faces of both,
+    # lies on both surfaces: its distance is 0 (the fills append vertices, old ones stay)
+    n = min(V0.shape[0], V1.shape[0])
+    used0 = np.zeros(V0.shape[0], dtype=bool)
+    used0[F0.reshape(-1)] = True
+    used1 = np.zeros(V1.shape[0], dtype=bool)
+    used1[F1.reshape(-1)] = True
+    both = np.zeros(n, dtype=bool)
+    both[:] = np.all(V0[:n] == V1[:n], axis=1) & used0[:n] & used1[:n]
+    a = dist(V1, V0, F0, np.r_[both, np.zeros(V1.shape[0] - n, dtype=bool)])  # output -> input
+    b = dist(V0, V1, F1, np.r_[both, np.zeros(V0.shape[0] - n, dtype=bool)])  # input -> output
     d = np.concatenate([a, b])
     return {"hausdorff": float(d.max()), "rms": float(np.sqrt(np.mean(d ** 2))),
             "output_to_input_max": float(a.max()), "input_to_output_max": float(b.max())}

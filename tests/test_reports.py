@@ -34,6 +34,54 @@ def test_curvature_energy_of_a_sphere_and_a_cylinder():
     assert willmore_energy(Vc, F) == pytest.approx(np.pi * interior / (2 * r), rel=2e-3)
 
 
+def test_local_metrics_equal_the_whole_mesh_ones():
+    """∫H² over some vertices, dihedral angles of some edges and the distances to the
+    input are computed on the faces around them only (and shared vertices are not
+    cast): the values equal those taken on the whole mesh."""
+    import open3d as o3d
+    from stages.metrics import distances_to_input
+    m = o3d.geometry.TriangleMesh.create_icosahedron(radius=1.0).subdivide_loop(3)
+    V = np.asarray(m.vertices)
+    V = V * (1 + 0.1 * np.sin(3 * V[:, :1]))
+    F = np.asarray(m.triangles).astype(np.int64)
+    F = F[V[F].mean(axis=1)[:, 2] < 0.8]  # an open cap, so some vertices are on a border
+    rng = np.random.default_rng(0)
+    sel = rng.choice(V.shape[0], 60, replace=False)
+    from dde.laplacian import cotangent_laplacian
+    from dde.topology import boundary_loops
+    L = cotangent_laplacian(V, F, V.shape[0])
+    a = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1) / 6.0
+    A = np.bincount(F.reshape(-1), weights=np.repeat(a, 3), minlength=V.shape[0])
+    Hn = L @ V
+    e = np.einsum("ij,ij->i", Hn, Hn) / (4.0 * np.maximum(A, 1e-300))
+    keep = A > 0
+    for bl in boundary_loops(F, V.shape[0]):
+        keep[bl.vertices] = False
+    m_sel = np.zeros(V.shape[0], dtype=bool)
+    m_sel[sel] = True
+    assert willmore_energy(V, F, sel) == pytest.approx(float(e[keep & m_sel].sum()), rel=1e-12)
+    E = np.r_[F[:40, :2], [[0, 10 ** 6 % V.shape[0]]]]  # face edges, and a pair that is not an edge
+    whole = dihedral_angles(V, F)
+    from dde.topology import interior_edge_stencils
+    st = interior_edge_stencils(F, V.shape[0])
+    lut = {tuple(sorted(p)): x for p, x in zip(st.ijkl[:, :2].tolist(), whole)}
+    want = [lut.get(tuple(sorted(p)), np.nan) for p in E.tolist()]
+    np.testing.assert_allclose(dihedral_angles(V, F, E), want, rtol=1e-12, equal_nan=True)
+    # a fill-like output: old vertices unchanged, some moved, new ones appended
+    V1 = np.vstack([V, V[:5] + 0.01])
+    V1[7] += 0.02
+    F1 = np.vstack([F, [[V.shape[0], V.shape[0] + 1, V.shape[0] + 2]]])
+    got = distances_to_input(V, F, V1, F1)
+    import open3d.core as o3c
+    def cast(P, Vs, Fs):
+        sc = o3d.t.geometry.RaycastingScene()
+        sc.add_triangles(o3c.Tensor(Vs.astype(np.float32)), o3c.Tensor(Fs.astype(np.uint32)))
+        return sc.compute_distance(o3c.Tensor(P.astype(np.float32))).numpy().astype(np.float64)
+    a1, b1 = cast(V1, V, F), cast(V, V1, F1)
+    assert got["hausdorff"] == pytest.approx(max(a1.max(), b1.max()), rel=1e-6)
+    assert got["rms"] == pytest.approx(float(np.sqrt(np.mean(np.r_[a1, b1] ** 2))), rel=1e-4)
+
+
 def test_distortion_and_triangle_quality_oracles():
     UV = np.array([[0.0, 0], [1, 0], [0, 1]])
     F = np.array([[0, 1, 2]])
