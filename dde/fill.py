@@ -74,7 +74,9 @@ class HoleFill:
     local_vertices: np.ndarray  # (nl,) chart ids of its old vertices; new ones follow
     local_faces: np.ndarray     # (ml, 3) into [old local vertices, new vertices]
     local_uv: np.ndarray        # (nl + k, 2) the parameterization used
-    parameterization: str = "lscm"  # "lscm", "lscm_inverted" (invert_uv), "projection", "tutte" or "slim"
+    # "lscm", "lscm_local" (flips elsewhere in the chart), "lscm_inverted" (invert_uv), "lscm_capped",
+    # "projection", "tutte_lscm" (patch_lscm), "tutte" or "slim"
+    parameterization: str = "lscm"
     skinny: dict | None = None      # what step 6 did, when it ran
     refinements: list = field(default_factory=list)  # re-minimizations after steps 6 and §2.4
     fallback: str = ""              # set when the configured optimizer failed and SQP filled it
@@ -132,11 +134,15 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
     F = np.asarray(F, dtype=np.int64)
     n = V.shape[0]
     lscm_error = None
+    UV_flipped = None  # a finite LSCM with flips somewhere in the chart
     if UV is None:
         try:
-            UV = lscm(V, F)
+            UV = lscm(V, F, checked_faces=0)
+            check_parameterization(UV, F)
         except ParameterizationError as exc:  # every hole then starts from the fallbacks
             lscm_error = exc
+            UV_flipped = UV if UV is not None and np.all(np.isfinite(UV)) else None
+            UV = None
     A = np.abs(signed_areas(UV, F)) if UV is not None else None
     ids = np.arange(n) if vertex_ids is None else np.asarray(vertex_ids, dtype=np.int64)
     keys = edge_keys(F, ids) if existing_edges is None else np.asarray(existing_edges, dtype=np.int64)
@@ -144,7 +150,7 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
     for h, loop in enumerate(holes):  # one iteration per hole
         loop = np.asarray(loop, dtype=np.int64)
         try:
-            r = _fill_one(V, F, UV, A, h, loop, attributes, options, ids, keys, lscm_error)
+            r = _fill_one(V, F, UV, A, h, loop, attributes, options, ids, keys, lscm_error, UV_flipped)
             results.append(r)
             keys = merge_edge_keys(keys, new_chord_keys(r.faces, n, ids))  # later holes must not reuse them
         except DDEError as exc:
@@ -387,12 +393,27 @@ def _solve_in(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *, 
 
 
 def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
-              lscm_error: DDEError | None = None) -> HoleFill:
+              lscm_error: DDEError | None = None, UV_flipped: np.ndarray | None = None) -> HoleFill:
     """Fill one hole with the chart's LSCM; on failure (or when LSCM failed for the
     whole chart) with a planar projection of the hole's ring, then with Tutte's
     embedding of the capped chart, then with that embedding refined by SLIM.  In each
     parameterization a failed solve is retried with SQP (:func:`_solve_in`) before the
-    next one is tried; the last failure raises the first one's type with every reason."""
+    next one is tried; the last failure raises the first one's type with every reason.
+
+    When the chart's LSCM flipped triangles somewhere (``UV_flipped``), it still serves
+    the holes whose own neighbourhood is flip-free: the fill reads the parameterization
+    only on the faces within ``local_rings`` of the hole (the §2.3 stencils of the new
+    vertices, the area reference, the overlap test), so a fold elsewhere in the chart
+    does not change it (``kind="lscm_local"``)."""
+    if lscm_error is not None and UV_flipped is not None:
+        n = V.shape[0]
+        near = ring_faces(F, n, loop, max(1, opt.local_rings))
+        try:
+            check_parameterization(UV_flipped, F[near], what="LSCM around the hole")
+            return _solve_in(V, F, UV_flipped, np.abs(signed_areas(UV_flipped, F)), h, loop, attributes, opt,
+                             ids, keys, kind="lscm_local", region=near)
+        except _RETRY as exc:
+            lscm_error = ParameterizationError(f"{lscm_error.message}; around the hole: {exc.message}")
     if lscm_error is not None and not opt.projection_fallback:
         raise lscm_error
     first = lscm_error
@@ -405,6 +426,15 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
             first = exc
     n = V.shape[0]
     near = ring_faces(F, n, loop, 1)
+    try:  # LSCM of the chart with the hole capped by a fan: a flip-free ring keeps its outline simple
+        from .extrapolate import capped_lscm
+        local = ring_faces(F, n, loop, max(1, opt.local_rings))
+        UVc = capped_lscm(V, F, loop, cap_border=True)
+        check_parameterization(UVc, F[local], what="capped LSCM around the hole")
+        return _fill_in_uv(V, F, UVc, np.abs(signed_areas(UVc, F)), h, loop, attributes, opt, ids, keys,
+                           kind="lscm_capped", region=local)
+    except (TriangulationError, ParameterizationError) as exc:
+        first = ParameterizationError(f"{first.message}; capped: {exc.message}")
     UVp = planar_projection(V, F, loop, near)
     try:
         check_parameterization(UVp, F[near], what="planar projection")
@@ -415,10 +445,26 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
     try:
         UVt = tutte_disc_map(V, F, loop)
         check_parameterization(UVt, F, what="Tutte embedding")
-        return _solve_in(V, F, UVt, np.abs(signed_areas(UVt, F)), h, loop, attributes, opt, ids, keys,
-                         kind="tutte")
     except _RETRY as exc:
-        third = exc
+        UVt, third = None, exc
+    if UVt is not None:
+        patched = None
+        # Tutte's map only outlines a first patch; the fill itself runs in a conformal map.
+        # The map of the whole chart first, then of the hole's 2 and 1 rings of faces alone
+        # (less distortion near the hole from the chart's far side).
+        for rings in (None, 2, 1):
+            try:
+                UVx = UVt if rings is None else _ring_tutte(V, F, loop, rings)
+                UVr, ring = patch_lscm(V, F, UVx, loop, ids, keys, opt)
+                return _solve_in(V, F, UVr, np.abs(signed_areas(UVr, F)), h, loop, attributes, opt, ids,
+                                 keys, kind="tutte_lscm", region=ring)
+            except _RETRY as exc:
+                patched = patched or exc
+        try:
+            return _solve_in(V, F, UVt, np.abs(signed_areas(UVt, F)), h, loop, attributes, opt, ids, keys,
+                             kind="tutte")
+        except _RETRY as exc:
+            third = TriangulationError(f"{patched.message}; in the Tutte map itself: {exc.message}")
     try:  # last: Tutte's map refined by SLIM (flip-free, less distorted than Tutte alone)
         from .parameterize import slim_map
         UVs = slim_map(V, F, hole=loop)
@@ -429,6 +475,56 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
                           f"with a Tutte embedding: {third.message}; with SLIM: {exc.message}") from None
 
 
+def _ring_tutte(V, F, loop, rings: int) -> np.ndarray:
+    """Tutte's embedding (:func:`tutte_disc_map`) of the faces within ``rings`` of a
+    hole alone; ``(n, 2)`` with NaN off them."""
+    n = V.shape[0]
+    fm = ring_faces(F, n, loop, rings)
+    used = np.unique(F[fm].reshape(-1))
+    local = np.full(n, -1, dtype=np.int64)
+    local[used] = np.arange(used.size)
+    UVs = tutte_disc_map(V[used], local[F[fm]], local[loop])
+    check_parameterization(UVs, local[F[fm]], what="Tutte embedding of the hole's rings")
+    out = np.full((n, 2), np.nan)
+    out[used] = UVs
+    return out
+
+
+def patch_lscm(V, F, UV, loop, ids, keys, opt: FillOptions) -> tuple[np.ndarray, np.ndarray]:
+    """A conformal parameterization of a hole's first ring, from a first patch.
+
+    A flip-free but non-conformal map ``UV`` of the chart (Tutte's embedding) gives the
+    hole a simple outline, but the §2.3 energy measures the fill against an affine image
+    of its parameterization, so minimizing it in a distorted map distorts the surface
+    (folds, needle triangles).  Here ``UV`` only serves to triangulate the hole once
+    (steps 3-4) and to place the new vertices harmonically; the first ring of old faces
+    plus that patch is a disc, and its LSCM (§2.1) is a conformal map of the surface
+    around the hole in which the outline is the boundary of a flip-free patch, hence
+    simple.  Returns ``(UV', ring)``: ``(n, 2)`` with NaN off the first ring's vertices,
+    and the ring's face mask (the region where ``UV'`` is valid).  Raises
+    :class:`ParameterizationError` when that LSCM flips a face.
+    """
+    n = V.shape[0]
+    A = np.abs(signed_areas(UV, F))
+    fm = ring_faces(F, n, loop, opt.local_rings)
+    fm &= np.isfinite(A)
+    tri = _triangulate_hole(UV[loop], loop, ids, keys, opt.area_scale * float(np.mean(A[fm])), opt)
+    ring = ring_faces(F, n, loop, 1)
+    vids = np.unique(np.concatenate([F[ring].reshape(-1), loop]))
+    nl, k = vids.size, tri.points.shape[0]
+    local = np.full(n, -1, dtype=np.int64)
+    local[vids] = np.arange(nl)
+    Fn = np.concatenate([local[loop], nl + np.arange(k)])[tri.faces]
+    free = np.r_[np.zeros(nl, dtype=bool), np.ones(k, dtype=bool)]
+    X = np.vstack([V[vids], np.zeros((k, 3))])
+    if k:
+        X = harmonic_interpolation(np.vstack([UV[vids], tri.points]), Fn, X, free)
+    UVl = lscm(X, np.vstack([local[F[ring]], Fn]))  # checks every face, the patch's too
+    out = np.full((n, 2), np.nan)
+    out[vids] = UVl[:nl]
+    return out, ring
+
+
 def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *, kind: str,
                 region: np.ndarray | None = None) -> HoleFill:
     """Steps 3-5 for one hole in the parameterization ``UV``.  ``region`` (a face mask)
@@ -436,11 +532,11 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     parameterization that is only valid there."""
     n = V.shape[0]
     P = UV[loop]
-    if kind == "lscm" and polygon_signed_area(P) > 0:
+    if kind in ("lscm", "lscm_local", "lscm_capped") and polygon_signed_area(P) > 0:
         # the hole is the outer boundary of the chart in parameter space: invert
         UV = invert_uv(UV, F, loop)
         try:
-            check_parameterization(UV, F, what="inverted LSCM")
+            check_parameterization(UV, F if region is None else F[region], what="inverted LSCM")
         except DDEError as exc:
             raise TriangulationError(f"the hole is the outer boundary of its chart and {exc.message}") from None
         A = np.abs(signed_areas(UV, F))

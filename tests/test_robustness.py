@@ -436,3 +436,39 @@ def test_a_real_scan_damaged_every_way_at_once_ends_repaired(tmp_path):
     Vo, Fo = read_mesh(rep["output"]["path"])[:2]
     assert np.all(np.isfinite(Vo))
     assert all(h["filled"] or h["reason"] for h in rep["holes"]) and sum(h["filled"] for h in rep["holes"]) >= 5
+def test_patch_lscm_is_the_conformal_map_of_a_planar_ring():
+    """On a flat disc with a hole, the LSCM of the first ring plus a patch triangulated in
+    Tutte's (non-conformal) map is a similarity of the plane: the oracle is the
+    vertices' own x, y; the map is NaN off the first ring, whose faces are positive."""
+    import dde.fill as fill
+    from dde.parameterize import signed_areas
+    from dde.triangulate import polygon_signed_area
+    V, F, hole = _disc_with_hole(0.0, (0.2, 0.0))
+    UVt = fill.tutte_disc_map(V, F, hole)
+    UV, ring = fill.patch_lscm(V, F, UVt, hole, np.arange(len(V)), fill.edge_keys(F), fill.FillOptions())
+    on = np.isfinite(UV).all(axis=1)
+    assert np.array_equal(on, np.isin(np.arange(len(V)), F[ring]))
+    z, w = V[on, 0] + 1j * V[on, 1], UV[on, 0] + 1j * UV[on, 1]
+    A = np.c_[z, np.ones_like(z)]
+    coef = np.linalg.lstsq(A, w, rcond=None)[0]  # w = a z + b, a similarity
+    assert np.max(np.abs(A @ coef - w)) < 1e-8 * np.max(np.abs(w))
+    assert np.all(signed_areas(UV, F[ring]) > 0) and polygon_signed_area(UV[hole]) < 0
+
+
+def test_lscm_with_a_fold_far_from_the_hole_still_fills_it(monkeypatch):
+    """A chart LSCM that flips faces away from a hole (mocked: faces far from it mirrored
+    in place) is still used for the hole, whose own rings are flip-free."""
+    import dde.fill as fill
+    V, F, hole = _disc_with_hole(0.3, (0.2, 0.0))
+    real = fill.lscm
+
+    def folded(V_, F_, **kw):
+        UV = real(V_, F_, **kw)
+        far = np.nonzero(np.linalg.norm(V_[:, :2] - [-0.8, 0.0], axis=1) < 0.1)[0]
+        UV[far, 1] = -UV[far, 1] + 2 * UV[far, 1].mean()  # fold a patch at the far side
+        return UV
+    monkeypatch.setattr(fill, "lscm", folded)
+    _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=fill.FillOptions(skinny_max_rounds=0,
+                                                                               projection_fallback=False))
+    assert isinstance(r, fill.HoleFill) and r.parameterization == "lscm_local"
+    assert np.all(np.isfinite(r.points)) and r.points.shape[0] > 10
