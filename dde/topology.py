@@ -157,7 +157,7 @@ class BoundaryLoop:
     halfedges: np.ndarray  # (L,) int, half-edge vertices[t] -> vertices[t+1]
 
 
-def boundary_loops(F: np.ndarray, n_vertices: int | None = None) -> list[BoundaryLoop]:
+def boundary_loops(F: np.ndarray, n_vertices: int | None = None, tw: np.ndarray | None = None) -> list[BoundaryLoop]:
     """All boundary loops, robust to pinched (non-manifold) vertices.
 
     At a vertex where several boundary loops meet (a pinched vertex, where two
@@ -167,6 +167,7 @@ def boundary_loops(F: np.ndarray, n_vertices: int | None = None) -> list[Boundar
     ``boundary_loop_all`` over-counts there).
 
     Loops are sorted by decreasing number of edges, ties by smallest vertex index.
+    ``tw``: the :func:`twins` of ``F`` when the caller already has them.
 
     Raises
     ------
@@ -176,7 +177,7 @@ def boundary_loops(F: np.ndarray, n_vertices: int | None = None) -> list[Boundar
     F = np.asarray(F, dtype=np.int64)
     if F.shape[0] == 0:
         return []
-    tw = twins(F, n_vertices)
+    tw = twins(F, n_vertices) if tw is None else tw
     bh = np.nonzero(tw < 0)[0]
     if bh.size == 0:
         return []
@@ -223,8 +224,9 @@ def boundary_loops(F: np.ndarray, n_vertices: int | None = None) -> list[Boundar
     return loops
 
 
-def face_components(F: np.ndarray, n_vertices: int | None = None) -> tuple[int, np.ndarray]:
-    """Edge-connected components of the faces.
+def face_components(F: np.ndarray, n_vertices: int | None = None, edges: tuple | None = None) -> tuple[int, np.ndarray]:
+    """Edge-connected components of the faces; ``edges``: the :func:`unique_edges` of
+    ``F`` when the caller already has them.
 
     Returns ``(count, labels)`` with ``labels`` an ``(m,)`` int array.
     """
@@ -232,7 +234,7 @@ def face_components(F: np.ndarray, n_vertices: int | None = None) -> tuple[int, 
     m = F.shape[0]
     if m == 0:
         return 0, np.zeros(0, dtype=np.int64)
-    E, counts, he_edge = unique_edges(F)
+    E, counts, he_edge = unique_edges(F) if edges is None else edges
     f = np.arange(3 * m) // 3
     # bipartite graph: every face joined to the nodes of its three edges
     g = sp.csr_matrix((np.ones(3 * m), (f, m + he_edge)), shape=(m + E.shape[0], m + E.shape[0]))
@@ -242,7 +244,7 @@ def face_components(F: np.ndarray, n_vertices: int | None = None) -> tuple[int, 
     return int(lab.max()) + 1, lab.astype(np.int64)
 
 
-def vertex_fans(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+def vertex_fans(F: np.ndarray, n_vertices: int, tw: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Split the corners of every vertex into fans (edge-connected umbrellas).
 
     Two corners of the same vertex belong to one fan when their faces share an
@@ -256,7 +258,7 @@ def vertex_fans(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]
     """
     F = np.asarray(F, dtype=np.int64)
     m = F.shape[0]
-    tw = twins(F, n_vertices)
+    tw = twins(F, n_vertices) if tw is None else tw  # or the caller's
     h = np.arange(3 * m)
     # corner at the source of half-edge h is corner h. Its twin t = (dst -> src):
     # the corner of src in t's face is next(t).
@@ -270,7 +272,7 @@ def vertex_fans(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]
     return fan.astype(np.int64), fan_vertex
 
 
-def split_pinched_vertices(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+def split_pinched_vertices(F: np.ndarray, n_vertices: int, tw: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Give every fan of a pinched vertex its own vertex.
 
     Returns
@@ -282,7 +284,7 @@ def split_pinched_vertices(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, 
     F = np.asarray(F, dtype=np.int64)
     if F.shape[0] == 0:
         return F.copy(), np.arange(n_vertices)
-    fan, fan_vertex = vertex_fans(F, n_vertices)
+    fan, fan_vertex = vertex_fans(F, n_vertices, tw)
     nf = fan_vertex.size
     # the first fan of each vertex (smallest fan id) keeps the vertex index
     first = np.full(n_vertices, nf, dtype=np.int64)
@@ -312,12 +314,16 @@ def local_chart(F: np.ndarray, faces: np.ndarray) -> LocalChart:
     chart check needs (a disc: one component, χ = 1, one loop; a disc with holes:
     χ = 2 - loops)."""
     used, inv = np.unique(np.asarray(F)[faces].reshape(-1), return_inverse=True)
-    F2, origin = split_pinched_vertices(inv.reshape(-1, 3), used.size)
+    Fi = inv.reshape(-1, 3).astype(np.int64)
+    # splitting a pinched vertex keeps every twin pair (the two faces of an edge are in
+    # one fan at both ends), so one twins() serves the split and the boundary loops
+    tw = twins(Fi, used.size)
+    F2, origin = split_pinched_vertices(Fi, used.size, tw)
     nv = origin.size
-    ncomp, _ = face_components(F2, nv)
-    E, _, _ = unique_edges(F2)
-    return LocalChart(F=F2, vertices=used[origin], components=int(ncomp), loops=boundary_loops(F2, nv),
-                      euler=int(nv - E.shape[0] + F2.shape[0]))
+    ue = unique_edges(F2)
+    ncomp, _ = face_components(F2, nv, ue)
+    return LocalChart(F=F2, vertices=used[origin], components=int(ncomp), loops=boundary_loops(F2, nv, tw),
+                      euler=int(nv - ue[0].shape[0] + F2.shape[0]))
 
 
 def count_pinched_vertices(F: np.ndarray, n_vertices: int) -> int:

@@ -25,20 +25,21 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from dde.topology import face_components, local_chart, ring_faces, vertex_face_incidence
+from dde.topology import LocalChart, face_components, local_chart, ring_faces, vertex_face_incidence
 from .state import Chart, MeshState
 
 STRATEGIES = ("auto", "global", "per_hole")
 
 
-def extract_chart(state: MeshState, face_mask: np.ndarray, hole_ids: list[int]):
+def extract_chart(state: MeshState, face_mask: np.ndarray, hole_ids: list[int], lc: LocalChart | None = None):
     """Local arrays of the chart made of ``face_mask``; ``None`` unless it is a connected
-    genus-0 disc with holes whose boundary contains every listed hole.
+    genus-0 disc with holes whose boundary contains every listed hole.  ``lc``: the
+    :func:`~dde.topology.local_chart` of those faces when the caller already has it.
 
     Returns ``(faces, vertices, F_local, hole_loops)`` or ``(None, reason)``.
     """
     faces = np.nonzero(face_mask)[0]
-    lc = local_chart(state.F, faces)
+    lc = local_chart(state.F, faces) if lc is None else lc
     F2, vertices, loops, chi = lc.F, lc.vertices, lc.loops, lc.euler
     if lc.components != 1:
         return None, f"chart has {lc.components} components"
@@ -60,9 +61,10 @@ def extract_chart(state: MeshState, face_mask: np.ndarray, hole_ids: list[int]):
     return (faces, vertices, F2, hole_loops), ""
 
 
-def global_charts(state: MeshState, comp: int, hole_ids: list[int], next_id: int):
+def global_charts(state: MeshState, comp: int, hole_ids: list[int], next_id: int, lc: LocalChart | None = None):
     """One chart for the whole component.  When every loop of the component is a hole,
-    the longest one must stay the chart's outer boundary and is reported as failed."""
+    the longest one must stay the chart's outer boundary and is reported as failed.
+    ``lc``: the component's :func:`~dde.topology.local_chart`, when already built."""
     failures: dict = {}
     comp_loops = [L for L in state.loops if L.component == comp]
     if all(L.kind == "hole" for L in comp_loops):
@@ -70,7 +72,7 @@ def global_charts(state: MeshState, comp: int, hole_ids: list[int], next_id: int
         failures[outer] = "outer boundary of the global chart (use charts=auto or charts=per_hole)"
         hole_ids = [h for h in hole_ids if h != outer]
     mask = state.face_component == comp
-    got, reason = extract_chart(state, mask, hole_ids)
+    got, reason = extract_chart(state, mask, hole_ids, lc)
     if got is None:
         return [], {**failures, **{h: reason for h in hole_ids}}
     faces, vertices, Fl, hl = got
@@ -129,13 +131,20 @@ def ring_widths(cfg, below: int | None = None) -> list[int]:
     return [w for w in down + up if w >= 1]
 
 
-def component_is_disc_with_holes(state: MeshState, comp: int) -> bool:
-    """Genus 0 with at least one border (a loop left open, which bounds the chart):
-    a component whose every loop is a hole is treated as closed."""
+def component_chart(state: MeshState, comp: int) -> LocalChart | None:
+    """The component's :func:`~dde.topology.local_chart` when it is genus 0 with at least
+    one border (a loop left open, which bounds the chart), else None: a component whose
+    every loop is a hole is treated as closed."""
     if not any(L.component == comp and L.kind == "border" for L in state.loops):
-        return False
-    got, _ = extract_chart(state, state.face_component == comp, [])
-    return got is not None
+        return None
+    lc = local_chart(state.F, np.nonzero(state.face_component == comp)[0])
+    got, _ = extract_chart(state, state.face_component == comp, [], lc)
+    return lc if got is not None else None
+
+
+def component_is_disc_with_holes(state: MeshState, comp: int) -> bool:
+    """:func:`component_chart` as a yes/no."""
+    return component_chart(state, comp) is not None
 
 
 def run(state: MeshState, cfg) -> MeshState:
@@ -153,10 +162,10 @@ def run(state: MeshState, cfg) -> MeshState:
     failures: dict = {}
     for comp, hids in sorted(holes_by_comp.items()):  # one iteration per component
         small = int(np.sum(state.face_component == comp)) <= int(cfg.get("global_max_faces", 0) or 0)
-        use_global = strategy == "global" or (strategy == "auto" and small
-                                              and component_is_disc_with_holes(state, comp))
-        if use_global:
-            c, f = global_charts(state, comp, hids, len(charts))
+        lc = component_chart(state, comp) if strategy == "auto" and small else None
+        use_global = strategy == "global" or lc is not None
+        if use_global:  # the component's local chart is built once, for the test and the chart
+            c, f = global_charts(state, comp, hids, len(charts), lc)
             if f and strategy == "auto" and cfg.retry_per_hole:
                 c2, f = per_hole_charts(state, list(f), ring_widths(cfg), len(charts) + len(c))
                 c += c2

@@ -85,3 +85,19 @@ def test_grid_has_one_loop_and_no_pinch():
     UV, F = grid(5, 4)
     L = boundary_loops(F, len(UV))
     assert len(L) == 1 and L[0].vertices.size == 2 * (4 + 3)
+
+
+def test_splitting_pinched_vertices_keeps_twins_so_local_chart_shares_them():
+    """local_chart computes twins() once, before the split, for the split and the loops:
+    on a scan with 6 pinched vertices the twins after the split are the same array, and
+    the chart's loops, components and Euler characteristic are those computed afresh."""
+    from dde.topology import face_components, local_chart, twins, unique_edges
+    V, F = _clean(shared("scan_patch_many_holes.ply"))
+    F2, origin = split_pinched_vertices(F, len(V))
+    assert origin.size > len(V)  # some vertices were split
+    assert np.array_equal(twins(F2, origin.size), twins(F, len(V)))
+    lc = local_chart(F, np.arange(len(F)))
+    fresh = boundary_loops(lc.F, lc.vertices.size)
+    assert [L.vertices.tolist() for L in lc.loops] == [L.vertices.tolist() for L in fresh]
+    assert lc.components == face_components(lc.F, lc.vertices.size)[0]
+    assert lc.euler == lc.vertices.size - unique_edges(lc.F)[0].shape[0] + len(lc.F)
