@@ -27,10 +27,18 @@ distances, in ‰ of the case's bbox diagonal (``*_permille``)
     test runs on the new faces and the old faces whose bounding box meets the fill's.
 validity
     ``hole_boundary_edges_left`` (edges of the case's hole loops still on the
-    boundary), ``new_face_boundary_edges``, ``closed_at_holes``, ``edge_manifold``
-    (no edge with 3+ faces), ``oriented`` (no misoriented edge), ``old_faces_missing``
-    (faces of the holed mesh not in the output), ``moved_old_vertices`` and
-    ``max_old_displacement_permille``; ``valid`` is all of them.
+    boundary, or gone from the output), ``new_face_boundary_edges``,
+    ``open_edges`` (boundary edges of the output that are not border edges of the holed
+    mesh: what is left open at the holes, hole edges a filler split included),
+    ``closed_at_holes`` (no open edge), ``edge_manifold`` (no edge with 3+ faces),
+    ``oriented`` (no misoriented edge), ``old_faces_missing`` (faces of the holed mesh not
+    in the output) and ``old_faces_missing_off_holes`` (those of them without an edge on a
+    hole loop: a filler that refines the hole's edges, as MeshLib's subdivision does,
+    replaces the one old face along each split edge, which is allowed; one that deletes
+    other parts of the mesh is not), ``moved_old_vertices`` and
+    ``max_old_displacement_permille``; ``valid`` is closed at the holes, edge-manifold,
+    oriented, no old vertex moved, no old face missing off the holes, no
+    self-intersection, at least one new face.
 
 The new faces are ``new_face_mask`` when given; otherwise the faces of the output that
 are not faces of the holed mesh.  The old vertices are ``V_out[:n_old]`` when ``n_old``
@@ -150,7 +158,17 @@ def measure(case, V_out, F_out, n_old=None, new_face_mask=None, seconds=None, *,
                 "max_old_displacement_permille": float(disp.max() * pm) if disp.size else 0.0})
     old_in_out = _face_keys(oidx[case.F_holed])
     out_keys = _face_keys(F_out)
-    rec["old_faces_missing"] = int(np.sum(~np.isin(old_in_out, out_keys)))
+    missing = ~np.isin(old_in_out, out_keys)
+    rec["old_faces_missing"] = int(np.sum(missing))
+    nh = case.V_holed.shape[0]
+    hole_e_in = (np.concatenate([np.c_[h, np.roll(h, -1)] for h in case.holes]) if case.holes
+                 else np.zeros((0, 2), np.int64))
+    Fh = np.asarray(case.F_holed, dtype=np.int64)
+    on_hole = np.zeros(Fh.shape[0], dtype=bool)
+    hk = _edge_keys(hole_e_in, nh)
+    for c in range(3):  # the three edges of every old face
+        on_hole |= np.isin(_edge_keys(Fh[:, [c, (c + 1) % 3]], nh), hk)
+    rec["old_faces_missing_off_holes"] = int(np.sum(missing & ~on_hole))
     if new_face_mask is None:
         new = ~np.isin(out_keys, old_in_out)
     else:
@@ -197,7 +215,12 @@ def measure(case, V_out, F_out, n_old=None, new_face_mask=None, seconds=None, *,
         rec["new_face_boundary_edges"] = int(np.unique(_edge_keys(ne, n)[np.isin(_edge_keys(ne, n), bkeys)]).size)
     else:
         rec["new_face_boundary_edges"] = 0
-    rec["closed_at_holes"] = rec["hole_boundary_edges_left"] == 0 and rec["new_face_boundary_edges"] == 0
+    # open edges: boundary edges of the output other than the holed mesh's border edges
+    Eh, ch, _ = unique_edges(Fh)
+    border_in = Eh[ch == 1]
+    border_in = border_in[~np.isin(_edge_keys(border_in, nh), hk)]
+    rec["open_edges"] = int(np.sum(~np.isin(bkeys, _edge_keys(oidx[border_in], n))))
+    rec["closed_at_holes"] = rec["open_edges"] == 0
     # geometry of the new faces
     if Fn.size:
         ang = triangle_min_angles(V_out, Fn)
@@ -227,7 +250,7 @@ def measure(case, V_out, F_out, n_old=None, new_face_mask=None, seconds=None, *,
                                      "hausdorff_permille", "normal_deviation_mean_deg", "normal_deviation_max_deg")})
     rec.update(self_intersections(V_out, F_out, new))
     rec["valid"] = bool(rec["closed_at_holes"] and rec["edge_manifold"] and rec["oriented"]
-                        and rec["moved_old_vertices"] == 0 and rec["old_faces_missing"] == 0
+                        and rec["moved_old_vertices"] == 0 and rec["old_faces_missing_off_holes"] == 0
                         and rec["self_intersections"] == 0 and rec["new_faces"] > 0)
     rec["measure_seconds"] = time.perf_counter() - t0
     return rec

@@ -228,9 +228,11 @@ def summarize(rows, methods):
         for m in methods:
             rs = by.get(m, [])
             ok = [r for r in rs if not r.get("error") and r.get("valid") is not None]
+            valid = [r for r in ok if r.get("valid")]
             row["methods"][m] = {
-                "cases": len(rs), "ok": len(ok), "valid": sum(bool(r.get("valid")) for r in ok),
+                "cases": len(rs), "ok": len(ok), "valid": len(valid),
                 "gt_to_fill_rms": _median([r.get("gt_to_fill_rms_permille") for r in ok]),
+                "gt_to_fill_rms_valid": _median([r.get("gt_to_fill_rms_permille") for r in valid]),
                 "gt_to_fill_max": _median([r.get("gt_to_fill_max_permille") for r in ok]),
                 "fill_to_gt_rms": _median([r.get("fill_to_gt_rms_permille") for r in ok]),
                 "fill_to_gt_max": _median([r.get("fill_to_gt_max_permille") for r in ok]),
@@ -328,7 +330,21 @@ def markdown(summary, tg, methods, meta):
             vals.append(f"{s} ({x['valid']}/{x['cases']})")
         rad = "–" if g["radius_rel"] is None else f"{g['radius_rel']:.0%}"
         lines.append(f"| {g['mesh']} | {g['kind']} | {rad} | " + " | ".join(vals) + " |")
-    lines += ["", "(in brackets: valid results / cases)", ""]
+    lines += ["", "(in brackets: valid results / cases; the medians include the invalid results, which the "
+              "targets do not count: see the next table)", ""]
+    lines += ["## Median RMS distance, ground truth → fill, valid results only (‰)", "",
+              "Only the cases where the method's result is valid (closed at the holes, edge-manifold, oriented, "
+              "no old vertex moved, no self-intersection); `–`: no valid result.", "",
+              "| mesh | kind | radius | " + " | ".join(methods) + " |",
+              "|---|---|---|" + "---|" * len(methods)]
+    for g in summary:
+        vals = [g["methods"][m].get("gt_to_fill_rms_valid") for m in methods]
+        best = min((v for v in vals if v is not None), default=None)
+        cells = [("–" if v is None else (f"**{fmt(v)}**" if v == best else fmt(v))) + f" ({g['methods'][m]['valid']})"
+                 for m, v in zip(methods, vals)]
+        rad = "–" if g["radius_rel"] is None else f"{g['radius_rel']:.0%}"
+        lines.append(f"| {g['mesh']} | {g['kind']} | {rad} | " + " | ".join(cells) + " |")
+    lines.append("")
     for title, key, nd in [("Median Hausdorff-type maximum, ground truth → fill (‰)", "gt_to_fill_max", 2),
                            ("Median RMS, fill → ground truth (‰)", "fill_to_gt_rms", 3),
                            ("Median mean normal deviation (degrees)", "normal_dev", 2),
@@ -347,7 +363,13 @@ def markdown(summary, tg, methods, meta):
         rad = "–" if g["radius_rel"] is None else f"{g['radius_rel']:.0%}"
         lines.append(f"| {g['mesh']} | {rad} | " + " | ".join(str(g["methods"][m]["self_intersections"])
                                                             for m in methods) + " |")
-    lines += ["", "## Targets", "", "| target | measured | met |", "|---|---|---|"]
+    lines += ["", "## Targets", "",
+              "Rule for the accuracy rows: for each peer, the medians of DDE's and the peer's RMS over the cases of "
+              "the row where *both* results are valid (paired); the best peer is the one with the lowest such "
+              "median; a peer valid on fewer than half of the row's cases is not ranked (listed as such), so it "
+              "cannot win by failing the hard holes; the row is met when DDE's paired median is no worse and DDE "
+              "is valid on every case of the row. Invalid results never count for or against a target.", "",
+              "| target | measured | met |", "|---|---|---|"]
     lines += [f"| {t['target']} | {t['measured']} | {'yes' if t['met'] else '**no**'} |" for t in tg]
     lines += ["", "## Versions", "", "| package | version |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in meta["versions"].items()]
@@ -375,9 +397,10 @@ def main(argv=None) -> int:
     if a.report_only:
         d = json.loads((Path(a.out) / "accuracy.json").read_text())
         methods = list(d["summary"][0]["methods"]) if d["summary"] else []
-        tg = targets(d["summary"], d["rows"], methods)
-        (Path(a.out) / "accuracy.md").write_text(markdown(d["summary"], tg, methods, d["meta"]))
-        print(markdown(d["summary"], tg, methods, d["meta"]))
+        summ = summarize(d["rows"], methods)  # recomputed: the medians follow this script's rules
+        tg = targets(summ, d["rows"], methods)
+        (Path(a.out) / "accuracy.md").write_text(markdown(summ, tg, methods, d["meta"]))
+        print(markdown(summ, tg, methods, d["meta"]))
         return 0
     if not ac.bo.SHARED.exists():
         print(f"{ac.bo.SHARED} is not available", file=sys.stderr)

@@ -197,3 +197,39 @@ def test_cli_help(script):
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / script), "--help"], capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 0 and "usage" in out.stdout
+
+
+def test_a_fill_that_splits_a_hole_edge_is_valid_and_deleting_old_faces_is_not():
+    """MeshLib's subdivision splits the hole's edges, which replaces the old face along
+    each split edge: closed and valid.  Deleting an old face away from the hole, or
+    leaving a split edge open, is not."""
+    V, F = sphere()
+    c = ac.cut_cases("sphere", [0.10], 1, mesh=(V, F))[0][0]
+    Vo, Fo, n = am.perfect_fill(c)
+    a, b = int(c.holes[0][0]), int(c.holes[0][1])
+    m = Vo.shape[0]
+    Vs = np.vstack([Vo, 0.5 * (Vo[a] + Vo[b])])
+
+    def split(Fx):
+        out = []
+        for f in Fx.tolist():  # the two faces on edge (a, b), each into two
+            k = [i for i in range(3) if {f[i], f[(i + 1) % 3]} == {a, b}]
+            if not k:
+                out.append(f)
+                continue
+            i = k[0]
+            p, q, r = f[i], f[(i + 1) % 3], f[(i + 2) % 3]
+            out += [[p, m, r], [m, q, r]]
+        return np.asarray(out, dtype=np.int64)
+    Fs = split(Fo)
+    r = am.measure(c, Vs, Fs, n_old=n)
+    assert r["old_faces_missing"] == 1 and r["old_faces_missing_off_holes"] == 0
+    assert r["closed_at_holes"] and r["open_edges"] == 0 and r["valid"]
+    # the split old face kept, the new side left open at the split edge
+    old_side = split(Fo[:c.F_holed.shape[0]])
+    r = am.measure(c, Vs, np.vstack([old_side, Fo[c.F_holed.shape[0]:]]), n_old=n)
+    assert not r["closed_at_holes"] and r["open_edges"] > 0 and not r["valid"]
+    # an old face far from the hole deleted
+    far = int(np.argmax(np.linalg.norm(Vo[Fo[:c.F_holed.shape[0]]].mean(1) - Vo[a], axis=1)))
+    r = am.measure(c, Vo, np.delete(Fo, far, axis=0), n_old=n)
+    assert r["old_faces_missing_off_holes"] == 1 and not r["valid"]
