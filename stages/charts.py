@@ -25,7 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from dde.topology import LocalChart, face_components, local_chart, ring_faces, vertex_face_incidence
+from dde.topology import LocalChart, face_components, local_chart, ring_faces
 from .state import Chart, MeshState
 
 STRATEGIES = ("auto", "global", "per_hole")
@@ -86,7 +86,7 @@ def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], ne
     Returns ``(charts, failures)`` with ``failures`` mapping hole id to a reason.
     """
     n = state.V.shape[0]
-    VF = vertex_face_incidence(state.F, n)
+    VF = state.vertex_faces()
     todo = list(hole_ids)
     charts: list[Chart] = []
     reasons: dict = {}

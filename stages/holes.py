@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dde.topology import boundary_loops, face_components, ring_faces, vertex_face_incidence
+from dde.topology import boundary_loops, face_components, ring_faces
 from .state import Loop, MeshState
 
 
@@ -62,7 +62,7 @@ def classify(state: MeshState, cfg) -> list[Loop]:
     if cfg.fill_all:
         return loops
     tube = float(cfg.get("tube_end_max_alignment", 0.0) or 0.0)
-    VF = vertex_face_incidence(F, n) if tube > 0 else None  # built once, not once per loop
+    VF = state.vertex_faces() if tube > 0 else None  # built once, not once per loop
     for L in loops:
         if cfg.max_hole_edges is not None and L.edges > cfg.max_hole_edges:
             L.kind, L.reason = "border", f"more than max_hole_edges={cfg.max_hole_edges} edges"

@@ -73,6 +73,21 @@ class MeshState:
     outputs: dict = field(default_factory=dict)
     report: dict = field(default_factory=dict)
 
+    _vertex_faces: tuple | None = field(default=None, repr=False, compare=False)
+
+    def vertex_faces(self):
+        """The ``(n, m)`` vertex-face incidence (:func:`dde.topology.vertex_face_incidence`)
+        of the current ``(V, F)``, built once per ``F`` array and shared by the stages that
+        take face rings (holes, charts, the dde stage's retries).  Rebuilt when ``F`` is
+        replaced (every stage that changes the faces assigns a new array)."""
+        from dde.topology import vertex_face_incidence
+
+        c = self._vertex_faces
+        if c is None or c[0] is not self.F or c[1] != (self.V.shape[0], self.F.shape[0]):
+            c = (self.F, (self.V.shape[0], self.F.shape[0]), vertex_face_incidence(self.F, self.V.shape[0]))
+            self._vertex_faces = c
+        return c[2]
+
     @property
     def diag(self) -> float:
         """Length of the bounding-box diagonal, in mesh units."""

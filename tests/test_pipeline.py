@@ -182,3 +182,21 @@ def test_self_intersections_of_new_faces_are_counted():
     r = self_intersections(V, F, new)
     assert r["self_intersections"] >= 1 and r["self_intersecting_new_faces"] == 1
     assert self_intersections(V, F[:2], np.zeros(2, bool))["self_intersections"] == 0
+
+
+def test_vertex_faces_is_built_once_per_face_array():
+    """MeshState.vertex_faces: the vertex-face incidence of the current faces, the same
+    object while F is the same array, rebuilt when the faces are replaced."""
+    from pathlib import Path
+    from dde.topology import vertex_face_incidence
+    from stages.state import MeshState
+    from conftest import grid
+    UV, F = grid(5, 4)
+    st = MeshState(path=Path("x"), V=np.c_[UV, np.zeros(len(UV))], F=F)
+    VF = st.vertex_faces()
+    assert (VF != vertex_face_incidence(F, len(UV))).nnz == 0
+    assert st.vertex_faces() is VF
+    st.F = F[:-2].copy()
+    VF2 = st.vertex_faces()
+    assert VF2 is not VF and VF2.shape == (len(UV), len(F) - 2)
+    assert (VF2 != vertex_face_incidence(st.F, len(UV))).nnz == 0
