@@ -312,6 +312,10 @@ def fmt(x, nd=3):
 def markdown(summary, tg, methods, meta):
     lines = ["# Hole filling against ground truth: DDE and its peers", "",
              f"Produced by `{meta['command']}` on {meta['platform']} ({meta['cpus']} CPUs), {meta['date']}.", "",
+             *([f"Machine load (1-minute load average) at the start and the end of the run: "
+                f"{meta['load_average_1min'][0]:.1f} and {meta['load_average_1min'][1]:.1f} on {meta['cpus']} CPUs; "
+                "DDE and its peers ran in turn on each case, so the time ratios are measured under the same "
+                "load, the absolute times are inflated by it.", ""] if meta.get("load_average_1min") else []),
              "Distances in ‰ of the bounding-box diagonal, medians over the cases of each row where the "
              "method returned a result (`ok`); `valid`: closed at the holes, edge-manifold, oriented, no old "
              "vertex moved. GT→fill: from the removed ground-truth surface to the new faces; fill→GT: back.", ""]
@@ -427,6 +431,7 @@ def main(argv=None) -> int:
         return 0
     cases = ac.make_cases(names, radii=tuple(a.radii), k=a.k, virtual=a.virtual)
     print(f"{len(cases)} cases, methods: {', '.join(methods)}", flush=True)
+    load0 = __import__("os").getloadavg()[0]  # other processes inflate every timing: recorded
     rows = bench(cases, methods, a.timeout)
     summ = summarize(rows, methods)
     tg = targets(summ, rows, methods)
@@ -440,7 +445,8 @@ def main(argv=None) -> int:
     vers.update({f"peer {k}": v for k, v in peers.versions().items()})
     meta = {"command": "python scripts/bench_accuracy.py " + " ".join(sys.argv[1:] if argv is None else argv),
             "platform": platform.platform(), "cpus": __import__("os").cpu_count(),
-            "date": time.strftime("%Y-%m-%d %H:%M"), "versions": vers}
+            "date": time.strftime("%Y-%m-%d %H:%M"), "versions": vers,
+            "load_average_1min": [load0, __import__("os").getloadavg()[0]]}
     md_text = markdown(summ, tg, methods, meta) + "\n".join(fragments_markdown(frag_rows))
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)

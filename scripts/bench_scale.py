@@ -412,6 +412,10 @@ def markdown(res: dict) -> str:
     L = ["# Scaling: pipeline time and memory against mesh size and hole size", "",
          f"Produced by `{meta['command']}` on {meta['platform']} ({meta['cpus']} CPUs, "
          f"{meta['memory_gb']:.0f} GB), {meta['date']}.", ""]
+    if meta.get("load_average_1min"):
+        a, b = meta["load_average_1min"]
+        L += [f"Machine load (1-minute load average) at the start and the end of the run: {a:.1f} and {b:.1f} "
+              f"on {meta['cpus']} CPUs; with other processes running, every time here is inflated.", ""]
     rows = res.get("size_series", [])
     if rows:
         L += ["## 1. Mesh size (full `dde-pipeline` run in a subprocess)", "",
@@ -555,6 +559,7 @@ def main(argv=None) -> int:
     import open3d  # noqa: F401
     args.cache.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
+    load0 = os.getloadavg()[0]  # other processes on the machine inflate every timing: recorded
     res: dict = {}
     with tempfile.TemporaryDirectory(prefix="dde_scale_") as d:
         if args.sizes:
@@ -585,7 +590,8 @@ def main(argv=None) -> int:
     res["meta"] = {"command": "python scripts/bench_scale.py " + " ".join(argv if argv is not None else sys.argv[1:]),
                    "platform": platform.platform(), "cpus": os.cpu_count(), "memory_gb": mem,
                    "date": time.strftime("%Y-%m-%d %H:%M"), "base": args.base.name, "holes": args.holes,
-                   "hole_radius_edges": args.hole_radius_edges, "seconds_benchmark": time.perf_counter() - t_all}
+                   "hole_radius_edges": args.hole_radius_edges, "seconds_benchmark": time.perf_counter() - t_all,
+                   "load_average_1min": [load0, os.getloadavg()[0]]}
     md = markdown(res)
     print()
     print(md)
