@@ -400,12 +400,17 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
     parameterization a failed solve is retried with SQP (:func:`_solve_in`) before the
     next one is tried; the last failure raises the first one's type with every reason.
 
-    When the chart's LSCM flipped triangles somewhere (``UV_flipped``), it still serves
-    the holes whose own neighbourhood is flip-free: the fill reads the parameterization
-    only on the faces within ``local_rings`` of the hole (the §2.3 stencils of the new
-    vertices, the area reference, the overlap test), so a fold elsewhere in the chart
-    does not change it (``kind="lscm_local"``)."""
+    When the chart's LSCM flipped triangles somewhere (``UV_flipped``) and the fallbacks
+    are allowed (``projection_fallback``: the caller has already retried the hole in
+    smaller, flip-free charts), that LSCM is the first fallback for a hole whose own
+    neighbourhood is flip-free: the fill reads the parameterization only on the faces
+    within ``local_rings`` of the hole (the §2.3 stencils of the new vertices, the area
+    reference, the overlap test), so a fold elsewhere in the chart does not change it
+    (``kind="lscm_local"``)."""
+    if lscm_error is not None and not opt.projection_fallback:
+        raise lscm_error
     if lscm_error is not None and UV_flipped is not None:
+        # the first fallback (after the caller's retries in flip-free charts)
         n = V.shape[0]
         near = ring_faces(F, n, loop, max(1, opt.local_rings))
         try:
@@ -414,8 +419,6 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
                              ids, keys, kind="lscm_local", region=near)
         except _RETRY as exc:
             lscm_error = ParameterizationError(f"{lscm_error.message}; around the hole: {exc.message}")
-    if lscm_error is not None and not opt.projection_fallback:
-        raise lscm_error
     first = lscm_error
     if first is None:
         try:

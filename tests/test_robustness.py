@@ -457,7 +457,7 @@ def test_patch_lscm_is_the_conformal_map_of_a_planar_ring():
 
 def test_lscm_with_a_fold_far_from_the_hole_still_fills_it(monkeypatch):
     """A chart LSCM that flips faces away from a hole (mocked: faces far from it mirrored
-    in place) is still used for the hole, whose own rings are flip-free."""
+    in place) is the first fallback for the hole, whose own rings are flip-free."""
     import dde.fill as fill
     V, F, hole = _disc_with_hole(0.3, (0.2, 0.0))
     real = fill.lscm
@@ -470,5 +470,7 @@ def test_lscm_with_a_fold_far_from_the_hole_still_fills_it(monkeypatch):
     monkeypatch.setattr(fill, "lscm", folded)
     _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=fill.FillOptions(skinny_max_rounds=0,
                                                                                projection_fallback=False))
+    assert isinstance(r, fill.HoleFailure)  # without fallbacks the flipped LSCM is refused, as before
+    _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=fill.FillOptions(skinny_max_rounds=0))
     assert isinstance(r, fill.HoleFill) and r.parameterization == "lscm_local"
     assert np.all(np.isfinite(r.points)) and r.points.shape[0] > 10
