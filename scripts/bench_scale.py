@@ -443,19 +443,29 @@ def markdown(res: dict) -> str:
               f"Mesh: {hs['mesh']} ({hs['mesh_vertices']:,} vertices).  The floor is ONE factorization "
               "(pipeline backend) of the free-vertex system of the final triangulation at its harmonic "
               "guess: the k x k reduced Newton Hessian (dof=normal) and the k x k SQP matrix.", "",
-              "| radius (edges) | hole edges | new vertices | dde s | Newton iters | 1 fact. H (ms) | 1 fact. SQP (ms) | dde / fact. H | dde / fact. SQP | dde µs per n log2 n |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "| radius (edges) | hole edges | new vertices | dde s | first min. s | Newton iters | re-min. s | step-6 rounds | rest s | 1 fact. H (ms) | 1 fact. SQP (ms) | dde / fact. H | dde / fact. SQP | dde µs per n log2 n |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in hs["rows"]:
             n = r["new_vertices"]
-            L.append(f"| {r['radius_edges']:g} | {r['hole_edges']} | {n:,} | {r['dde_seconds']:.3f} | "
-                     f"{r['newton_iterations']} | {r['floor_newton'] * 1e3:.2f} | {r['floor_sqp'] * 1e3:.2f} | "
+            ref = _refine_seconds(r)
+            opt = r["optimizer_seconds"] or 0.0
+            L.append(f"| {r['radius_edges']:g} | {r['hole_edges']} | {n:,} | {r['dde_seconds']:.3f} | {opt:.3f} | "
+                     f"{r['newton_iterations']} | {ref:.3f} | {(r.get('skinny') or {}).get('rounds')} | "
+                     f"{r['dde_seconds'] - opt - ref:.3f} | {r['floor_newton'] * 1e3:.2f} | {r['floor_sqp'] * 1e3:.2f} | "
                      f"{r['dde_over_floor_newton']:.0f} | {r['dde_over_floor_sqp']:.0f} | "
                      f"{1e6 * r['dde_seconds'] / (n * np.log2(max(n, 2))):.2f} |")
         if res.get("hole_exponent_tail") is not None:
             L += ["", f"Over the holes with >= 1000 new vertices: exponent {res['hole_exponent_tail']:.2f} "
                   f"(n log n: {res['nlogn_exponent_tail']:.2f}); between the two largest: "
-                  f"{res['hole_exponent_last']:.2f} (n log n: {res['nlogn_exponent_last']:.2f}).  One factorization "
-                  "alone grows with exponent 1.19 here, and Newton's iterations from 3 to 7, see 5b."]
+                  f"{res['hole_exponent_last']:.2f} (n log n: {res['nlogn_exponent_last']:.2f})."]
+            pe = res.get("part_exponents_tail") or {}
+            if pe:
+                L += ["", "Where the growth comes from, each part fitted over the same holes: "
+                      + "; ".join(f"{k} {v:.2f}" for k, v in pe.items() if v is not None)
+                      + f"; Newton iterations of the first minimization {res['newton_iterations_tail']}, "
+                        f"step-6 rounds {res['skinny_rounds_tail']}.  \"first min.\": step 5 on the first "
+                        "triangulation; \"re-min.\": the full re-minimization after step 6; \"rest\": the dde "
+                        "stage's time less those two."]
         L += ["", f"Fitted exponent of the dde stage against new vertices: {res['hole_exponent']:.2f} "
               f"(n log n over the same range: {res['nlogn_exponent']:.2f}); of one factorization: "
               f"{res['floor_exponent']:.2f}.", ""]
@@ -489,6 +499,20 @@ def tail_exponents(res: dict) -> None:
         res["nlogn_exponent_tail"] = fit_exponent(n, n * np.log(n))
         res["hole_exponent_last"] = fit_exponent(n[-2:], [r["dde_seconds"] for r in big[-2:]])
         res["nlogn_exponent_last"] = fit_exponent(n[-2:], n[-2:] * np.log(n[-2:]))
+        # where the growth comes from: each part of the dde stage fitted over the same holes
+        parts = {"first minimization": [r["optimizer_seconds"] for r in big],
+                 "re-minimizations": [_refine_seconds(r) for r in big],
+                 "rest (step-6 rounds, triangulation, harmonic guesses, chart)":
+                     [r["dde_seconds"] - (r["optimizer_seconds"] or 0) - _refine_seconds(r) for r in big],
+                 "one factorization": [r["floor_newton"] for r in big]}
+        res["part_exponents_tail"] = {k: fit_exponent(n, v) for k, v in parts.items()}
+        res["newton_iterations_tail"] = [r["newton_iterations"] for r in big]
+        res["skinny_rounds_tail"] = [(r.get("skinny") or {}).get("rounds") for r in big]
+
+
+def _refine_seconds(r: dict) -> float:
+    """Seconds of the re-minimizations after step 6 and §2.4 of one hole row."""
+    return float(sum(x.get("seconds") or 0.0 for x in r.get("refinements", [])))
 
 
 def targets(res: dict) -> list[dict]:
