@@ -29,7 +29,8 @@ validity
     ``hole_boundary_edges_left`` (edges of the case's hole loops still on the
     boundary, or gone from the output), ``new_face_boundary_edges``,
     ``open_edges`` (boundary edges of the output that are not border edges of the holed
-    mesh: what is left open at the holes, hole edges a filler split included),
+    mesh, at a vertex of a hole loop or of a new face: what is left open at the holes,
+    hole edges a filler split included),
     ``closed_at_holes`` (no open edge), ``edge_manifold`` (no edge with 3+ faces),
     ``oriented`` (no misoriented edge), ``old_faces_missing`` (faces of the holed mesh not
     in the output) and ``old_faces_missing_off_holes`` (those of them without an edge on a
@@ -215,11 +216,16 @@ def measure(case, V_out, F_out, n_old=None, new_face_mask=None, seconds=None, *,
         rec["new_face_boundary_edges"] = int(np.unique(_edge_keys(ne, n)[np.isin(_edge_keys(ne, n), bkeys)]).size)
     else:
         rec["new_face_boundary_edges"] = 0
-    # open edges: boundary edges of the output other than the holed mesh's border edges
+    # open edges at the holes: boundary edges of the output, other than the holed mesh's
+    # border edges, at a vertex of a hole loop or of a new face counted at the holes (what a
+    # filler leaves open elsewhere, e.g. a natural hole it only partly closed, is not counted)
     Eh, ch, _ = unique_edges(Fh)
     border_in = Eh[ch == 1]
     border_in = border_in[~np.isin(_edge_keys(border_in, nh), hk)]
-    rec["open_edges"] = int(np.sum(~np.isin(bkeys, _edge_keys(oidx[border_in], n))))
+    at = hole_v.copy()
+    at[Fn.reshape(-1)] = True
+    Eb = E[counts == 1]
+    rec["open_edges"] = int(np.sum(~np.isin(bkeys, _edge_keys(oidx[border_in], n)) & at[Eb].any(axis=1)))
     rec["closed_at_holes"] = rec["open_edges"] == 0
     # geometry of the new faces
     if Fn.size:

@@ -202,7 +202,7 @@ def test_cli_help(script):
 def test_a_fill_that_splits_a_hole_edge_is_valid_and_deleting_old_faces_is_not():
     """MeshLib's subdivision splits the hole's edges, which replaces the old face along
     each split edge: closed and valid.  Deleting an old face away from the hole, or
-    leaving a split edge open, is not."""
+    leaving a split edge open, is not valid (the first still counts as closed at the hole)."""
     V, F = sphere()
     c = ac.cut_cases("sphere", [0.10], 1, mesh=(V, F))[0][0]
     Vo, Fo, n = am.perfect_fill(c)
@@ -233,3 +233,4 @@ def test_a_fill_that_splits_a_hole_edge_is_valid_and_deleting_old_faces_is_not()
     far = int(np.argmax(np.linalg.norm(Vo[Fo[:c.F_holed.shape[0]]].mean(1) - Vo[a], axis=1)))
     r = am.measure(c, Vo, np.delete(Fo, far, axis=0), n_old=n)
     assert r["old_faces_missing_off_holes"] == 1 and not r["valid"]
+    assert r["closed_at_holes"] and r["open_edges"] == 0  # the gap it leaves is not at the hole
