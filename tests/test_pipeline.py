@@ -145,11 +145,12 @@ def test_step6_raises_the_minimum_angle_without_moving_the_surface(tmp_path):
 
 def test_virtual_scan_holes_are_filled_or_refused_as_folds(tmp_path):
     """A 3-view virtual scan of the kitten (self-occlusion holes, the paper's Figure 1
-    situation): rings around its two large holes overlap in LSCM, and every fallback
-    parameterization's minimized surface folds there (adjacent normals up to 180° apart,
-    measured 179.7°).  The fold guard reports those two with a typed reason and fills
-    the six others; with the guard off (``fill.max_fold_deg=null``) all eight are filled
-    and the output is closed, folds included."""
+    situation): rings around its two large holes overlap in LSCM; the Tutte-patch LSCM
+    fallback fills one of them without a fold, and every parameterization's minimized
+    surface folds in the other (adjacent normals up to 180° apart).  The fold guard
+    reports that one with a typed reason and fills the seven others, with no fold and no
+    self-intersection; with the guard off (``fill.max_fold_deg=null``) all eight are
+    filled and the output is closed, folds included."""
     import sys
 
     from conftest import ROOT
@@ -162,9 +163,11 @@ def test_virtual_scan_holes_are_filled_or_refused_as_folds(tmp_path):
     (case,) = ac.make_cases([], virtual=["kitten"])
     n0, m0 = len(case.V_holed), len(case.F_holed)
     V, F, new, _, err = dde_fill(case.V_holed, case.F_holed, case.holes)
-    assert err == "2 of 8 holes not filled"
-    assert is_edge_manifold(F) and len(boundary_loops(F, len(V))) == 2
+    assert err == "1 of 8 holes not filled"
+    assert is_edge_manifold(F) and len(boundary_loops(F, len(V))) == 1
     assert np.array_equal(V[:n0], case.V_holed) and folded_edges(V, F, m0) == 0
+    from stages.metrics import self_intersections
+    assert self_intersections(V, F, np.arange(len(F)) >= m0)["self_intersections"] == 0
     V, F, new, _, err = dde_fill(case.V_holed, case.F_holed, case.holes, ["fill.max_fold_deg=null"])
     assert err is None, err
     assert is_edge_manifold(F) and boundary_loops(F, len(V)) == []
