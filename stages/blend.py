@@ -37,11 +37,12 @@ from pathlib import Path
 import numpy as np
 
 from dde.blend import BlendOptions, Similarity, blend_group, fragment_groups
-from dde.errors import ConfigError, DDEError, InputError, TopologyError
+from dde.errors import ConfigError, DDEError, InputError
 from dde.geometry import vertex_normals
-from dde.topology import edge_face_counts, face_components
+from dde.topology import face_components
 from .dde import optimizer_options
 from .io import write_json
+from .merge import check_new_faces
 from .state import MeshState
 
 MODES = ("none", "auto", "manual")
@@ -249,13 +250,9 @@ def _apply(state: MeshState, res, m0: int) -> None:
     att = res.info.get("attributes")
     V = np.vstack([state.V, res.points])
     Fall = np.vstack([F, res.faces]).astype(np.int64)
-    touched = np.zeros(V.shape[0], dtype=bool)
+    check_new_faces(V.shape[0], Fall, m0, "blending", state.path)
+    touched = np.zeros(V.shape[0], dtype=bool)  # the vertices of the new faces
     touched[Fall[m0:].reshape(-1)] = True
-    sub = np.nonzero(touched[Fall].any(axis=1))[0]
-    ec = edge_face_counts(Fall[sub])
-    if ec["non_manifold_edges"] or ec["misoriented_edges"]:
-        raise TopologyError(f"blending produced {ec['non_manifold_edges']} non-manifold and "
-                            f"{ec['misoriented_edges']} misoriented edges", str(state.path))
     if state.texture is not None:
         tex = state.texture
         if res.flip_faces.size:

@@ -15,6 +15,21 @@ from dde.topology import edge_face_counts, twins
 from .state import MeshState
 
 
+def check_new_faces(n_vertices: int, F: np.ndarray, m0: int, what: str, path) -> np.ndarray:
+    """The faces ``F[m0:]`` were added to ``F[:m0]``: raise :class:`TopologyError` (naming
+    ``what`` produced it, and the file) when an edge near them is non-manifold or
+    misoriented.  Only the faces at their vertices are checked (the rest did not change);
+    returns their indices."""
+    touched = np.zeros(n_vertices, dtype=bool)
+    touched[F[m0:].reshape(-1)] = True
+    sub = np.nonzero(touched[F].any(axis=1))[0]
+    ec = edge_face_counts(F[sub])
+    if ec["non_manifold_edges"] or ec["misoriented_edges"]:
+        raise TopologyError(f"{what} produced {ec['non_manifold_edges']} non-manifold and "
+                            f"{ec['misoriented_edges']} misoriented edges", str(path))
+    return sub
+
+
 def new_face_texture(state: MeshState, chart, faces: np.ndarray, tex_new: np.ndarray | None,
                      rim_halfedges: np.ndarray, clamp: bool = False):
     """Per-corner texture coordinates ``(t, 3, 2)`` and materials ``(t,)`` of new faces
@@ -96,13 +111,7 @@ def run(state: MeshState, cfg) -> MeshState:
         state.n_old_vertices, state.V, state.F = n0, V, F
         state.new_faces = before.copy()
         return state
-    touched = np.zeros(V.shape[0], dtype=bool)
-    touched[F[m0:].reshape(-1)] = True
-    sub = np.nonzero(touched[F].any(axis=1))[0]
-    ec = edge_face_counts(F[sub])
-    if ec["non_manifold_edges"] or ec["misoriented_edges"]:
-        raise TopologyError(f"merge produced {ec['non_manifold_edges']} non-manifold and "
-                            f"{ec['misoriented_edges']} misoriented edges", str(state.path))
+    sub = check_new_faces(V.shape[0], F, m0, "merge", state.path)
     tw = twins(F[sub], V.shape[0])
     pos = np.full(F.shape[0], -1, dtype=np.int64)
     pos[sub] = np.arange(sub.size)
