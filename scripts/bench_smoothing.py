@@ -408,21 +408,15 @@ def run_peer(name: str, case: Case, k: int) -> dict:
 
 
 def peers_available() -> dict:
+    import importlib
     out = {}
-    try:
-        import open3d  # noqa: F401
-        for p in PEERS:
-            if p.startswith("o3d_"):
-                out[p] = None
-    except ImportError as exc:
-        out.update({p: f"open3d: {exc}" for p in PEERS if p.startswith("o3d_")})
-    try:
-        import pymeshlab  # noqa: F401
-        for p in PEERS:
-            if p.startswith("ml_"):
-                out[p] = None
-    except ImportError as exc:
-        out.update({p: f"pymeshlab: {exc}" for p in PEERS if p.startswith("ml_")})
+    for module, prefix in (("open3d", "o3d_"), ("pymeshlab", "ml_")):  # the peers' two libraries
+        try:
+            importlib.import_module(module)
+            why = None
+        except ImportError as exc:
+            why = f"{module}: {exc}"
+        out.update({p: why for p in PEERS if p.startswith(prefix)})
     return out
 
 
