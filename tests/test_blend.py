@@ -165,15 +165,14 @@ def test_manual_placement_reproduces_the_exported_one(tmp_path):
 
 
 def face_scan_in_two(V, F, gap_rel=0.02):
-    """The face scan cut into two fragments along a wavy curve across it."""
-    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
-    c = V[F].mean(1)
-    lo, ext = V.min(0), V.max(0) - V.min(0)
-    a, b = np.argsort(ext)[2], np.argsort(ext)[1]
-    t = (c[:, a] - lo[a]) / ext[a]
-    s = (c[:, b] - lo[b]) / ext[b]
-    keep = np.abs(s - (0.5 + 0.08 * np.sin(2 * np.pi * t))) > gap_rel * diag / ext[b] / 2
-    return cut(V, F, keep)
+    """The face scan cut into two fragments along a wavy curve across it (the benchmark's
+    :func:`accuracy_cases.cut_strips`)."""
+    import sys
+    from conftest import ROOT
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import accuracy_cases as ac
+    _, V2, F2, kept = ac.cut_strips(V, F, gap_rel, pieces=2)
+    return V2, F2, kept
 
 
 def test_face_scan_cut_in_two_is_one_component_with_one_border_again():
