@@ -71,6 +71,16 @@ def cut(UV_or_V: np.ndarray, F: np.ndarray, keep_face: np.ndarray):
     return UV_or_V[used], m[F], used
 
 
+def largest_part(V: np.ndarray, F: np.ndarray, keep_face: np.ndarray):
+    """Keep the faces ``keep_face``, then only their largest connected part, with the
+    unreferenced vertices dropped; returns (V, F)."""
+    from dde.topology import face_components
+    F = F[keep_face]
+    _, lab = face_components(F, len(V))
+    P, F2, _ = cut(V, F, lab == np.argmax(np.bincount(lab)))
+    return P, F2
+
+
 @pytest.fixture
 def demo_scan() -> Path:
     return DATA / "bunny_5k_holes.ply"

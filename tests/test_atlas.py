@@ -18,7 +18,7 @@ from dde.energy import MESEnergy
 from dde.metrics import conformal_distortion
 from dde.parameterize import signed_areas
 from dde.topology import boundary_loops, is_edge_manifold, topology_summary
-from conftest import compose, shared
+from conftest import compose, largest_part, shared
 
 
 def genus2_plate(n_outer=48, n_hole=24, thickness=0.3):
@@ -93,18 +93,11 @@ def test_atlas_energy_is_continuous_across_seams():
 
 def _cut_holes(V, F, centres, radius):
     """Remove the faces within ``radius`` of each centre (holes), keep the largest part."""
-    from dde.topology import face_components
     c = V[F].mean(axis=1)
     keep = np.ones(len(F), dtype=bool)
     for p in centres:
         keep &= np.linalg.norm(c - p, axis=1) > radius
-    F2 = F[keep]
-    nc, lab = face_components(F2, len(V))
-    F2 = F2[lab == np.argmax(np.bincount(lab))]
-    used = np.unique(F2)
-    remap = np.full(len(V), -1)
-    remap[used] = np.arange(used.size)
-    return V[used], remap[F2]
+    return largest_part(V, F, keep)
 
 
 @pytest.mark.parametrize("name", ["kitten_genus1.off", "maxplanck_closed.obj", "genus2"])

@@ -12,8 +12,8 @@ import pytest
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
 
-from dde.topology import boundary_loops, face_components, is_edge_manifold  # noqa: E402
-from conftest import compose  # noqa: E402
+from dde.topology import boundary_loops, is_edge_manifold  # noqa: E402
+from conftest import compose, largest_part  # noqa: E402
 
 
 @st.composite
@@ -38,13 +38,7 @@ def holed_surfaces(draw):
         p = rng.uniform(0.25, 0.75, 2)
         r = rng.uniform(0.04, 0.12)
         keep &= np.linalg.norm(c[:, :2] - p, axis=1) > r
-    F = F[keep]
-    nc, lab = face_components(F, len(V))
-    F = F[lab == np.argmax(np.bincount(lab))]
-    used = np.unique(F)
-    remap = np.full(len(V), -1)
-    remap[used] = np.arange(used.size)
-    return V[used], remap[F]
+    return largest_part(V, F, keep)
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
