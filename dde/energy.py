@@ -144,9 +144,10 @@ class MESEnergy:
 
     # -- evaluation -----------------------------------------------------------------
     def _maps(self):
-        """The linear maps ``x -> a`` and ``x -> b`` as sparse ``(E, n)`` matrices (rows
-        ``α_e``, ``β_e`` on the stencil), and their transposes for the gradient's
-        scatter; built on first use (after any change of ``stencils``) and kept."""
+        """``(Ma, Mb, Maᵀ, Mbᵀ)``: the linear maps ``x -> a`` and ``x -> b`` as sparse
+        ``(E, n)`` matrices (rows ``α_e``, ``β_e`` on the stencil), and their transposes
+        for the gradient's scatter; built on first use (after any change of
+        ``stencils``) and kept."""
         m = self.__dict__.get("_maps_cache")
         if m is None or m[4] is not self.stencils:
             E = self.stencils.shape[0]
@@ -158,13 +159,7 @@ class MESEnergy:
             Mb = sp.csr_matrix((self.beta.reshape(-1), cols, indptr), shape=shape)
             m = (Ma, Mb, Ma.T, Mb.T, self.stencils)  # transposes: CSC views, no copy
             self.__dict__["_maps_cache"] = m
-        return m[0], m[1]
-
-    def _scatter(self, ga: np.ndarray, gb: np.ndarray) -> np.ndarray:
-        """``Σ_e α_ep ga_e + β_ep gb_e`` onto the stencil vertices, ``(n, 3)``."""
-        self._maps()
-        m = self.__dict__["_maps_cache"]
-        return m[2] @ ga + m[3] @ gb
+        return m[:4]
 
     def _ab(self, X: np.ndarray):
         """``a_e``, ``b_e`` and their norms at ``X``.  The last evaluation is kept (with
@@ -173,7 +168,7 @@ class MESEnergy:
         c = self.__dict__.get("_last")
         if c is not None and c[0].shape == X.shape and np.array_equal(c[0], X):
             return c[1]
-        Ma, Mb = self._maps()
+        Ma, Mb, _, _ = self._maps()
         a = Ma @ X
         b = Mb @ X
         na = np.maximum(np.sqrt(np.einsum("ec,ec->e", a, a)), _TINY)
@@ -202,7 +197,7 @@ class MESEnergy:
         ``ΔF = Σ ω (δd)·(2d + δd)`` with ``d = â - b̂``, accurate relative to ΔF.
         """
         a, b, na, nb = self._ab(X)
-        Ma, Mb = self._maps()
+        Ma, Mb, _, _ = self._maps()
         da = Ma @ S
         db = Mb @ S
 
@@ -226,7 +221,8 @@ class MESEnergy:
         gb = 2.0 * (-diff - bh * np.einsum("ec,ec->e", bh, -diff)[:, None]) / nb[:, None]
         ga *= self.weight[:, None]
         gb *= self.weight[:, None]
-        return self._scatter(ga, gb)
+        _, _, MaT, MbT = self._maps()
+        return MaT @ ga + MbT @ gb  # Σ_e α_ep ga_e + β_ep gb_e onto the stencil vertices
 
     def attachment_diagonal(self, fidx: np.ndarray, d: np.ndarray | None) -> np.ndarray | None:
         """Extra diagonal Hessian of the free variables (none for the plain energy; see
@@ -272,12 +268,13 @@ class MESEnergy:
 
     def reduced_setup(self, D: np.ndarray) -> dict:
         """The parts of :meth:`reduced_hessian_blocks` that depend only on the
-        directions ``D`` (``(E, 4, 3)``): ``D`` and the Gram matrices ``α_p α_q D_p·D_q``,
-        ``α_p β_q D_p·D_q`` and ``β_p β_q D_p·D_q``, each ``(E, 4, 4)``."""
+        directions ``D`` (``(E, 4, 3)``): ``D`` and the Gram matrices ``α_p α_q D_p·D_q``
+        (``GAA``), ``β_p β_q D_p·D_q`` (``GBB``) and the symmetrized ``α_p β_q D_p·D_q +
+        β_p α_q D_p·D_q`` (``GABs``), each ``(E, 4, 4)``."""
         G = np.einsum("epc,eqc->epq", D, D)
         al, be = self.alpha, self.beta
         GAB = al[:, :, None] * be[:, None, :] * G
-        return {"D": D, "GAA": al[:, :, None] * al[:, None, :] * G, "GAB": GAB,
+        return {"D": D, "GAA": al[:, :, None] * al[:, None, :] * G,
                 "GABs": GAB + np.swapaxes(GAB, 1, 2),
                 "GBB": be[:, :, None] * be[:, None, :] * G}
 
