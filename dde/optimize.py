@@ -62,15 +62,16 @@ All methods share one convergence test (:class:`Convergence`): stop when the rel
 energy decrease of an accepted step falls below ``rel_decrease``, or the gradient norm
 over the free vertices falls below ``rel_gradient`` times its initial value, or after
 ``max_iterations`` iterations, or (a stage's time budget) once ``time.perf_counter()``
-passes ``deadline`` (``stop_reason="time_budget"``, the last accepted iterate).
+passes ``deadline`` (``stop_reason="time_budget"``, the last accepted iterate).  When no
+step lowers F any more (round-off near the minimum), the method stops with
+``stop_reason="no_descent"``, converged when the gradient is below ``1e-6`` times its
+initial value.
 
 Resource guard: before every sparse factorization, its memory is estimated from the
 matrix's size and number of entries (:func:`dde.linalg.factor_memory_estimate`); above
 ``max_memory_gb`` a :class:`~dde.errors.ResourceError` is raised instead of factorizing
 (it is not an :class:`~dde.errors.OptimizationError`, so no fallback step retries it).
-The largest estimate of a minimization is ``memory_estimate_mb`` in its result.  When no step lowers F any more (round-off near the
-minimum), the method stops with ``stop_reason="no_descent"``, converged when the
-gradient is below ``1e-6`` times its initial value.
+The largest estimate of a minimization is ``memory_estimate_mb`` in its result.
 
 What this does not handle: F is not convex, and from a crude initial guess with
 folded triangles none of the methods is guaranteed to reach the minimum of the
@@ -87,7 +88,7 @@ import scipy.optimize as so
 import scipy.sparse as sp
 
 from .energy import AttachedEnergy, MESEnergy, as_mask
-from .errors import OptimizationError, ResourceError  # noqa: F401 (ResourceError: raised by linalg)
+from .errors import OptimizationError
 from .geometry import vertex_normals
 from .linalg import factorize
 
