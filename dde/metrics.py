@@ -65,7 +65,7 @@ def willmore_energy(V: np.ndarray, F: np.ndarray, vertices: np.ndarray | None = 
     radius ``r`` and length ``ℓ``.  Boundary vertices (where ``L x`` is not a curvature)
     are left out; ``vertices`` restricts the sum."""
     from .laplacian import cotangent_laplacian
-    from .topology import boundary_loops
+    from .topology import boundary_loops, unique_edges
 
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
@@ -78,11 +78,9 @@ def willmore_energy(V: np.ndarray, F: np.ndarray, vertices: np.ndarray | None = 
         F = F[m[F].any(axis=1)]
         if F.shape[0] == 0:
             return 0.0
-        und = np.sort(np.stack([F, np.roll(F, -1, axis=1)], axis=2).reshape(-1, 2), axis=1)
-        k, cnt = np.unique(und[:, 0] * n + und[:, 1], return_counts=True)
+        E, cnt, _ = unique_edges(F)
         border = np.zeros(n, dtype=bool)
-        border[k[cnt == 1] // n] = True
-        border[k[cnt == 1] % n] = True
+        border[E[cnt == 1].reshape(-1)] = True
         keep_v = m & ~border
     L = cotangent_laplacian(V, F, n)
     a = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1) / 6.0

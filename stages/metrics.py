@@ -138,8 +138,7 @@ def distances_to_input(V0: np.ndarray, F0: np.ndarray, V1: np.ndarray, F1: np.nd
     used0[F0.reshape(-1)] = True
     used1 = np.zeros(V1.shape[0], dtype=bool)
     used1[F1.reshape(-1)] = True
-    both = np.zeros(n, dtype=bool)
-    both[:] = np.all(V0[:n] == V1[:n], axis=1) & used0[:n] & used1[:n]
+    both = np.all(V0[:n] == V1[:n], axis=1) & used0[:n] & used1[:n]
     a = dist(V1, V0, F0, np.r_[both, np.zeros(V1.shape[0] - n, dtype=bool)])  # output -> input
     b = dist(V0, V1, F1, np.r_[both, np.zeros(V0.shape[0] - n, dtype=bool)])  # input -> output
     d = np.concatenate([a, b])
