@@ -40,7 +40,7 @@ from dde.blend import BlendOptions, Similarity, blend_group, fragment_groups
 from dde.errors import ConfigError, DDEError, InputError
 from dde.geometry import vertex_normals
 from dde.topology import face_components
-from .dde import optimizer_options
+from .dde import optimizer_options, with_deadline
 from .io import write_json
 from .merge import check_new_faces
 from .state import MeshState
@@ -117,11 +117,9 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None) -> MeshState:
     opts = blend_options(cfg, gap)
     budget = b.get("time_budget_s")
     rep["time_budget_s"] = budget
-    deadline = None
-    if budget is not None:  # the resource guard: minimizations stop at the stage's deadline,
-        import dataclasses  # and no group is started after it (auto)
-        deadline = time.perf_counter() + float(budget)
-        opts = dataclasses.replace(opts, convergence=dataclasses.replace(opts.convergence, deadline=deadline))
+    # the resource guard: minimizations stop at the stage's deadline, and no group is
+    # started after it (auto)
+    opts, deadline = with_deadline(opts, time.perf_counter(), budget)
     state.new_faces = np.zeros(m0, dtype=bool)
     state.new_face_groups = []
     if mode == "manual":

@@ -63,6 +63,17 @@ def optimizer_options(o) -> dict:
                                         max_iterations=int(o.max_iterations)))
 
 
+def with_deadline(opts, t0: float, budget):
+    """``opts`` whose minimizations stop ``budget`` seconds after ``t0`` (a stage's time
+    budget: ``Convergence.deadline``), and that deadline; unchanged and ``None`` when
+    ``budget`` is ``None``."""
+    if budget is None:
+        return opts, None
+    import dataclasses
+    deadline = t0 + float(budget)
+    return dataclasses.replace(opts, convergence=dataclasses.replace(opts.convergence, deadline=deadline)), deadline
+
+
 def fill_options(cfg) -> FillOptions:
     f, o = cfg.fill, cfg.optimize
     return FillOptions(

@@ -55,7 +55,7 @@ from dde.smooth import (SmoothOptions, area_change, box_region, free_and_weights
                         texture_stretch)
 from dde.topology import boundary_loops, face_components
 from .charts import extract_chart
-from .dde import optimizer_options
+from .dde import optimizer_options, with_deadline
 from .state import MeshState
 
 REGIONS = ("all", "indices", "sphere", "box", "rings", "noise")
@@ -234,10 +234,7 @@ def run(state: MeshState, cfg) -> MeshState:
     t0 = time.perf_counter()
     opts = smooth_options(cfg)
     budget = s.get("time_budget_s")
-    if budget is not None:  # the resource guard: every minimization stops at the stage's deadline
-        import dataclasses
-        opts = dataclasses.replace(opts, convergence=dataclasses.replace(
-            opts.convergence, deadline=t0 + float(budget)))
+    opts, _ = with_deadline(opts, t0, budget)  # the resource guard: every minimization stops there
     V0 = state.V.copy()
     F = state.F
     n = V0.shape[0]
