@@ -38,14 +38,14 @@ from pathlib import Path
 
 import numpy as np
 
-from dde.errors import ConfigError, DDEError, InputError, ResourceError, TopologyError, TriangulationError
+from dde.errors import ConfigError, DDEError, InputError, ResourceError, TriangulationError
 from dde.extrapolate import ExtendOptions, chart_parameterization, extend_border
 from dde.skinny import distance_to_polygon
 from dde.geometry import vertex_normals
-from dde.topology import edge_face_counts, face_components
+from dde.topology import face_components
 from .charts import per_hole_charts
 from .dde import chart_texture, optimizer_options
-from .merge import new_face_texture
+from .merge import check_new_faces, new_face_texture
 from .io import write_json, write_png
 from .state import MeshState
 
@@ -321,7 +321,7 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None, given_polygon=Non
         new_mask[:m0] = state.new_faces
     old_groups = list(state.new_face_groups or [])
     keep = np.r_[~removed, np.ones(F.shape[0] - m0, dtype=bool)]
-    _check(F[keep], V.shape[0], int((~removed).sum()), state.path)
+    check_new_faces(V.shape[0], F[keep], int((~removed).sum()), "border extension", state.path)
     normals = None
     if state.normals is not None:  # old vertices keep theirs, except along the extended borders
         Nv = vertex_normals(V, F[keep])
@@ -431,14 +431,3 @@ def _quality(Vc: np.ndarray, Fc: np.ndarray, loop: np.ndarray, ext, diag: float)
         out["border_moved"] = {"median": float(np.median(moved)), "min": float(moved.min()),
                                "max": float(moved.max()), "median_rel_diag": float(np.median(moved)) / diag}
     return out
-
-
-def _check(F: np.ndarray, n: int, m0: int, path) -> None:
-    """Edge-manifold and consistently oriented around the new faces."""
-    touched = np.zeros(n, dtype=bool)
-    touched[F[m0:].reshape(-1)] = True
-    sub = np.nonzero(touched[F].any(axis=1))[0]
-    ec = edge_face_counts(F[sub])
-    if ec["non_manifold_edges"] or ec["misoriented_edges"]:
-        raise TopologyError(f"border extension produced {ec['non_manifold_edges']} non-manifold and "
-                            f"{ec['misoriented_edges']} misoriented edges", str(path))
