@@ -2,6 +2,7 @@
 """Table 1 of Lévy 2003 on real scans: LSCM, then Newton, BFGS and SQP on one hole.
 
     python scripts/bench_optimizers.py [--cases NAME ...] [--repeat N] [--out DIR]
+    python scripts/bench_optimizers.py --scan PATH [PATH ...] [--cut-radius R] [--out DIR]
 
 For every case the chart and its hole loop are built once, LSCM runs once per repeat
 (timed), the hole is triangulated in parameter space and started from the harmonic
@@ -132,7 +133,8 @@ def cut_geodesic_disc(V, F, radius_rel: float, *, seed: int | None = None):
     Distances are Dijkstra distances along the edges (an upper bound of the geodesic
     distance).  A face is removed when one of its vertices is closer than
     ``radius_rel × bbox diagonal`` to the seed, which is by default the vertex
-    farthest from every boundary vertex.  The removed faces must form one
+    farthest from every boundary vertex (from vertex 0 on a closed mesh).  The removed
+    faces must form one
     edge-connected disc and the cut mesh a surface whose new boundary is one simple
     loop; otherwise :class:`ValueError` (try another radius).
 
@@ -144,7 +146,9 @@ def cut_geodesic_disc(V, F, radius_rel: float, *, seed: int | None = None):
 
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     G = _edge_graph(V, F)
-    border = np.unique(np.concatenate([L.vertices for L in boundary_loops(F, V.shape[0])]))
+    loops = boundary_loops(F, V.shape[0])
+    # a closed mesh: seed far from vertex 0 instead (deterministic)
+    border = np.unique(np.concatenate([L.vertices for L in loops])) if loops else np.array([0])
     if seed is None:
         d_border = dijkstra(G, indices=border, min_only=True)
         d_border[~np.isfinite(d_border)] = -1
@@ -218,7 +222,8 @@ def natural_hole_case(name: str, path: Path, area_scale: float = 1.0) -> Case:
     return chart_case(name, st, hid, cfg, f"largest natural hole ({st.loops[hid].edges} edges)", area_scale)
 
 
-def cut_case(name: str, path: Path, radius_rel: float, area_scale: float = 1.0) -> Case:
+def cut_case(name: str, path: Path, radius_rel: float, area_scale: float = 1.0,
+             seed: int | None = None) -> Case:
     """A geodesic disc cut into a scan (see :func:`cut_geodesic_disc`), in its per-hole
     chart.  A global chart of these busts is no use: LSCM from the base border shrinks
     the top of the head by a factor of 1e5-1e7 in area, and the hole's outline comes out
@@ -231,7 +236,7 @@ def cut_case(name: str, path: Path, radius_rel: float, area_scale: float = 1.0) 
     st = load.run(None, cfg.get("load"), path=str(path))
     st = cleanup.run(st, cfg.cleanup)
     diag = st.diag
-    V2, F2, loop, info = cut_geodesic_disc(st.V, st.F, radius_rel)
+    V2, F2, loop, info = cut_geodesic_disc(st.V, st.F, radius_rel, seed=seed)
     kept = info.pop("kept_vertex_ids")
     info.update(original_V=st.V, original_F=st.F, kept_ids=kept)
     st.V, st.F = V2, F2
@@ -251,6 +256,30 @@ def cut_case(name: str, path: Path, radius_rel: float, area_scale: float = 1.0) 
     how = (f"geodesic disc r = {100 * radius_rel:g} % of the diagonal {diag:.4g} cut at vertex "
            f"{info['seed_vertex']} ({info['removed_faces']} faces removed, {info['hole_edges']}-edge hole)")
     return chart_case(name, st, hid, cfg, how, area_scale, removed=info)
+
+
+def scan_case(path: Path, cut_radius_rel: float = 0.05) -> Case:
+    """A column for any scan (``--scan``): its largest natural hole, or, when the
+    pipeline finds none (a closed mesh, or one with open borders only), a geodesic disc
+    of ``cut_radius_rel`` × the bounding-box diagonal cut around the vertex farthest from
+    every border.  :class:`ValueError` naming the file when neither works."""
+    from stages import cleanup, holes, load
+
+    path = Path(path)
+    cfg = _compose([f"input={path}", "charts=per_hole"])
+    st = holes.run(cleanup.run(load.run(None, cfg.get("load"), path=str(path)), cfg.cleanup), cfg.holes)
+    name = path.stem
+    if any(L.kind == "hole" for L in st.loops):
+        return natural_hole_case(name, path)
+    # the default seed, then a few others spread over the vertex ids, until a cut is one simple loop
+    seeds = [None] + np.linspace(0, st.V.shape[0] - 1, 9).astype(int).tolist()
+    for seed in seeds:
+        try:
+            return cut_case(name, path, cut_radius_rel, seed=seed)
+        except ValueError as exc:
+            why = exc
+    raise ValueError(f"{path}: no hole, and no {100 * cut_radius_rel:g} % disc cut at {len(seeds)} seeds "
+                     f"is a simple loop ({why})")
 
 
 CASES = {
@@ -473,7 +502,7 @@ def targets(recs: list[dict]) -> list[dict]:
     return out
 
 
-def markdown(recs: list[dict], tg: list[dict], meta: dict) -> str:
+def _markdown_table(recs: list[dict], tg: list[dict], meta: dict) -> str:
     lines = ["# Optimizers on real holes: Table 1 of Lévy 2003, reproduced", "",
              f"Produced by `{meta['command']}` on {meta['platform']} ({meta['cpus']} CPUs), "
              f"{meta['date']}; best of {meta['repeat']} runs (once for a run over {LONG_RUN:g} s), "
@@ -524,40 +553,77 @@ def markdown(recs: list[dict], tg: list[dict], meta: dict) -> str:
     return "\n".join(lines)
 
 
+def markdown(recs, tg, meta) -> str:
+    """The table, then the scans that were skipped (no usable hole), if any."""
+    md = _markdown_table(recs, tg, meta)
+    if meta.get("skipped"):
+        md += "\nSkipped (no usable hole):\n\n" + "".join(f"- {x}\n" for x in meta["skipped"])
+    return md
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--cases", nargs="*", default=None, choices=list(CASES),
+                    help="the shared-data columns (default: all of them, or none with --scan)")
+    ap.add_argument("--scan", nargs="+", default=[], metavar="PATH",
+                    help="more columns from any mesh file: its largest natural hole, or a cut disc "
+                         "(--cut-radius) when it has none")
+    ap.add_argument("--cut-radius", type=float, default=0.05,
+                    help="disc radius for a --scan without holes, relative to the bbox diagonal (default 0.05)")
     ap.add_argument("--repeat", type=int, default=3, help="runs per timing; the best is kept (default 3)")
     ap.add_argument("--weighting", default="consistent", choices=("paper", "consistent"),
                     help="the MES weighting (default: the pipeline's, consistent)")
     ap.add_argument("--dof", default=RUN["dof"], choices=("normal", "xyz"),
                     help="free variables: normal displacements (the pipeline's default) or xyz (the paper)")
     ap.add_argument("--backend", default=RUN["backend"], help="sparse factorization (dde.linalg)")
-    ap.add_argument("--out", default=str(ROOT / "benchmarks"), help="folder for optimizers.{md,json}")
+    ap.add_argument("--out", default=None,
+                    help="folder for optimizers.{md,json} (default: benchmarks/, or outputs/bench_optimizers/ "
+                         "when only --scan columns run, so the committed table is not replaced)")
     ap.add_argument("--report-only", action="store_true",
                     help="rewrite optimizers.md from the optimizers.json in --out, without running")
     args = ap.parse_args(argv)
     RUN.update(dof=args.dof, backend=args.backend)
+    if args.cases is None:
+        args.cases = [] if args.scan else list(CASES)
+    if args.out is None:
+        args.out = str(ROOT / ("benchmarks" if args.cases or not args.scan else "outputs/bench_optimizers"))
     if args.report_only:
         d = json.loads((Path(args.out) / "optimizers.json").read_text())
         (Path(args.out) / "optimizers.md").write_text(markdown(d["cases"], d["targets"], d["meta"]))
         return 0
-    if not SHARED.exists():
-        print(f"{SHARED} is not available", file=sys.stderr)
+    if args.cases and not SHARED.exists():
+        print(f"{SHARED} is not available (run the --scan columns only, or set DDE_SHARED_DATA)", file=sys.stderr)
+        return 2
+    missing = [p for p in args.scan if not Path(p).is_file()]
+    if missing:
+        print(f"{missing[0]}: no such file", file=sys.stderr)
         return 2
     import open3d  # noqa: F401  (import cost is not a stage cost)
     recs = []
-    for name in args.cases:  # one iteration per case
-        case = CASES[name]()
+    makers = [CASES[name] for name in args.cases]
+    makers += [lambda p=p: scan_case(Path(p), args.cut_radius) for p in args.scan]
+    skipped = []
+    for make in makers:  # one iteration per case
+        try:
+            case = make()
+        except ValueError as exc:  # a --scan without a usable hole: reported, the others still run
+            print(f"skipped: {exc}", file=sys.stderr, flush=True)
+            skipped.append(str(exc))
+            continue
+        name = case.name
         print(f"[{name}] {case.how}", flush=True)
         recs.append(bench_case(case, args.repeat, args.weighting))
+    if not recs:
+        print("no case to run", file=sys.stderr)
+        return 1
     tg = targets(recs)
     meta = {"command": "python scripts/bench_optimizers.py " + " ".join(argv if argv is not None else sys.argv[1:]),
             "platform": platform.platform(), "cpus": os.cpu_count(), "python": sys.version.split()[0],
             "date": time.strftime("%Y-%m-%d %H:%M"), "repeat": args.repeat, "weighting": args.weighting,
             "dof": args.dof, "backend": args.backend,
             "convergence": {"rel_gradient": REL_GRADIENT, "rel_decrease": REL_DECREASE, "caps": CAPS}}
+    meta["skipped"] = skipped
     md = markdown(recs, tg, meta)
     print()
     print(md)
@@ -566,7 +632,7 @@ def main(argv=None) -> int:
     (out / "optimizers.md").write_text(md)
     (out / "optimizers.json").write_text(json.dumps({"meta": meta, "paper_table1": PAPER, "cases": recs,
                                                      "targets": tg}, indent=2, default=float))
-    return 0
+    return 1 if skipped else 0
 
 
 if __name__ == "__main__":
