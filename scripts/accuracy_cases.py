@@ -129,6 +129,12 @@ def load_mesh(name: str):
     return V, F
 
 
+def mesh_label(name: str) -> str:
+    """The name cases and table rows carry: a :data:`MESHES` key as is, a path by its
+    file stem (``/data/bone.ply`` -> ``bone``)."""
+    return name if name in MESHES else Path(name).stem
+
+
 # ---------------------------------------------------------------------------- cutting
 def _unit_normals(V, F):
     q = V[F]
@@ -140,39 +146,70 @@ def _loop_key(v) -> tuple:
     return tuple(np.sort(np.asarray(v)))
 
 
-def cut_disc(V, F, seed: int, radius: float, *, G=None, loops_before=None):
+def cut_disc(V, F, seed: int, radius: float, *, G=None, loops_before=None, max_grow: int = 3):
     """Cut the geodesic disc of ``radius`` (mesh units) around vertex ``seed``.
 
     Same removal rule as ``bench_optimizers.cut_geodesic_disc`` (which cannot be used
     here: it needs an existing boundary to pick its seed, and it returns no removed
-    faces).  Returns ``(removed_mask, V2, F2, loop, kept_ids)`` or raises
-    :class:`ValueError` with the reason of the rejection: ``patch not a disc: ...``,
-    ``loops: ...``, ``pinched``, ``planar``.
+    faces).  On a coarse mesh the disc's outline can touch itself at a vertex (the hole
+    loop would repeat it); the faces around such vertices are then removed too, up to
+    ``max_grow`` times, so the hole stays one simple loop and the removed patch, the
+    ground truth, stays exactly what was cut.  Returns ``(removed_mask, V2, F2, loop,
+    kept_ids)`` or raises :class:`ValueError` with the reason of the rejection:
+    ``patch not a disc: ...``, ``loops: ...``, ``pinched``, ``planar``.
     """
     from scipy.sparse.csgraph import dijkstra
-    from dde.topology import boundary_loops, count_pinched_vertices, face_components
 
     n = V.shape[0]
     G = bo._edge_graph(V, F) if G is None else G
     d = dijkstra(G, indices=seed, limit=1.5 * radius)
-    gone = (d < radius)[F].any(axis=1)
-    keep = ~gone
-    nck, labk = face_components(F[keep], n)
-    if nck > 1:  # kept islands enclosed by the cut: removed too
-        idx = np.nonzero(keep)[0]
+    removed = (d < radius)[F].any(axis=1)
+    for grow in range(max_grow + 1):  # a few rounds at most
+        try:
+            return _check_cut(V, F, removed, loops_before)
+        except _Pinched as exc:
+            if grow == max_grow:
+                raise ValueError(str(exc)) from None
+            removed = removed | np.isin(F, exc.vertices).any(axis=1)
+
+
+class _Pinched(ValueError):
+    """The cut's outline touches itself at ``vertices`` (ids of ``V``)."""
+
+    def __init__(self, message: str, vertices: np.ndarray):
+        super().__init__(message)
+        self.vertices = vertices
+
+
+def _check_cut(V, F, removed, loops_before):
+    """The checks of :func:`cut_disc` on one removed-face mask (kept islands enclosed
+    by it are removed too)."""
+    from dde.topology import boundary_loops, count_pinched_vertices, face_components, unique_edges
+
+    n = V.shape[0]
+    keep = ~removed
+    # kept islands enclosed by the cut are removed too; the scan's other pieces are not
+    _, lab0 = face_components(F, n)
+    piece = lab0 == np.bincount(lab0[removed]).argmax()
+    nck, labk = face_components(F[keep & piece], n)
+    if nck > 1:
+        idx = np.nonzero(keep & piece)[0]
         keep[idx[labk != np.argmax(np.bincount(labk))]] = False
     removed = ~keep
     # the patch: one component, chi = 1, one boundary loop, no pinched vertex
     P = F[removed]
     ncp, _ = face_components(P, n)
     pv = np.unique(P)
-    from dde.topology import unique_edges
     chi = pv.size - unique_edges(P)[0].shape[0] + P.shape[0]
     if ncp != 1 or chi != 1:
         raise ValueError(f"patch not a disc: {ncp} components, chi {chi}")
     ploops = boundary_loops(P, n)
-    if len(ploops) != 1 or count_pinched_vertices(P, n):
+    if len(ploops) != 1:
         raise ValueError(f"patch not a disc: {len(ploops)} boundary loops")
+    pl = ploops[0].vertices
+    if np.unique(pl).size != pl.size or count_pinched_vertices(P, n):
+        u, c = np.unique(pl, return_counts=True)
+        raise _Pinched("pinched: the patch outline repeats a vertex", u[c > 1])
     N = _unit_normals(V, P)
     m = N.mean(0)
     m /= np.linalg.norm(m)
@@ -185,9 +222,12 @@ def cut_disc(V, F, seed: int, radius: float, *, G=None, loops_before=None):
     if len(new) != 1 or len(loops) != len(before) + 1:
         raise ValueError(f"loops: the cut made {len(new)} new loops ({len(loops)} in all)")
     loop = new[0].vertices
-    if np.unique(loop).size != loop.size or count_pinched_vertices(F2, V2.shape[0]):
-        raise ValueError("pinched: the hole loop repeats a vertex")
-    if _loop_key(kept[loop]) != _loop_key(ploops[0].vertices):
+    p2 = count_pinched_vertices(F2, V2.shape[0])
+    pinched_new = p2 > 0 and p2 > count_pinched_vertices(F, n)  # the scan's own pinches stay
+    if np.unique(loop).size != loop.size or pinched_new:
+        u, c = np.unique(loop, return_counts=True)
+        raise _Pinched("pinched: the hole loop repeats a vertex", kept[u[c > 1]])
+    if _loop_key(kept[loop]) != _loop_key(pl):
         raise ValueError("loops: the patch boundary is not the hole loop")
     return removed, V2, F2, loop, kept
 
@@ -215,12 +255,17 @@ def cut_cases(name: str, radii=RADII, k: int = K_SEEDS, *, margin_rel: float = M
     from dde.topology import boundary_loops
 
     V, F = load_mesh(name) if mesh is None else (np.asarray(mesh[0], np.float64), np.asarray(mesh[1], np.int64))
+    label = mesh_label(name)
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     G = bo._edge_graph(V, F)
     ex = _excluded_vertices(name, V, F)
     d_ex = dijkstra(G, indices=np.nonzero(ex)[0], min_only=True) if ex.any() else np.full(V.shape[0], np.inf)
     loops_before = {_loop_key(L.vertices) for L in boundary_loops(F, V.shape[0])}
-    start = int(np.argmax(np.linalg.norm(V - V.mean(0), axis=1)))
+    # seeds in the largest connected piece (a scan's stray specks have no room for a disc)
+    from scipy.sparse.csgraph import connected_components
+    _, comp = connected_components(G, directed=False)
+    main = comp == np.argmax(np.bincount(comp))
+    start = int(np.argmax(np.where(main, np.linalg.norm(V - V[main].mean(0), axis=1), -np.inf)))
     d_start = dijkstra(G, indices=start)
     cases, rejections = [], []
     for r_rel in radii:
@@ -238,13 +283,13 @@ def cut_cases(name: str, radii=RADII, k: int = K_SEEDS, *, margin_rel: float = M
             try:
                 removed, V2, F2, loop, kept = cut_disc(V, F, seed, r, G=G, loops_before=loops_before)
             except ValueError as exc:
-                rejections.append({"mesh": name, "radius_rel": r_rel, "seed_vertex": seed, "reason": str(exc)})
+                rejections.append({"mesh": label, "radius_rel": r_rel, "seed_vertex": seed, "reason": str(exc)})
                 near = dijkstra(G, indices=seed, limit=0.5 * r)
                 eligible &= ~np.isfinite(near)
                 continue
             P = F[removed]
             gV, gF, _ = bo._compact(V, P)
-            cases.append(Case(name=f"{name}_r{round(100 * r_rel):02d}_s{got}", mesh=name, radius_rel=r_rel,
+            cases.append(Case(name=f"{label}_r{round(100 * r_rel):02d}_s{got}", mesh=label, radius_rel=r_rel,
                               V_holed=V2, F_holed=F2, holes=[loop], gt_V=gV, gt_F=gF, diag=diag, kind="cut",
                               full_V=V, full_F=F, kept_vertex_ids=kept, seed_vertex=seed,
                               info={"removed_faces": int(removed.sum()), "hole_edges": int(loop.size),
@@ -254,7 +299,7 @@ def cut_cases(name: str, radii=RADII, k: int = K_SEEDS, *, margin_rel: float = M
             dmin = np.minimum(np.where(np.isinf(dmin), d_start, dmin), ds)
             eligible[seed] = False
         if got < k:
-            rejections.append({"mesh": name, "radius_rel": r_rel, "seed_vertex": None,
+            rejections.append({"mesh": label, "radius_rel": r_rel, "seed_vertex": None,
                                "reason": f"only {got} of {k} seeds found in {tries} tries"})
     return cases, rejections
 
@@ -270,7 +315,7 @@ def virtual_cases(names=VIRTUAL, views: int = 3, *, noise_rel: float = 0.0, **sc
         s = vs.virtual_scan(V, F, views, noise_rel=noise_rel, **scan_kw)
         diag = float(np.linalg.norm(V.max(0) - V.min(0)))
         tag = f"_n{noise_rel:g}" if noise_rel else ""
-        out.append(Case(name=f"{name}_scan{views}{tag}", mesh=name, radius_rel=None, V_holed=s.V, F_holed=s.F,
+        out.append(Case(name=f"{mesh_label(name)}_scan{views}{tag}", mesh=mesh_label(name), radius_rel=None, V_holed=s.V, F_holed=s.F,
                         holes=s.holes, gt_V=s.gt_V, gt_F=s.gt_F, diag=diag, kind="virtual_scan", full_V=V,
                         full_F=F, kept_vertex_ids=s.kept_vertex_ids,
                         info={k: v for k, v in s.info.items() if k != "cleanup"} | s.info["cleanup"]))
@@ -319,7 +364,7 @@ def fragment_cases(names=FRAGMENT_MESHES, gaps=FRAGMENT_GAPS, pieces=(2, 3)) -> 
                 removed, V2, F2, kept = cut_strips(V, F, g, k)
                 gV, gF, _ = bo._compact(V, F[removed])
                 nfrag = face_components(F2, V2.shape[0])[0]
-                out.append(Case(name=f"{name}_frag{k}_g{g:g}", mesh=name, radius_rel=g, V_holed=V2, F_holed=F2,
+                out.append(Case(name=f"{mesh_label(name)}_frag{k}_g{g:g}", mesh=mesh_label(name), radius_rel=g, V_holed=V2, F_holed=F2,
                                 holes=[], gt_V=gV, gt_F=gF, diag=diag, kind="fragments", full_V=V, full_F=F,
                                 kept_vertex_ids=kept, info={"fragments": int(nfrag), "gap_rel_diag": g}))
     return out
