@@ -79,3 +79,55 @@ def test_consistent_weighting_is_less_mesh_dependent(bunny, demosthenes):
                           "(consistent) of the diagonal, above the 0.1 % bound", strict=False)
 def test_demosthenes_cut_meets_the_bound(demosthenes):
     assert demosthenes["consistent"]["hausdorff_pct"] < TARGET_PERCENT
+
+
+# ------------------------------------------------------------ uniform refinement (oracle)
+def _analytic_case(max_area: float, outline_points: int):
+    """A square of side 2 triangulated by Triangle to ``max_area`` (parameter units)
+    with a circular hole of radius 0.45 sampled by ``outline_points`` points, lifted by a
+    smooth height field of amplitude 1 (curvature comparable to the hole's size), scaled
+    to a diagonal of 100 as the bench's charts are."""
+    import numpy as np
+    import triangle
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import bench_optimizers as bo
+    from dde.topology import boundary_loops
+
+    th = np.linspace(0.0, 2.0 * np.pi, outline_points, endpoint=False)
+    c = np.array([0.1, 0.05])
+    circle = c + 0.45 * np.c_[np.cos(th), np.sin(th)]
+    pts = np.vstack([[[-1, -1], [1, -1], [1, 1], [-1, 1]], circle])
+    ring = 4 + np.arange(outline_points)
+    seg = np.vstack([[[0, 1], [1, 2], [2, 3], [3, 0]], np.c_[ring, np.roll(ring, -1)]])
+    t = triangle.triangulate({"vertices": pts, "segments": seg, "holes": [c]}, f"pq30a{max_area}Q")
+    P, F = t["vertices"], t["triangles"].astype(np.int64)
+    V = np.c_[P, np.sin(2 * P[:, 0] + 0.3) * np.cos(1.5 * P[:, 1]) + 0.2 * P[:, 0] ** 2]
+    loop = min(boundary_loops(F, V.shape[0]), key=lambda L: np.linalg.norm(P[L.vertices] - c, axis=1).mean())
+    s = 100.0 / float(np.linalg.norm(V.max(0) - V.min(0)))
+    return bo.Case(name=f"analytic_a{max_area:g}", source="analytic", how="", V=s * V, F=F,
+                   loop=loop.vertices, diag=100.0)
+
+
+def test_fill_converges_when_the_whole_surface_is_refined():
+    """§1.2's claim in the setting where it can hold: refining the surface around the
+    hole with the fill (area target and outline sampling halved in edge length per
+    level, the old triangles resampled from the smooth surface) makes the fills
+    converge, about linearly in the edge length (measured 0.241 % then 0.129 % of the
+    diagonal).  With this smooth, finely sampled outline, refining the new triangles
+    only (the issue's protocol) converges as well (0.203 % then 0.138 %); with a
+    jagged outline made by removing whole faces, as in the real cuts above, it does
+    not (0.185 % then 0.231 %): see README, "Mesh independence"."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import bench_mesh_independence as mi
+    from dde.parameterize import lscm
+
+    fills = []
+    for area, nb in ((0.01, 24), (0.0025, 48), (0.000625, 96)):
+        case = _analytic_case(area, nb)
+        fills.append(mi.fill_patch(case, lscm(case.V, case.F), 1.0, "consistent"))
+        assert fills[-1]["opt"].converged
+    h = [mi.hausdorff(a["V"], a["F"], b["V"], b["F"], samples=6)["hausdorff"] for a, b in zip(fills, fills[1:])]
+    # the diagonal is 100: distances are in % of it
+    assert h[1] < 0.6 * h[0], h
+    assert h[1] < 0.15, h
