@@ -119,7 +119,7 @@ def load_mesh(name: str):
 
     if name in _MESH_CACHE:
         return _MESH_CACHE[name]
-    p = bo.SHARED / MESHES[name]["file"] if name in MESHES else Path(name)
+    p = bo.SHARED / MESHES[name]["file"] if name in MESHES else bo.resolve_mesh_path(name)
     V, F, _, _ = read_mesh(p)
     V, F, _ = bo._compact(V, F)
     ec = edge_face_counts(F)
@@ -132,7 +132,7 @@ def load_mesh(name: str):
 def mesh_label(name: str) -> str:
     """The name cases and table rows carry: a :data:`MESHES` key as is, a path by its
     file stem (``/data/bone.ply`` -> ``bone``)."""
-    return name if name in MESHES else Path(name).stem
+    return name if name in MESHES else Path(name.split(":")[-1]).stem
 
 
 # ---------------------------------------------------------------------------- cutting

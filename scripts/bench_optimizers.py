@@ -55,6 +55,20 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 SHARED = Path(os.environ.get("DDE_SHARED_DATA", ROOT.parent / "shared" / "data"))  # as tests/conftest.py
+PYMESHLAB_PREFIX = "pymeshlab:"
+
+
+def resolve_mesh_path(name: str | Path) -> Path:
+    """A mesh file from a path, or from ``pymeshlab:<file>``: one of the sample meshes
+    that ship inside the pymeshlab wheel (a core dependency), e.g.
+    ``pymeshlab:rangemaps/face000.ply`` (a range scan with holes), ``pymeshlab:bone.ply``,
+    ``pymeshlab:cow.obj`` -- real meshes outside ``../shared/data`` that every install has."""
+    name = str(name)
+    if name.startswith(PYMESHLAB_PREFIX):
+        import pymeshlab
+
+        return Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / name[len(PYMESHLAB_PREFIX):]
+    return Path(name)
 
 METHODS = ("newton", "bfgs", "sqp")
 # for comparison, not targets: each is (method, extra minimize_mes arguments)
@@ -265,7 +279,7 @@ def scan_case(path: Path, cut_radius_rel: float = 0.05) -> Case:
     every border.  :class:`ValueError` naming the file when neither works."""
     from stages import cleanup, holes, load
 
-    path = Path(path)
+    path = resolve_mesh_path(path)
     cfg = _compose([f"input={path}", "charts=per_hole"])
     st = holes.run(cleanup.run(load.run(None, cfg.get("load"), path=str(path)), cfg.cleanup), cfg.holes)
     name = path.stem
@@ -567,7 +581,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", nargs="*", default=None, choices=list(CASES),
                     help="the shared-data columns (default: all of them, or none with --scan)")
     ap.add_argument("--scan", nargs="+", default=[], metavar="PATH",
-                    help="more columns from any mesh file: its largest natural hole, or a cut disc "
+                    help="more columns from any mesh file (or pymeshlab:<sample>, e.g. "
+                         "pymeshlab:rangemaps/face000.ply): its largest natural hole, or a cut disc "
                          "(--cut-radius) when it has none")
     ap.add_argument("--cut-radius", type=float, default=0.05,
                     help="disc radius for a --scan without holes, relative to the bbox diagonal (default 0.05)")
@@ -595,14 +610,14 @@ def main(argv=None) -> int:
     if args.cases and not SHARED.exists():
         print(f"{SHARED} is not available (run the --scan columns only, or set DDE_SHARED_DATA)", file=sys.stderr)
         return 2
-    missing = [p for p in args.scan if not Path(p).is_file()]
+    missing = [p for p in args.scan if not resolve_mesh_path(p).is_file()]
     if missing:
         print(f"{missing[0]}: no such file", file=sys.stderr)
         return 2
     import open3d  # noqa: F401  (import cost is not a stage cost)
     recs = []
     makers = [CASES[name] for name in args.cases]
-    makers += [lambda p=p: scan_case(Path(p), args.cut_radius) for p in args.scan]
+    makers += [lambda p=p: scan_case(p, args.cut_radius) for p in args.scan]
     skipped = []
     for make in makers:  # one iteration per case
         try:
