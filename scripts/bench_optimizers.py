@@ -30,7 +30,10 @@ Cases (Table 1's columns):
   crown by 1e5-1e7 in area);
 * ``demosthenes_big``: a 15 % disc cut into ``demosthenes_bust.obj``, refined with
   area_scale 0.15 to 3,000-5,000 free vertices, the size of the paper's "woman" (3357)
-  and "statue" (4109).
+  and "statue" (4109);
+* ``face000``: the largest natural hole (142 edges, about 1,700 free vertices, the size
+  of the paper's "jigsaw", 1871) of ``rangemaps/face000.ply``, a range scan that ships
+  in the pymeshlab wheel: a real scan outside ``../shared/data``, on every install.
 
 So "initial vertices" counts the chart's vertices (a few hundred), not the whole
 model's as in the paper, and the LSCM times are not comparable with the paper's.
@@ -301,6 +304,9 @@ CASES = {
     "face_scan": lambda: cut_case("face_scan", SHARED / "face_scan.off", 0.05),
     "demosthenes": lambda: cut_case("demosthenes", SHARED / "demosthenes_bust.obj", 0.05),
     "demosthenes_big": lambda: cut_case("demosthenes_big", SHARED / "demosthenes_bust.obj", 0.15, area_scale=0.15),
+    # a real range scan outside ../shared/data (it ships in the pymeshlab wheel): its
+    # largest hole has about as many free vertices as the paper's jigsaw
+    "face000": lambda: natural_hole_case("face000", resolve_mesh_path("pymeshlab:rangemaps/face000.ply")),
 }
 
 
