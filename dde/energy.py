@@ -144,43 +144,55 @@ class MESEnergy:
 
     # -- evaluation -----------------------------------------------------------------
     def _maps(self):
-        """``(Ma, Mb, Maᵀ, Mbᵀ)``: the linear maps ``x -> a`` and ``x -> b`` as sparse
-        ``(E, n)`` matrices (rows ``α_e``, ``β_e`` on the stencil), and their transposes
-        for the gradient's scatter; built on first use (after any change of
-        ``stencils``) and kept."""
+        """``(M, Mᵀ, ω2)``: the linear map ``x -> (a, b)`` as one sparse ``(2E, n)``
+        matrix (rows ``α_e`` for ``a``, then rows ``β_e`` for ``b``, on the stencil), its
+        transpose for the gradient's scatter, and the weights ``ω/(6δ)`` repeated for
+        both halves; built on first use (after any change of ``stencils``) and kept.
+        Stacking ``a`` over ``b`` makes every evaluation one sparse product and one
+        pass over ``2E`` rows instead of two of each."""
         m = self.__dict__.get("_maps_cache")
-        if m is None or m[4] is not self.stencils:
+        if m is None or m[3] is not self.stencils:
             E = self.stencils.shape[0]
             # four entries per row (distinct stencil vertices): CSR arrays directly
-            indptr = np.arange(0, 4 * E + 1, 4, dtype=np.int64)
-            cols = self.stencils.reshape(-1).astype(np.int64)
-            shape = (E, self.n_vertices)
-            Ma = sp.csr_matrix((self.alpha.reshape(-1), cols, indptr), shape=shape)
-            Mb = sp.csr_matrix((self.beta.reshape(-1), cols, indptr), shape=shape)
-            m = (Ma, Mb, Ma.T, Mb.T, self.stencils)  # transposes: CSC views, no copy
+            indptr = np.arange(0, 8 * E + 1, 4, dtype=np.int64)
+            cols = np.tile(self.stencils.reshape(-1).astype(np.int64), 2)
+            data = np.concatenate([self.alpha.reshape(-1), self.beta.reshape(-1)])
+            M = sp.csr_matrix((data, cols, indptr), shape=(2 * E, self.n_vertices))
+            m = (M, M.T, np.tile(self.weight, 2), self.stencils)  # transpose: a CSC view, no copy
             self.__dict__["_maps_cache"] = m
-        return m[:4]
+        return m[:3]
 
-    def _ab(self, X: np.ndarray):
-        """``a_e``, ``b_e`` and their norms at ``X``.  The last evaluation is kept (with
-        a copy of ``X``, compared exactly), since an optimizer asks for the value, the
-        gradient and the Hessian at the same point in turn."""
+    def _stacked(self, X: np.ndarray):
+        """``(c, |c|, ĉ)`` at ``X`` with ``c = (a; b)`` stacked, ``(2E, 3)``, ``(2E,)``
+        and ``(2E, 3)``.  The last evaluation is kept (with a copy of ``X``, compared
+        exactly), since an optimizer asks for the value, the gradient and the Hessian at
+        the same point in turn."""
         c = self.__dict__.get("_last")
         if c is not None and c[0].shape == X.shape and np.array_equal(c[0], X):
             return c[1]
-        Ma, Mb, _, _ = self._maps()
-        a = Ma @ X
-        b = Mb @ X
-        na = np.maximum(np.sqrt(np.einsum("ec,ec->e", a, a)), _TINY)
-        nb = np.maximum(np.sqrt(np.einsum("ec,ec->e", b, b)), _TINY)
-        out = (a, b, na, nb)
+        M, _, _ = self._maps()
+        ab = M @ X
+        nab = np.maximum(np.sqrt(np.einsum("ec,ec->e", ab, ab)), _TINY)
+        out = (ab, nab, ab / nab[:, None])
         self.__dict__["_last"] = (np.array(X, dtype=np.float64, copy=True), out)
         return out
 
+    def _ab(self, X: np.ndarray):
+        """``a_e``, ``b_e`` and their norms at ``X`` (views of :meth:`_stacked`)."""
+        ab, nab, _ = self._stacked(X)
+        E = self.stencils.shape[0]
+        return ab[:E], ab[E:], nab[:E], nab[E:]
+
+    def _units(self, X: np.ndarray):
+        """The unit vectors ``â_e``, ``b̂_e`` at ``X`` (views of :meth:`_stacked`)."""
+        _, _, u = self._stacked(X)
+        E = self.stencils.shape[0]
+        return u[:E], u[E:]
+
     def terms(self, X: np.ndarray) -> np.ndarray:
         """Per-edge contributions ``ω_e/(6δ) ||â - b̂||²``, shape ``(E,)``."""
-        a, b, na, nb = self._ab(X)
-        diff = a / na[:, None] - b / nb[:, None]
+        ah, bh = self._units(X)
+        diff = ah - bh
         return self.weight * np.einsum("ec,ec->e", diff, diff)
 
     def value(self, X: np.ndarray) -> float:
@@ -195,34 +207,31 @@ class MESEnergy:
         the change of every unit vector is formed from ``δa = Σ α_p S_p`` directly:
         ``â' - â = δa/|a'| - a (2a·δa + |δa|²) / (|a||a'|(|a| + |a'|))``, and
         ``ΔF = Σ ω (δd)·(2d + δd)`` with ``d = â - b̂``, accurate relative to ΔF.
+        ``a`` and ``b`` are handled together, stacked (:meth:`_stacked`).
         """
-        a, b, na, nb = self._ab(X)
-        Ma, Mb, _, _ = self._maps()
-        da = Ma @ S
-        db = Mb @ S
-
-        def dunit(x, nx, dx):
-            x2 = x + dx
-            nx2 = np.maximum(np.sqrt(np.einsum("ec,ec->e", x2, x2)), _TINY)
-            num = 2.0 * np.einsum("ec,ec->e", x, dx) + np.einsum("ec,ec->e", dx, dx)
-            return dx / nx2[:, None] - x * (num / (nx * nx2 * (nx + nx2)))[:, None]
-        dd = dunit(a, na, da) - dunit(b, nb, db)
-        d = a / na[:, None] - b / nb[:, None]
+        x, nx, u = self._stacked(X)
+        M, _, _ = self._maps()
+        E = self.stencils.shape[0]
+        dx = M @ S
+        x2 = x + dx
+        nx2 = np.maximum(np.sqrt(np.einsum("ec,ec->e", x2, x2)), _TINY)
+        num = np.einsum("ec,ec->e", x + x2, dx)  # 2 x·δx + |δx|²
+        du = dx / nx2[:, None] - x * (num / (nx * nx2 * (nx + nx2)))[:, None]
+        dd = du[:E] - du[E:]
+        d = u[:E] - u[E:]
         return float(np.sum(self.weight * np.einsum("ec,ec->e", dd, 2.0 * d + dd)))
 
     def gradient(self, X: np.ndarray) -> np.ndarray:
         """∇F with respect to the 3D positions, shape ``(n, 3)``."""
-        a, b, na, nb = self._ab(X)
-        ah = a / na[:, None]
-        bh = b / nb[:, None]
-        diff = ah - bh
+        _, nab, u = self._stacked(X)
+        _, MT, w2 = self._maps()
+        E = self.stencils.shape[0]
+        diff = u[:E] - u[E:]
         # d||â-b̂||²/da = 2 (I - ââᵀ)(â - b̂)/|a| ;  d/db = 2 (I - b̂b̂ᵀ)(b̂ - â)/|b|
-        ga = 2.0 * (diff - ah * np.einsum("ec,ec->e", ah, diff)[:, None]) / na[:, None]
-        gb = 2.0 * (-diff - bh * np.einsum("ec,ec->e", bh, -diff)[:, None]) / nb[:, None]
-        ga *= self.weight[:, None]
-        gb *= self.weight[:, None]
-        _, _, MaT, MbT = self._maps()
-        return MaT @ ga + MbT @ gb  # Σ_e α_ep ga_e + β_ep gb_e onto the stencil vertices
+        r = np.concatenate([diff, -diff])
+        g = r - u * np.einsum("ec,ec->e", u, r)[:, None]
+        g *= (2.0 * w2 / nab)[:, None]
+        return MT @ g  # Σ_e α_ep ga_e + β_ep gb_e onto the stencil vertices
 
     def attachment_diagonal(self, fidx: np.ndarray, d: np.ndarray | None) -> np.ndarray | None:
         """Extra diagonal Hessian of the free variables (none for the plain energy; see
@@ -232,9 +241,8 @@ class MESEnergy:
     def _hessian_parts(self, X: np.ndarray):
         """Second derivatives of every edge term with respect to ``a_e`` and ``b_e``:
         ``(Haa, Hab, Hbb)``, each ``(E, 3, 3)``, for ``f = 2 - 2 â·b̂``."""
-        a, b, na, nb = self._ab(X)
-        ah = a / na[:, None]
-        bh = b / nb[:, None]
+        _, _, na, nb = self._ab(X)
+        ah, bh = self._units(X)
         I = np.eye(3)[None]
         dot = np.einsum("ec,ec->e", ah, bh)
         Pa = I - ah[:, :, None] * ah[:, None, :]
@@ -296,9 +304,8 @@ class MESEnergy:
         the Gram matrices ``A_p·A_q`` etc. precomputed once by :meth:`reduced_setup`.
         """
         S = self.reduced_setup(D) if setup is None else setup
-        a, b, na, nb = self._ab(X)
-        ah = a / na[:, None]
-        bh = b / nb[:, None]
+        _, _, na, nb = self._ab(X)
+        ah, bh = self._units(X)
         c = np.einsum("ec,ec->e", ah, bh)
         u = np.einsum("epc,ec->ep", S["D"], ah)
         v = np.einsum("epc,ec->ep", S["D"], bh)
