@@ -274,12 +274,13 @@ class MESEnergy:
         blocks = w * blocks  # (E, 4, 4, 3, 3)
         return blocks.transpose(0, 1, 3, 2, 4).reshape(-1, 12, 12)
 
-    def reduced_setup(self, D: np.ndarray) -> dict:
+    def reduced_setup(self, D: np.ndarray, gram: np.ndarray | None = None) -> dict:
         """The parts of :meth:`reduced_hessian_blocks` that depend only on the
         directions ``D`` (``(E, 4, 3)``): ``D`` and the Gram matrices ``α_p α_q D_p·D_q``
         (``GAA``), ``β_p β_q D_p·D_q`` (``GBB``) and the symmetrized ``α_p β_q D_p·D_q +
-        β_p α_q D_p·D_q`` (``GABs``), each ``(E, 4, 4)``."""
-        G = np.einsum("epc,eqc->epq", D, D)
+        β_p α_q D_p·D_q`` (``GABs``), each ``(E, 4, 4)``.  ``gram``: ``D_p·D_q`` when the
+        caller has it already."""
+        G = np.matmul(D, np.swapaxes(D, 1, 2)) if gram is None else gram
         al, be = self.alpha, self.beta
         GAB = al[:, :, None] * be[:, None, :] * G
         return {"D": D, "GAA": al[:, :, None] * al[:, None, :] * G,

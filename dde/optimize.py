@@ -274,19 +274,22 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
 def _sqp(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
          first_norms: str, backend: str, max_backtracks: int = 12, d: np.ndarray | None = None,
          stats: dict | None = None, reuse_factorization: bool = True, tol: float = 1e-4,
-         lin: "_ReusedFactorization | None" = None, g_ref: float | None = None):
+         lin: "_ReusedFactorization | None" = None, g_ref: float | None = None,
+         fv: _FreeVariables | None = None):
     """SQP (see the module docstring).  Every iteration solves ``2Q_ff s = -∇F_f`` with
     ``Q`` frozen at the current positions; with ``reuse_factorization`` the solve is by
     conjugate gradients (to ``tol``, relative) preconditioned by the last factorized
-    ``2Q_ff``, which changes little from one iteration to the next.  ``lin`` shares the
-    factorizations with a following Newton run (the SQP warm start)."""
+    ``2Q_ff``, which changes little from one iteration to the next.  ``lin`` and ``fv``
+    share the factorizations and the free-variable setup with a following Newton run
+    (the SQP warm start)."""
     fidx = np.nonzero(free)[0]
+    fv = _FreeVariables(energy, fidx, d) if fv is None else fv
     st = {"factorizations": 0, "cg_iterations": 0} if stats is None else stats
     st.setdefault("factorizations", 0)
     st.setdefault("cg_iterations", 0)
     if lin is None:
         lin = _ReusedFactorization(backend, st, enabled=reuse_factorization)
-    sqp_matrix = _SQPMatrix(energy, fidx, d)
+    sqp_matrix = _SQPMatrix(energy, fidx, d, fv)
 
     def candidates(X, G, it):
         # the k x k matrix 2Q_ff (one for x, y and z), or along d the model
@@ -359,15 +362,31 @@ class _FreeHessian:
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
 
 
-def _free_hessian(energy: MESEnergy, fmap: np.ndarray, k: int, reduced: bool) -> _FreeHessian:
-    """The :class:`_FreeHessian` pattern of ``energy``'s stencils for these free variables,
-    computed once per energy: an SQP warm start and the Newton run that follows (both
-    k x k along the normals) share it."""
-    cache = energy.__dict__.setdefault("_free_hessians", {})
-    key = (reduced, k, fmap.tobytes())
-    if key not in cache:
-        cache[key] = _FreeHessian(energy.stencils, fmap, k, reduced)
-    return cache[key]
+class _FreeVariables:
+    """The free variables of one minimization and what depends only on them and on the
+    energy's stencils, not on the positions: their indices, along the directions ``d``
+    the direction of every stencil vertex (zero for a fixed one) and its Gram matrix
+    ``D_p·D_q``, and the sparsity patterns of the free-variable systems
+    (:class:`_FreeHessian`, built on first use).  Made once per :func:`minimize_mes`
+    call; an SQP warm start and the Newton run that follows share it."""
+
+    def __init__(self, energy: MESEnergy, fidx: np.ndarray, d: np.ndarray | None):
+        self.energy, self.fidx, self.d, self.k = energy, fidx, d, fidx.size
+        self.fmap = np.full(energy.n_vertices, -1, dtype=np.int64)
+        self.fmap[fidx] = np.arange(self.k)
+        if d is None:
+            self.D = self.gram = None
+        else:
+            fi = self.fmap[energy.stencils]
+            self.D = np.where((fi >= 0)[:, :, None], d[np.maximum(fi, 0)], 0.0)  # (E, 4, 3)
+            self.gram = np.matmul(self.D, np.swapaxes(self.D, 1, 2))  # (E, 4, 4)
+        self._patterns: dict = {}
+
+    def pattern(self, reduced: bool) -> _FreeHessian:
+        """The :class:`_FreeHessian` of the k x k (``reduced``) or 3k x 3k systems."""
+        if reduced not in self._patterns:
+            self._patterns[reduced] = _FreeHessian(self.energy.stencils, self.fmap, self.k, reduced)
+        return self._patterns[reduced]
 
 
 def _pcg(H: sp.csr_matrix, shift: float, b: np.ndarray, precond, tol: float, maxit: int):
@@ -455,16 +474,14 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
             backend: str, max_backtracks: int = 12, regularization: float = 1e-12,
             max_damping_tries: int = 8, d: np.ndarray | None = None,
             stats: dict | None = None, reuse_factorization: bool = True, max_cg: int = 20,
-            lin: "_ReusedFactorization | None" = None, g_ref: float | None = None):
+            lin: "_ReusedFactorization | None" = None, g_ref: float | None = None,
+            fv: _FreeVariables | None = None):
     fidx = np.nonzero(free)[0]
-    k = fidx.size
-    fmap = np.full(X.shape[0], -1, dtype=np.int64)
-    fmap[fidx] = np.arange(k)
+    fv = _FreeVariables(energy, fidx, d) if fv is None else fv
     if d is not None:  # the direction of every stencil vertex, zero for a fixed one
-        fi = fmap[energy.stencils]
-        Dst = np.where((fi >= 0)[:, :, None], d[np.maximum(fi, 0)], 0.0)
-        setup = energy.reduced_setup(Dst)
-    assemble = _free_hessian(energy, fmap, k, reduced=d is not None)
+        Dst = fv.D
+        setup = energy.reduced_setup(Dst, gram=fv.gram)
+    assemble = fv.pattern(reduced=d is not None)
     extra = energy.attachment_diagonal(fidx, d)
     # mu: LM damping of the projected model, relative to mean|diag H|;
     # exact_ok: the last exact step was accepted without backtracking (or a projected
@@ -539,20 +556,15 @@ class _SQPMatrix:
     blocks ``2 ω r_p r_q (d_p·d_q)`` (``r = α/|a| - β/|b|``, a row of the ``R`` of
     :meth:`MESEnergy.sqp_matrix`) on a sparsity pattern computed once."""
 
-    def __init__(self, energy: MESEnergy, fidx: np.ndarray, d: np.ndarray | None):
-        fmap = np.full(energy.n_vertices, -1, dtype=np.int64)
-        fmap[fidx] = np.arange(fidx.size)
+    def __init__(self, energy: MESEnergy, fidx: np.ndarray, d: np.ndarray | None,
+                 fv: _FreeVariables | None = None):
+        fv = _FreeVariables(energy, fidx, d) if fv is None else fv
         self.energy = energy
-        self.assemble = _free_hessian(energy, fmap, fidx.size, reduced=True)
+        self.assemble = fv.pattern(reduced=True)
         # per vertex: with xyz the k x k matrix is shared by the three coordinates
         ex = energy.attachment_diagonal(fidx, d)
         self.extra = None if ex is None else (ex[::3] if d is None else ex)
-        if d is None:
-            self.G = None
-        else:
-            fi = fmap[energy.stencils]
-            D = np.where((fi >= 0)[:, :, None], d[np.maximum(fi, 0)], 0.0)
-            self.G = np.einsum("epc,eqc->epq", D, D)
+        self.G = fv.gram
 
     def __call__(self, X: np.ndarray | None) -> sp.csr_matrix:
         en = self.energy
@@ -570,7 +582,7 @@ class _SQPMatrix:
 
 def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
            backend: str, memory: int = 10, max_backtracks: int = 12,
-           d: np.ndarray | None = None, stats: dict | None = None):
+           d: np.ndarray | None = None, stats: dict | None = None, fv: _FreeVariables | None = None):
     """Preconditioned L-BFGS (Nocedal and Wright, Alg. 7.4) on the shared descent loop.
 
     The initial inverse Hessian of the two-loop recursion is ``γ M⁻¹`` with ``M = 2Q_ff``,
@@ -582,7 +594,7 @@ def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence
     """
     fidx = np.nonzero(free)[0]
     st = {} if stats is None else stats
-    solve_k = factorize(_SQPMatrix(energy, fidx, d)(X), backend=backend, max_memory_gb=st.get("max_memory_gb"),
+    solve_k = factorize(_SQPMatrix(energy, fidx, d, fv)(X), backend=backend, max_memory_gb=st.get("max_memory_gb"),
                         stats=st)
 
     def solve(q):  # M⁻¹q; with xyz, M = I3 ⊗ 2Q_ff: one k x k solve, three columns
@@ -805,22 +817,23 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     # the warm start's factorization of 2Q_ff (the paper's approximation of ∇²F), and
     # both stop on the gradient relative to the harmonic guess
     lin, g_ref = None, None
+    fv = _FreeVariables(energy, np.nonzero(free)[0], d)
     if method != "sqp" and warm_start_sqp_iterations > 0:
         wc = Convergence(rel_decrease=convergence.rel_decrease, rel_gradient=convergence.rel_gradient,
                          max_iterations=int(warm_start_sqp_iterations), deadline=convergence.deadline)
         lin = _ReusedFactorization(backend, stats, enabled=reuse_factorization)
         warm = _sqp(energy, X, free, wc, sqp_first_norms, backend, d=d, stats=stats,
-                    reuse_factorization=reuse_factorization, lin=lin)
+                    reuse_factorization=reuse_factorization, lin=lin, fv=fv)
         X, g_ref = warm[0], warm[5]
     if method == "sqp":
         out = _sqp(energy, X, free, convergence, sqp_first_norms, backend, d=d, stats=stats,
-                   reuse_factorization=reuse_factorization)
+                   reuse_factorization=reuse_factorization, fv=fv)
     elif method == "newton":
         out = _newton(energy, X, free, convergence, backend, d=d, stats=stats,
-                      reuse_factorization=reuse_factorization, lin=lin, g_ref=g_ref)
+                      reuse_factorization=reuse_factorization, lin=lin, g_ref=g_ref, fv=fv)
     else:
         if bfgs_preconditioner == "sqp":
-            out = _lbfgs(energy, X, free, convergence, backend, d=d, stats=stats)
+            out = _lbfgs(energy, X, free, convergence, backend, d=d, stats=stats, fv=fv)
         else:
             out = _bfgs(energy, X, free, convergence, d=d)
     X, it, E0, trace, kinds, g0, g1, conv, reason = out
