@@ -178,11 +178,12 @@ def _gnorm(G: np.ndarray, fidx: np.ndarray, d: np.ndarray | None) -> float:
     return float(np.linalg.norm(gf if d is None else np.einsum("kc,kc->k", gf, d)))
 
 
-def _start(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, d: np.ndarray | None = None):
+def _start(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, d: np.ndarray | None = None,
+           known: tuple | None = None):
     """F, ∇F and |∇F_f| at the initial guess, and the early exit when it is a minimum
-    already (``None`` otherwise)."""
-    E0 = energy.value(X)
-    G = energy.gradient(X)
+    already (``None`` otherwise).  ``known``: ``(F, ∇F)`` at ``X`` when the caller has
+    them (the end of an SQP warm start), instead of evaluating them again."""
+    E0, G = (energy.value(X), energy.gradient(X)) if known is None else known
     g0 = _gnorm(G, fidx, d)
     done = None
     if g0 == 0.0 or fidx.size == 0:
@@ -194,19 +195,23 @@ def _start(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, d: np.ndarray | N
 
 def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergence,
              candidates, max_backtracks: int = 12, d: np.ndarray | None = None,
-             g_ref: float | None = None):
+             g_ref: float | None = None, start: tuple | None = None, end: dict | None = None):
     """The loop shared by SQP and Newton: steps, Armijo backtracking, stopping test.
 
     The relative-gradient test compares with ``g_ref`` when given (after an SQP warm
     start: the gradient at the harmonic guess, so that the warm start and Newton stop
-    on one criterion), else with the gradient at ``X``.
+    on one criterion), else with the gradient at ``X``.  ``start``: ``(F, ∇F)`` at
+    ``X`` if known; ``end``: a dict that receives ``F`` and ``∇F`` at the returned
+    point (``"E"``, ``"G"``), so that a warm start hands them on.
 
     ``candidates(X, G, it)`` yields ``(kind, step)`` pairs, ``step`` a ``(k, 3)`` array
     over ``fidx``, to try in turn until the line search accepts one; it is told
     whether a candidate was accepted through ``send``: the accepted step length, or
     ``False``.  Steps that are not descent directions are skipped.
     """
-    E0, G, g0, done = _start(energy, X, fidx, d)
+    E0, G, g0, done = _start(energy, X, fidx, d, start)
+    if end is not None:
+        end["E"], end["G"] = E0, G
     if done is not None:
         return done
     trace, kinds = [E0], []
@@ -259,6 +264,8 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
         kinds.append(kind)
         G = energy.gradient(X)
         gnorm = _gnorm(G, fidx, d)
+        if end is not None:
+            end["E"], end["G"] = E, G
         if E <= floor:
             reason, converged = "energy_zero", True
             break
@@ -275,13 +282,13 @@ def _sqp(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
          first_norms: str, backend: str, max_backtracks: int = 12, d: np.ndarray | None = None,
          stats: dict | None = None, reuse_factorization: bool = True, tol: float = 1e-4,
          lin: "_ReusedFactorization | None" = None, g_ref: float | None = None,
-         fv: _FreeVariables | None = None):
+         fv: _FreeVariables | None = None, start: tuple | None = None, end: dict | None = None):
     """SQP (see the module docstring).  Every iteration solves ``2Q_ff s = -∇F_f`` with
     ``Q`` frozen at the current positions; with ``reuse_factorization`` the solve is by
     conjugate gradients (to ``tol``, relative) preconditioned by the last factorized
     ``2Q_ff``, which changes little from one iteration to the next.  ``lin`` and ``fv``
     share the factorizations and the free-variable setup with a following Newton run
-    (the SQP warm start)."""
+    (the SQP warm start), ``start`` and ``end`` F and ∇F (see :func:`_descent`)."""
     fidx = np.nonzero(free)[0]
     fv = _FreeVariables(energy, fidx, d) if fv is None else fv
     st = {"factorizations": 0, "cg_iterations": 0} if stats is None else stats
@@ -305,7 +312,7 @@ def _sqp(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
             step = -gf if d is None else -np.einsum("kc,kc->k", gf, d)[:, None] * d
         yield "sqp", step
 
-    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d, g_ref)
+    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d, g_ref, start, end)
 
 
 def _free_dofs(fidx: np.ndarray) -> np.ndarray:
@@ -475,7 +482,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
             max_damping_tries: int = 8, d: np.ndarray | None = None,
             stats: dict | None = None, reuse_factorization: bool = True, max_cg: int = 20,
             lin: "_ReusedFactorization | None" = None, g_ref: float | None = None,
-            fv: _FreeVariables | None = None):
+            fv: _FreeVariables | None = None, start: tuple | None = None):
     fidx = np.nonzero(free)[0]
     fv = _FreeVariables(energy, fidx, d) if fv is None else fv
     if d is not None:  # the direction of every stencil vertex, zero for a fixed one
@@ -547,7 +554,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
             mu *= 10.0
         state["mu"] = mu
 
-    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d, g_ref)
+    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d, g_ref, start)
 
 
 class _SQPMatrix:
@@ -582,7 +589,8 @@ class _SQPMatrix:
 
 def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
            backend: str, memory: int = 10, max_backtracks: int = 12,
-           d: np.ndarray | None = None, stats: dict | None = None, fv: _FreeVariables | None = None):
+           d: np.ndarray | None = None, stats: dict | None = None, fv: _FreeVariables | None = None,
+           start: tuple | None = None):
     """Preconditioned L-BFGS (Nocedal and Wright, Alg. 7.4) on the shared descent loop.
 
     The initial inverse Hessian of the two-loop recursion is ``γ M⁻¹`` with ``M = 2Q_ff``,
@@ -640,7 +648,7 @@ def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence
         hist.clear()
         yield "lbfgs", expand(-solve(g))
 
-    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d)
+    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d, start=start)
 
 
 class _Stop(Exception):
@@ -816,24 +824,26 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     # with an SQP warm start, Newton's first systems are solved by CG preconditioned with
     # the warm start's factorization of 2Q_ff (the paper's approximation of ∇²F), and
     # both stop on the gradient relative to the harmonic guess
-    lin, g_ref = None, None
+    lin, g_ref, start = None, None, None
     fv = _FreeVariables(energy, np.nonzero(free)[0], d)
     if method != "sqp" and warm_start_sqp_iterations > 0:
         wc = Convergence(rel_decrease=convergence.rel_decrease, rel_gradient=convergence.rel_gradient,
                          max_iterations=int(warm_start_sqp_iterations), deadline=convergence.deadline)
         lin = _ReusedFactorization(backend, stats, enabled=reuse_factorization)
+        end: dict = {}
         warm = _sqp(energy, X, free, wc, sqp_first_norms, backend, d=d, stats=stats,
-                    reuse_factorization=reuse_factorization, lin=lin, fv=fv)
-        X, g_ref = warm[0], warm[5]
+                    reuse_factorization=reuse_factorization, lin=lin, fv=fv, end=end)
+        # the method goes on from F and ∇F where the warm start stopped
+        X, g_ref, start = warm[0], warm[5], (end["E"], end["G"])
     if method == "sqp":
         out = _sqp(energy, X, free, convergence, sqp_first_norms, backend, d=d, stats=stats,
                    reuse_factorization=reuse_factorization, fv=fv)
     elif method == "newton":
         out = _newton(energy, X, free, convergence, backend, d=d, stats=stats,
-                      reuse_factorization=reuse_factorization, lin=lin, g_ref=g_ref, fv=fv)
+                      reuse_factorization=reuse_factorization, lin=lin, g_ref=g_ref, fv=fv, start=start)
     else:
         if bfgs_preconditioner == "sqp":
-            out = _lbfgs(energy, X, free, convergence, backend, d=d, stats=stats, fv=fv)
+            out = _lbfgs(energy, X, free, convergence, backend, d=d, stats=stats, fv=fv, start=start)
         else:
             out = _bfgs(energy, X, free, convergence, d=d)
     X, it, E0, trace, kinds, g0, g1, conv, reason = out
