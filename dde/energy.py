@@ -110,36 +110,39 @@ class MESEnergy:
         if weighting not in WEIGHTINGS:
             raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
         st = interior_edge_stencils(F, n) if stencils is None else stencils
-        ijkl, faces, corner = st.ijkl, st.faces, st.corner
+        ijkl = st.ijkl
         if free is not None:
-            fm = as_mask(free, n)
-            keep = fm[ijkl].any(axis=1)
-            ijkl, faces, corner = ijkl[keep], faces[keep], corner[keep]
-        G, area = face_gradients(UV, F)
-        i, j = ijkl[:, 0], ijkl[:, 1]
-        d = UV[j] - UV[i]
-        w2 = np.stack([-d[:, 1], d[:, 0]], axis=1)  # (v_i - v_j, u_j - u_i)
-        fT, fU = faces[:, 0], faces[:, 1]
-        pT, pU = corner[:, 0], corner[:, 1]
-        cT = np.einsum("epc,ec->ep", G[fT], w2)  # coefficients on F[fT] (corner order)
-        cU = np.einsum("epc,ec->ep", G[fU], w2)
+            ijkl = ijkl[as_mask(free, n)[ijkl].any(axis=1)]
+        # α_p = ∇φ_p·w2 in T = (i, j, k) and β_p in T' = (j, i, l), both in counter-
+        # clockwise order, from the stencil's parameter-space points alone: as in
+        # face_gradients, ∇φ_p = rot90(e_p) / (2 A) with e_p = u_{p+2} - u_{p+1} the edge
+        # opposite p, and w2 = rot90(d) with d = u_j - u_i, so α_p = e_p·d / (2 A(T))
+        q = UV[ijkl]  # (E, 4, 2): u_i, u_j, u_k, u_l
+        d = q[:, 1] - q[:, 0]
+        ek = q[:, 2] - q[:, 1]  # u_k - u_j
+        el = q[:, 3] - q[:, 0]  # u_l - u_i
+        dd = np.einsum("ec,ec->e", d, d)
+        dk = np.einsum("ec,ec->e", ek, d)
+        dl = np.einsum("ec,ec->e", el, d)
+        aT = d[:, 0] * ek[:, 1] - d[:, 1] * ek[:, 0]  # 2 A(T), signed
+        aU = d[:, 1] * el[:, 0] - d[:, 0] * el[:, 1]  # 2 A(T'), signed
         E = ijkl.shape[0]
-        r = np.arange(E)
         alpha = np.zeros((E, 4))
         beta = np.zeros((E, 4))
-        # in T: i is corner pT, j is pT+1, k is pT+2; in T': j is pU, i is pU+1, l is pU+2
-        alpha[:, 0] = cT[r, pT]
-        alpha[:, 1] = cT[r, (pT + 1) % 3]
-        alpha[:, 2] = cT[r, (pT + 2) % 3]
-        beta[:, 1] = cU[r, pU]
-        beta[:, 0] = cU[r, (pU + 1) % 3]
-        beta[:, 3] = cU[r, (pU + 2) % 3]
-        asum = np.abs(area[fT]) + np.abs(area[fU])
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # e_i = u_k - u_j, e_j = u_i - u_k, e_k = u_j - u_i in T;
+            # e_j = u_l - u_i, e_i = u_j - u_l, e_l = u_i - u_j in T'
+            alpha[:, 0] = dk / aT
+            alpha[:, 1] = -(dk + dd) / aT
+            alpha[:, 2] = dd / aT
+            beta[:, 1] = dl / aU
+            beta[:, 0] = (dd - dl) / aU
+            beta[:, 3] = -dd / aU
+            asum = 0.5 * (np.abs(aT) + np.abs(aU))  # A(T) + A(T'), unsigned
             if weighting == "paper":
                 w = 1.0 / asum
             else:
-                w = 0.75 * np.einsum("ec,ec->e", d, d) / asum
+                w = 0.75 * dd / asum
         return cls(stencils=ijkl, alpha=alpha, beta=beta, weight=w / (6.0 * delta), n_vertices=n)
 
     # -- evaluation -----------------------------------------------------------------
