@@ -347,26 +347,35 @@ class _FreeHessian:
         m = ids.shape[1]
         rows = np.repeat(ids, m, axis=1).reshape(-1)
         cols = np.tile(ids, (1, m)).reshape(-1)
-        self.keep = np.nonzero((rows >= 0) & (cols >= 0))[0]
-        key = rows[self.keep] * self.n + cols[self.keep]
-        ukey, self.inv = np.unique(key, return_inverse=True)  # sorted row-major: CSR order
+        kept = (rows >= 0) & (cols >= 0)
+        key = rows[kept] * self.n + cols[kept]
+        ukey, inv = np.unique(key, return_inverse=True)  # sorted row-major: CSR order
         self.indices = (ukey % self.n).astype(np.int32)
         self.indptr = np.r_[0, np.cumsum(np.bincount(ukey // self.n, minlength=self.n))].astype(np.int32)
         self.nnz = ukey.size
+        # the CSR position of every block entry; entries that touch a fixed variable go
+        # to one extra slot, dropped, so the blocks are summed without a gather
+        self.slot = np.full(rows.size, self.nnz, dtype=np.int64)
+        self.slot[kept] = inv
         # positions of the diagonal entries in the CSR data (every free variable has one)
         self.diag = np.searchsorted(ukey, np.arange(self.n) * (self.n + 1))
 
-    def __call__(self, blocks: np.ndarray, psd: bool = False) -> sp.csr_matrix:
+    def data(self, blocks: np.ndarray, psd: bool = False) -> np.ndarray:
+        """The CSR data (``(nnz,)``, in this pattern) of the sum of the blocks, each made
+        positive semi-definite first with ``psd``."""
         B = _psd_project(blocks) if psd else blocks
-        data = np.bincount(self.inv, weights=B.reshape(-1)[self.keep], minlength=self.nnz)
+        return np.bincount(self.slot, weights=B.reshape(-1), minlength=self.nnz + 1)[:self.nnz]
+
+    def matrix(self, data: np.ndarray, shift=None) -> sp.csr_matrix:
+        """The matrix of this pattern with entries ``data``, plus ``diag(shift)`` (a
+        scalar or one value per variable) when given, without a sparse addition."""
+        if shift is not None:
+            data = data.copy()
+            data[self.diag] += shift
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
 
-    def shifted(self, H: sp.csr_matrix, shift) -> sp.csr_matrix:
-        """``H + diag(shift)`` (a scalar or one value per variable) for a matrix of this
-        pattern, without a sparse addition."""
-        data = H.data.copy()
-        data[self.diag] += shift
-        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+    def __call__(self, blocks: np.ndarray, psd: bool = False, shift=None) -> sp.csr_matrix:
+        return self.matrix(self.data(blocks, psd), shift)
 
 
 class _FreeVariables:
@@ -505,11 +514,11 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
     def expand(step):  # a step in the free variables as (k, 3) displacements
         return step.reshape(-1, 3) if d is None else step[:, None] * d
 
-    def direct(H, shift, g):
-        solve = lin.factorize(assemble.shifted(H, shift), keep=False)
+    def direct(hd, shift, g):
+        solve = lin.factorize(assemble.matrix(hd, shift), keep=False)
         return None if solve is None else -solve(g)
 
-    def exact_step(H, shift, g):
+    def exact_step(hd, shift, g):
         """The Newton step on the exact Hessian, to the forcing tolerance
         ``η = min(1e-2, |g|/|g_0|)`` (inexact Newton; ``η = O(|g|)`` keeps the
         convergence quadratic), by :class:`_ReusedFactorization`."""
@@ -517,7 +526,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
         if gref["g0"] is None:
             gref["g0"] = gn
         eta = max(min(1e-2, gn / gref["g0"]), 1e-14)
-        x = lin.solve(assemble.shifted(H, shift), -g, eta)
+        x = lin.solve(assemble.matrix(hd, shift), -g, eta)
         return x
 
     def candidates(X, G, it):
@@ -526,25 +535,25 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
             blocks = energy.edge_hessian_blocks(X)
         else:
             blocks = energy.reduced_hessian_blocks(X, Dst, setup)
-        H = assemble(blocks)
+        hd = assemble.data(blocks)  # the Hessian's CSR data
         if extra is not None:  # the attachment term's Hessian (smoothing)
-            H = assemble.shifted(H, extra)
-        scale = float(np.mean(np.abs(H.diagonal()))) or 1.0
+            hd[assemble.diag] += extra
+        scale = float(np.mean(np.abs(hd[assemble.diag]))) or 1.0
         # 1. the exact Newton step; it is a descent direction iff dᵀHd > 0
         if state["exact_ok"]:
-            step = exact_step(H, regularization * scale, g)
+            step = exact_step(hd, regularization * scale, g)
             if step is not None and float(g @ step) < 0:
                 t = yield "exact", expand(step)
                 if t:
                     state["exact_ok"] = t == 1.0
                     return
         # 2. per-edge PSD projection with Levenberg-Marquardt damping
-        Hp = assemble(blocks, psd=True)
+        hp = assemble.data(blocks, psd=True)
         if extra is not None:
-            Hp = assemble.shifted(Hp, extra)
+            hp[assemble.diag] += extra
         mu = state["mu"]
         for _ in range(max_damping_tries):
-            step = direct(Hp, (mu + regularization) * scale, g)
+            step = direct(hp, (mu + regularization) * scale, g)
             if step is not None:
                 t = yield "projected", expand(step)
                 if t:
@@ -581,10 +590,8 @@ class _SQPMatrix:
             _, _, na, nb = en._ab(X)
             r = en.alpha / na[:, None] - en.beta / nb[:, None]
         B = (2.0 * en.weight)[:, None, None] * r[:, :, None] * r[:, None, :]
-        M = self.assemble(B if self.G is None else B * self.G)
-        if self.extra is not None:  # the attachment term is quadratic: its model is exact
-            M = self.assemble.shifted(M, self.extra)
-        return M
+        # the attachment term (extra) is quadratic: its model is exact
+        return self.assemble(B if self.G is None else B * self.G, shift=self.extra)
 
 
 def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
