@@ -416,29 +416,33 @@ def _pcg(H: sp.csr_matrix, shift: float, b: np.ndarray, precond, tol: float, max
     """
     x = np.zeros_like(b)
     r = b.copy()
-    bn = float(np.linalg.norm(b))
-    if bn == 0.0:
+    bn2 = float(b @ b)
+    if bn2 == 0.0:
         return x, 0
+    stop2 = tol * tol * bn2  # squared norms: |r| <= tol |b|
     z = precond(r)
     rz = float(r @ z)
     if not rz > 0.0:
         return None
     p = z.copy()
     for it in range(1, maxit + 1):  # Krylov iterations, not a loop over mesh elements
-        Hp = H @ p + shift * p
+        Hp = H @ p
+        if shift:
+            Hp += shift * p
         pHp = float(p @ Hp)
         if not pHp > 0.0:
             return None
         alpha = rz / pHp
         x += alpha * p
         r -= alpha * Hp
-        if float(np.linalg.norm(r)) <= tol * bn:
+        if float(r @ r) <= stop2:
             return x, it
         z = precond(r)
         rz_new = float(r @ z)
         if not rz_new > 0.0:
             return None
-        p = z + (rz_new / rz) * p
+        p *= rz_new / rz
+        p += z
         rz = rz_new
     return None
 
