@@ -142,6 +142,41 @@ def test_free_hessian_matches_finite_differences(case):
         assert np.abs(fd - H[:, col]).max() <= 1e-6 * np.abs(H[:, col]).max()
 
 
+def test_assembled_free_systems_are_the_restricted_matrices(case):
+    """The free-variable systems Newton and SQP factorize, summed from per-edge blocks on
+    their precomputed sparsity pattern (``_FreeVariables``), are the full sparse
+    matrices of dde.energy restricted to the free variables: the Hessian (3k x 3k), the
+    Hessian along the normals ``Dᵀ H D`` (k x k) and ``2Q_ff ∘ d dᵀ``; a shift lands on
+    the diagonal."""
+    import scipy.sparse as sp
+    from dde.geometry import vertex_normals
+    from dde.optimize import _FreeVariables, _SQPMatrix
+    V, _, fills, _ = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    en = MESEnergy.build(UV, F, weighting="consistent", free=free)
+    fidx = np.nonzero(free)[0]
+    k = fidx.size
+    d = vertex_normals(X0, F)[fidx]
+    X = X0.copy()
+    X[fidx] += 0.05 * np.random.default_rng(3).standard_normal((k, 1)) * d  # off the harmonic guess
+    fv = _FreeVariables(en, fidx, d)
+    dof = _free_dofs(fidx)
+    Hff = en.hessian(X)[dof][:, dof]
+    A = fv.pattern(reduced=False)(en.edge_hessian_blocks(X)).toarray()
+    assert np.abs(A - Hff.toarray()).max() <= 1e-12 * np.abs(A).max()
+    Dm = sp.csr_matrix((d.reshape(-1), (np.arange(3 * k), np.repeat(np.arange(k), 3))), shape=(3 * k, k))
+    Hn = (Dm.T @ Hff @ Dm).toarray()
+    blocks = en.reduced_hessian_blocks(X, fv.D, en.reduced_setup(fv.D, fv.gram))
+    An = fv.pattern(reduced=True)(blocks).toarray()
+    assert np.abs(An - Hn).max() <= 1e-12 * np.abs(Hn).max()
+    Q = 2.0 * en.sqp_matrix(X)[fidx][:, fidx].toarray() * (d @ d.T)
+    Aq = _SQPMatrix(en, fidx, d, fv)(X).toarray()
+    assert np.abs(Aq - Q).max() <= 1e-12 * np.abs(Q).max()
+    pat = fv.pattern(reduced=True)
+    data = pat.data(blocks)
+    assert np.array_equal(pat.matrix(data, shift=2.0).toarray() - pat.matrix(data).toarray(), 2.0 * np.eye(k))
+
+
 def test_psd_projection_of_edge_blocks(case):
     V, _, fills, _ = case
     X0, UV, F, free = _local_system(V, fills["newton"])
