@@ -279,16 +279,16 @@ class MESEnergy:
 
     def reduced_setup(self, D: np.ndarray, gram: np.ndarray | None = None) -> dict:
         """The parts of :meth:`reduced_hessian_blocks` that depend only on the
-        directions ``D`` (``(E, 4, 3)``): ``D`` and the Gram matrices ``α_p α_q D_p·D_q``
-        (``GAA``), ``β_p β_q D_p·D_q`` (``GBB``) and the symmetrized ``α_p β_q D_p·D_q +
-        β_p α_q D_p·D_q`` (``GABs``), each ``(E, 4, 4)``.  ``gram``: ``D_p·D_q`` when the
-        caller has it already."""
+        directions ``D`` (``(E, 4, 3)``): ``D`` and ``G3`` (``(E, 3, 16)``), the Gram
+        matrices ``A_p·A_q / 2``, ``B_p·B_q / 2`` and ``A_p·B_q`` (``A_p = α_p D_p``,
+        ``B_p = β_p D_p``; each ``(E, 4, 4)``, flattened), halved where symmetric since the
+        blocks are formed as ``Y + Yᵀ``.  ``gram``: ``D_p·D_q`` when the caller has it
+        already."""
         G = np.matmul(D, np.swapaxes(D, 1, 2)) if gram is None else gram
         al, be = self.alpha, self.beta
-        GAB = al[:, :, None] * be[:, None, :] * G
-        return {"D": D, "GAA": al[:, :, None] * al[:, None, :] * G,
-                "GABs": GAB + np.swapaxes(GAB, 1, 2),
-                "GBB": be[:, :, None] * be[:, None, :] * G}
+        G3 = np.stack([0.5 * al[:, :, None] * al[:, None, :] * G, 0.5 * be[:, :, None] * be[:, None, :] * G,
+                       al[:, :, None] * be[:, None, :] * G], axis=1)
+        return {"D": D, "G3": G3.reshape(-1, 3, 16)}
 
     def reduced_hessian_blocks(self, X: np.ndarray, D: np.ndarray,
                                setup: dict | None = None) -> np.ndarray:
@@ -304,8 +304,11 @@ class MESEnergy:
             B_pᵀ Hbb B_q = 2/|b|² ((B_p·â)(B_q·b̂) + (B_p·b̂)(B_q·â) + c (B_p·B_q - 3 (B_p·b̂)(B_q·b̂)))
             A_pᵀ Hab B_q = -2/(|a||b|) (A_p·B_q - (A_p·â)(B_q·â) - (A_p·b̂)(B_q·b̂) + c (A_p·â)(B_q·b̂))
 
-        and ``R = ω (Raa + Rab + Rabᵀ + Rbb)``: elementwise work on ``(E, 4, 4)`` arrays,
-        the Gram matrices ``A_p·A_q`` etc. precomputed once by :meth:`reduced_setup`.
+        and ``R = ω (Raa + Rab + Rabᵀ + Rbb)``.  Every term is an outer product of two of
+        the vectors ``A·â``, ``A·b̂``, ``B·â``, ``B·b̂`` over the stencil, or a Gram matrix
+        ``A_p·A_q`` etc. (precomputed once by :meth:`reduced_setup`), so ``R = Y + Yᵀ``
+        with ``Y`` one ``(4, 2) x (2, 4)`` product per edge plus one contraction of the
+        Gram matrices; ``ω`` is folded into the coefficients.
         """
         S = self.reduced_setup(D) if setup is None else setup
         _, _, na, nb = self._ab(X)
@@ -314,21 +317,18 @@ class MESEnergy:
         u = np.einsum("epc,ec->ep", S["D"], ah)
         v = np.einsum("epc,ec->ep", S["D"], bh)
         al, be = self.alpha, self.beta
-        # every outer-product term at once: R = Pᵀ C P with the rows of P the four vectors
-        # A·â, A·b̂, B·â, B·b̂ (each over the stencil) and C their coefficients
-        P = np.stack([al * u, al * v, be * u, be * v], axis=1)  # (E, 4 vectors, 4 vertices)
-        ka, kb, kab = 2.0 / na**2, 2.0 / nb**2, -2.0 / (na * nb)
-        C = np.zeros((c.size, 4, 4))
-        C[:, 0, 1] = C[:, 1, 0] = ka
-        C[:, 0, 0] = -3.0 * c * ka
-        C[:, 2, 3] = C[:, 3, 2] = kb
-        C[:, 3, 3] = -3.0 * c * kb
-        C[:, 0, 2] = C[:, 2, 0] = C[:, 1, 3] = C[:, 3, 1] = -kab
-        C[:, 0, 3] = C[:, 3, 0] = kab * c
-        R = np.matmul(np.swapaxes(P, 1, 2), np.matmul(C, P))
-        R += ((c * ka)[:, None, None] * S["GAA"] + (c * kb)[:, None, None] * S["GBB"]
-              + kab[:, None, None] * S["GABs"])
-        return self.weight[:, None, None] * R
+        p0, p1, p2, p3 = al * u, al * v, be * u, be * v  # A·â, A·b̂, B·â, B·b̂, each (E, 4)
+        w = self.weight
+        ka, kb, kab = 2.0 * w / na**2, 2.0 * w / nb**2, -2.0 * w / (na * nb)
+        # the outer products of the formulas, R = Σ C_ij p_i p_jᵀ, gathered as
+        # sym(p0 m0ᵀ + p3 m3ᵀ): the coefficients of p0 and of p3 (sym(Y) = Y + Yᵀ)
+        cc = c[:, None]
+        m0 = ka[:, None] * (p1 - 1.5 * cc * p0) + kab[:, None] * (cc * p3 - p2)
+        m3 = kb[:, None] * (p2 - 1.5 * cc * p3) - kab[:, None] * p1
+        Y = np.matmul(np.stack([p0, p3], axis=2), np.stack([m0, m3], axis=1))  # (E, 4, 4)
+        # and the Gram terms c ka (A_p·A_q) + c kb (B_p·B_q) + kab (A_p·B_q + B_p·A_q)
+        Y += np.einsum("ek,ekm->em", np.stack([c * ka, c * kb, kab], axis=1), S["G3"]).reshape(Y.shape)
+        return Y + np.swapaxes(Y, 1, 2)
 
     def hessian(self, X: np.ndarray, blocks: np.ndarray | None = None) -> sp.csr_matrix:
         """Exact sparse Hessian, ``(3n, 3n)``, variables ordered ``3*v + c``."""
