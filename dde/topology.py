@@ -46,21 +46,24 @@ def twins(F: np.ndarray, n_vertices: int | None = None) -> np.ndarray:
     directed half-edge occurs more than once (inconsistent orientation or a
     non-manifold edge), :class:`TopologyError` is raised: call
     :func:`edge_face_counts` first to diagnose such meshes.
+
+    The half-edges are sorted by undirected edge: twins are then neighbours.  A directed
+    half-edge occurs twice exactly when an undirected edge has three or more half-edges,
+    or two that start at the same vertex.
     """
     src, dst = halfedges(F)
     n = int(n_vertices if n_vertices is not None else (F.max() + 1 if F.size else 0))
-    key = src * n + dst
-    order = np.argsort(key, kind="stable")
+    key = np.minimum(src, dst) * n + np.maximum(src, dst)
+    order = np.argsort(key)
     skey = key[order]
-    if skey.size and np.any(skey[1:] == skey[:-1]):
+    pair = skey[1:] == skey[:-1]  # order[t] and order[t + 1] are the same undirected edge
+    a, b = order[:-1][pair], order[1:][pair]
+    if np.any(pair[1:] & pair[:-1]) or np.any(src[a] == src[b]):
         raise TopologyError(
             "a directed edge is used by two faces (inconsistent orientation or non-manifold edge)")
-    rev = dst * n + src
-    pos = np.searchsorted(skey, rev)
-    pos_c = np.minimum(pos, max(skey.size - 1, 0))
-    found = (pos < skey.size) & (skey[pos_c] == rev) if skey.size else np.zeros(0, bool)
     tw = np.full(src.shape[0], -1, dtype=np.int64)
-    tw[found] = order[pos_c[found]]
+    tw[a] = b
+    tw[b] = a
     return tw
 
 

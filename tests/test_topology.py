@@ -1,9 +1,11 @@
 """Boundary loops, pinched vertices, orientation and components on real scans."""
 import numpy as np
+import pytest
 
 from conftest import grid, shared
+from dde.errors import TopologyError
 from dde.topology import (boundary_loops, count_pinched_vertices, edge_face_counts, orient_faces,
-                          split_pinched_vertices, topology_summary)
+                          split_pinched_vertices, topology_summary, twins)
 from stages.io import read_mesh
 
 
@@ -101,3 +103,22 @@ def test_splitting_pinched_vertices_keeps_twins_so_local_chart_shares_them():
     assert [L.vertices.tolist() for L in lc.loops] == [L.vertices.tolist() for L in fresh]
     assert lc.components == face_components(lc.F, lc.vertices.size)[0]
     assert lc.euler == lc.vertices.size - unique_edges(lc.F)[0].shape[0] + len(lc.F)
+
+
+def test_twins_pair_every_half_edge_with_its_reverse(demo_scan):
+    """twins() against a dictionary of directed edges on the demo scan, and the
+    TopologyError for a directed edge used twice (a flipped face; three faces on an
+    edge)."""
+    V, F = _clean(demo_scan)
+    src = F.reshape(-1)
+    dst = F[:, [1, 2, 0]].reshape(-1)
+    where = {(int(a), int(b)): h for h, (a, b) in enumerate(zip(src, dst))}
+    expected = np.array([where.get((int(b), int(a)), -1) for a, b in zip(src, dst)])
+    tw = twins(F, len(V))
+    assert np.array_equal(tw, expected) and (tw >= 0).any() and (tw < 0).any()
+    flipped = np.array([[0, 1, 2], [0, 1, 3]])  # both faces traverse 0 -> 1
+    three = np.array([[0, 1, 2], [1, 0, 3], [1, 0, 4]])  # 1 -> 0 twice
+    for bad in (flipped, three):
+        with pytest.raises(TopologyError):
+            twins(bad)
+    assert np.array_equal(twins(np.array([[0, 1, 2], [1, 0, 3]])), [3, -1, -1, 0, -1, -1])
