@@ -7,7 +7,12 @@ import numpy as np
 def face_normals(X: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Unnormalized face normals ``(m, 3)``: their length is twice the face area."""
     q = X[F]
-    return np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0])
+    a = q[:, 1] - q[:, 0]
+    b = q[:, 2] - q[:, 0]
+    # a x b written out (np.cross costs twice as much on these small arrays)
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+                     a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
 
 
 def face_areas(X: np.ndarray, F: np.ndarray) -> np.ndarray:
