@@ -393,8 +393,8 @@ class _FreeVariables:
         if d is None:
             self.D = self.gram = None
         else:
-            fi = self.fmap[energy.stencils]
-            self.D = np.where((fi >= 0)[:, :, None], d[np.maximum(fi, 0)], 0.0)  # (E, 4, 3)
+            # fmap is -1 on a fixed vertex: a zero row appended to d is its direction
+            self.D = np.vstack([d, np.zeros((1, 3))])[self.fmap[energy.stencils]]  # (E, 4, 3)
             self.gram = np.matmul(self.D, np.swapaxes(self.D, 1, 2))  # (E, 4, 4)
         self._patterns: dict = {}
 
