@@ -171,11 +171,12 @@ def _energy_floor(energy: MESEnergy) -> float:
     return 1e-15 * float(np.sum(energy.weight))
 
 
-def _gnorm(G: np.ndarray, fidx: np.ndarray, d: np.ndarray | None) -> float:
-    """Norm of the gradient over the free variables: the free vertices' coordinates, or
-    their displacements along the directions ``d`` (``dof="normal"``)."""
+def _free_gradient(G: np.ndarray, fidx: np.ndarray, d: np.ndarray | None) -> np.ndarray:
+    """The gradient over the free variables, flat: the free vertices' coordinates
+    (``(3k,)``), or their displacements along the directions ``d`` (``dof="normal"``,
+    ``(k,)``)."""
     gf = G[fidx]
-    return float(np.linalg.norm(gf if d is None else np.einsum("kc,kc->k", gf, d)))
+    return gf.reshape(-1) if d is None else np.einsum("kc,kc->k", gf, d)
 
 
 def _start(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, d: np.ndarray | None = None,
@@ -184,13 +185,14 @@ def _start(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, d: np.ndarray | N
     already (``None`` otherwise).  ``known``: ``(F, ∇F)`` at ``X`` when the caller has
     them (the end of an SQP warm start), instead of evaluating them again."""
     E0, G = (energy.value(X), energy.gradient(X)) if known is None else known
-    g0 = _gnorm(G, fidx, d)
+    g = _free_gradient(G, fidx, d)
+    g0 = float(np.sqrt(g @ g))
     done = None
     if g0 == 0.0 or fidx.size == 0:
         done = (X, 0, E0, [E0], [], g0, g0, True, "stationary")
     elif E0 <= _energy_floor(energy):
         done = (X, 0, E0, [E0], [], g0, g0, True, "energy_zero")
-    return E0, G, g0, done
+    return E0, G, g, g0, done
 
 
 def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergence,
@@ -204,12 +206,13 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
     ``X`` if known; ``end``: a dict that receives ``F`` and ``∇F`` at the returned
     point (``"E"``, ``"G"``), so that a warm start hands them on.
 
-    ``candidates(X, G, it)`` yields ``(kind, step)`` pairs, ``step`` a ``(k, 3)`` array
+    ``candidates(X, g, it)``, ``g`` the gradient over the free variables
+    (:func:`_free_gradient`), yields ``(kind, step)`` pairs, ``step`` a ``(k, 3)`` array
     over ``fidx``, to try in turn until the line search accepts one; it is told
     whether a candidate was accepted through ``send``: the accepted step length, or
     ``False``.  Steps that are not descent directions are skipped.
     """
-    E0, G, g0, done = _start(energy, X, fidx, d, start)
+    E0, G, g, g0, done = _start(energy, X, fidx, d, start)
     if end is not None:
         end["E"], end["G"] = E0, G
     if done is not None:
@@ -225,7 +228,7 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
             break
         gf = G[fidx]
         accepted = False
-        gen = candidates(X, G, it)
+        gen = candidates(X, g, it)
         try:
             kind, step = next(gen)
             while True:
@@ -263,7 +266,8 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
         trace.append(E)
         kinds.append(kind)
         G = energy.gradient(X)
-        gnorm = _gnorm(G, fidx, d)
+        g = _free_gradient(G, fidx, d)
+        gnorm = float(np.sqrt(g @ g))
         if end is not None:
             end["E"], end["G"] = E, G
         if E <= floor:
@@ -298,19 +302,19 @@ def _sqp(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
         lin = _ReusedFactorization(backend, st, enabled=reuse_factorization)
     sqp_matrix = _SQPMatrix(energy, fidx, d, fv)
 
-    def candidates(X, G, it):
-        # the k x k matrix 2Q_ff (one for x, y and z), or along d the model
-        # x^T (I3 ⊗ 2Q) x with x = d t, that is t^T (2Q ∘ d dᵀ) t
+    def expand(x):  # free variables -> (k, 3) displacements
+        return x.reshape(-1, 3) if d is None else x[:, None] * d
+
+    def candidates(X, g, it):
+        # the k x k matrix 2Q_ff (one for x, y and z: three right-hand sides), or along d
+        # the model x^T (I3 ⊗ 2Q) x with x = d t, that is t^T (2Q ∘ d dᵀ) t
         M = sqp_matrix(None if (it == 0 and first_norms == "one") else X)
-        gf = G[fidx]
-        rhs = -gf if d is None else -np.einsum("kc,kc->k", gf, d)
-        x = lin.solve(M, rhs, tol)
+        x = lin.solve(M, -g if d is not None else -g.reshape(-1, 3), tol)
         if x is None:
             raise OptimizationError("the SQP matrix 2Q_ff could not be factorized")
-        step = x if d is None else x[:, None] * d
-        if float(np.sum(gf * step)) >= 0:  # cannot happen with an SPD model; round-off guard
-            step = -gf if d is None else -np.einsum("kc,kc->k", gf, d)[:, None] * d
-        yield "sqp", step
+        if float(x.reshape(-1) @ g) >= 0:  # cannot happen with an SPD model; round-off guard
+            x = -g
+        yield "sqp", expand(x)
 
     return _descent(energy, X, fidx, conv, candidates, max_backtracks, d, g_ref, start, end)
 
@@ -533,8 +537,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
         x = lin.solve(assemble.matrix(hd, shift), -g, eta)
         return x
 
-    def candidates(X, G, it):
-        g = G[fidx].reshape(-1) if d is None else np.einsum("kc,kc->k", G[fidx], d)
+    def candidates(X, g, it):
         if d is None:
             blocks = energy.edge_hessian_blocks(X)
         else:
@@ -629,8 +632,7 @@ def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence
     def expand(step):
         return step.reshape(-1, 3) if d is None else step[:, None] * d
 
-    def candidates(X, G, it):
-        g = flat(G)
+    def candidates(X, g, it):
         if prev:
             sv = flat(X - prev["X"])
             y = g - prev["g"]
@@ -669,7 +671,7 @@ class _Stop(Exception):
 def _bfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
           memory: int = 10, d: np.ndarray | None = None):
     fidx = np.nonzero(free)[0]
-    E0, _, g0, done = _start(energy, X, fidx, d)
+    E0, _, _, g0, done = _start(energy, X, fidx, d)
     if done is not None:
         return done
     trace, kinds = [E0], []
