@@ -826,12 +826,14 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
         raise ValueError(f"dof must be one of {DOFS}, got {dof!r}")
     if dof == "normal":
         D = vertex_normals(X, F) if directions is None else np.asarray(directions, dtype=np.float64)
-        d = D[free] / np.maximum(np.linalg.norm(D[free], axis=1, keepdims=True), 1e-300)
-        d[np.linalg.norm(D[free], axis=1) == 0] = 0.0
+        Df = D[free]
+        nD = np.linalg.norm(Df, axis=1, keepdims=True)
+        d = Df / np.maximum(nD, 1e-300)
+        d[nD[:, 0] == 0] = 0.0
+        if not np.all(np.linalg.norm(d, axis=1) > 0.5):
+            raise OptimizationError("a free vertex has no normal (degenerate initial surface)")
     else:
         d = None
-    if d is not None and not np.all(np.linalg.norm(d, axis=1) > 0.5):
-        raise OptimizationError("a free vertex has no normal (degenerate initial surface)")
     warm = None
     stats = {"factorizations": 0, "cg_iterations": 0, "max_memory_gb": max_memory_gb, "memory_estimate_mb": 0.0}
     # with an SQP warm start, Newton's first systems are solved by CG preconditioned with
