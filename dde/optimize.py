@@ -587,7 +587,9 @@ class _SQPMatrix:
         # per vertex: with xyz the k x k matrix is shared by the three coordinates
         ex = energy.attachment_diagonal(fidx, d)
         self.extra = None if ex is None else (ex[::3] if d is None else ex)
-        self.G = fv.gram
+        # the positions-independent factor of the blocks: 2ω (d_p·d_q)
+        w2 = (2.0 * energy.weight)[:, None, None]
+        self.W = w2 if fv.gram is None else w2 * fv.gram
 
     def __call__(self, X: np.ndarray | None) -> sp.csr_matrix:
         en = self.energy
@@ -596,9 +598,9 @@ class _SQPMatrix:
         else:
             _, _, na, nb = en._ab(X)
             r = en.alpha / na[:, None] - en.beta / nb[:, None]
-        B = (2.0 * en.weight)[:, None, None] * r[:, :, None] * r[:, None, :]
+        B = r[:, :, None] * r[:, None, :] * self.W
         # the attachment term (extra) is quadratic: its model is exact
-        return self.assemble(B if self.G is None else B * self.G, shift=self.extra)
+        return self.assemble(B, shift=self.extra)
 
 
 def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
