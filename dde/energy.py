@@ -208,7 +208,8 @@ class MESEnergy:
         Near a minimum the decrease of a step is below the round-off of ``F`` itself
         (about 1e-16 F), so comparing two values of F stalls every line search.  Here
         the change of every unit vector is formed from ``δa = Σ α_p S_p`` directly:
-        ``â' - â = δa/|a'| - a (2a·δa + |δa|²) / (|a||a'|(|a| + |a'|))``, and
+        ``|a'| - |a| = (2a·δa + |δa|²) / (|a| + |a'|)`` and
+        ``â' - â = (δa - â (|a'| - |a|)) / |a'|``, then
         ``ΔF = Σ ω (δd)·(2d + δd)`` with ``d = â - b̂``, accurate relative to ΔF.
         ``a`` and ``b`` are handled together, stacked (:meth:`_stacked`).
         """
@@ -218,11 +219,11 @@ class MESEnergy:
         dx = M @ S
         x2 = x + dx
         nx2 = np.maximum(np.sqrt(np.einsum("ec,ec->e", x2, x2)), _TINY)
-        num = np.einsum("ec,ec->e", x + x2, dx)  # 2 x·δx + |δx|²
-        du = dx / nx2[:, None] - x * (num / (nx * nx2 * (nx + nx2)))[:, None]
+        dn = np.einsum("ec,ec->e", x + x2, dx) / (nx + nx2)  # |x'| - |x|
+        du = (dx - u * dn[:, None]) / nx2[:, None]
         dd = du[:E] - du[E:]
         d = u[:E] - u[E:]
-        return float(np.sum(self.weight * np.einsum("ec,ec->e", dd, 2.0 * d + dd)))
+        return float(self.weight @ np.einsum("ec,ec->e", dd, 2.0 * d + dd))
 
     def gradient(self, X: np.ndarray) -> np.ndarray:
         """∇F with respect to the 3D positions, shape ``(n, 3)``."""
