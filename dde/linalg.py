@@ -103,7 +103,7 @@ def _module(backend: str):
 
 
 def _checked(x: np.ndarray) -> np.ndarray:
-    if not np.all(np.isfinite(x)):
+    if not np.isfinite(x).all():  # the method: np.all's dispatch costs as much as the test
         raise OptimizationError("sparse solve returned non-finite values")
     return x
 
