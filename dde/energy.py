@@ -200,7 +200,7 @@ class MESEnergy:
 
     def value(self, X: np.ndarray) -> float:
         """F(x) of §2.3 (restricted to the kept edges)."""
-        return float(np.sum(self.terms(X)))
+        return float(self.terms(X).sum())
 
     def decrease(self, X: np.ndarray, S: np.ndarray) -> float:
         """``F(X + S) - F(X)``, computed without the cancellation of the subtraction.
@@ -312,8 +312,9 @@ class MESEnergy:
         Gram matrices; ``ω`` is folded into the coefficients.
         """
         S = self.reduced_setup(D) if setup is None else setup
-        _, _, na, nb = self._ab(X)
-        ah, bh = self._units(X)
+        _, nab, uab = self._stacked(X)
+        E = self.stencils.shape[0]
+        na, nb, ah, bh = nab[:E], nab[E:], uab[:E], uab[E:]
         c = np.einsum("ec,ec->e", ah, bh)
         u = np.einsum("epc,ec->ep", S["D"], ah)
         v = np.einsum("epc,ec->ep", S["D"], bh)
@@ -326,9 +327,15 @@ class MESEnergy:
         cc = c[:, None]
         m0 = ka[:, None] * (p1 - 1.5 * cc * p0) + kab[:, None] * (cc * p3 - p2)
         m3 = kb[:, None] * (p2 - 1.5 * cc * p3) - kab[:, None] * p1
-        Y = np.matmul(np.stack([p0, p3], axis=2), np.stack([m0, m3], axis=1))  # (E, 4, 4)
+        L, Rt = np.empty((E, 4, 2)), np.empty((E, 2, 4))  # [p0 p3] and [m0; m3]
+        L[:, :, 0], L[:, :, 1], Rt[:, 0], Rt[:, 1] = p0, p3, m0, m3
+        Y = np.matmul(L, Rt)  # (E, 4, 4)
         # and the Gram terms c ka (A_p·A_q) + c kb (B_p·B_q) + kab (A_p·B_q + B_p·A_q)
-        Y += np.einsum("ek,ekm->em", np.stack([c * ka, c * kb, kab], axis=1), S["G3"]).reshape(Y.shape)
+        coef = np.empty((E, 3))
+        np.multiply(c, ka, out=coef[:, 0])
+        np.multiply(c, kb, out=coef[:, 1])
+        coef[:, 2] = kab
+        Y += np.einsum("ek,ekm->em", coef, S["G3"]).reshape(Y.shape)
         return Y + np.swapaxes(Y, 1, 2)
 
     def hessian(self, X: np.ndarray, blocks: np.ndarray | None = None) -> sp.csr_matrix:

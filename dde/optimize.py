@@ -232,7 +232,7 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
         try:
             kind, step = next(gen)
             while True:
-                slope = float(np.sum(gf * step))
+                slope = float(gf.ravel() @ step.ravel())
                 if slope < 0:
                     t = 1.0
                     for _ in range(max_backtracks):  # Armijo backtracking
