@@ -171,7 +171,7 @@ class MESEnergy:
         exactly), since an optimizer asks for the value, the gradient and the Hessian at
         the same point in turn."""
         c = self.__dict__.get("_last")
-        if c is not None and c[0].shape == X.shape and np.array_equal(c[0], X):
+        if c is not None and c[0].shape == X.shape and (c[0] == X).all():  # np.array_equal, without its overhead
             return c[1]
         M, _, _ = self._maps()
         ab = M @ X

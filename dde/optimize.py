@@ -80,6 +80,7 @@ the harmonic guess, where it takes a handful).
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field, fields
 
@@ -239,7 +240,7 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
                         S = np.zeros_like(X)
                         S[fidx] = t * step
                         dE = energy.decrease(X, S)  # F(X+S) - F(X), no cancellation
-                        if np.isfinite(dE) and dE <= 1e-4 * t * slope:
+                        if math.isfinite(dE) and dE <= 1e-4 * t * slope:
                             Xn = X + S
                             # F along the iterations as F(x0) plus the accurate decreases:
                             # non-increasing, within round-off of energy.value(Xn)
@@ -530,7 +531,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
         """The Newton step on the exact Hessian, to the forcing tolerance
         ``η = min(1e-2, |g|/|g_0|)`` (inexact Newton; ``η = O(|g|)`` keeps the
         convergence quadratic), by :class:`_ReusedFactorization`."""
-        gn = float(np.linalg.norm(g))
+        gn = math.sqrt(float(g @ g))
         if gref["g0"] is None:
             gref["g0"] = gn
         eta = max(min(1e-2, gn / gref["g0"]), 1e-14)
@@ -545,7 +546,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
         hd = assemble.data(blocks)  # the Hessian's CSR data
         if extra is not None:  # the attachment term's Hessian (smoothing)
             hd[assemble.diag] += extra
-        scale = float(np.mean(np.abs(hd[assemble.diag]))) or 1.0
+        scale = float(np.abs(hd[assemble.diag]).mean()) or 1.0
         # 1. the exact Newton step; it is a descent direction iff dᵀHd > 0
         if state["exact_ok"]:
             step = exact_step(hd, regularization * scale, g)
