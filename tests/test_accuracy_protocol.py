@@ -234,3 +234,34 @@ def test_a_fill_that_splits_a_hole_edge_is_valid_and_deleting_old_faces_is_not()
     r = am.measure(c, Vo, np.delete(Fo, far, axis=0), n_old=n)
     assert r["old_faces_missing_off_holes"] == 1 and not r["valid"]
     assert r["closed_at_holes"] and r["open_edges"] == 0  # the gap it leaves is not at the hole
+
+
+# ------------------------------------------------------------ scans outside ../shared/data
+def test_cut_cases_on_a_scan_with_its_own_pinch_and_several_pieces():
+    """Real meshes from the pymeshlab wheel: the cow has a pinched vertex of its own
+    (every cut was refused before), so only pinches the cut adds count; a mesh of two
+    pieces keeps the piece the cut does not touch."""
+    cs, _ = ac.cut_cases("pymeshlab:cow.obj", (0.05,), 2)
+    assert [c.name for c in cs] == ["cow_r05_s0", "cow_r05_s1"] and all(c.mesh == "cow" for c in cs)
+    V, F = ac.load_mesh("pymeshlab:cow.obj")
+    for c in cs:
+        assert c.kind == "cut" and len(c.holes) == 1
+        loop = c.holes[0]
+        assert np.unique(loop).size == loop.size
+        assert count_pinched_vertices(c.F_holed, c.V_holed.shape[0]) <= count_pinched_vertices(F, V.shape[0])
+        # the removed faces and the kept ones are the whole mesh
+        assert c.gt_F.shape[0] + c.F_holed.shape[0] == F.shape[0]
+    # two pieces: the cow and a shifted copy; the cut takes faces from one only
+    V2, F2 = np.vstack([V, V + [10.0 * (V[:, 0].max() - V[:, 0].min()), 0, 0]]), np.vstack([F, F + V.shape[0]])
+    (c,), _ = ac.cut_cases("two_cows", (0.05,), 1, mesh=(V2, F2))
+    assert c.F_holed.shape[0] + c.gt_F.shape[0] == F2.shape[0]
+    assert face_components(c.F_holed, c.V_holed.shape[0])[0] == 2
+
+
+def test_bench_optimizers_scan_column_from_a_closed_mesh():
+    """``bench_optimizers.py --scan``: a mesh without holes gets a cut disc."""
+    import bench_optimizers as bo
+
+    case = bo.scan_case("pymeshlab:bone.ply")
+    assert case.name == "bone" and case.removed and np.unique(case.loop).size == case.loop.size >= 3
+    assert case.diag == pytest.approx(bo.NORMALIZED_DIAG)
