@@ -115,7 +115,7 @@ def test_fill_converges_when_the_whole_surface_is_refined():
     level, the old triangles resampled from the smooth surface) makes the fills
     converge, about linearly in the edge length (measured 0.241 % then 0.129 % of the
     diagonal).  With this smooth outline (a circle sampled at the edge length), refining the new triangles
-    only (the issue's protocol) converges as well (0.203 % then 0.138 %); with a
+    only (the issue's protocol) shrinks the distance too (0.203 % then 0.138 %); with a
     jagged outline made by removing whole faces, as in the real cuts above, it does
     not (0.185 % then 0.231 %): see README, "Mesh independence"."""
     sys.path.insert(0, str(ROOT / "scripts"))
