@@ -117,7 +117,7 @@ def test_fill_converges_when_the_whole_surface_is_refined():
     diagonal).  With this smooth outline (a circle sampled at the edge length), refining the new triangles
     only (the issue's protocol) shrinks the distance too (0.203 % then 0.138 %); with a
     jagged outline made by removing whole faces, as in the real cuts above, it does
-    not (0.185 % then 0.231 %): see README, "Mesh independence"."""
+    not (0.185 % then 0.231 %): see README, "The optimizers, and two choices made by measurement"."""
     sys.path.insert(0, str(ROOT / "scripts"))
     import bench_mesh_independence as mi
     from dde.parameterize import lscm
