@@ -47,7 +47,7 @@ class FillOptions(OptimizerSettings):
     max_fold_deg: float | None = 120.0  # guard: normals of adjacent faces at a new face further apart (degrees) are a fold
     skinny_max_rounds: int = 4         # paper step 6: rounds of refinement (a count; 0 disables)
     skinny_score: str = "area"         # "area": A_3D / target area; "ratio": the paper's A_3D / A_uv
-    skinny_round_iterations: int = 5   # SQP iterations after each round (a count); then one full minimization
+    skinny_round_iterations: int = 0   # SQP iterations after each round (a count; 0: the paper's "re-optimize afterwards" only)
     inner_fairness: bool = False       # §2.4: smooth the hole's triangulation in UV, re-minimize
     inner_fairness_iterations: int = 50  # damped umbrella iterations (a count)
     method: str = "sqp"                # the dataclass default; the pipeline passes optimize.method
@@ -606,13 +606,17 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     ratio_target = _initial_area_ratio(V, F, A, loop, opt.local_rings)
     if (opt.skinny_max_rounds > 0 and X_pts.size and np.isfinite(ratio_target)
             and len(split_at_repeated_vertices(ids[loop])) == 1):
-        # paper step 6: refine where the new triangles came out large in 3D
-        # rounds re-optimize cheaply (a few SQP iterations); the final mesh gets a full minimization
-        quick = dict(min_kw, method="sqp", warm_start_sqp_iterations=0,
-                     convergence=Convergence(rel_decrease=opt.convergence.rel_decrease,
-                                             rel_gradient=opt.convergence.rel_gradient,
-                                             max_iterations=opt.skinny_round_iterations))
-        reopt = mes_reoptimizer(UV[vids], V[vids], Fl_old, poly_local, **quick)
+        # paper step 6: refine where the new triangles came out large in 3D, then
+        # "re-optimize afterwards": one full minimization of the final mesh.  Optionally a
+        # few SQP iterations after each round too (skinny_round_iterations; measured: 30 %
+        # slower, RMS to the ground truth within 3 % either way, benchmarks/accuracy.md)
+        reopt = None
+        if opt.skinny_round_iterations > 0:
+            quick = dict(min_kw, method="sqp", warm_start_sqp_iterations=0,
+                         convergence=Convergence(rel_decrease=opt.convergence.rel_decrease,
+                                                 rel_gradient=opt.convergence.rel_gradient,
+                                                 max_iterations=opt.skinny_round_iterations))
+            reopt = mes_reoptimizer(UV[vids], V[vids], Fl_old, poly_local, **quick)
         sk = remove_skinny_triangles(
             P, pts_uv, faces_poly, X_pts, V[loop], ratio_target,
             reference_area=target if opt.skinny_score == "area" else None, reoptimize=reopt,
@@ -628,7 +632,8 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
                 k2 = sk.points_uv.shape[0]
                 Xi = interpolate_points(tri2.points[k2:], np.vstack([P, sk.points_uv]),
                                         np.vstack([V[loop], sk.X_points]), sk.faces)
-                X2 = reopt(tri2.points, tri2.faces, np.vstack([sk.X_points, Xi]))
+                X2 = np.vstack([sk.X_points, Xi])
+                X2 = X2 if reopt is None else reopt(tri2.points, tri2.faces, X2)
             except DDEError:
                 tri2 = None
         kept = bool(sk.total_inserted) and tri2 is not None

@@ -9,7 +9,7 @@ min_new_angle_deg: 0.5     # guard: a hole whose optimized new triangles have a 
 max_fold_deg: 120.0        # guard: normals of two adjacent faces at a new face more than this apart (degrees) are a fold (flipped triangles): retried with SQP, then the next parameterization, then reported (null: off)
 skinny_max_rounds: 4       # paper step 6: rounds of inserting vertices where new triangles are large in 3D (a count; 0: off)
 skinny_score: area         # area: A_3D / target area (decreases under refinement) | ratio: the paper's literal A_3D / A_uv
-skinny_round_iterations: 5 # SQP iterations after each step-6 round (a count); the final mesh then gets a full minimization
+skinny_round_iterations: 0 # SQP iterations after each step-6 round (a count; 0: only the paper's "re-optimize afterwards", one full minimization of the final mesh; 5 is 30 % slower and no more accurate)
 inner_fairness: false      # paper §2.4: smooth the hole's triangulation in parameter space, then re-minimize MES
 inner_fairness_iterations: 50  # damped umbrella-smoothing iterations in parameter space (a count)
 time_budget_s: null         # resource guard: holes not started within this many seconds of the dde stage are reported, not attempted (null: none)
