@@ -146,7 +146,26 @@ def _loop_key(v) -> tuple:
     return tuple(np.sort(np.asarray(v)))
 
 
-def cut_disc(V, F, seed: int, radius: float, *, G=None, loops_before=None, max_grow: int = 3):
+@dataclass
+class MeshFacts:
+    """What every cut of one mesh is checked against, computed once per mesh: its
+    boundary loops (as :func:`_loop_key` keys), the face-component label of every face,
+    and its own count of pinched vertices."""
+
+    loops: set
+    face_piece: np.ndarray
+    pinched: int
+
+
+def mesh_facts(V, F) -> MeshFacts:
+    from dde.topology import boundary_loops, count_pinched_vertices, face_components
+
+    n = V.shape[0]
+    return MeshFacts(loops={_loop_key(L.vertices) for L in boundary_loops(F, n)},
+                     face_piece=face_components(F, n)[1], pinched=count_pinched_vertices(F, n))
+
+
+def cut_disc(V, F, seed: int, radius: float, *, G=None, facts: MeshFacts | None = None, max_grow: int = 3):
     """Cut the geodesic disc of ``radius`` (mesh units) around vertex ``seed``.
 
     Same removal rule as ``bench_optimizers.cut_geodesic_disc`` (which cannot be used
@@ -156,7 +175,8 @@ def cut_disc(V, F, seed: int, radius: float, *, G=None, loops_before=None, max_g
     ``max_grow`` times, so the hole stays one simple loop and the removed patch, the
     ground truth, stays exactly what was cut.  Returns ``(removed_mask, V2, F2, loop,
     kept_ids)`` or raises :class:`ValueError` with the reason of the rejection:
-    ``patch not a disc: ...``, ``loops: ...``, ``pinched``, ``planar``.
+    ``patch not a disc: ...``, ``loops: ...``, ``pinched``, ``planar``.  ``facts``: the
+    mesh's :func:`mesh_facts`, when the caller cuts it many times.
     """
     from scipy.sparse.csgraph import dijkstra
 
@@ -164,9 +184,10 @@ def cut_disc(V, F, seed: int, radius: float, *, G=None, loops_before=None, max_g
     G = bo._edge_graph(V, F) if G is None else G
     d = dijkstra(G, indices=seed, limit=1.5 * radius)
     removed = (d < radius)[F].any(axis=1)
+    facts = mesh_facts(V, F) if facts is None else facts
     for grow in range(max_grow + 1):  # a few rounds at most
         try:
-            return _check_cut(V, F, removed, loops_before)
+            return _check_cut(V, F, removed, facts)
         except _Pinched as exc:
             if grow == max_grow:
                 raise ValueError(str(exc)) from None
@@ -181,7 +202,7 @@ class _Pinched(ValueError):
         self.vertices = vertices
 
 
-def _check_cut(V, F, removed, loops_before):
+def _check_cut(V, F, removed, facts: MeshFacts):
     """The checks of :func:`cut_disc` on one removed-face mask (kept islands enclosed
     by it are removed too)."""
     from dde.topology import boundary_loops, count_pinched_vertices, face_components, unique_edges
@@ -189,7 +210,7 @@ def _check_cut(V, F, removed, loops_before):
     n = V.shape[0]
     keep = ~removed
     # kept islands enclosed by the cut are removed too; the scan's other pieces are not
-    _, lab0 = face_components(F, n)
+    lab0 = facts.face_piece
     piece = lab0 == np.bincount(lab0[removed]).argmax()
     nck, labk = face_components(F[keep & piece], n)
     if nck > 1:
@@ -216,14 +237,14 @@ def _check_cut(V, F, removed, loops_before):
     if np.all(N @ m >= np.cos(np.radians(PLANAR_DEG))):
         raise ValueError("planar")
     V2, F2, kept = bo._compact(V, F[keep])
-    before = {_loop_key(L.vertices) for L in boundary_loops(F, n)} if loops_before is None else loops_before
+    before = facts.loops
     loops = boundary_loops(F2, V2.shape[0])
     new = [L for L in loops if _loop_key(kept[L.vertices]) not in before]
     if len(new) != 1 or len(loops) != len(before) + 1:
         raise ValueError(f"loops: the cut made {len(new)} new loops ({len(loops)} in all)")
     loop = new[0].vertices
     p2 = count_pinched_vertices(F2, V2.shape[0])
-    pinched_new = p2 > 0 and p2 > count_pinched_vertices(F, n)  # the scan's own pinches stay
+    pinched_new = p2 > facts.pinched  # the scan's own pinches stay
     if np.unique(loop).size != loop.size or pinched_new:
         u, c = np.unique(loop, return_counts=True)
         raise _Pinched("pinched: the hole loop repeats a vertex", kept[u[c > 1]])
@@ -252,7 +273,6 @@ def cut_cases(name: str, radii=RADII, k: int = K_SEEDS, *, margin_rel: float = M
     """``k`` cut cases per radius of mesh ``name`` (or of the arrays ``mesh=(V, F)``, an
     oriented edge-manifold mesh, named ``name``); returns ``(cases, rejections)``."""
     from scipy.sparse.csgraph import dijkstra
-    from dde.topology import boundary_loops
 
     V, F = load_mesh(name) if mesh is None else (np.asarray(mesh[0], np.float64), np.asarray(mesh[1], np.int64))
     label = mesh_label(name)
@@ -260,7 +280,7 @@ def cut_cases(name: str, radii=RADII, k: int = K_SEEDS, *, margin_rel: float = M
     G = bo._edge_graph(V, F)
     ex = _excluded_vertices(name, V, F)
     d_ex = dijkstra(G, indices=np.nonzero(ex)[0], min_only=True) if ex.any() else np.full(V.shape[0], np.inf)
-    loops_before = {_loop_key(L.vertices) for L in boundary_loops(F, V.shape[0])}
+    facts = mesh_facts(V, F)
     # seeds in the largest connected piece (a scan's stray specks have no room for a disc)
     from scipy.sparse.csgraph import connected_components
     _, comp = connected_components(G, directed=False)
@@ -281,7 +301,7 @@ def cut_cases(name: str, radii=RADII, k: int = K_SEEDS, *, margin_rel: float = M
             tries += 1
             seed = int(np.argmax(np.where(eligible, dmin, -np.inf)))
             try:
-                removed, V2, F2, loop, kept = cut_disc(V, F, seed, r, G=G, loops_before=loops_before)
+                removed, V2, F2, loop, kept = cut_disc(V, F, seed, r, G=G, facts=facts)
             except ValueError as exc:
                 rejections.append({"mesh": label, "radius_rel": r_rel, "seed_vertex": seed, "reason": str(exc)})
                 near = dijkstra(G, indices=seed, limit=0.5 * r)
