@@ -434,10 +434,10 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
         local = ring_faces(F, n, loop, max(1, opt.local_rings))
         UVc = capped_lscm(V, F, loop, cap_border=True)
         check_parameterization(UVc, F[local], what="capped LSCM around the hole")
-        return _fill_in_uv(V, F, UVc, np.abs(signed_areas(UVc, F)), h, loop, attributes, opt, ids, keys,
-                           kind="lscm_capped", region=local)
-    except (TriangulationError, ParameterizationError) as exc:
-        first = ParameterizationError(f"{first.message}; capped: {exc.message}")
+        return _solve_in(V, F, UVc, np.abs(signed_areas(UVc, F)), h, loop, attributes, opt, ids, keys,
+                         kind="lscm_capped", region=local)
+    except _RETRY as exc:  # a fold here too goes on to the next parameterization
+        first = type(first)(f"{first.message}; capped: {exc.message}")
     UVp = planar_projection(V, F, loop, near)
     try:
         check_parameterization(UVp, F[near], what="planar projection")

@@ -366,6 +366,30 @@ def test_a_folded_newton_result_is_retried_with_sqp_then_a_typed_failure(monkeyp
     assert isinstance(r, fill.HoleFailure) and r.reason.startswith("OptimizationError") and "folds over" in r.reason
 
 
+def test_a_fold_in_the_capped_lscm_goes_on_to_the_next_parameterization(monkeypatch):
+    """A fold (OptimizationError) in the capped-LSCM attempt is retried with SQP, then the
+    next parameterization (the planar projection) is tried: it does not end the hole's
+    fill with the capped attempt's error."""
+    import dde.fill as fill
+    from dde.errors import OptimizationError, TriangulationError
+    V, F, hole = _disc_with_hole(0.1, (0.0, 0.0))
+    real = fill._fill_in_uv
+    tried = []
+
+    def fake(*a, kind, **k):
+        tried.append((kind, a[7].method))
+        if kind == "lscm":
+            raise TriangulationError("made to fail")
+        if kind == "lscm_capped":
+            raise OptimizationError("the minimized surface folds over 3 edges (made to)")
+        return real(*a, kind=kind, **k)
+    monkeypatch.setattr(fill, "_fill_in_uv", fake)
+    opts = fill.FillOptions(method="newton", skinny_max_rounds=0)
+    _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=opts)
+    assert isinstance(r, fill.HoleFill) and r.parameterization == "projection"
+    assert ("lscm_capped", "newton") in tried and ("lscm_capped", "sqp") in tried
+
+
 def test_the_retry_order_of_a_hole_that_fails_in_its_chart(monkeypatch):
     """The documented order: the hole's chart (LSCM), then smaller per-hole charts
     (``charts.retry_per_hole``), then the per-hole chart again with the flip-free
