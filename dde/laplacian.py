@@ -7,52 +7,76 @@ import scipy.sparse as sp
 from .linalg import factorize
 
 
+def cotangent_weights(P: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Half the cotangent of every face corner, with the edge opposite to it.
+
+    Returns ``(i, j, w)``, three ``(3m,)`` arrays: corner ``p`` of face ``f`` gives the
+    edge ``(F[f, p+1], F[f, p+2])`` and ``w = cot(angle at p) / 2``, so the cotangent
+    weight of an interior edge is the sum of its two entries.  ``P`` is ``(n, 2)``
+    (parameter space) or ``(n, 3)``.
+    """
+    P = np.asarray(P, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    q = P[F]                                   # (m, 3, d)
+    u = q[:, [1, 2, 0]] - q                    # corner p: to the next corner
+    v = q[:, [2, 0, 1]] - q                    # corner p: to the previous corner
+    dot = np.sum(u * v, axis=2)
+    if P.shape[1] == 2:
+        cr = np.abs(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0])
+    else:
+        cr = np.linalg.norm(np.cross(u, v), axis=2)
+    w = 0.5 * dot / np.maximum(cr, 1e-300)     # (m, 3)
+    return F[:, [1, 2, 0]].T.reshape(-1), F[:, [2, 0, 1]].T.reshape(-1), w.T.reshape(-1)
+
+
 def cotangent_laplacian(P: np.ndarray, F: np.ndarray, n: int | None = None) -> sp.csr_matrix:
     """Symmetric cotangent Laplacian ``L`` (negative semi-definite, rows sum to 0).
 
     ``L[i, j] = (cot α_ij + cot β_ij) / 2`` for an edge ``(i, j)``; works on
-    ``(n, 2)`` parameter-space or ``(n, 3)`` positions.
+    ``(n, 2)`` parameter-space or ``(n, 3)`` positions.  One sparse construction: the
+    off-diagonal entries of both half-edges and the diagonal (minus the row sums) together.
     """
-    P = np.asarray(P, dtype=np.float64)
-    F = np.asarray(F, dtype=np.int64)
-    n = P.shape[0] if n is None else n
-    if P.shape[1] == 2:
-        P = np.c_[P, np.zeros(P.shape[0])]
-    q = P[F]
-    rows, cols, vals = [], [], []
-    for p in range(3):  # the three corners of every face
-        a, b, c = q[:, p], q[:, (p + 1) % 3], q[:, (p + 2) % 3]
-        u, v = b - a, c - a
-        cr = np.linalg.norm(np.cross(u, v), axis=1)
-        cot = np.einsum("ij,ij->i", u, v) / np.maximum(cr, 1e-300)
-        i, j = F[:, (p + 1) % 3], F[:, (p + 2) % 3]
-        rows += [i, j]
-        cols += [j, i]
-        vals += [0.5 * cot, 0.5 * cot]
-    r = np.concatenate(rows)
-    c = np.concatenate(cols)
-    v = np.concatenate(vals)
-    W = sp.csr_matrix((v, (r, c)), shape=(n, n))
-    return (W - sp.diags(np.asarray(W.sum(axis=1)).ravel())).tocsr()
+    n = np.asarray(P).shape[0] if n is None else n
+    i, j, w = cotangent_weights(P, F)
+    d = np.bincount(i, weights=w, minlength=n) + np.bincount(j, weights=w, minlength=n)
+    ar = np.arange(n)
+    return sp.csr_matrix((np.concatenate([w, w, -d]), (np.concatenate([i, j, ar]), np.concatenate([j, i, ar]))),
+                         shape=(n, n))
 
 
 def harmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, free: np.ndarray) -> np.ndarray:
     """Solve ``L x = 0`` on the free vertices with the others fixed at ``values``.
 
     ``P`` gives the geometry of the Laplacian (parameter space for the paper's
-    setting), ``values`` is ``(n, d)``; returns a copy with the free rows replaced.
-    One factorization, ``d`` right-hand sides.
+    setting), ``values`` is ``(n, d)`` or ``(n,)``; returns a copy with the free rows
+    replaced.  One factorization of ``-L_ff`` (assembled directly from the cotangent
+    weights of the half-edges, without building and slicing the whole ``L``), ``d``
+    right-hand sides ``L_fc x_c`` accumulated per free vertex.
     """
     n = P.shape[0]
-    L = cotangent_laplacian(P, F, n)
     free = np.asarray(free)
-    fidx = np.nonzero(free)[0] if free.dtype == bool else free.astype(np.int64)
-    fixed = np.ones(n, dtype=bool)
-    fixed[fidx] = False
+    fidx = np.nonzero(free)[0] if free.dtype == bool else np.unique(free.astype(np.int64))
     out = np.array(values, dtype=np.float64, copy=True)
     if fidx.size == 0:
         return out
-    Lff = L[fidx][:, fidx]
-    rhs = -(L[fidx][:, np.nonzero(fixed)[0]] @ out[fixed])
-    out[fidx] = factorize(-Lff)(-rhs).reshape(fidx.size, -1) if out.ndim > 1 else factorize(-Lff)(-rhs)
+    k = fidx.size
+    pos = np.full(n, -1, dtype=np.int64)
+    pos[fidx] = np.arange(k)
+    i, j, w = cotangent_weights(P, F)
+    a = np.concatenate([i, j])                 # both half-edges: row a, column b
+    b = np.concatenate([j, i])
+    ww = np.concatenate([w, w])
+    pa, pb = pos[a], pos[b]
+    row = pa >= 0
+    ff = row & (pb >= 0)
+    fc = row & (pb < 0)
+    diag = np.bincount(pa[row], weights=ww[row], minlength=k)
+    A = sp.csc_matrix((np.concatenate([-ww[ff], diag]),
+                       (np.concatenate([pa[ff], np.arange(k)]), np.concatenate([pb[ff], np.arange(k)]))),
+                      shape=(k, k))
+    X = out.reshape(n, -1)
+    rhs = np.stack([np.bincount(pa[fc], weights=ww[fc] * X[b[fc], c], minlength=k) for c in range(X.shape[1])],
+                   axis=1)                      # one column per value: no loop over vertices
+    sol = factorize(A)(rhs)
+    X[fidx] = sol.reshape(k, -1)
     return out
