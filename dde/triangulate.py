@@ -279,3 +279,150 @@ def triangulate_band(old: np.ndarray, new: np.ndarray, max_area: float, *, new_i
     if not used[:L + m].all():
         raise TriangulationError("the band's triangulation misses border vertices")
     return BandTriangulation(points=Vout[L:], faces=T, n_outline=m)
+
+
+def min_dihedral_triangulation(P: np.ndarray, rim_normals: np.ndarray, *, max_loop: int = 600,
+                               exact_max_loop: int = 100, angle_quantum_deg: float = 0.1) -> np.ndarray:
+    """A triangulation of a closed 3D polygon without new vertices, chosen by dynamic
+    programming to minimize the largest angle between the normals of adjacent triangles
+    (the old faces along the outline included), then the total area: the weight of
+    Liepa's hole triangulation (Liepa 2003, after Barequet and Sharir).  No
+    parameterization is involved, so it works where every flattening of a hole's ring
+    overlaps or flips; it serves as the first patch of a hole (a disc with the ring
+    around it), never as the fill itself.
+
+    Parameters
+    ----------
+    P : (n, 3) the outline's vertices in loop order (the old faces on the left of each
+        edge ``P[t] -> P[t+1]``, as in :func:`dde.topology.boundary_loops`).
+    rim_normals : (n, 3) the normal of the old face on edge ``t -> t+1``.
+    max_loop : resource guard (a count of outline edges).
+    exact_max_loop : up to this many edges the largest angle is the exact minimum over
+        all triangulations: the table is indexed by the chord *and* the apex of the
+        triangle on it, since the angle across a chord depends on the triangles on both
+        sides (quartic cost, ~1 s at 100 edges).  Longer outlines keep only the best
+        apex per chord (cubic cost, ~1 s at 275 edges), which is Liepa's table and gives an
+        upper bound of that minimum.  The area is a tie-break in both.
+    angle_quantum_deg : angles within this many degrees count as equal, so that the
+        area decides between them.
+
+    Returns
+    -------
+    (n - 2, 3) int array of outline positions, oriented like the old faces (every edge
+    ``t -> t+1`` appears as ``t+1 -> t``).  One pass per span length, vectorized over
+    the spans and their apex; no loop over triangles.
+    """
+    P = np.asarray(P, dtype=np.float64)
+    n = P.shape[0]
+    if n < 3:
+        raise TriangulationError(f"an outline of {n} vertices has no triangulation")
+    if n > max_loop:
+        raise ResourceError(f"min-dihedral triangulation of {n} outline edges refused (max_loop={max_loop})")
+    unit = lambda x: x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-300)
+    Nr = unit(np.asarray(rim_normals, dtype=np.float64))
+    q = np.radians(angle_quantum_deg)
+    if n <= exact_max_loop:
+        return _min_dihedral_exact(P, Nr, q)
+    ang = np.zeros((n, n))           # best largest normal angle of the sub-polygon i..j
+    area = np.zeros((n, n))          # its total area
+    nadj = np.zeros((n, n, 3))       # normal of the triangle on the inner side of chord (i, j)
+    apex = np.full((n, n), -1, dtype=np.int64)
+    i1 = np.arange(n - 1)
+    nadj[i1, i1 + 1] = Nr[:-1]
+    scale = float(np.sum(np.linalg.norm(np.diff(P, axis=0), axis=1))) ** 2 + 1e-300  # bounds any area
+    for L in range(2, n):  # one pass per span length
+        i = np.arange(n - L)[:, None]
+        j = i + L
+        m = i + 1 + np.arange(L - 1)[None, :]          # (s, L-1) apexes
+        i_, j_ = np.broadcast_to(i, m.shape), np.broadcast_to(j, m.shape)
+        cr = np.cross(P[i_] - P[m], P[j_] - P[m])       # triangle (m, i, j)
+        a2 = np.linalg.norm(cr, axis=-1)
+        nt = cr / np.maximum(a2, 1e-300)[..., None]
+        deg = a2 <= 1e-12 * scale
+        c1 = np.einsum("sak,sak->sa", nt, nadj[i_, m])
+        c2 = np.einsum("sak,sak->sa", nt, nadj[m, j_])
+        worst = np.arccos(np.clip(np.minimum(c1, c2), -1.0, 1.0))
+        if L == n - 1:  # the closing edge n-1 -> 0
+            worst = np.maximum(worst, np.arccos(np.clip(nt @ Nr[n - 1], -1.0, 1.0)))
+        worst = np.where(deg, np.pi, worst)
+        wa = np.maximum(np.maximum(ang[i_, m], ang[m, j_]), worst)
+        ar = area[i_, m] + area[m, j_] + 0.5 * a2
+        key = np.round(wa / q) + ar / (0.5 * scale + 1e-300)  # angle first, then area
+        b = np.argmin(key, axis=1)
+        r = np.arange(m.shape[0])
+        ii, jj, mm = i[:, 0], j[:, 0], m[r, b]
+        ang[ii, jj], area[ii, jj], apex[ii, jj] = wa[r, b], ar[r, b], mm
+        nadj[ii, jj] = nt[r, b]
+    faces, stack = [], [(0, n - 1)]
+    while stack:  # n - 2 pops: reading the triangles back from the table
+        a, c = stack.pop()
+        if c - a < 2:
+            continue
+        mm = int(apex[a, c])
+        faces.append((mm, a, c))
+        stack += [(a, mm), (mm, c)]
+    return np.array(faces, dtype=np.int64)
+
+
+def _min_dihedral_exact(P: np.ndarray, Nr: np.ndarray, q: float) -> np.ndarray:
+    """:func:`min_dihedral_triangulation` with the table indexed by chord and apex:
+    ``W[i, j, m]`` is the best largest normal angle of the sub-polygon ``i..j`` whose
+    triangle on chord ``(i, j)`` is ``(m, i, j)``, so the angle across every chord is known
+    exactly when the parent triangle is chosen.  One pass per span length, vectorized over
+    spans, apexes and the children's apexes."""
+    n = P.shape[0]
+    scale = float(np.sum(np.linalg.norm(np.diff(P, axis=0), axis=1))) ** 2 + 1e-300
+    W = np.full((n, n, n), np.inf)
+    AR = np.zeros((n, n, n))
+    NT = np.zeros((n, n, n, 3))
+    CL = np.full((n, n, n), -1, dtype=np.int64)   # chosen apex on the left chord (i, m)
+    CR = np.full((n, n, n), -1, dtype=np.int64)   # on the right chord (m, j)
+
+    def child(a, b, nt):
+        """Best (angle, area, apex) of chord (a, b) under a parent triangle of normal nt;
+        a, b: (s, k) arrays; nt: (s, k, 3).  Chords that are outline edges face their old
+        face."""
+        span = b - a
+        K = int(span.max()) - 1
+        edge = span == 1
+        ang_e = np.arccos(np.clip(np.einsum("skc,skc->sk", nt, Nr[a]), -1.0, 1.0))
+        if K < 1:
+            return ang_e, np.zeros(a.shape), np.full(a.shape, -1)
+        m1 = a[..., None] + 1 + np.arange(K)                 # (s, k, K) candidate apexes
+        ok = m1 < b[..., None]
+        m1c = np.where(ok, m1, a[..., None] + 1)
+        aa, bb = np.broadcast_to(a[..., None], m1.shape), np.broadcast_to(b[..., None], m1.shape)
+        c = np.einsum("skc,skKc->skK", nt, NT[aa, bb, m1c])
+        val = np.maximum(W[aa, bb, m1c], np.arccos(np.clip(c, -1.0, 1.0)))
+        key = np.where(ok, np.round(val / q) + AR[aa, bb, m1c] / (0.5 * scale), np.inf)
+        k = np.argmin(key, axis=-1)
+        pick = lambda X: np.take_along_axis(X, k[..., None], -1)[..., 0]
+        best, area, apex = pick(val), pick(AR[aa, bb, m1c]), pick(m1c)
+        return np.where(edge, ang_e, best), np.where(edge, 0.0, area), np.where(edge, -1, apex)
+
+    for L in range(2, n):  # one pass per span length
+        i = np.arange(n - L)[:, None]
+        j = i + L
+        m = i + 1 + np.arange(L - 1)[None, :]
+        i_, j_ = np.broadcast_to(i, m.shape), np.broadcast_to(j, m.shape)
+        cr = np.cross(P[i_] - P[m], P[j_] - P[m])
+        a2 = np.linalg.norm(cr, axis=-1)
+        nt = cr / np.maximum(a2, 1e-300)[..., None]
+        la, lar, lap = child(i_, m, nt)
+        ra, rar, rap = child(m, j_, nt)
+        W[i_, j_, m] = np.where(a2 <= 1e-12 * scale, np.pi, np.maximum(la, ra))
+        AR[i_, j_, m] = 0.5 * a2 + lar + rar
+        NT[i_, j_, m] = nt
+        CL[i_, j_, m], CR[i_, j_, m] = lap, rap
+    m = np.arange(1, n - 1)
+    close = np.arccos(np.clip(NT[0, n - 1, m] @ Nr[n - 1], -1.0, 1.0))
+    top = int(m[np.argmin(np.round(np.maximum(W[0, n - 1, m], close) / q) + AR[0, n - 1, m] / (0.5 * scale))])
+    faces, stack = [], [(0, n - 1, top)]
+    while stack:  # n - 2 pops: reading the triangles back from the table
+        a, c, mm = stack.pop()
+        faces.append((mm, a, c))
+        if mm - a >= 2:
+            stack.append((a, mm, int(CL[a, c, mm])))
+        if c - mm >= 2:
+            stack.append((mm, c, int(CR[a, c, mm])))
+    return np.array(faces, dtype=np.int64)

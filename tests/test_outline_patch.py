@@ -1,0 +1,110 @@
+"""Holes whose every flattening folds: the min-dihedral triangulation of an outline
+(dde/triangulate.py), the triangle-crossing test (dde/geometry.py), and the fill's use of
+them (dde/fill.py: forced folds, the ``dihedral_lscm`` first patch, the ``dihedral_patch``
+last resort)."""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, disc, shared
+from dde.geometry import new_face_intersections, triangle_pairs_intersect
+from dde.triangulate import min_dihedral_triangulation
+
+
+def _unit(x):
+    return x / np.linalg.norm(x, axis=-1, keepdims=True)
+
+
+def _key(P, Nr, T, q=np.radians(0.1)):
+    """(quantized largest angle between adjacent normals, area) of a triangulation given as
+    faces (m, i, j) over outline positions, with the rim normals of the outline edges."""
+    n = len(P)
+    N = _unit(np.cross(P[T[:, 1]] - P[T[:, 0]], P[T[:, 2]] - P[T[:, 0]]))
+    area = 0.5 * np.linalg.norm(np.cross(P[T[:, 1]] - P[T[:, 0]], P[T[:, 2]] - P[T[:, 0]]), axis=1).sum()
+    edges = {}
+    worst = 0.0
+    for f, t in enumerate(T):  # test oracle: small n
+        for a, b in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0])):
+            k = (min(a, b), max(a, b))
+            if k in edges:
+                worst = max(worst, np.arccos(np.clip(N[f] @ N[edges[k]], -1, 1)))
+            else:
+                edges[k] = f
+    for t in range(n):  # the rim: outline edge t -> t+1 against its old face
+        a, b = t, (t + 1) % n
+        f = edges[(min(a, b), max(a, b))]
+        worst = max(worst, np.arccos(np.clip(N[f] @ Nr[t], -1, 1)))
+    return np.round(worst / q), area
+
+
+def _all_triangulations(i, j):
+    """Every triangulation of the sub-polygon i..j as faces (m, i, j) (Catalan many)."""
+    if j - i < 2:
+        return [[]]
+    out = []
+    for m in range(i + 1, j):
+        for left in _all_triangulations(i, m):
+            for right in _all_triangulations(m, j):
+                out.append(left + right + [(m, i, j)])
+    return out
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_min_dihedral_triangulation_is_the_best_of_all_triangulations(seed):
+    """Against brute force over all 132 triangulations of a non-planar octagon: the same
+    largest angle between adjacent normals (rim included) as the best one; Liepa's
+    one-apex-per-chord table (``exact_max_loop=0``, for long outlines) is an upper bound."""
+    rng = np.random.default_rng(seed)
+    n = 8
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)[::-1]      # clockwise: the old faces outside
+    P = np.c_[np.cos(t), np.sin(t), 0.4 * rng.standard_normal(n)]
+    Nr = _unit(np.c_[0.3 * rng.standard_normal((n, 2)), np.ones(n)])
+    T = min_dihedral_triangulation(P, Nr)
+    assert T.shape == (n - 2, 3)
+    best = min(_key(P, Nr, np.array(c))[0] for c in _all_triangulations(0, n - 1))
+    assert _key(P, Nr, T)[0] == best
+    assert _key(P, Nr, min_dihedral_triangulation(P, Nr, exact_max_loop=0))[0] >= best
+
+
+def test_a_planar_outline_gets_a_flat_patch_oriented_like_the_rim():
+    n = 12
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)[::-1]
+    P = np.c_[np.cos(t), 0.5 * np.sin(t), np.zeros(n)]
+    T = min_dihedral_triangulation(P, np.tile([0.0, 0.0, 1.0], (n, 1)))
+    N = np.cross(P[T[:, 1]] - P[T[:, 0]], P[T[:, 2]] - P[T[:, 0]])
+    assert np.all(N[:, 2] > 0) and np.allclose(N[:, :2], 0)
+    half = {(int(a), int(b)) for f in T for a, b in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0]))}
+    for s in range(n):  # every outline edge s -> s+1 appears reversed in the patch
+        assert ((s + 1) % n, s) in half and (s, (s + 1) % n) not in half
+    with pytest.raises(Exception, match="refused"):
+        min_dihedral_triangulation(P, np.tile([0.0, 0.0, 1.0], (n, 1)), max_loop=10)
+
+
+def test_triangle_crossings_agree_with_open3d_on_disjoint_pairs_and_see_a_crossing_at_a_shared_vertex():
+    import open3d as o3d
+    rng = np.random.default_rng(0)
+    for _ in range(400):
+        X = rng.standard_normal((6, 3))
+        mine = bool(triangle_pairs_intersect(X, [[0, 1, 2]], [[3, 4, 5]])[0])
+        m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(X), o3d.utility.Vector3iVector([[0, 1, 2], [3, 4, 5]]))
+        assert mine == (len(np.asarray(m.get_self_intersecting_triangles())) > 0)
+    # sharing vertex 0: the second triangle's far edge pierces the first one
+    X = np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0], [0.5, 0.5, -1], [0.5, 0.5, 1.0]])
+    assert triangle_pairs_intersect(X, [[0, 1, 2]], [[0, 3, 4]])[0]
+    # touching only at the shared vertex; sharing an edge (a fold, never a crossing)
+    Y = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, -1, 0.5], [-1, -2, 0.5]])
+    assert not triangle_pairs_intersect(Y, [[0, 1, 2]], [[0, 3, 4]])[0]
+    assert not triangle_pairs_intersect(Y, [[0, 1, 2]], [[1, 0, 3]])[0]
+
+
+def test_new_faces_that_poke_through_the_surface_are_counted():
+    UV, F = disc(max_area=0.01)[:2]
+    V = np.c_[UV, np.zeros(len(UV))]
+    n = len(V)
+    X = np.vstack([V, [[-0.5, 0.0, -1.0], [0.5, 0.0, -1.0], [0.0, 0.0, 1.0], [0.0, 0.5, -1.0]]])
+    assert new_face_intersections(X, F, [[n, n + 1, n + 3]]) == 0         # below the disc
+    assert new_face_intersections(X, F, [[n, n + 1, n + 2]]) >= 2         # through it
+    assert new_face_intersections(X, F, np.zeros((0, 3), np.int64)) == 0
