@@ -23,13 +23,17 @@ import numpy as np
 from .errors import DDEError, OptimizationError, ParameterizationError, ResourceError, TriangulationError
 from .laplacian import harmonic_interpolation
 from .fairness import smooth_parameterization
-from .geometry import face_areas
+from .geometry import face_areas, new_face_intersections
 from .metrics import triangle_min_angles
 from .skinny import interpolate_points, mes_reoptimizer, remove_skinny_triangles
 from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
 from .parameterize import check_parameterization, lscm, signed_areas
 from .topology import ring_faces
-from .triangulate import points_in_polygon, polygon_signed_area, triangulate_polygon
+from .triangulate import (PolygonTriangulation, min_dihedral_triangulation, points_in_polygon, polygon_signed_area,
+                          triangulate_polygon)
+
+
+LAST_RESORTS = ("dihedral_patch", "none")
 
 
 @dataclass(frozen=True)
@@ -44,6 +48,9 @@ class FillOptions(OptimizerSettings):
     max_chord_splits: int = 8          # rounds of splitting chords that duplicate existing edges
     projection_fallback: bool = True   # retry a hole that fails with the chart's LSCM on a planar projection
     min_new_angle_deg: float = 0.5     # guard: a fill whose new 3D triangles have a smaller angle (degrees) fails
+    max_dihedral_loop: int = 300       # the min-dihedral first patch (last fallbacks): largest outline (a count of edges)
+    accept_forced_folds: bool = True   # accept a folded fill that crosses nothing when the outline forces the fold
+    last_resort: str = "dihedral_patch"  # when every DDE attempt fails: "dihedral_patch" (close it, no new vertex) or "none"
     max_fold_deg: float | None = 120.0  # guard: normals of adjacent faces at a new face further apart (degrees) are a fold
     skinny_max_rounds: int = 4         # paper step 6: rounds of refinement (a count; 0 disables)
     skinny_score: str = "area"         # "area": A_3D / target area; "ratio": the paper's A_3D / A_uv
@@ -75,11 +82,13 @@ class HoleFill:
     local_faces: np.ndarray     # (ml, 3) into [old local vertices, new vertices]
     local_uv: np.ndarray        # (nl + k, 2) the parameterization used
     # "lscm", "lscm_local" (flips elsewhere in the chart), "lscm_inverted" (invert_uv), "lscm_capped",
-    # "projection", "tutte_lscm" (patch_lscm), "tutte" or "slim"
+    # "projection", "tutte_lscm" (patch_lscm), "tutte", "slim", "dihedral_lscm" (patch_lscm of rim_patch),
+    # or "dihedral_patch" (the last resort: no new vertex, not DDE)
     parameterization: str = "lscm"
     skinny: dict | None = None      # what step 6 did, when it ran
     refinements: list = field(default_factory=list)  # re-minimizations after steps 6 and §2.4
     fallback: str = ""              # set when the configured optimizer failed and SQP filled it
+    fold_note: str = ""             # set when folds were accepted because the outline forces them
 
     @property
     def energy_final(self) -> float:
@@ -376,18 +385,18 @@ _RETRY = (TriangulationError, ParameterizationError, OptimizationError)
 
 
 def _solve_in(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *, kind: str,
-              region: np.ndarray | None = None) -> HoleFill:
+              region: np.ndarray | None = None, cache: dict | None = None) -> HoleFill:
     """:func:`_fill_in_uv` with the configured optimizer; when its solve fails (a singular
     system, non-finite positions, a folded result: :class:`OptimizationError`), once more
     with SQP's SPD model instead of Newton / BFGS."""
     try:
-        return _fill_in_uv(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind=kind, region=region)
+        return _fill_in_uv(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind=kind, region=region, cache=cache)
     except OptimizationError as exc:
         if opt.method == "sqp":
             raise
         import dataclasses
         r = _fill_in_uv(V, F, UV, A, h, loop, attributes, dataclasses.replace(opt, method="sqp"), ids, keys,
-                        kind=kind, region=region)
+                        kind=kind, region=region, cache=cache)
         r.fallback = f"sqp after {opt.method} failed: {exc.message}"
         return r
 
@@ -409,6 +418,7 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
     (``kind="lscm_local"``)."""
     if lscm_error is not None and not opt.projection_fallback:
         raise lscm_error
+    cache: dict = {}  # per hole: the fold its outline forces (outline_fold_deg), computed once
     if lscm_error is not None and UV_flipped is not None:
         # the first fallback (after the caller's retries in flip-free charts)
         n = V.shape[0]
@@ -416,13 +426,13 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
         try:
             check_parameterization(UV_flipped, F[near], what="LSCM around the hole")
             return _solve_in(V, F, UV_flipped, np.abs(signed_areas(UV_flipped, F)), h, loop, attributes, opt,
-                             ids, keys, kind="lscm_local", region=near)
+                             ids, keys, kind="lscm_local", region=near, cache=cache)
         except _RETRY as exc:
             lscm_error = ParameterizationError(f"{lscm_error.message}; around the hole: {exc.message}")
     first = lscm_error
     if first is None:
         try:
-            return _solve_in(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind="lscm")
+            return _solve_in(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind="lscm", cache=cache)
         except _RETRY as exc:
             if not opt.projection_fallback:
                 raise
@@ -435,14 +445,14 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
         UVc = capped_lscm(V, F, loop, cap_border=True)
         check_parameterization(UVc, F[local], what="capped LSCM around the hole")
         return _solve_in(V, F, UVc, np.abs(signed_areas(UVc, F)), h, loop, attributes, opt, ids, keys,
-                         kind="lscm_capped", region=local)
+                         kind="lscm_capped", region=local, cache=cache)
     except _RETRY as exc:  # a fold here too goes on to the next parameterization
         first = type(first)(f"{first.message}; capped: {exc.message}")
     UVp = planar_projection(V, F, loop, near)
     try:
         check_parameterization(UVp, F[near], what="planar projection")
         return _solve_in(V, F, UVp, np.abs(signed_areas(UVp, F)), h, loop, attributes, opt, ids, keys,
-                         kind="projection", region=near)
+                         kind="projection", region=near, cache=cache)
     except _RETRY as exc:
         second = exc
     try:
@@ -460,22 +470,109 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
                 UVx = UVt if rings is None else _ring_tutte(V, F, loop, rings)
                 UVr, ring = patch_lscm(V, F, UVx, loop, ids, keys, opt)
                 return _solve_in(V, F, UVr, np.abs(signed_areas(UVr, F)), h, loop, attributes, opt, ids,
-                                 keys, kind="tutte_lscm", region=ring)
+                                 keys, kind="tutte_lscm", region=ring, cache=cache)
             except _RETRY as exc:
                 patched = patched or exc
         try:
             return _solve_in(V, F, UVt, np.abs(signed_areas(UVt, F)), h, loop, attributes, opt, ids, keys,
-                             kind="tutte")
+                             kind="tutte", cache=cache)
         except _RETRY as exc:
             third = TriangulationError(f"{patched.message}; in the Tutte map itself: {exc.message}")
     try:  # last: Tutte's map refined by SLIM (flip-free, less distorted than Tutte alone)
         from .parameterize import slim_map
         UVs = slim_map(V, F, hole=loop)
         return _solve_in(V, F, UVs, np.abs(signed_areas(UVs, F)), h, loop, attributes, opt, ids, keys,
-                         kind="slim")
+                         kind="slim", cache=cache)
     except _RETRY as exc:
-        raise type(first)(f"{first.message}; with a planar projection: {second.message}; "
-                          f"with a Tutte embedding: {third.message}; with SLIM: {exc.message}") from None
+        fourth = exc
+    try:  # the first patch triangulated in 3D (no flattening), then the LSCM of the ring and it
+        patch = rim_patch(V, F, loop, ids, keys, opt)
+        UVr, ring = patch_lscm(V, F, None, loop, ids, keys, opt, patch=patch)
+        return _solve_in(V, F, UVr, np.abs(signed_areas(UVr, F)), h, loop, attributes, opt, ids, keys,
+                         kind="dihedral_lscm", region=ring, cache=cache)
+    except (*_RETRY, ResourceError) as exc:
+        why = (f"{first.message}; with a planar projection: {second.message}; "
+               f"with a Tutte embedding: {third.message}; with SLIM: {fourth.message}; "
+               f"with a min-dihedral first patch: {exc.message}")
+    if opt.last_resort == "dihedral_patch":
+        try:
+            return dihedral_patch_fill(V, F, h, loop, attributes, opt, ids, keys, why)
+        except (TriangulationError, ResourceError) as exc:
+            why += f"; the min-dihedral patch as the fill: {exc.message}"
+    raise type(first)(why) from None
+
+
+def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, why: str) -> HoleFill:
+    """The last resort, when every DDE attempt failed (``why``): the hole closed by the
+    min-dihedral triangulation of its outline (:func:`rim_patch`), with no new vertex and
+    nothing optimized, so the mesh is closed there and the report says how
+    (``parameterization="dihedral_patch"``, ``fallback``).  Used for the holes whose
+    outline turns back on itself in 3D (a fin of the scan at the rim: every surface that
+    spans it folds, see :func:`folded_edges`), where every parameterization's fill folds.
+    The guard on degenerate triangles (``min_new_angle_deg``) still applies, and a patch
+    that crosses the chart's surface (:func:`~dde.geometry.new_face_intersections`) is
+    refused: the hole then stays open."""
+    T = rim_patch(V, F, loop, ids, keys, opt)
+    ang = triangle_min_angles(V[loop], T)
+    if not np.min(ang) >= opt.min_new_angle_deg:
+        raise TriangulationError(f"it has degenerate triangles (min angle {np.min(ang):.2g}° < "
+                                 f"min_new_angle_deg={opt.min_new_angle_deg})")
+    from .geometry import face_normals, new_face_intersections
+    from .topology import interior_edge_stencils
+    crossing = new_face_intersections(V, F, loop[T])
+    if crossing:
+        raise TriangulationError(f"it would cross the chart's surface ({crossing} pairs of triangles)")
+    Nf = face_normals(V[loop], T)
+    Nf = Nf / np.maximum(np.linalg.norm(Nf, axis=1, keepdims=True), 1e-300)
+    st = interior_edge_stencils(T, loop.size)
+    worst = float(np.degrees(np.arccos(np.clip(np.min(np.einsum("ij,ij->i", Nf[st.faces[:, 0]], Nf[st.faces[:, 1]]),
+                                                       initial=1.0), -1.0, 1.0))))
+    P = V[loop] - V[loop].mean(axis=0)
+    frame = np.linalg.svd(P, full_matrices=False)[2][:2]     # the outline's best-fit plane, for the report
+    none = np.zeros((0, 3))
+    res = OptimizeResult(X=none, method="none", iterations=0, energy_initial=float("nan"),
+                         energy_final=float("nan"), converged=True, stop_reason="no new vertex")
+    return HoleFill(hole=h, points=none, uv=np.zeros((0, 2)), faces=loop[T],
+                    attributes=None if attributes is None else np.zeros((0, attributes.shape[1])),
+                    optimizer=res, initial_points=none, target_area=float("nan"),
+                    local_vertices=loop.copy(), local_faces=T, local_uv=P @ frame.T,
+                    parameterization="dihedral_patch",
+                    fallback=f"every DDE attempt failed ({why}); closed by the min-dihedral triangulation of the "
+                             f"outline, no new vertex (largest angle between adjacent new normals {worst:.0f}°)")
+
+
+def _outline_triangulation(V, F, loop, opt: FillOptions) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`~dde.triangulate.min_dihedral_triangulation` of a hole's outline with the
+    normals of the old faces along it: ``(faces over loop positions, the old face of
+    every outline edge)``."""
+    from .geometry import face_normals
+    from .topology import halfedges
+    src, dst = halfedges(F)
+    base = int(F.max()) + 1
+    hk = src * base + dst
+    order = np.argsort(hk)
+    want = loop * base + np.roll(loop, -1)
+    pos = np.minimum(np.searchsorted(hk[order], want), hk.size - 1)
+    if not np.array_equal(hk[order][pos], want):
+        raise TriangulationError("the outline is not a boundary loop of the chart (no old face on an edge)")
+    rim_faces = order[pos] // 3
+    T = min_dihedral_triangulation(V[loop], face_normals(V, F[rim_faces]), max_loop=opt.max_dihedral_loop)
+    return T, rim_faces
+
+
+def rim_patch(V, F, loop, ids, keys, opt: FillOptions) -> np.ndarray:
+    """:func:`_outline_triangulation`'s faces (over loop positions).  Raises
+    :class:`TriangulationError` when a chord would duplicate an edge of the mesh (``keys``,
+    sorted :func:`edge_keys` in the numbering ``ids``): the result would not be
+    edge-manifold."""
+    T, _ = _outline_triangulation(V, F, loop, opt)
+    a, b = T.reshape(-1), T[:, [1, 2, 0]].reshape(-1)
+    chord = (np.abs(a - b) != 1) & (np.abs(a - b) != loop.size - 1)   # not an outline edge
+    ga, gb = ids[loop[a[chord]]], ids[loop[b[chord]]]
+    ck = np.minimum(ga, gb) * (1 << 31) + np.maximum(ga, gb)
+    if keys.size and np.any(keys[np.minimum(np.searchsorted(keys, ck), keys.size - 1)] == ck):
+        raise TriangulationError("the min-dihedral patch has a chord that is already an edge of the mesh")
+    return T
 
 
 def _ring_tutte(V, F, loop, rings: int) -> np.ndarray:
@@ -493,7 +590,8 @@ def _ring_tutte(V, F, loop, rings: int) -> np.ndarray:
     return out
 
 
-def patch_lscm(V, F, UV, loop, ids, keys, opt: FillOptions) -> tuple[np.ndarray, np.ndarray]:
+def patch_lscm(V, F, UV, loop, ids, keys, opt: FillOptions, patch: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
     """A conformal parameterization of a hole's first ring, from a first patch.
 
     A flip-free but non-conformal map ``UV`` of the chart (Tutte's embedding) gives the
@@ -506,12 +604,19 @@ def patch_lscm(V, F, UV, loop, ids, keys, opt: FillOptions) -> tuple[np.ndarray,
     simple.  Returns ``(UV', ring)``: ``(n, 2)`` with NaN off the first ring's vertices,
     and the ring's face mask (the region where ``UV'`` is valid).  Raises
     :class:`ParameterizationError` when that LSCM flips a face.
+
+    ``patch`` (faces over loop positions, no new vertex), when given, is the first patch
+    instead, and ``UV`` is not used: :func:`~dde.triangulate.min_dihedral_triangulation`
+    of the outline in 3D, for holes where no flattening of the ring is flip-free.
     """
     n = V.shape[0]
-    A = np.abs(signed_areas(UV, F))
-    fm = ring_faces(F, n, loop, opt.local_rings)
-    fm &= np.isfinite(A)
-    tri = _triangulate_hole(UV[loop], loop, ids, keys, opt.area_scale * float(np.mean(A[fm])), opt)
+    if patch is not None:
+        tri = PolygonTriangulation(points=np.zeros((0, 2)), faces=np.asarray(patch, dtype=np.int64))
+    else:
+        A = np.abs(signed_areas(UV, F))
+        fm = ring_faces(F, n, loop, opt.local_rings)
+        fm &= np.isfinite(A)
+        tri = _triangulate_hole(UV[loop], loop, ids, keys, opt.area_scale * float(np.mean(A[fm])), opt)
     ring = ring_faces(F, n, loop, 1)
     vids = np.unique(np.concatenate([F[ring].reshape(-1), loop]))
     nl, k = vids.size, tri.points.shape[0]
@@ -529,7 +634,7 @@ def patch_lscm(V, F, UV, loop, ids, keys, opt: FillOptions) -> tuple[np.ndarray,
 
 
 def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *, kind: str,
-                region: np.ndarray | None = None) -> HoleFill:
+                region: np.ndarray | None = None, cache: dict | None = None) -> HoleFill:
     """Steps 3-5 for one hole in the parameterization ``UV``.  ``region`` (a face mask)
     limits the overlap test and the area reference to the faces around the hole, for a
     parameterization that is only valid there."""
@@ -663,9 +768,21 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     att_new = guess[nl:, 3:] if attributes is not None else None
     nfold = 0 if opt.max_fold_deg is None else folded_edges(
         np.vstack([V[vids], X_pts]), np.vstack([Fl_old, Fn]), Fl_old.shape[0], opt.max_fold_deg)
+    fold_note = ""
     if nfold:  # the numerical guard: an OptimizationError, so Newton / BFGS are retried with SQP
-        raise OptimizationError(f"the minimized surface folds over {nfold} edges (flipped triangles: "
-                                f"adjacent normals more than max_fold_deg={opt.max_fold_deg:g}° apart)")
+        k = pts_uv.shape[0]
+        forced = outline_fold_deg(V, F, loop, opt, cache) if opt.accept_forced_folds else None
+        crossing = None
+        if forced is not None and forced > opt.max_fold_deg:
+            crossing = new_face_intersections(np.vstack([V, X_pts]), F,
+                                              np.concatenate([loop, n + np.arange(k)])[faces_poly])
+        if crossing != 0:
+            raise OptimizationError(f"the minimized surface folds over {nfold} edges (flipped triangles: "
+                                    f"adjacent normals more than max_fold_deg={opt.max_fold_deg:g}° apart)"
+                                    + (f", and the outline forces a fold of {forced:.0f}° but the fill crosses "
+                                       f"the surface ({crossing} pairs of triangles)" if crossing else ""))
+        fold_note = (f"{nfold} folded edges accepted: the outline itself forces adjacent normals {forced:.0f}° "
+                     f"apart (max_fold_deg={opt.max_fold_deg:g}°), and the fill crosses no triangle of the chart")
     ang = triangle_min_angles(np.vstack([V[vids], X_pts]), Fn)
     if ang.size and not np.min(ang) >= opt.min_new_angle_deg:
         raise TriangulationError(f"the minimized surface has degenerate triangles (min angle "
@@ -675,7 +792,36 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     return HoleFill(hole=h, points=X_pts, uv=pts_uv, faces=newF, attributes=att_new,
                     optimizer=res, initial_points=X_init, target_area=target,
                     local_vertices=vids, local_faces=np.vstack([Fl_old, Fn]), local_uv=UVl,
-                    parameterization=kind, skinny=skinny, refinements=refinements)
+                    parameterization=kind, skinny=skinny, refinements=refinements, fold_note=fold_note)
+
+
+def outline_fold_deg(V, F, loop, opt: FillOptions, cache: dict | None = None) -> float | None:
+    """The fold a hole's outline forces: the largest angle between adjacent normals (the
+    old faces along the outline included) of its best triangulation without new vertices
+    (:func:`~dde.triangulate.min_dihedral_triangulation`), in degrees; None for an outline
+    longer than ``max_dihedral_loop`` or one that is not a boundary loop of the chart.  A
+    value above ``max_fold_deg`` means the rim turns back on itself in 3D (a fin of the
+    scan), so that every surface spanning it folds there.  ``cache`` (a dict, per hole)
+    keeps the value across the fill's attempts."""
+    if cache is not None and "outline_fold_deg" in cache:
+        return cache["outline_fold_deg"]
+    from .geometry import face_normals
+    from .topology import interior_edge_stencils
+    try:
+        T, rim_faces = _outline_triangulation(V, F, loop, opt)
+        rim_faces = np.unique(rim_faces)             # a tooth of the rim has two outline edges
+        Fl = np.vstack([F[rim_faces], loop[T]])
+        st = interior_edge_stencils(Fl, V.shape[0])
+        N = face_normals(V, Fl)
+        N = N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
+        new = (st.faces >= rim_faces.size).any(axis=1)
+        c = np.einsum("ij,ij->i", N[st.faces[new, 0]], N[st.faces[new, 1]])
+        val = float(np.degrees(np.arccos(np.clip(c.min(initial=1.0), -1.0, 1.0))))
+    except DDEError:  # too long, not a boundary loop, or the rim and patch not a surface
+        val = None
+    if cache is not None:
+        cache["outline_fold_deg"] = val
+    return val
 
 
 def folded_edges(X: np.ndarray, F: np.ndarray, first_new: int, max_deg: float = 120.0) -> int:

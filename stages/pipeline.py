@@ -69,7 +69,8 @@ def hole_reports(state: MeshState) -> list:
                         "new_faces": int(f.faces.shape[0]), "target_area_uv": f.target_area,
                         "optimizer": f.optimizer.summary(), "skinny_removal": f.skinny,
                         "refinements": f.refinements, "energy_final": f.energy_final,
-                        "texture": L.texture, "fallback": f.fallback or None})
+                        "texture": L.texture, "fallback": f.fallback or None,
+                        "fold_note": f.fold_note or None})
         else:
             rec["reason"] = L.reason or "not filled"
         out.append(rec)

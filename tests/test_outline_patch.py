@@ -108,3 +108,28 @@ def test_new_faces_that_poke_through_the_surface_are_counted():
     assert new_face_intersections(X, F, [[n, n + 1, n + 3]]) == 0         # below the disc
     assert new_face_intersections(X, F, [[n, n + 1, n + 2]]) >= 2         # through it
     assert new_face_intersections(X, F, np.zeros((0, 3), np.int64)) == 0
+
+
+def test_virtual_scan_holes_at_fins_are_filled_without_crossing_or_left_open_with_the_reason():
+    """The 3-view virtual scans of three real meshes (issue 4): the holes whose outline folds
+    back on itself (the ground truth folds by more than 120° there: fins of the original
+    scan) or wraps around the kitten's handle.  Every hole is filled or reported; the fills
+    whose folds were accepted say so, and no fill crosses the scan."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import accuracy_cases as ac
+    import accuracy_metrics as am
+    import bench_accuracy as ba
+    for name in ac.VIRTUAL:
+        shared(ac.MESHES[name]["file"])
+    cases = ac.virtual_cases(list(ac.VIRTUAL))
+    filled = {}
+    for c in cases:
+        V, F, mask, _, err = ba.dde_fill(c.V_holed, c.F_holed, c.holes)
+        assert V is not None
+        filled[c.name] = err
+        assert am.self_intersections(V, F, mask)["self_intersections"] == 0
+    assert filled["screwdriver_scan3"] is None and filled["kitten_scan3"] is None
+    # maxplanck: 2 of its 17 holes stay open (every fill folds and crosses the scan; 3 before
+    # the forced-fold rule and the min-dihedral patches)
+    err = filled["maxplanck_scan3"]
+    assert err is None or (err.endswith("of 17 holes not filled") and int(err.split()[0]) <= 2)

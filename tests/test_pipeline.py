@@ -146,11 +146,11 @@ def test_step6_raises_the_minimum_angle_without_moving_the_surface(tmp_path):
 def test_virtual_scan_holes_are_filled_or_refused_as_folds(tmp_path):
     """A 3-view virtual scan of the kitten (self-occlusion holes, the paper's Figure 1
     situation): rings around its two large holes overlap in LSCM; the Tutte-patch LSCM
-    fallback fills one of them without a fold, and every parameterization's minimized
-    surface folds in the other (adjacent normals up to 180° apart).  The fold guard
-    reports that one with a typed reason and fills the seven others, with no fold and no
-    self-intersection; with the guard off (``fill.max_fold_deg=null``) all eight are
-    filled and the output is closed, folds included."""
+    fallback fills one of them without a fold, and in the other (a horseshoe around the
+    kitten's handle) every flattening's minimized surface folds (adjacent normals up to
+    180° apart), until the first patch is the outline's min-dihedral triangulation in 3D
+    (``dihedral_lscm``).  All eight are filled, with no fold and no self-intersection; with
+    the guard off (``fill.max_fold_deg=null``) the first folded fill is kept instead."""
     import sys
 
     from conftest import ROOT
@@ -163,8 +163,8 @@ def test_virtual_scan_holes_are_filled_or_refused_as_folds(tmp_path):
     (case,) = ac.make_cases([], virtual=["kitten"])
     n0, m0 = len(case.V_holed), len(case.F_holed)
     V, F, new, _, err = dde_fill(case.V_holed, case.F_holed, case.holes)
-    assert err == "1 of 8 holes not filled"
-    assert is_edge_manifold(F) and len(boundary_loops(F, len(V))) == 1
+    assert err is None, err
+    assert is_edge_manifold(F) and boundary_loops(F, len(V)) == []
     assert np.array_equal(V[:n0], case.V_holed) and folded_edges(V, F, m0) == 0
     from stages.metrics import self_intersections
     assert self_intersections(V, F, np.arange(len(F)) >= m0)["self_intersections"] == 0

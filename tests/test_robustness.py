@@ -362,8 +362,19 @@ def test_a_folded_newton_result_is_retried_with_sqp_then_a_typed_failure(monkeyp
     _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=opts)
     assert isinstance(r, fill.HoleFill) and r.optimizer.method == "sqp" and "folds over" in r.fallback
     folding.add("sqp")
-    _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=opts)
+    import dataclasses
+    _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=dataclasses.replace(opts, last_resort="none"))
     assert isinstance(r, fill.HoleFailure) and r.reason.startswith("OptimizationError") and "folds over" in r.reason
+    # with the default last resort the hole is closed by the outline's min-dihedral
+    # triangulation (no new vertex, nothing optimized), and the fill says why
+    _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=opts)
+    assert isinstance(r, fill.HoleFill) and r.parameterization == "dihedral_patch" and r.points.shape == (0, 3)
+    assert "folds over" in r.fallback and r.faces.shape == (hole.size - 2, 3)
+    Fo = np.vstack([F, r.faces])
+    from dde.topology import boundary_loops, edge_face_counts
+    ec = edge_face_counts(Fo)
+    assert ec["non_manifold_edges"] == 0 and ec["misoriented_edges"] == 0
+    assert len(boundary_loops(Fo, V.shape[0])) == len(boundary_loops(F, V.shape[0])) - 1  # the hole is closed
 
 
 def test_a_fold_in_the_capped_lscm_goes_on_to_the_next_parameterization(monkeypatch):
