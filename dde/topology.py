@@ -323,10 +323,17 @@ def local_chart(F: np.ndarray, faces: np.ndarray) -> LocalChart:
     tw = twins(Fi, used.size)
     F2, origin = split_pinched_vertices(Fi, used.size, tw)
     nv = origin.size
-    ue = unique_edges(F2)
-    ncomp, _ = face_components(F2, nv, ue)
+    # twins() raised unless every undirected edge has one or two half-edges, so the edges
+    # are the twin pairs plus the unpaired half-edges, and two faces share an edge exactly
+    # when they hold twin half-edges: the counts of unique_edges() and face_components()
+    # without their sort
+    m = F2.shape[0]
+    paired = np.nonzero(tw >= 0)[0]
+    n_edges = (3 * m + int(np.sum(tw < 0))) // 2
+    g = sp.csr_matrix((np.ones(paired.size), (paired // 3, tw[paired] // 3)), shape=(m, m))
+    ncomp = connected_components(g, directed=False)[0] if m else 0
     return LocalChart(F=F2, vertices=used[origin], components=int(ncomp), loops=boundary_loops(F2, nv, tw),
-                      euler=int(nv - ue[0].shape[0] + F2.shape[0]))
+                      euler=int(nv - n_edges + m))
 
 
 def count_pinched_vertices(F: np.ndarray, n_vertices: int) -> int:
