@@ -115,7 +115,8 @@ def edge_keys(F: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
 def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *,
                         UV: np.ndarray | None = None, attributes: np.ndarray | None = None,
                         options: FillOptions = FillOptions(), vertex_ids: np.ndarray | None = None,
-                        existing_edges: np.ndarray | None = None) -> tuple[np.ndarray, list]:
+                        existing_edges: np.ndarray | None = None,
+                        loops: list | None = None) -> tuple[np.ndarray, list]:
     """Fill the given holes of one chart.
 
     Parameters
@@ -132,6 +133,8 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
         vertices that already exists there would make a non-manifold edge; such chords
         are split by an interior point and the hole re-triangulated.  Default: the
         chart's own edges.
+    loops : the chart's :func:`~dde.topology.boundary_loops` when the caller has them
+        (the charts stage does); the LSCM's pins are chosen on the longest.
 
     Returns
     -------
@@ -146,7 +149,7 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
     UV_flipped = None  # a finite LSCM with flips somewhere in the chart
     if UV is None:
         try:
-            UV = lscm(V, F, checked_faces=0)
+            UV = lscm(V, F, checked_faces=0, loops=loops)
             check_parameterization(UV, F)
         except ParameterizationError as exc:  # every hole then starts from the fallbacks
             lscm_error = exc

@@ -50,7 +50,7 @@ def farthest_boundary_pair(V: np.ndarray, loop: np.ndarray) -> tuple[int, int]:
 
 
 def lscm(V: np.ndarray, F: np.ndarray, *, pinned: tuple[int, int] | None = None,
-         checked_faces: int | None = None) -> np.ndarray:
+         checked_faces: int | None = None, loops: list | None = None) -> np.ndarray:
     """LSCM parameterization with natural boundaries, scaled to 3D units.
 
     Parameters
@@ -63,6 +63,8 @@ def lscm(V: np.ndarray, F: np.ndarray, *, pinned: tuple[int, int] | None = None,
         are comparable with 3D lengths.
     checked_faces : check only the first this many faces for flips (the others are
         helpers, such as caps, that the caller drops); default all.
+    loops : the :func:`~dde.topology.boundary_loops` of ``F`` when the caller already has
+        them (read only for the default pins); traced here otherwise.
 
     Returns
     -------
@@ -79,7 +81,7 @@ def lscm(V: np.ndarray, F: np.ndarray, *, pinned: tuple[int, int] | None = None,
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int64)
     if pinned is None:
-        loops = boundary_loops(F, V.shape[0])
+        loops = boundary_loops(F, V.shape[0]) if loops is None else loops
         if not loops:
             raise ParameterizationError("chart has no boundary: LSCM needs a disc")
         pinned = farthest_boundary_pair(V, loops[0].vertices)

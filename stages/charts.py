@@ -36,7 +36,9 @@ def extract_chart(state: MeshState, face_mask: np.ndarray, hole_ids: list[int], 
     genus-0 disc with holes whose boundary contains every listed hole.  ``lc``: the
     :func:`~dde.topology.local_chart` of those faces when the caller already has it.
 
-    Returns ``(faces, vertices, F_local, hole_loops)`` or ``(None, reason)``.
+    Returns ``(faces, vertices, F_local, hole_loops, loops)`` or ``(None, reason)``;
+    ``loops``: every :class:`~dde.topology.BoundaryLoop` of the chart (local ids, longest
+    first), which LSCM's pin choice reads instead of tracing them again.
     """
     faces = np.nonzero(face_mask)[0]
     lc = local_chart(state.F, faces) if lc is None else lc
@@ -58,7 +60,7 @@ def extract_chart(state: MeshState, face_mask: np.ndarray, hole_ids: list[int], 
         if li < 0:
             return None, f"hole {hid} is not on the chart's boundary"
         hole_loops.append(loops[li].vertices)
-    return (faces, vertices, F2, hole_loops), ""
+    return (faces, vertices, F2, hole_loops, loops), ""
 
 
 def global_charts(state: MeshState, comp: int, hole_ids: list[int], next_id: int, lc: LocalChart | None = None):
@@ -75,9 +77,9 @@ def global_charts(state: MeshState, comp: int, hole_ids: list[int], next_id: int
     got, reason = extract_chart(state, mask, hole_ids, lc)
     if got is None:
         return [], {**failures, **{h: reason for h in hole_ids}}
-    faces, vertices, Fl, hl = got
+    faces, vertices, Fl, hl, loops = got
     return [Chart(id=next_id, strategy="global", faces=faces, vertices=vertices, F=Fl,
-                  holes=list(hole_ids), hole_loops=hl)], failures
+                  holes=list(hole_ids), hole_loops=hl, loops=loops)], failures
 
 
 def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], next_id: int):
@@ -113,9 +115,10 @@ def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], ne
                 for h in members:
                     reasons[h] = f"ring width {w}: {reason}"
                 continue
-            faces, vertices, Fl, hl = got
+            faces, vertices, Fl, hl, loops = got
             charts.append(Chart(id=next_id + len(charts), strategy="per_hole", faces=faces,
-                                vertices=vertices, F=Fl, holes=members, hole_loops=hl, ring_width=w))
+                                vertices=vertices, F=Fl, holes=members, hole_loops=hl, ring_width=w,
+                                loops=loops))
             for h in members:
                 reasons.pop(h, None)
         todo = nxt

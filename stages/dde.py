@@ -137,7 +137,8 @@ def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, re
         att = chart_attributes(state, chart)
         try:
             UV, results = fill_holes_in_chart(Vc, chart.F, chart.hole_loops, attributes=att, options=opts,
-                                              vertex_ids=chart.vertices, existing_edges=ctx["keys"])
+                                              vertex_ids=chart.vertices, existing_edges=ctx["keys"],
+                                              loops=chart.loops)
             chart.UV = UV
         except DDEError as exc:
             results = [None] * len(chart.holes)

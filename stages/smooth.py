@@ -53,7 +53,7 @@ from dde.parameterize import lscm
 from dde.smooth import (SmoothOptions, area_change, box_region, free_and_weights, noise_region,
                         ring_distance, signed_volume, smooth_patch, smoothed_normals, sphere_region,
                         texture_stretch)
-from dde.topology import boundary_loops, face_components
+from dde.topology import face_components
 from .charts import extract_chart
 from .dde import optimizer_options, with_deadline
 from .state import MeshState
@@ -156,7 +156,7 @@ def _split(state: MeshState, faces: np.ndarray, max_faces: int, depth: int = 0) 
     mask[faces] = True
     if faces.size <= max_faces:
         got, _ = extract_chart(state, mask, [])
-        if got is not None and boundary_loops(got[2], got[1].size):  # a disc with holes, not closed
+        if got is not None and got[4]:  # a disc with holes, not closed
             return [faces]
     if faces.size < 8 or depth > 24:
         return []
@@ -272,7 +272,7 @@ def run(state: MeshState, cfg) -> MeshState:
             if got is None:
                 failed.append(f"patch {pi - 1}: {why}")
                 continue
-            faces, verts, Fl, _ = got
+            faces, verts, Fl, _, _ = got
             pfree = free[verts] & core_mask(n, np.unique(F[core_f]))[verts]
             Xl = X[verts]
             try:

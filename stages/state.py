@@ -43,6 +43,7 @@ class Chart:
     holes: list               # loop ids filled in this chart
     hole_loops: list          # local vertex loops, same order as ``holes``
     ring_width: int | None = None
+    loops: list | None = None  # every BoundaryLoop of the chart (local ids, longest first)
     UV: np.ndarray | None = None
     tex_uv: np.ndarray | None = None    # (n_c, 2) texture coordinates per chart vertex (mean of its corners)
     tex_seam: np.ndarray | None = None  # (n_c,) bool: the vertex's corners disagree (a texture seam)
