@@ -62,7 +62,7 @@ from .geometry import vertex_normals
 from .laplacian import harmonic_interpolation
 from .metrics import conformal_distortion, summarize, triangle_min_angles
 from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
-from .parameterize import check_parameterization, lscm, signed_areas, slim_map
+from .parameterize import check_parameterization, lscm, lscm_matrix, lscm_pinned_solve, signed_areas, slim_map
 from .topology import interior_edge_stencils, local_chart, ring_faces
 from .triangulate import _run_triangle, point_inside, polygon_self_intersections, polygon_signed_area
 
@@ -564,38 +564,6 @@ def bridging_triangles(V: np.ndarray, frs: list, max_gap: float, off: np.ndarray
     return np.vstack(out) if out else np.zeros((0, 3), dtype=np.int64)
 
 
-def lscm_matrix(X: np.ndarray, T: np.ndarray, n: int, weights: np.ndarray | None = None):
-    """The LSCM energy's least-squares matrix ``M (2t, 2n)`` of Lévy et al. 2002:
-    ``|M [u; v]|²`` is the conformal energy ``Σ_T |Σ_j W_{T,j} U_j|² / A_T`` of the
-    triangles ``T`` (any set: they need not form a manifold), ``W_{T,j}`` the complex
-    opposite-edge vector of corner ``j`` in the triangle's own orthonormal frame (each
-    term times ``weights``, default 1; degenerate triangles are left out)."""
-    import scipy.sparse as sp
-
-    q = X[T]
-    e1 = q[:, 1] - q[:, 0]
-    nrm = np.cross(e1, q[:, 2] - q[:, 0])
-    A = 0.5 * np.linalg.norm(nrm, axis=1)
-    ok = A > 1e-14 * max(float(A.max()) if A.size else 0.0, 1e-300)
-    w = np.ones(T.shape[0]) if weights is None else np.asarray(weights, dtype=np.float64)
-    T, q, e1, nrm, A, w = T[ok], q[ok], e1[ok], nrm[ok], A[ok], w[ok]
-    e1 = e1 / np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(nrm / (2 * A)[:, None], e1)
-    rel = q - q[:, :1]
-    x, y = np.einsum("tjk,tk->tj", rel, e1), np.einsum("tjk,tk->tj", rel, e2)
-    s = np.sqrt(w / A)[:, None]
-    Wr = (np.roll(x, -2, axis=1) - np.roll(x, -1, axis=1)) * s
-    Wi = (np.roll(y, -2, axis=1) - np.roll(y, -1, axis=1)) * s
-    t = T.shape[0]
-    r = np.repeat(np.arange(t), 3)
-    c = T.reshape(-1)
-    # (Wr + i Wi)(u + i v): real part Wr u - Wi v, imaginary part Wi u + Wr v
-    rows = np.r_[r, r, t + r, t + r]
-    cols = np.r_[c, n + c, c, n + c]
-    vals = np.r_[Wr.reshape(-1), -Wi.reshape(-1), Wi.reshape(-1), Wr.reshape(-1)]
-    return sp.csr_matrix((vals, (rows, cols)), shape=(2 * t, 2 * n))
-
-
 def joint_lscm(V: np.ndarray, frs: list, max_gap: float, backend: str = "superlu",
                bridge_weight: float = 1.0) -> None:
     """One LSCM map of all the fragments of a group (in place): the conformal energy of
@@ -605,7 +573,6 @@ def joint_lscm(V: np.ndarray, frs: list, max_gap: float, backend: str = "superlu
     3D shape where the fragments' maps would rather bend into it.  The bridge stands for the missing surface, so the fragments come out
     arranged as in 3D: the "LSCM of a coarse bridging mesh" proxy.  Raises
     :class:`ParameterizationError` when a fragment's faces flip."""
-    from .linalg import factorize
     from .parameterize import farthest_boundary_pair
 
     off = np.r_[0, np.cumsum([f.vertices.size for f in frs])]
@@ -626,18 +593,7 @@ def joint_lscm(V: np.ndarray, frs: list, max_gap: float, backend: str = "superlu
     pins = inv[np.array([off[g] + a, off[g] + b])]
     if pins[0] == pins[1]:
         raise ParameterizationError("the joint LSCM's two pinned vertices are one")
-    pin_uv = frs[g].uv[[a, b]]
-    pdof = np.r_[pins, S + pins]
-    pval = np.r_[pin_uv[:, 0], pin_uv[:, 1]]
-    free = np.ones(2 * S, dtype=bool)
-    free[pdof] = False
-    Mf, Mp = M[:, free], M[:, ~free]
-    order = np.argsort(pdof)
-    rhs = -(Mf.T @ (Mp @ pval[order]))
-    x = np.zeros(2 * S)
-    x[~free] = pval[order]
-    x[free] = factorize((Mf.T @ Mf).tocsc(), backend=backend)(rhs)
-    UV = np.c_[x[:S], x[S:]][inv]
+    UV = lscm_pinned_solve(M, pins, frs[g].uv[[a, b]], backend=backend)[inv]
     for i, f in enumerate(frs):  # a few fragments
         uv = UV[off[i]:off[i + 1]]
         check_parameterization(uv, f.F, what=f"the joint LSCM of component {f.component}")

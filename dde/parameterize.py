@@ -9,6 +9,7 @@ and LSCM offers no guarantee against flipped triangles, so every result goes thr
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 from .errors import ParameterizationError
 from .topology import boundary_loops
@@ -47,6 +48,65 @@ def farthest_boundary_pair(V: np.ndarray, loop: np.ndarray) -> tuple[int, int]:
     a = int(np.argmax(np.linalg.norm(P - P[0], axis=1)))
     b = int(np.argmax(np.linalg.norm(P - P[a], axis=1)))
     return int(loop[a]), int(loop[b])
+
+
+def lscm_matrix(X: np.ndarray, T: np.ndarray, n: int, weights: np.ndarray | None = None):
+    """The LSCM energy's least-squares matrix ``M (2t, 2n)`` of Lévy et al. 2002:
+    ``|M [u; v]|²`` is the conformal energy ``Σ_T |Σ_j W_{T,j} U_j|² / A_T`` of the
+    triangles ``T`` (any set: they need not form a manifold), ``W_{T,j}`` the complex
+    opposite-edge vector of corner ``j`` in the triangle's own orthonormal frame (each
+    term times ``weights``, default 1; degenerate triangles are left out)."""
+    q = X[T]
+    e1 = q[:, 1] - q[:, 0]
+    nrm = np.cross(e1, q[:, 2] - q[:, 0])
+    A = 0.5 * np.linalg.norm(nrm, axis=1)
+    ok = A > 1e-14 * max(float(A.max()) if A.size else 0.0, 1e-300)
+    w = np.ones(T.shape[0]) if weights is None else np.asarray(weights, dtype=np.float64)
+    T, q, e1, nrm, A, w = T[ok], q[ok], e1[ok], nrm[ok], A[ok], w[ok]
+    e1 = e1 / np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(nrm / (2 * A)[:, None], e1)
+    rel = q - q[:, :1]
+    x, y = np.einsum("tjk,tk->tj", rel, e1), np.einsum("tjk,tk->tj", rel, e2)
+    s = np.sqrt(w / A)[:, None]
+    Wr = (np.roll(x, -2, axis=1) - np.roll(x, -1, axis=1)) * s
+    Wi = (np.roll(y, -2, axis=1) - np.roll(y, -1, axis=1)) * s
+    t = T.shape[0]
+    r = np.repeat(np.arange(t), 3)
+    c = T.reshape(-1)
+    # (Wr + i Wi)(u + i v): real part Wr u - Wi v, imaginary part Wi u + Wr v
+    rows = np.r_[r, r, t + r, t + r]
+    cols = np.r_[c, n + c, c, n + c]
+    vals = np.r_[Wr.reshape(-1), -Wi.reshape(-1), Wi.reshape(-1), Wr.reshape(-1)]
+    return sp.csr_matrix((vals, (rows, cols)), shape=(2 * t, 2 * n))
+
+
+def lscm_pinned_solve(M, pins: np.ndarray, pin_uv: np.ndarray, *, backend: str = "superlu") -> np.ndarray:
+    """The minimizer of ``|M [u; v]|²`` (``M`` from :func:`lscm_matrix`, ``(2t, 2n)``)
+    with the vertices ``pins`` held at ``pin_uv`` (``(k, 2)``): the normal equations of
+    the free coordinates, ``Mf' Mf x_f = -Mf' Mp x_p``, factorized by
+    :func:`dde.linalg.factorize` (``backend``).  ``Mf' Mf`` is symmetric positive definite
+    when the triangles connect every vertex and two distinct vertices are pinned, so a
+    Cholesky backend may be used.  Returns ``(n, 2)``; raises
+    :class:`~dde.errors.OptimizationError` when the factorization fails.
+
+    :func:`lscm` does not use it: ``igl.lscm`` solves the same system faster here
+    (``scripts/bench_solvers.py --lscm``, ``benchmarks/solvers_lscm.md``)."""
+    from .linalg import factorize
+
+    n = M.shape[1] // 2
+    pins = np.asarray(pins, dtype=np.int64)
+    pin_uv = np.asarray(pin_uv, dtype=np.float64)
+    pdof = np.r_[pins, n + pins]
+    pval = np.r_[pin_uv[:, 0], pin_uv[:, 1]]
+    free = np.ones(2 * n, dtype=bool)
+    free[pdof] = False
+    Mf, Mp = M[:, free], M[:, ~free]
+    order = np.argsort(pdof)
+    rhs = -(Mf.T @ (Mp @ pval[order]))
+    x = np.zeros(2 * n)
+    x[~free] = pval[order]
+    x[free] = factorize((Mf.T @ Mf).tocsc(), backend=backend)(rhs)
+    return np.c_[x[:n], x[n:]]
 
 
 def lscm(V: np.ndarray, F: np.ndarray, *, pinned: tuple[int, int] | None = None,

@@ -101,7 +101,7 @@ def test_fit_similarity_recovers_a_known_similarity():
 
 
 def test_lscm_matrix_vanishes_exactly_on_similarities():
-    from dde.blend import lscm_matrix
+    from dde.parameterize import lscm_matrix
 
     UV, F = grid(6, 5, 0.2, 0.3)
     R = np.linalg.qr(np.random.default_rng(0).normal(size=(3, 3)))[0]

@@ -43,3 +43,26 @@ def test_flipped_and_nan_parameterizations_are_rejected():
     nan[0] = np.nan
     with pytest.raises(ParameterizationError, match="non-finite"):
         check_parameterization(nan, F)
+
+
+@pytest.mark.parametrize("backend", ["superlu", "cholespy"])
+def test_pinned_solve_of_lscm_matrix_is_libigls_lscm(backend):
+    # two independent solves of the same strictly convex problem: the conformal energy
+    # with two pinned vertices has one minimizer
+    import igl
+
+    from dde.linalg import is_available
+    from dde.parameterize import farthest_boundary_pair, lscm_matrix, lscm_pinned_solve
+    from dde.topology import boundary_loops
+
+    if not is_available(backend):
+        pytest.skip(f"backend {backend} is not installed")
+    UV0, F = disc(1.0, 0.01)
+    V = np.c_[UV0, 0.4 * np.sin(2.0 * UV0[:, 0]) * np.cos(1.5 * UV0[:, 1])]  # curved: not conformal to the disc
+    i, j = farthest_boundary_pair(V, boundary_loops(F, len(V))[0].vertices)
+    bc = np.array([[0.0, 0.0], [np.linalg.norm(V[i] - V[j]), 0.0]])
+    out = igl.lscm(V, F, np.array([i, j]), bc)
+    ref = np.asarray(out[0] if isinstance(out, tuple) else out)
+    got = lscm_pinned_solve(lscm_matrix(V, F, len(V)).tocsc(), np.array([i, j]), bc, backend=backend)
+    assert np.max(np.abs(got - ref)) <= 1e-8 * np.max(np.abs(ref))
+    assert np.max(conformal_distortion(V, got, F)) > 1.01  # the surface is not developable
