@@ -23,6 +23,17 @@ consecutive).  All ratios come from the same run.  A backend whose
 package does not import is listed as not installed, with the reason.
 
 Writes ``benchmarks/solvers.json`` and ``benchmarks/solvers.md`` (``--out``).
+
+``--lscm`` compares, instead, the LSCM solves of step 1 (§2.1) on the global charts the
+pipeline builds (holes and charts stages, default config) for a 2 % cut of each of
+``--lscm-meshes`` (``scripts/accuracy_cases.py``, first seed): ``igl.lscm`` as
+:func:`dde.parameterize.lscm` calls it, against the same minimizer solved by the project's
+own code, :func:`~dde.parameterize.lscm_matrix` and
+:func:`~dde.parameterize.lscm_pinned_solve` (normal equations of the free coordinates,
+factorized by each backend of :func:`dde.linalg.factorize`), with the same two pinned
+vertices.  Best of ``--repeats`` runs each, after a warm-up; the largest coordinate
+difference from ``igl.lscm`` relative to its largest coordinate.  Writes
+``benchmarks/solvers_lscm.json`` and ``benchmarks/solvers_lscm.md``.
 """
 from __future__ import annotations
 
@@ -235,10 +246,126 @@ def markdown(results: dict) -> str:
     return "\n".join(out)
 
 
+def lscm_charts(meshes: list[str], radius: float = 0.02) -> list[tuple]:
+    """``(name, V_chart, F_chart, loops)`` of the first chart the pipeline builds for the
+    first ``radius`` cut of each mesh (skipped with a message when its scan is absent)."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    sys.path.insert(0, str(ROOT / "tests"))
+    import accuracy_cases as ac
+    from conftest import compose
+    from stages import charts, holes as holes_stage
+    from stages.state import MeshState
+
+    cfg = compose(["input=bench"])
+    out = []
+    for name in meshes:  # a few meshes
+        try:
+            cases, _ = ac.cut_cases(name, (radius,), 1)
+        except FileNotFoundError as exc:
+            print(f"bench_solvers: {name} skipped: {exc}", file=sys.stderr)
+            continue
+        c = cases[0]
+        st = MeshState(path=Path("bench"), V=np.asarray(c.V_holed, float), F=np.asarray(c.F_holed, np.int64))
+        st = holes_stage.run(st, cfg.holes)
+        want = {tuple(np.sort(h)) for h in c.holes}
+        for L in st.loops:  # the case's holes are filled, the other loops are borders
+            L.kind = "hole" if tuple(np.sort(L.vertices)) in want else "border"
+        ch = charts.run(st, cfg.charts).charts[0]
+        out.append((f"{c.name} ({ch.strategy})", st.V[ch.vertices], ch.F, ch.loops))
+    return out
+
+
+def _best(fn, repeats: int) -> tuple[float, object]:
+    fn()  # warm-up
+    best, out = np.inf, None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def bench_lscm(charts: list[tuple], repeats: int) -> list[dict]:
+    """igl.lscm (through :func:`dde.parameterize.lscm`) against the own pinned solve on
+    every chart; times are best of ``repeats``, all in the same run."""
+    import igl
+
+    from dde.parameterize import farthest_boundary_pair, lscm, lscm_matrix, lscm_pinned_solve
+
+    rows = []
+    for name, V, F, loops in charts:  # a few charts
+        i, j = farthest_boundary_pair(V, loops[0].vertices)  # lscm()'s default pins
+        pins = np.array([i, j])
+        bc = np.array([[0.0, 0.0], [float(np.linalg.norm(V[i] - V[j])), 0.0]])
+        t_igl, UV = _best(lambda: lscm(V, F, checked_faces=0, loops=loops), repeats)
+        out = igl.lscm(V, F, pins, bc)
+        ref = np.asarray(out[0] if isinstance(out, tuple) else out)
+        mirrored = bool(np.allclose(UV, ref * [1.0, -1.0]) and not np.allclose(UV, ref))
+        t_asm, M = _best(lambda: lscm_matrix(V, F, V.shape[0]).tocsc(), repeats)
+        row = {"chart": name, "vertices": int(V.shape[0]), "faces": int(F.shape[0]),
+               "boundary_vertices": int(sum(L.vertices.size for L in loops)),
+               "igl_lscm_s": t_igl, "assembly_s": t_asm, "mirrored": mirrored, "own": {}}
+        for backend in BACKENDS:
+            if not linalg.is_available(backend):
+                row["own"][backend] = {"status": "not installed"}
+                continue
+            try:
+                t_sol, got = _best(lambda: lscm_pinned_solve(M, pins, bc, backend=backend), repeats)
+            except OptimizationError as exc:
+                row["own"][backend] = {"status": "failed", "reason": str(exc)}
+                continue
+            row["own"][backend] = {"status": "ok", "solve_s": t_sol, "total_s": t_asm + t_sol,
+                                   "speedup_vs_igl": t_igl / (t_asm + t_sol),
+                                   "rel_diff_vs_igl": float(np.max(np.abs(got - ref)) / np.max(np.abs(ref)))}
+        rows.append(row)
+    return rows
+
+
+def lscm_table(rows: list[dict]) -> str:
+    head = ("| chart | vertices | faces | boundary vertices | igl.lscm (ms) | own: backend "
+            "| assembly + solve (ms) | igl.lscm / own | max rel. difference |")
+    lines = [head, "|---" * (head.count("|") - 1) + "|"]
+    for r in rows:
+        for backend, o in r["own"].items():
+            lead = (f"| {r['chart']} | {r['vertices']} | {r['faces']} | {r['boundary_vertices']} "
+                    f"| {_fmt(r['igl_lscm_s'], 'ms')} | {backend} ")
+            if o["status"] != "ok":
+                lines.append(lead + f"| {o['status']} | | |")
+                continue
+            lines.append(lead + f"| {_fmt(r['assembly_s'], 'ms')} + {_fmt(o['solve_s'], 'ms')} "
+                         f"| {_fmt(o['speedup_vs_igl'])}× | {_fmt(o['rel_diff_vs_igl'], 'e')} |")
+    return "\n".join(lines)
+
+
+def lscm_markdown(rows: list[dict], repeats: int, cmd: str) -> str:
+    env = environment()
+    return "\n".join([
+        "# LSCM solve: igl.lscm against the own pinned solve (`scripts/bench_solvers.py --lscm`)", "",
+        f"`{cmd}`; Python {env['python']}, {env['cpus']} CPUs, {env['platform']}. Best of {repeats} runs "
+        "after a warm-up, all in the same run (other jobs shared the machine: compare the ratios, "
+        "not the absolute times).", "",
+        "`igl.lscm` is timed through `dde.parameterize.lscm` (with its checks); `own` is "
+        "`lscm_matrix` (assembly) + `lscm_pinned_solve` (normal equations of the free "
+        "coordinates, `dde.linalg.factorize`) with the same two pinned vertices.  The "
+        "difference is the largest coordinate difference relative to the largest coordinate.", "",
+        lscm_table(rows), "", _lscm_finding(rows), ""])
+
+
+def _lscm_finding(rows: list[dict]) -> str:
+    """One sentence on the measured ratios (which of the two is faster, by how much)."""
+    r = [o["speedup_vs_igl"] for row in rows for o in row["own"].values() if o["status"] == "ok"]
+    if not r:
+        return "No own solve ran."
+    who = "igl.lscm" if max(r) < 1 else ("the own solve" if min(r) > 1 else "neither")
+    return (f"igl.lscm / own ranges from {min(r):.2f}× to {max(r):.2f}× over these charts and "
+            f"backends: {who} is faster on every one of them.") if who != "neither" else (
+            f"igl.lscm / own ranges from {min(r):.2f}× to {max(r):.2f}×: neither is faster everywhere.")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="Writes OUT/solvers.json and OUT/solvers.md.")
+                                 epilog="Writes OUT/solvers.json and OUT/solvers.md (with --lscm: OUT/solvers_lscm.json and .md).")
     ap.add_argument("--mesh", type=Path, default=Path("/work/shared/data/bunny_zipper.ply"),
                     help="real scan for the Laplacian case (default: %(default)s)")
     ap.add_argument("--repeats", type=int, default=5, help="timed runs per measure (median; default 5)")
@@ -251,7 +378,23 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-laplacian", action="store_true", help="only the hole-fill matrices")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks", help="output folder (default: %(default)s)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the right-hand sides")
+    ap.add_argument("--lscm", action="store_true",
+                    help="compare igl.lscm with the own LSCM solve instead (see above)")
+    ap.add_argument("--lscm-meshes", nargs="+", default=["demosthenes", "face_scan", "bunny_zipper"],
+                    help="accuracy_cases mesh names for --lscm (default: %(default)s)")
     args = ap.parse_args(argv)
+
+    if args.lscm:
+        from stages.io import write_json, write_text
+
+        rows = bench_lscm(lscm_charts(args.lscm_meshes), args.repeats)
+        print(lscm_table(rows))
+        cmd = "python scripts/bench_solvers.py " + " ".join(sys.argv[1:] if argv is None else argv)
+        write_json(args.out / "solvers_lscm.json", {"repeats": args.repeats, "command": cmd,
+                                                    "environment": environment(), "charts": rows})
+        write_text(args.out / "solvers_lscm.md", lscm_markdown(rows, args.repeats, cmd))
+        print(f"wrote {args.out / 'solvers_lscm.json'} and {args.out / 'solvers_lscm.md'}", file=sys.stderr)
+        return 0
 
     rng = np.random.default_rng(args.seed)
     mats = {}
