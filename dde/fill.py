@@ -28,7 +28,7 @@ from .metrics import triangle_min_angles
 from .skinny import interpolate_points, mes_reoptimizer, remove_skinny_triangles
 from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
 from .parameterize import check_parameterization, lscm, signed_areas
-from .topology import ring_faces
+from .topology import ring_faces, vertex_face_incidence
 from .triangulate import (PolygonTriangulation, min_dihedral_triangulation, points_in_polygon, polygon_signed_area,
                           triangulate_polygon)
 
@@ -670,16 +670,20 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         raise TriangulationError("the hole's outline overlaps the chart in parameter space")
     if region is not None:
         A = np.where(region, A, np.nan)
+    # the hole's local rings serve the area reference and step 6's target; the three ring
+    # queries share one vertex-face incidence of the chart
+    VF = vertex_face_incidence(F, n)
+    near = ring_faces(F, n, loop, opt.local_rings, VF)
     if opt.area_reference == "chart":
         ref = float(np.nanmean(A))
     else:
-        fm = ring_faces(F, n, loop, opt.local_rings) & np.isfinite(A)
+        fm = near & np.isfinite(A)
         ref = float(np.mean(A[fm])) if fm.any() else float(np.nanmean(A))
     target = opt.area_scale * ref
     tri = _triangulate_hole(P, loop, ids, keys, target, opt)
     # The §2.3 stencils that hold a new vertex lie in the new faces and the old faces
     # along the hole, so the optimization runs on that small local system only.
-    ring = ring_faces(F, n, loop, 1)
+    ring = ring_faces(F, n, loop, 1, VF)
     oldF = F[ring]
     vids = np.unique(np.concatenate([oldF.reshape(-1), loop]))
     nl = vids.size
@@ -711,7 +715,7 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     skinny = None
     # paper step 6: refine where the new triangles came out large in 3D
     refinements: list = []
-    ratio_target = _initial_area_ratio(V, F, A, loop, opt.local_rings)
+    ratio_target = _initial_area_ratio(V, F, A, loop, opt.local_rings, near)
     if (opt.skinny_max_rounds > 0 and X_pts.size and np.isfinite(ratio_target)
             and len(split_at_repeated_vertices(ids[loop])) == 1):
         # paper step 6: refine where the new triangles came out large in 3D, then
@@ -851,10 +855,11 @@ def folded_edges(X: np.ndarray, F: np.ndarray, first_new: int, max_deg: float = 
     return int(np.sum(folded & (n_new > 0) & ~inherited))
 
 
-def _initial_area_ratio(V, F, A, loop, rings) -> float:
+def _initial_area_ratio(V, F, A, loop, rings, near: np.ndarray | None = None) -> float:
     """Mean 3D-area / parameter-space-area ratio of the initial triangles around a hole
-    (paper step 6's target); NaN when no finite ratio is available."""
-    near = ring_faces(F, V.shape[0], loop, rings)
+    (paper step 6's target); NaN when no finite ratio is available.  ``near``: the
+    :func:`ring_faces` mask of ``rings`` around ``loop`` when the caller has it."""
+    near = ring_faces(F, V.shape[0], loop, rings) if near is None else near
     a3 = face_areas(V, F[near])
     with np.errstate(divide="ignore", invalid="ignore"):
         r = a3 / A[near]
