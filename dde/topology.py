@@ -316,8 +316,16 @@ def local_chart(F: np.ndarray, faces: np.ndarray) -> LocalChart:
     per fan), with their components, boundary loops and Euler characteristic: what a
     chart check needs (a disc: one component, χ = 1, one loop; a disc with holes:
     χ = 2 - loops)."""
-    used, inv = np.unique(np.asarray(F)[faces].reshape(-1), return_inverse=True)
-    Fi = inv.reshape(-1, 3).astype(np.int64)
+    Fs = np.asarray(F)[faces]
+    top = int(Fs.max()) + 1 if Fs.size else 0
+    if 3 * Fs.shape[0] >= top // 4:  # most of the mesh: a count per vertex, not a sort
+        used = np.flatnonzero(np.bincount(Fs.reshape(-1), minlength=top)).astype(Fs.dtype)
+        remap = np.empty(top, dtype=np.int64)
+        remap[used] = np.arange(used.size)
+        Fi = remap[Fs]
+    else:  # a small chart of a large mesh: O(chart), the same numbering
+        used, inv = np.unique(Fs.reshape(-1), return_inverse=True)
+        Fi = inv.reshape(-1, 3).astype(np.int64)
     # splitting a pinched vertex keeps every twin pair (the two faces of an edge are in
     # one fan at both ends), so one twins() serves the split and the boundary loops
     tw = twins(Fi, used.size)
