@@ -237,6 +237,58 @@ class MESEnergy:
         g *= (2.0 * w2 / nab)[:, None]
         return MT @ g  # Σ_e α_ep ga_e + β_ep gb_e onto the stencil vertices
 
+    def _free_maps(self, fidx: np.ndarray):
+        """``(M_f, M_fᵀ)``: the columns of :meth:`_maps`'s ``M`` of the vertices ``fidx``
+        (``(2E, k)`` CSR, and its transpose), so that a step moving only those vertices
+        maps to ``δc = M_f s`` without an ``(n, 3)`` array; built on first use per
+        ``fidx`` and kept."""
+        m = self.__dict__.get("_free_cache")
+        if m is None or m[0] is not self.stencils or not np.array_equal(m[1], fidx):
+            M, _, _ = self._maps()
+            Mf = M[:, fidx].tocsr()
+            m = (self.stencils, np.array(fidx, copy=True), Mf, Mf.T)
+            self.__dict__["_free_cache"] = m
+        return m[2], m[3]
+
+    def trial(self, X: np.ndarray, fidx: np.ndarray, step: np.ndarray):
+        """One line-search evaluation, fused: ``(ΔF, X', ∇F_f(X'))`` for the trial point
+        ``X' = X + S``, ``S`` equal to ``step`` (``(k, 3)``) on the vertices ``fidx`` and 0
+        elsewhere.
+
+        ``ΔF = F(X') - F(X)`` exactly as :meth:`decrease` forms it (no cancellation);
+        ``∇F_f(X')`` is :meth:`gradient` at ``X'`` on the rows ``fidx`` (``(k, 3)``),
+        computed from the stacked ``c' = c + M_f s`` of the decrease instead of a second
+        pass over the edges, and ``c'`` becomes the cached evaluation at ``X'``
+        (:meth:`_stacked`), so that the value, the gradient or the next trial from
+        ``X'`` cost no product with ``M``.  A line search that accepts most first steps
+        thus evaluates the edges once per iteration.
+        """
+        x, nx, u = self._stacked(X)
+        Mf, MfT = self._free_maps(fidx)
+        E = self.stencils.shape[0]
+        w2 = self._maps()[2]
+        dx = Mf @ step
+        x2 = x + dx
+        nx2 = np.sqrt(np.einsum("ec,ec->e", x2, x2))
+        np.maximum(nx2, _TINY, out=nx2)
+        dn = np.einsum("ec,ec->e", x + x2, dx)
+        dn /= nx + nx2  # |x'| - |x|
+        du = dx - u * dn[:, None]
+        du /= nx2[:, None]  # x̂' - x̂
+        dd = du[:E] - du[E:]
+        d = u[:E] - u[E:]
+        dE = float(self.weight @ np.einsum("ec,ec->e", dd, 2.0 * d + dd))
+        # the gradient at X' (see gradient): r = ±(â' - b̂'), g = 2ω (r - x̂'(x̂'·r)) / |x'|
+        u2 = x2 / nx2[:, None]
+        d2 = d + dd
+        r = np.concatenate([d2, -d2])
+        g = r - u2 * np.einsum("ec,ec->e", u2, r)[:, None]
+        g *= (2.0 * w2 / nx2)[:, None]
+        Xn = np.array(X, dtype=np.float64, copy=True)
+        Xn[fidx] += step
+        self.__dict__["_last"] = (Xn.copy(), (x2, nx2, u2))
+        return dE, Xn, MfT @ g
+
     def attachment_diagonal(self, fidx: np.ndarray, d: np.ndarray | None) -> np.ndarray | None:
         """Extra diagonal Hessian of the free variables (none for the plain energy; see
         :class:`AttachedEnergy`)."""
@@ -441,6 +493,13 @@ class AttachedEnergy(MESEnergy):
 
     def gradient(self, X: np.ndarray) -> np.ndarray:
         return super().gradient(X) + 2.0 * self.attach_w[:, None] * (X - self.attach_X)
+
+    def trial(self, X: np.ndarray, fidx: np.ndarray, step: np.ndarray):
+        dE, Xn, G = super().trial(X, fidx, step)
+        w = self.attach_w[fidx][:, None]
+        D = X[fidx] - self.attach_X[fidx]
+        dE += float(np.sum(w * step * (2.0 * D + step)))
+        return dE, Xn, G + 2.0 * w * (Xn[fidx] - self.attach_X[fidx])
 
     def attachment_diagonal(self, fidx: np.ndarray, d: np.ndarray | None) -> np.ndarray:
         """The attachment's Hessian on the free variables: ``2 w`` per coordinate

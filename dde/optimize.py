@@ -172,21 +172,21 @@ def _energy_floor(energy: MESEnergy) -> float:
     return 1e-15 * float(np.sum(energy.weight))
 
 
-def _free_gradient(G: np.ndarray, fidx: np.ndarray, d: np.ndarray | None) -> np.ndarray:
-    """The gradient over the free variables, flat: the free vertices' coordinates
-    (``(3k,)``), or their displacements along the directions ``d`` (``dof="normal"``,
-    ``(k,)``)."""
-    gf = G[fidx]
+def _free_gradient(gf: np.ndarray, d: np.ndarray | None) -> np.ndarray:
+    """The gradient over the free variables, flat, from its rows ``gf`` (``(k, 3)``) on
+    the free vertices: their coordinates (``(3k,)``), or their displacements along the
+    directions ``d`` (``dof="normal"``, ``(k,)``)."""
     return gf.reshape(-1) if d is None else np.einsum("kc,kc->k", gf, d)
 
 
 def _start(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, d: np.ndarray | None = None,
            known: tuple | None = None):
-    """F, ∇F and |∇F_f| at the initial guess, and the early exit when it is a minimum
-    already (``None`` otherwise).  ``known``: ``(F, ∇F)`` at ``X`` when the caller has
-    them (the end of an SQP warm start), instead of evaluating them again."""
-    E0, G = (energy.value(X), energy.gradient(X)) if known is None else known
-    g = _free_gradient(G, fidx, d)
+    """F, ∇F on the free vertices (``(k, 3)``) and |∇F_f| at the initial guess, and the
+    early exit when it is a minimum already (``None`` otherwise).  ``known``: ``(F,
+    ∇F_f)`` at ``X`` when the caller has them (the end of an SQP warm start), instead of
+    evaluating them again."""
+    E0, G = (energy.value(X), energy.gradient(X)[fidx]) if known is None else known
+    g = _free_gradient(G, d)
     g0 = float(np.sqrt(g @ g))
     done = None
     if g0 == 0.0 or fidx.size == 0:
@@ -203,9 +203,14 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
 
     The relative-gradient test compares with ``g_ref`` when given (after an SQP warm
     start: the gradient at the harmonic guess, so that the warm start and Newton stop
-    on one criterion), else with the gradient at ``X``.  ``start``: ``(F, ∇F)`` at
-    ``X`` if known; ``end``: a dict that receives ``F`` and ``∇F`` at the returned
-    point (``"E"``, ``"G"``), so that a warm start hands them on.
+    on one criterion), else with the gradient at ``X``.  ``start``: ``(F, ∇F_f)`` at
+    ``X`` if known (``∇F_f``: the ``(k, 3)`` rows of the free vertices); ``end``: a dict
+    that receives ``F`` and ``∇F_f`` at the returned point (``"E"``, ``"G"``), so that a
+    warm start hands them on.
+
+    Every line-search evaluation is one fused pass over the edges
+    (:meth:`dde.energy.MESEnergy.trial`): the exact decrease and the gradient at the
+    trial point, which is the next iterate when the step is accepted.
 
     ``candidates(X, g, it)``, ``g`` the gradient over the free variables
     (:func:`_free_gradient`), yields ``(kind, step)`` pairs, ``step`` a ``(k, 3)`` array
@@ -227,21 +232,18 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
         if conv.deadline is not None and time.perf_counter() > conv.deadline:
             reason = "time_budget"
             break
-        gf = G[fidx]
         accepted = False
         gen = candidates(X, g, it)
         try:
             kind, step = next(gen)
             while True:
-                slope = float(gf.ravel() @ step.ravel())
+                slope = float(G.ravel() @ step.ravel())
                 if slope < 0:
                     t = 1.0
                     for _ in range(max_backtracks):  # Armijo backtracking
-                        S = np.zeros_like(X)
-                        S[fidx] = t * step
-                        dE = energy.decrease(X, S)  # F(X+S) - F(X), no cancellation
+                        # F(X+S) - F(X) without cancellation, and ∇F_f at X+S
+                        dE, Xn, Gn = energy.trial(X, fidx, step if t == 1.0 else t * step)
                         if math.isfinite(dE) and dE <= 1e-4 * t * slope:
-                            Xn = X + S
                             # F along the iterations as F(x0) plus the accurate decreases:
                             # non-increasing, within round-off of energy.value(Xn)
                             En = E + dE
@@ -263,11 +265,10 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
             converged = gnorm <= 1e-6 * g0
             break
         rel = -dE / max(abs(E), 1e-300)
-        X, E = Xn, En
+        X, E, G = Xn, En, Gn
         trace.append(E)
         kinds.append(kind)
-        G = energy.gradient(X)
-        g = _free_gradient(G, fidx, d)
+        g = _free_gradient(G, d)
         gnorm = float(np.sqrt(g @ g))
         if end is not None:
             end["E"], end["G"] = E, G

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from conftest import grid
-from dde.energy import MESEnergy, mes_energy, mes_gradient, mes_hessian
+from dde.energy import AttachedEnergy, MESEnergy, mes_energy, mes_gradient, mes_hessian
 
 
 def test_zero_on_affine_image_of_parameterization():
@@ -115,3 +115,42 @@ def test_reduced_hessian_blocks_are_the_projected_blocks():
     B = e.edge_hessian_blocks(V).reshape(-1, 4, 3, 4, 3)
     expected = np.einsum("epi,epiqj,eqj->epq", D, B, D)
     assert np.allclose(e.reduced_hessian_blocks(V, D), expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+
+
+@pytest.mark.parametrize("attached", [False, True])
+def test_fused_trial_is_the_decrease_and_the_gradient_at_the_trial_point(attached):
+    """MESEnergy.trial(X, fidx, step): F(X') - F(X) and ∇F at X' = X + step on the free
+    rows, against differences of values (a step large enough for them to be accurate)
+    and central finite differences of F at X'; the value and the gradient that follow at
+    X' come from the trial's cached pass and must be the same as a fresh energy's."""
+    V, UV, F = _field(7)
+    rng = np.random.default_rng(2)
+    free = np.zeros(len(V), bool)
+    free[[7, 8, 9, 13, 14, 19]] = True
+    fidx = np.nonzero(free)[0]
+    w, Xref = rng.uniform(0.5, 2.0, len(V)), V + 0.01 * rng.normal(size=V.shape)
+
+    def make():
+        e = MESEnergy.build(UV, F, free=free)
+        return AttachedEnergy.attach(e, w, Xref) if attached else e
+    en = make()
+    step = 0.05 * rng.normal(size=(fidx.size, 3))
+    E0 = en.value(V)
+    dE, Xn, Gf = en.trial(V, fidx, step)
+    expected = V.copy()
+    expected[fidx] += step
+    assert np.array_equal(Xn, expected)
+    fresh = make()
+    assert dE == pytest.approx(fresh.value(Xn) - E0, rel=1e-10)
+    h = 1e-6
+    fd = np.zeros_like(Gf)
+    for r, a in enumerate(fidx):  # test only: central differences per coordinate
+        for c in range(3):
+            Vp, Vm = Xn.copy(), Xn.copy()
+            Vp[a, c] += h
+            Vm[a, c] -= h
+            fd[r, c] = (fresh.value(Vp) - fresh.value(Vm)) / (2 * h)
+    assert np.max(np.abs(Gf - fd)) < 1e-7 * max(1.0, np.max(np.abs(Gf)))
+    # the cached pass at X' is the energy there
+    assert en.value(Xn) == pytest.approx(make().value(Xn), rel=1e-13)
+    assert np.allclose(en.gradient(Xn), make().gradient(Xn), rtol=1e-12, atol=1e-13 * np.abs(Gf).max())
