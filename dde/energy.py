@@ -40,6 +40,14 @@ WEIGHTINGS = ("paper", "consistent")
 _TINY = 1e-300
 
 
+def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot products of two coordinate-major ``(3, N)`` arrays, ``(N,)``."""
+    out = a[0] * b[0]
+    out += a[1] * b[1]
+    out += a[2] * b[2]
+    return out
+
+
 def as_mask(sel: np.ndarray, n: int) -> np.ndarray:
     """A boolean ``(n,)`` mask from either a mask or an array of indices."""
     sel = np.asarray(sel)
@@ -165,20 +173,27 @@ class MESEnergy:
             self.__dict__["_maps_cache"] = m
         return m[:3]
 
-    def _stacked(self, X: np.ndarray):
-        """``(c, |c|, ĉ)`` at ``X`` with ``c = (a; b)`` stacked, ``(2E, 3)``, ``(2E,)``
-        and ``(2E, 3)``.  The last evaluation is kept (with a copy of ``X``, compared
-        exactly), since an optimizer asks for the value, the gradient and the Hessian at
-        the same point in turn."""
+    def _stacked_t(self, X: np.ndarray):
+        """``(c, |c|, ĉ)`` at ``X`` with ``c = (a; b)`` stacked, coordinate-major:
+        ``(3, 2E)``, ``(2E,)`` and ``(3, 2E)`` (every elementwise operation then runs
+        over ``2E`` contiguous values, not ``2E`` rows of 3: 2-4 times faster).  The last
+        evaluation is kept (with a copy of ``X``, compared exactly), since an optimizer
+        asks for the value, the gradient and the Hessian at the same point in turn."""
         c = self.__dict__.get("_last")
         if c is not None and c[0].shape == X.shape and (c[0] == X).all():  # np.array_equal, without its overhead
             return c[1]
         M, _, _ = self._maps()
-        ab = M @ X
-        nab = np.maximum(np.sqrt(np.einsum("ec,ec->e", ab, ab)), _TINY)
-        out = (ab, nab, ab / nab[:, None])
+        ab = np.ascontiguousarray((M @ X).T)
+        nab = np.sqrt(_dot3(ab, ab))
+        np.maximum(nab, _TINY, out=nab)
+        out = (ab, nab, ab / nab)
         self.__dict__["_last"] = (np.array(X, dtype=np.float64, copy=True), out)
         return out
+
+    def _stacked(self, X: np.ndarray):
+        """:meth:`_stacked_t` as ``(2E, 3)``, ``(2E,)`` and ``(2E, 3)`` arrays (views)."""
+        ab, nab, u = self._stacked_t(X)
+        return ab.T, nab, u.T
 
     def _ab(self, X: np.ndarray):
         """``a_e``, ``b_e`` and their norms at ``X`` (views of :meth:`_stacked`)."""
@@ -194,13 +209,32 @@ class MESEnergy:
 
     def terms(self, X: np.ndarray) -> np.ndarray:
         """Per-edge contributions ``ω_e/(6δ) ||â - b̂||²``, shape ``(E,)``."""
-        ah, bh = self._units(X)
-        diff = ah - bh
-        return self.weight * np.einsum("ec,ec->e", diff, diff)
+        _, _, u = self._stacked_t(X)
+        E = self.stencils.shape[0]
+        diff = u[:, :E] - u[:, E:]
+        return self.weight * _dot3(diff, diff)
 
     def value(self, X: np.ndarray) -> float:
         """F(x) of §2.3 (restricted to the kept edges)."""
         return float(self.terms(X).sum())
+
+    def _step_change(self, X: np.ndarray, dx: np.ndarray):
+        """The decrease of the step whose stacked change is ``dx`` (``(3, 2E)``), and
+        ``(c', |c'|, d, δd)`` at the moved point (``d = â - b̂`` before the step, ``δd``
+        its change), for :meth:`decrease` and :meth:`trial`."""
+        x, nx, u = self._stacked_t(X)
+        E = self.stencils.shape[0]
+        x2 = x + dx
+        nx2 = np.sqrt(_dot3(x2, x2))
+        np.maximum(nx2, _TINY, out=nx2)
+        dn = _dot3(x + x2, dx)
+        dn /= nx + nx2  # |x'| - |x|
+        du = dx - u * dn
+        du /= nx2  # x̂' - x̂
+        dd = du[:, :E] - du[:, E:]
+        d = u[:, :E] - u[:, E:]
+        dE = float(self.weight @ _dot3(dd, 2.0 * d + dd))
+        return dE, x2, nx2, d, dd
 
     def decrease(self, X: np.ndarray, S: np.ndarray) -> float:
         """``F(X + S) - F(X)``, computed without the cancellation of the subtraction.
@@ -211,31 +245,27 @@ class MESEnergy:
         ``|a'| - |a| = (2a·δa + |δa|²) / (|a| + |a'|)`` and
         ``â' - â = (δa - â (|a'| - |a|)) / |a'|``, then
         ``ΔF = Σ ω (δd)·(2d + δd)`` with ``d = â - b̂``, accurate relative to ΔF.
-        ``a`` and ``b`` are handled together, stacked (:meth:`_stacked`).
+        ``a`` and ``b`` are handled together, stacked (:meth:`_stacked_t`).
         """
-        x, nx, u = self._stacked(X)
         M, _, _ = self._maps()
-        E = self.stencils.shape[0]
-        dx = M @ S
-        x2 = x + dx
-        nx2 = np.maximum(np.sqrt(np.einsum("ec,ec->e", x2, x2)), _TINY)
-        dn = np.einsum("ec,ec->e", x + x2, dx) / (nx + nx2)  # |x'| - |x|
-        du = (dx - u * dn[:, None]) / nx2[:, None]
-        dd = du[:E] - du[E:]
-        d = u[:E] - u[E:]
-        return float(self.weight @ np.einsum("ec,ec->e", dd, 2.0 * d + dd))
+        return self._step_change(X, np.ascontiguousarray((M @ S).T))[0]
+
+    def _scatter(self, MT, u: np.ndarray, nab: np.ndarray, diff: np.ndarray) -> np.ndarray:
+        """``MT @ g`` with ``g`` the derivative of every edge term with respect to ``a``
+        and ``b`` (stacked, ``(3, 2E)``) from the units ``u``, the norms and ``diff = â - b̂``:
+        d||â-b̂||²/da = 2 (I - ââᵀ)(â - b̂)/|a| ;  d/db = 2 (I - b̂b̂ᵀ)(b̂ - â)/|b|."""
+        w2 = self._maps()[2]
+        r = np.concatenate([diff, -diff], axis=1)
+        g = r - u * _dot3(u, r)
+        g *= 2.0 * w2 / nab
+        return MT @ g.T  # Σ_e α_ep ga_e + β_ep gb_e onto the stencil vertices
 
     def gradient(self, X: np.ndarray) -> np.ndarray:
         """∇F with respect to the 3D positions, shape ``(n, 3)``."""
-        _, nab, u = self._stacked(X)
-        _, MT, w2 = self._maps()
+        _, nab, u = self._stacked_t(X)
+        _, MT, _ = self._maps()
         E = self.stencils.shape[0]
-        diff = u[:E] - u[E:]
-        # d||â-b̂||²/da = 2 (I - ââᵀ)(â - b̂)/|a| ;  d/db = 2 (I - b̂b̂ᵀ)(b̂ - â)/|b|
-        r = np.concatenate([diff, -diff])
-        g = r - u * np.einsum("ec,ec->e", u, r)[:, None]
-        g *= (2.0 * w2 / nab)[:, None]
-        return MT @ g  # Σ_e α_ep ga_e + β_ep gb_e onto the stencil vertices
+        return self._scatter(MT, u, nab, u[:, :E] - u[:, E:])
 
     def _free_maps(self, fidx: np.ndarray):
         """``(M_f, M_fᵀ)``: the columns of :meth:`_maps`'s ``M`` of the vertices ``fidx``
@@ -259,35 +289,17 @@ class MESEnergy:
         ``∇F_f(X')`` is :meth:`gradient` at ``X'`` on the rows ``fidx`` (``(k, 3)``),
         computed from the stacked ``c' = c + M_f s`` of the decrease instead of a second
         pass over the edges, and ``c'`` becomes the cached evaluation at ``X'``
-        (:meth:`_stacked`), so that the value, the gradient or the next trial from
+        (:meth:`_stacked_t`), so that the value, the gradient or the next trial from
         ``X'`` cost no product with ``M``.  A line search that accepts most first steps
         thus evaluates the edges once per iteration.
         """
-        x, nx, u = self._stacked(X)
         Mf, MfT = self._free_maps(fidx)
-        E = self.stencils.shape[0]
-        w2 = self._maps()[2]
-        dx = Mf @ step
-        x2 = x + dx
-        nx2 = np.sqrt(np.einsum("ec,ec->e", x2, x2))
-        np.maximum(nx2, _TINY, out=nx2)
-        dn = np.einsum("ec,ec->e", x + x2, dx)
-        dn /= nx + nx2  # |x'| - |x|
-        du = dx - u * dn[:, None]
-        du /= nx2[:, None]  # x̂' - x̂
-        dd = du[:E] - du[E:]
-        d = u[:E] - u[E:]
-        dE = float(self.weight @ np.einsum("ec,ec->e", dd, 2.0 * d + dd))
-        # the gradient at X' (see gradient): r = ±(â' - b̂'), g = 2ω (r - x̂'(x̂'·r)) / |x'|
-        u2 = x2 / nx2[:, None]
-        d2 = d + dd
-        r = np.concatenate([d2, -d2])
-        g = r - u2 * np.einsum("ec,ec->e", u2, r)[:, None]
-        g *= (2.0 * w2 / nx2)[:, None]
+        dE, x2, nx2, d, dd = self._step_change(X, np.ascontiguousarray((Mf @ step).T))
+        u2 = x2 / nx2
         Xn = np.array(X, dtype=np.float64, copy=True)
         Xn[fidx] += step
         self.__dict__["_last"] = (Xn.copy(), (x2, nx2, u2))
-        return dE, Xn, MfT @ g
+        return dE, Xn, self._scatter(MfT, u2, nx2, d + dd)
 
     def attachment_diagonal(self, fidx: np.ndarray, d: np.ndarray | None) -> np.ndarray | None:
         """Extra diagonal Hessian of the free variables (none for the plain energy; see
