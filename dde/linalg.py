@@ -37,6 +37,8 @@ from typing import Callable
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
+from scipy.linalg import lapack
+from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from .errors import ConfigError, OptimizationError, ResourceError
 
@@ -283,3 +285,130 @@ def factorize(A: sp.spmatrix, *, backend: str = "superlu", max_memory_gb: float 
     if stats is not None:
         stats["memory_estimate_mb"] = max(stats.get("memory_estimate_mb", 0.0), est / 1e6)
     return _FACTORIZERS[name](A)
+
+
+# the banded route of factorize_spd: LAPACK's banded Cholesky costs about n·b² flops
+# (b the bandwidth after reverse Cuthill-McKee); measured against cholespy on 2D mesh
+# matrices (1 BLAS thread): n·b² = 1.1e7 (n = 1681) 1.9 vs 5.9 ms, 5.1e7 6 vs 22 ms,
+# 5.8e8 (n = 12100) 49 vs 99 ms, 2.0e9 144 vs 220 ms, 6.4e9 (n = 40000) 416 vs 443 ms
+BANDED_MAX_FLOPS = 1e9
+
+
+@lru_cache(maxsize=None)
+def _openblas_thread_setters() -> tuple:
+    """``openblas_set_num_threads_local`` (OpenBLAS >= 0.3.27: the calling thread only)
+    of every OpenBLAS loaded in this process (scipy's LAPACK, numpy's BLAS), found
+    through ``/proc/self/maps``; empty where that does not exist (not Linux, another
+    BLAS, an older OpenBLAS)."""
+    import ctypes
+
+    from scipy.linalg import lapack as _  # noqa: F401 -- loads scipy's LAPACK first
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = sorted({ln.split()[-1] for ln in fh if "openblas" in ln.rsplit("/", 1)[-1].lower()})
+    except OSError:
+        return ()
+    out = []
+    for path in paths:
+        try:
+            fn = ctypes.CDLL(path).openblas_set_num_threads_local
+        except (OSError, AttributeError):
+            continue
+        fn.argtypes, fn.restype = [ctypes.c_int], ctypes.c_int
+        out.append(fn)
+    return tuple(out)
+
+
+@contextlib.contextmanager
+def _one_blas_thread():
+    """Run the block with one OpenBLAS thread in the calling thread (best effort, see
+    :func:`_openblas_thread_setters`).  A band of ~100 columns is too small for BLAS
+    threads to pay: measured, ``dpbtrf`` of n = 1683, b = 97 takes 1.0 ms on one
+    thread, and a median 5.7 ms on two with the other CPU busy."""
+    setters = _openblas_thread_setters()
+    old = [fn(1) for fn in setters]
+    try:
+        yield
+    finally:
+        for fn, n in zip(setters, old):
+            fn(n)
+
+
+def rcm_band(A: sp.spmatrix) -> tuple[np.ndarray, int]:
+    """A reverse Cuthill-McKee ordering ``perm`` of the symmetric matrix ``A`` (scipy's
+    ``reverse_cuthill_mckee``) and the half-bandwidth ``b`` of ``A[perm][:, perm]``
+    (``|i - j| <= b`` for every stored entry)."""
+    A = sp.csr_matrix(A)
+    perm = reverse_cuthill_mckee(A, symmetric_mode=True)
+    inv = np.empty(A.shape[0], dtype=np.int64)
+    inv[perm] = np.arange(A.shape[0])
+    rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+    band = int(np.abs(inv[rows] - inv[A.indices]).max()) if A.nnz else 0
+    return perm, band
+
+
+def factorize_banded(A: sp.spmatrix, order: tuple[np.ndarray, int] | None = None, *,
+                     max_memory_gb: float | None = None) -> Solve:
+    """Cholesky factorization of a symmetric positive-definite ``A`` as a band matrix:
+    permuted by :func:`rcm_band` (or ``order``, its result), its lower band stored in
+    LAPACK's ``(b+1, n)`` layout and factorized by ``dpbtrf``; ``solve`` runs ``dpbtrs``.
+
+    Dense inside the band: ``n·(b+1)`` entries and about ``n·b²`` flops, so it pays off
+    only for a narrow band (see :func:`factorize_spd`), where it avoids the analysis
+    and supernodal overheads of a general sparse factorization.  Reads the lower
+    triangle.  Raises :class:`OptimizationError` when ``A`` is not positive definite,
+    :class:`ResourceError` when the band (twice: the matrix and its factor) is above
+    ``max_memory_gb``.
+    """
+    _check_square(A)
+    n = A.shape[0]
+    perm, band = rcm_band(A) if order is None else order
+    need = 16.0 * n * (band + 1)
+    if max_memory_gb is not None and need > float(max_memory_gb) * 1e9:
+        raise ResourceError(f"the banded Cholesky factorization of a {n}x{n} system (bandwidth {band}) "
+                            f"would need {need / 1e9:.3g} GB, above optimize.max_memory_gb={max_memory_gb}")
+    inv = np.empty(n, dtype=np.int64)
+    inv[perm] = np.arange(n)
+    C = sp.coo_matrix(A)
+    r, c = inv[C.row], inv[C.col]
+    low = r >= c
+    r, c = r[low], c[low]
+    # ab[i - j, j] = A[i, j] for i >= j (duplicates summed, as a sparse matrix does)
+    ab = np.bincount((r - c) * n + c, weights=C.data[low], minlength=(band + 1) * n).reshape(band + 1, n)
+    with _one_blas_thread():
+        cb, info = lapack.dpbtrf(ab, lower=1, overwrite_ab=1)
+    if info != 0:
+        raise OptimizationError(f"banded Cholesky factorization failed (dpbtrf info {info}: "
+                                f"{'not positive definite' if info > 0 else 'bad argument'})")
+
+    def solve(b: np.ndarray) -> np.ndarray:
+        b = np.asarray(b, dtype=np.float64)
+        if b.ndim not in (1, 2) or b.shape[0] != n:
+            raise ValueError(f"right-hand side of shape {b.shape} for a {n}×{n} matrix")
+        with _one_blas_thread():
+            y, info = lapack.dpbtrs(cb, b[perm], lower=1)
+        if info != 0:
+            raise OptimizationError(f"banded Cholesky solve failed (dpbtrs info {info})")
+        x = np.empty_like(y)
+        x[perm] = y
+        return _checked(x)
+
+    return solve
+
+
+def factorize_spd(A: sp.spmatrix, *, backend: str = "superlu", max_memory_gb: float | None = None,
+                  stats: dict | None = None, max_banded_flops: float = BANDED_MAX_FLOPS) -> Solve:
+    """Factorize a symmetric positive-definite ``A`` once, the cheaper way by estimate:
+    :func:`factorize_banded` when the band after reverse Cuthill-McKee makes it cost at
+    most ``max_banded_flops`` (``n·(b+1)²``; the systems of a few thousand unknowns of
+    a hole fill), else :func:`factorize` with ``backend``.  For a matrix factorized once
+    and solved many times (the L-BFGS preconditioner of :mod:`dde.optimize`); raises as
+    :func:`factorize` does."""
+    _check_square(A)
+    order = rcm_band(A)
+    n, band = A.shape[0], order[1]
+    if float(n) * (band + 1) ** 2 <= max_banded_flops:
+        if stats is not None:
+            stats["memory_estimate_mb"] = max(stats.get("memory_estimate_mb", 0.0), 16e-6 * n * (band + 1))
+        return factorize_banded(A, order, max_memory_gb=max_memory_gb)
+    return factorize(A, backend=backend, max_memory_gb=max_memory_gb, stats=stats)

@@ -10,7 +10,7 @@ import pytest
 import scipy.sparse as sp
 
 from dde import linalg
-from dde.errors import ConfigError, OptimizationError
+from dde.errors import ConfigError, OptimizationError, ResourceError
 from dde.linalg import BACKENDS, MissingBackendError, factorize
 
 MODULES = {"cholespy": "cholespy", "cholmod": "sksparse.cholmod"}
@@ -130,3 +130,58 @@ def test_unknown_backend_and_non_square_matrix_are_value_errors():
         factorize(sp.identity(3), backend="pardiso")
     with pytest.raises(ValueError, match="square"):
         factorize(sp.csr_matrix((3, 4)))
+
+
+def _mesh_matrix(m: int = 30, seed: int = 5) -> sp.csr_matrix:
+    """An SPD matrix with the graph of an m x m grid with diagonals (a mesh's), its
+    vertices shuffled so that the natural order has a wide band."""
+    n = m * m
+    T = sp.diags([np.ones(m - 1), np.ones(m), np.ones(m - 1)], [-1, 0, 1])
+    G = sp.kron(T, T).tocsr()
+    rng = np.random.default_rng(seed)
+    W = sp.triu(G, 1).tocoo()
+    W = sp.coo_matrix((rng.uniform(0.1, 1.0, W.nnz), (W.row, W.col)), shape=(n, n))
+    L = sp.diags(np.asarray((W + W.T).sum(axis=1)).ravel()) - (W + W.T)  # a weighted graph Laplacian
+    A = (L + sp.diags(rng.uniform(1e-3, 1e-2, n))).tocsr()
+    p = rng.permutation(n)
+    return A[p][:, p].tocsr()
+
+
+def test_rcm_band_is_the_bandwidth_of_the_permuted_matrix():
+    A = _mesh_matrix()
+    perm, band = linalg.rcm_band(A)
+    assert np.array_equal(np.sort(perm), np.arange(A.shape[0]))
+    P = A[perm][:, perm].tocoo()
+    assert band == int(np.abs(P.row - P.col).max())
+    natural = A.tocoo()
+    assert band < int(np.abs(natural.row - natural.col).max()) / 4  # the shuffled order is far wider
+
+
+def test_banded_cholesky_solves_like_superlu_and_rejects_indefinite_matrices():
+    A = _mesh_matrix()
+    rng = np.random.default_rng(6)
+    b1, b3 = rng.standard_normal(A.shape[0]), rng.standard_normal((A.shape[0], 3))
+    ref = factorize(A, backend="superlu")
+    for solve in (linalg.factorize_banded(A), linalg.factorize_spd(A),  # the banded route
+                  linalg.factorize_spd(A, max_banded_flops=0.0)):      # the backend's
+        b0 = b3.copy()
+        x1, x3 = solve(b1), solve(b3)
+        assert np.array_equal(b3, b0)
+        assert _rel_residual(A, x1, b1) < 1e-10 and _rel_residual(A, x3, b3) < 1e-10
+        np.testing.assert_allclose(x3, ref(b3), rtol=1e-8, atol=1e-10 * np.abs(x3).max())
+    with pytest.raises(OptimizationError, match="not positive definite"):
+        linalg.factorize_banded((A - 2.0 * sp.identity(A.shape[0])).tocsr())
+    with pytest.raises(ResourceError):
+        linalg.factorize_banded(A, max_memory_gb=1e-9)
+
+
+def test_one_blas_thread_restores_the_thread_counts():
+    setters = linalg._openblas_thread_setters()
+    if not setters:
+        pytest.skip("no OpenBLAS with openblas_set_num_threads_local in this process")
+    before = [fn(3) for fn in setters]  # set 3, remember the old counts
+    with linalg._one_blas_thread():
+        assert all(fn(1) == 1 for fn in setters)
+    assert all(fn(3) == 3 for fn in setters)
+    for fn, n in zip(setters, before):
+        fn(n)
