@@ -91,7 +91,7 @@ import scipy.sparse as sp
 from .energy import AttachedEnergy, MESEnergy, as_mask
 from .errors import OptimizationError
 from .geometry import vertex_normals
-from .linalg import factorize
+from .linalg import factorize, factorize_spd
 
 METHODS = ("sqp", "newton", "bfgs")
 DOFS = ("xyz", "normal")
@@ -579,13 +579,14 @@ class _SQPMatrix:
     """``2 Q_ff`` of the SQP model (k x k, shared by x, y and z), or along the directions
     ``d`` the ``(k, k)`` matrix ``2Q_ff ∘ d dᵀ``, assembled from per-edge ``(4, 4)``
     blocks ``2 ω r_p r_q (d_p·d_q)`` (``r = α/|a| - β/|b|``, a row of the ``R`` of
-    :meth:`MESEnergy.sqp_matrix`) on a sparsity pattern computed once."""
+    :meth:`MESEnergy.sqp_matrix`) on a sparsity pattern computed once (for the
+    iterations of SQP), or by one sparse product (:meth:`once`, for a matrix assembled
+    once: the L-BFGS preconditioner)."""
 
     def __init__(self, energy: MESEnergy, fidx: np.ndarray, d: np.ndarray | None,
                  fv: _FreeVariables | None = None):
         fv = _FreeVariables(energy, fidx, d) if fv is None else fv
-        self.energy = energy
-        self.assemble = fv.pattern(reduced=True)
+        self.energy, self.fv = energy, fv
         # per vertex: with xyz the k x k matrix is shared by the three coordinates
         ex = energy.attachment_diagonal(fidx, d)
         self.extra = None if ex is None else (ex[::3] if d is None else ex)
@@ -602,7 +603,31 @@ class _SQPMatrix:
             r = en.alpha / na[:, None] - en.beta / nb[:, None]
         B = r[:, :, None] * r[:, None, :] * self.W
         # the attachment term (extra) is quadratic: its model is exact
-        return self.assemble(B, shift=self.extra)
+        return self.fv.pattern(reduced=True)(B, shift=self.extra)
+
+    def once(self, X: np.ndarray) -> sp.csr_matrix:
+        """The matrix at ``X`` as ``R̃ᵀ R̃``, without the pattern of :meth:`__call__` (whose
+        set-up costs more than an assembly): row ``e`` of ``R̃`` is ``√(2ω) r`` on the
+        free stencil vertices, and along the directions there is one such row per
+        coordinate ``c``, scaled by ``d_p[c]``, so that ``Σ_c`` gives ``d_p·d_q``.  Same
+        entries as :meth:`__call__` (up to round-off); column indices not sorted."""
+        en, fv = self.energy, self.fv
+        _, _, na, nb = en._ab(X)
+        r = (en.alpha / na[:, None] - en.beta / nb[:, None]) * np.sqrt(2.0 * en.weight)[:, None]
+        fi = fv.fmap[en.stencils]
+        kept = fi >= 0
+        cols, cnt = fi[kept], kept.sum(axis=1)
+        reps = 1 if fv.D is None else 3
+        if fv.D is None:
+            data = r[kept]
+        else:
+            data = np.concatenate([(r * fv.D[:, :, c])[kept] for c in range(3)])
+        indptr = np.concatenate([[0], np.cumsum(np.tile(cnt, reps))])
+        Rt = sp.csr_matrix((data, np.tile(cols, reps), indptr), shape=(reps * fi.shape[0], fv.k))
+        A = (Rt.T @ Rt).tocsr()
+        if self.extra is not None:
+            A = (A + sp.diags(self.extra)).tocsr()
+        return A
 
 
 def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
@@ -620,8 +645,10 @@ def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence
     """
     fidx = np.nonzero(free)[0]
     st = {} if stats is None else stats
-    solve_k = factorize(_SQPMatrix(energy, fidx, d, fv)(X), backend=backend, max_memory_gb=st.get("max_memory_gb"),
-                        stats=st)
+    # factorized once: banded after reverse Cuthill-McKee when its band is narrow (the
+    # hole fills of a few thousand vertices: faster than a general sparse Cholesky)
+    solve_k = factorize_spd(_SQPMatrix(energy, fidx, d, fv).once(X), backend=backend,
+                            max_memory_gb=st.get("max_memory_gb"), stats=st)
 
     def solve(q):  # M⁻¹q; with xyz, M = I3 ⊗ 2Q_ff: one k x k solve, three columns
         return solve_k(q) if d is not None else solve_k(q.reshape(-1, 3)).reshape(-1)

@@ -355,3 +355,27 @@ def test_sqp_warm_start_shares_its_factorization_with_newton(case):
     assert warm.energy_final == pytest.approx(cold.energy_final, rel=1e-10)
     assert np.abs(warm.X - cold.X).max() <= 1e-7 * diag
     assert np.all(np.diff(warm.energy_trace) <= 0)
+
+
+@pytest.mark.parametrize("attached", [False, True])
+def test_sqp_matrix_by_one_product_is_the_assembled_one(case, attached):
+    """_SQPMatrix.once (R̃ᵀR̃, the L-BFGS preconditioner) has the entries of the
+    pattern-based assembly that SQP iterates with, along the normals and in xyz."""
+    from dde.energy import AttachedEnergy
+    from dde.geometry import vertex_normals
+    from dde.optimize import _SQPMatrix
+
+    V, _, fills, _ = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    en = MESEnergy.build(UV, F, free=free)
+    if attached:
+        rng = np.random.default_rng(3)
+        en = AttachedEnergy.attach(en, rng.uniform(0.1, 1.0, len(X0)), X0)
+    fidx = np.nonzero(free)[0]
+    d = vertex_normals(X0, F)[fidx]
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    for dd in (None, d):
+        sm = _SQPMatrix(en, fidx, dd)
+        A, B = sm(X0).toarray(), sm.once(X0).toarray()
+        assert A.shape == (fidx.size, fidx.size)
+        assert np.abs(A - B).max() <= 1e-12 * np.abs(A).max()
