@@ -608,23 +608,21 @@ class _SQPMatrix:
     def once(self, X: np.ndarray) -> sp.csr_matrix:
         """The matrix at ``X`` as ``R̃ᵀ R̃``, without the pattern of :meth:`__call__` (whose
         set-up costs more than an assembly): row ``e`` of ``R̃`` is ``√(2ω) r`` on the
-        free stencil vertices, and along the directions there is one such row per
-        coordinate ``c``, scaled by ``d_p[c]``, so that ``Σ_c`` gives ``d_p·d_q``.  Same
-        entries as :meth:`__call__` (up to round-off); column indices not sorted."""
+        free stencil vertices; along the directions, every entry ``(p, q)`` of the product
+        is then multiplied by ``d_p·d_q``.  Same entries as :meth:`__call__` (up to
+        round-off); column indices not sorted."""
         en, fv = self.energy, self.fv
         _, _, na, nb = en._ab(X)
         r = (en.alpha / na[:, None] - en.beta / nb[:, None]) * np.sqrt(2.0 * en.weight)[:, None]
         fi = fv.fmap[en.stencils]
         kept = fi >= 0
-        cols, cnt = fi[kept], kept.sum(axis=1)
-        reps = 1 if fv.D is None else 3
-        if fv.D is None:
-            data = r[kept]
-        else:
-            data = np.concatenate([(r * fv.D[:, :, c])[kept] for c in range(3)])
-        indptr = np.concatenate([[0], np.cumsum(np.tile(cnt, reps))])
-        Rt = sp.csr_matrix((data, np.tile(cols, reps), indptr), shape=(reps * fi.shape[0], fv.k))
-        A = (Rt.T @ Rt).tocsr()
+        indptr = np.concatenate([[0], np.cumsum(kept.sum(axis=1))])
+        R = sp.csr_matrix((r[kept], fi[kept], indptr), shape=(fi.shape[0], fv.k))
+        A = (R.T @ R).tocsr()  # 2Q_ff
+        if fv.D is not None:  # 2Q_ff ∘ d dᵀ: every entry (p, q) times d_p·d_q
+            dT = np.ascontiguousarray(fv.d.T)
+            rows = np.repeat(np.arange(fv.k), np.diff(A.indptr))
+            A.data *= sum(dT[c][rows] * dT[c][A.indices] for c in range(3))
         if self.extra is not None:
             A = (A + sp.diags(self.extra)).tocsr()
         return A
