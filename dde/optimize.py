@@ -636,7 +636,11 @@ def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence
 
     The initial inverse Hessian of the two-loop recursion is ``γ M⁻¹`` with ``M = 2Q_ff``,
     the SQP matrix of §2.3 at the initial guess (SPD; factorized once), and
-    ``γ = sᵀy / yᵀM⁻¹y`` from the last pair.  Without it, L-BFGS on this energy (whose
+    ``γ = sᵀMs / sᵀy`` from the last pair: the scale ``1/c`` of a Hessian ``≈ c M``
+    along ``s`` (the Barzilai-Borwein step in the ``M`` norm).  ``sᵀy / yᵀM⁻¹y``
+    estimates the same scale but costs a second solve per iteration; measured on the
+    five columns of ``scripts/bench_optimizers.py``, ``sᵀMs / sᵀy`` took as many or
+    one fewer iterations (face000 14 instead of 15).  Without it, L-BFGS on this energy (whose
     conditioning grows like ``1/h²``) needs thousands of iterations; with it, tens.
     Pairs with ``sᵀy <= 0`` (F is not convex) are skipped; when the direction is not
     accepted, the history is cleared and ``-M⁻¹g`` is tried.
@@ -645,11 +649,14 @@ def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence
     st = {} if stats is None else stats
     # factorized once: banded after reverse Cuthill-McKee when its band is narrow (the
     # hole fills of a few thousand vertices: faster than a general sparse Cholesky)
-    solve_k = factorize_spd(_SQPMatrix(energy, fidx, d, fv).once(X), backend=backend,
-                            max_memory_gb=st.get("max_memory_gb"), stats=st)
+    Mk = _SQPMatrix(energy, fidx, d, fv).once(X)
+    solve_k = factorize_spd(Mk, backend=backend, max_memory_gb=st.get("max_memory_gb"), stats=st)
 
     def solve(q):  # M⁻¹q; with xyz, M = I3 ⊗ 2Q_ff: one k x k solve, three columns
         return solve_k(q) if d is not None else solve_k(q.reshape(-1, 3)).reshape(-1)
+
+    def mult(q):  # M q
+        return Mk @ q if d is not None else (Mk @ q.reshape(-1, 3)).reshape(-1)
     if stats is not None:
         stats["factorizations"] = stats.get("factorizations", 0) + 1
     hist: list = []
@@ -679,8 +686,8 @@ def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence
             q -= a * y
         r = solve(q)
         if hist:
-            sv, y, _ = hist[-1]
-            r *= float(sv @ y) / float(y @ solve(y))
+            sv, y, rho = hist[-1]
+            r *= float(sv @ mult(sv)) * rho  # γ = sᵀMs / sᵀy
         for (sv, y, rho), a in zip(hist, reversed(alphas)):
             b = rho * float(y @ r)
             r += (a - b) * sv
