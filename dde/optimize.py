@@ -389,20 +389,32 @@ class _FreeVariables:
     energy's stencils, not on the positions: their indices, along the directions ``d``
     the direction of every stencil vertex (zero for a fixed one) and its Gram matrix
     ``D_p·D_q``, and the sparsity patterns of the free-variable systems
-    (:class:`_FreeHessian`, built on first use).  Made once per :func:`minimize_mes`
-    call; an SQP warm start and the Newton run that follows share it."""
+    (:class:`_FreeHessian`), each built on first use (L-BFGS needs none of them).  Made
+    once per :func:`minimize_mes` call; an SQP warm start and the Newton run that
+    follows share it."""
 
     def __init__(self, energy: MESEnergy, fidx: np.ndarray, d: np.ndarray | None):
         self.energy, self.fidx, self.d, self.k = energy, fidx, d, fidx.size
         self.fmap = np.full(energy.n_vertices, -1, dtype=np.int64)
         self.fmap[fidx] = np.arange(self.k)
-        if d is None:
-            self.D = self.gram = None
-        else:
-            # fmap is -1 on a fixed vertex: a zero row appended to d is its direction
-            self.D = np.vstack([d, np.zeros((1, 3))])[self.fmap[energy.stencils]]  # (E, 4, 3)
-            self.gram = np.matmul(self.D, np.swapaxes(self.D, 1, 2))  # (E, 4, 4)
         self._patterns: dict = {}
+        self._D = self._gram = None
+
+    @property
+    def D(self) -> np.ndarray | None:
+        """The direction of every stencil vertex, ``(E, 4, 3)`` (``None`` in xyz)."""
+        if self._D is None and self.d is not None:
+            # fmap is -1 on a fixed vertex: a zero row appended to d is its direction
+            self._D = np.vstack([self.d, np.zeros((1, 3))])[self.fmap[self.energy.stencils]]
+        return self._D
+
+    @property
+    def gram(self) -> np.ndarray | None:
+        """``D_p·D_q`` on every stencil, ``(E, 4, 4)`` (``None`` in xyz)."""
+        if self._gram is None and self.d is not None:
+            D = self.D
+            self._gram = np.matmul(D, np.swapaxes(D, 1, 2))
+        return self._gram
 
     def pattern(self, reduced: bool) -> _FreeHessian:
         """The :class:`_FreeHessian` of the k x k (``reduced``) or 3k x 3k systems."""
@@ -590,9 +602,15 @@ class _SQPMatrix:
         # per vertex: with xyz the k x k matrix is shared by the three coordinates
         ex = energy.attachment_diagonal(fidx, d)
         self.extra = None if ex is None else (ex[::3] if d is None else ex)
-        # the positions-independent factor of the blocks: 2ω (d_p·d_q)
-        w2 = (2.0 * energy.weight)[:, None, None]
-        self.W = w2 if fv.gram is None else w2 * fv.gram
+        self._W = None
+
+    @property
+    def W(self) -> np.ndarray:
+        """The positions-independent factor of the blocks: ``2ω (d_p·d_q)``."""
+        if self._W is None:
+            w2 = (2.0 * self.energy.weight)[:, None, None]
+            self._W = w2 if self.fv.gram is None else w2 * self.fv.gram
+        return self._W
 
     def __call__(self, X: np.ndarray | None) -> sp.csr_matrix:
         en = self.energy
@@ -619,7 +637,7 @@ class _SQPMatrix:
         indptr = np.concatenate([[0], np.cumsum(kept.sum(axis=1))])
         R = sp.csr_matrix((r[kept], fi[kept], indptr), shape=(fi.shape[0], fv.k))
         A = (R.T @ R).tocsr()  # 2Q_ff
-        if fv.D is not None:  # 2Q_ff ∘ d dᵀ: every entry (p, q) times d_p·d_q
+        if fv.d is not None:  # 2Q_ff ∘ d dᵀ: every entry (p, q) times d_p·d_q
             dT = np.ascontiguousarray(fv.d.T)
             rows = np.repeat(np.arange(fv.k), np.diff(A.indptr))
             A.data *= sum(dT[c][rows] * dT[c][A.indices] for c in range(3))
