@@ -680,22 +680,19 @@ def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence
     hist: list = []
     prev: dict = {}
 
-    def flat(A):  # free variables: coordinates, or displacements along d
-        return A[fidx].reshape(-1) if d is None else np.einsum("kc,kc->k", A[fidx], d)
-
-    def expand(step):
+    def expand(step):  # free variables (coordinates, or displacements along d) -> (k, 3)
         return step.reshape(-1, 3) if d is None else step[:, None] * d
 
     def candidates(X, g, it):
         if prev:
-            sv = flat(X - prev["X"])
+            sv = prev["s"]  # the accepted step, in the free variables
             y = g - prev["g"]
             sy = float(sv @ y)
             if sy > 1e-12 * float(np.linalg.norm(sv) * np.linalg.norm(y)):
                 hist.append((sv, y, 1.0 / sy))
                 if len(hist) > memory:
                     hist.pop(0)
-        prev["X"], prev["g"] = X, g
+        prev["g"] = g
         q = g.copy()
         alphas = []
         for sv, y, rho in reversed(hist):  # the two-loop recursion over the m pairs
@@ -710,10 +707,12 @@ def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence
             b = rho * float(y @ r)
             r += (a - b) * sv
         t = yield "lbfgs", expand(-r)
+        if not t:
+            hist.clear()
+            r = solve(g)
+            t = yield "lbfgs", expand(-r)
         if t:
-            return
-        hist.clear()
-        yield "lbfgs", expand(-solve(g))
+            prev["s"] = -t * r
 
     return _descent(energy, X, fidx, conv, candidates, max_backtracks, d, start=start)
 
