@@ -169,16 +169,18 @@ class MESEnergy:
             cols = np.tile(self.stencils.reshape(-1).astype(np.int64), 2)
             data = np.concatenate([self.alpha.reshape(-1), self.beta.reshape(-1)])
             M = sp.csr_matrix((data, cols, indptr), shape=(2 * E, self.n_vertices))
-            m = (M, M.T, np.tile(self.weight, 2), self.stencils)  # transpose: a CSC view, no copy
+            w2 = np.tile(self.weight, 2)
+            m = (M, M.T, w2, self.stencils, 2.0 * w2)  # transpose: a CSC view, no copy
             self.__dict__["_maps_cache"] = m
         return m[:3]
 
-    def _stacked_t(self, X: np.ndarray):
-        """``(c, |c|, ĉ)`` at ``X`` with ``c = (a; b)`` stacked, coordinate-major:
-        ``(3, 2E)``, ``(2E,)`` and ``(3, 2E)`` (every elementwise operation then runs
-        over ``2E`` contiguous values, not ``2E`` rows of 3: 2-4 times faster).  The last
-        evaluation is kept (with a copy of ``X``, compared exactly), since an optimizer
-        asks for the value, the gradient and the Hessian at the same point in turn."""
+    def _state(self, X: np.ndarray):
+        """``(c, |c|, ĉ, â - b̂)`` at ``X`` with ``c = (a; b)`` stacked, coordinate-major:
+        ``(3, 2E)``, ``(2E,)``, ``(3, 2E)`` and ``(3, E)`` (every elementwise operation
+        then runs over ``2E`` contiguous values, not ``2E`` rows of 3: 2-4 times faster).
+        The last evaluation is kept (with a copy of ``X``, compared exactly), since an
+        optimizer asks for the value, the gradient and the Hessian at the same point in
+        turn."""
         c = self.__dict__.get("_last")
         if c is not None and c[0].shape == X.shape and (c[0] == X).all():  # np.array_equal, without its overhead
             return c[1]
@@ -186,9 +188,15 @@ class MESEnergy:
         ab = np.ascontiguousarray((M @ X).T)
         nab = np.sqrt(_dot3(ab, ab))
         np.maximum(nab, _TINY, out=nab)
-        out = (ab, nab, ab / nab)
+        u = ab / nab
+        E = self.stencils.shape[0]
+        out = (ab, nab, u, u[:, :E] - u[:, E:])
         self.__dict__["_last"] = (np.array(X, dtype=np.float64, copy=True), out)
         return out
+
+    def _stacked_t(self, X: np.ndarray):
+        """``(c, |c|, ĉ)`` of :meth:`_state`."""
+        return self._state(X)[:3]
 
     def _stacked(self, X: np.ndarray):
         """:meth:`_stacked_t` as ``(2E, 3)``, ``(2E,)`` and ``(2E, 3)`` arrays (views)."""
@@ -209,9 +217,7 @@ class MESEnergy:
 
     def terms(self, X: np.ndarray) -> np.ndarray:
         """Per-edge contributions ``ω_e/(6δ) ||â - b̂||²``, shape ``(E,)``."""
-        _, _, u = self._stacked_t(X)
-        E = self.stencils.shape[0]
-        diff = u[:, :E] - u[:, E:]
+        diff = self._state(X)[3]
         return self.weight * _dot3(diff, diff)
 
     def value(self, X: np.ndarray) -> float:
@@ -222,18 +228,21 @@ class MESEnergy:
         """The decrease of the step whose stacked change is ``dx`` (``(3, 2E)``), and
         ``(c', |c'|, d, δd)`` at the moved point (``d = â - b̂`` before the step, ``δd``
         its change), for :meth:`decrease` and :meth:`trial`."""
-        x, nx, u = self._stacked_t(X)
+        x, nx, u, d = self._state(X)
         E = self.stencils.shape[0]
         x2 = x + dx
         nx2 = np.sqrt(_dot3(x2, x2))
         np.maximum(nx2, _TINY, out=nx2)
-        dn = _dot3(x + x2, dx)
+        tmp = x + x2
+        dn = _dot3(tmp, dx)
         dn /= nx + nx2  # |x'| - |x|
-        du = dx - u * dn
+        du = np.multiply(u, dn, out=tmp)
+        np.subtract(dx, du, out=du)
         du /= nx2  # x̂' - x̂
         dd = du[:, :E] - du[:, E:]
-        d = u[:, :E] - u[:, E:]
-        dE = float(self.weight @ _dot3(dd, 2.0 * d + dd))
+        s = 2.0 * d
+        s += dd
+        dE = float(self.weight @ _dot3(dd, s))
         return dE, x2, nx2, d, dd
 
     def decrease(self, X: np.ndarray, S: np.ndarray) -> float:
@@ -254,18 +263,23 @@ class MESEnergy:
         """``MT @ g`` with ``g`` the derivative of every edge term with respect to ``a``
         and ``b`` (stacked, ``(3, 2E)``) from the units ``u``, the norms and ``diff = â - b̂``:
         d||â-b̂||²/da = 2 (I - ââᵀ)(â - b̂)/|a| ;  d/db = 2 (I - b̂b̂ᵀ)(b̂ - â)/|b|."""
-        w2 = self._maps()[2]
-        r = np.concatenate([diff, -diff], axis=1)
-        g = r - u * _dot3(u, r)
-        g *= 2.0 * w2 / nab
+        self._maps()
+        w4 = self.__dict__["_maps_cache"][4]  # 2ω/(6δ), for a and for b
+        E = self.stencils.shape[0]
+        g = np.empty_like(u)
+        ga, gb, ua, ub = g[:, :E], g[:, E:], u[:, :E], u[:, E:]
+        np.multiply(ua, _dot3(ua, diff), out=ga)
+        np.subtract(diff, ga, out=ga)  # (I - ââᵀ)(â - b̂)
+        np.multiply(ub, _dot3(ub, diff), out=gb)
+        gb -= diff                     # (I - b̂b̂ᵀ)(b̂ - â)
+        g *= w4 / nab
         return MT @ g.T  # Σ_e α_ep ga_e + β_ep gb_e onto the stencil vertices
 
     def gradient(self, X: np.ndarray) -> np.ndarray:
         """∇F with respect to the 3D positions, shape ``(n, 3)``."""
-        _, nab, u = self._stacked_t(X)
+        _, nab, u, diff = self._state(X)
         _, MT, _ = self._maps()
-        E = self.stencils.shape[0]
-        return self._scatter(MT, u, nab, u[:, :E] - u[:, E:])
+        return self._scatter(MT, u, nab, diff)
 
     def _free_maps(self, fidx: np.ndarray):
         """``(M_f, M_fᵀ)``: the columns of :meth:`_maps`'s ``M`` of the vertices ``fidx``
@@ -296,10 +310,11 @@ class MESEnergy:
         Mf, MfT = self._free_maps(fidx)
         dE, x2, nx2, d, dd = self._step_change(X, np.ascontiguousarray((Mf @ step).T))
         u2 = x2 / nx2
+        d2 = dd + d  # â' - b̂'
         Xn = np.array(X, dtype=np.float64, copy=True)
         Xn[fidx] += step
-        self.__dict__["_last"] = (Xn.copy(), (x2, nx2, u2))
-        return dE, Xn, self._scatter(MfT, u2, nx2, d + dd)
+        self.__dict__["_last"] = (Xn.copy(), (x2, nx2, u2, d2))
+        return dE, Xn, self._scatter(MfT, u2, nx2, d2)
 
     def attachment_diagonal(self, fidx: np.ndarray, d: np.ndarray | None) -> np.ndarray | None:
         """Extra diagonal Hessian of the free variables (none for the plain energy; see
