@@ -120,7 +120,7 @@ class MESEnergy:
         st = interior_edge_stencils(F, n) if stencils is None else stencils
         ijkl = st.ijkl
         if free is not None:
-            ijkl = ijkl[as_mask(free, n)[ijkl].any(axis=1)]
+            ijkl = ijkl[np.flatnonzero(as_mask(free, n)[ijkl].any(axis=1))]  # indices: faster than a mask
         # α_p = ∇φ_p·w2 in T = (i, j, k) and β_p in T' = (j, i, l), both in counter-
         # clockwise order, from the stencil's parameter-space points alone: as in
         # face_gradients, ∇φ_p = rot90(e_p) / (2 A) with e_p = u_{p+2} - u_{p+1} the edge

@@ -634,8 +634,9 @@ class _SQPMatrix:
         r = (en.alpha / na[:, None] - en.beta / nb[:, None]) * np.sqrt(2.0 * en.weight)[:, None]
         fi = fv.fmap[en.stencils]
         kept = fi >= 0
-        indptr = np.concatenate([[0], np.cumsum(kept.sum(axis=1))])
-        R = sp.csr_matrix((r[kept], fi[kept], indptr), shape=(fi.shape[0], fv.k))
+        indptr = np.concatenate([[0], np.cumsum(np.count_nonzero(kept, axis=1))])
+        at = np.flatnonzero(kept)  # row-major, as CSR wants; indices gather faster than a mask
+        R = sp.csr_matrix((r.reshape(-1)[at], fi.reshape(-1)[at], indptr), shape=(fi.shape[0], fv.k))
         A = (R.T @ R).tocsr()  # 2Q_ff
         if fv.d is not None:  # 2Q_ff ∘ d dᵀ: every entry (p, q) times d_p·d_q
             dT = np.ascontiguousarray(fv.d.T)
