@@ -348,7 +348,7 @@ def rcm_band(A: sp.spmatrix) -> tuple[np.ndarray, int]:
 
 
 def factorize_banded(A: sp.spmatrix, order: tuple[np.ndarray, int] | None = None, *,
-                     max_memory_gb: float | None = None) -> Solve:
+                     max_memory_gb: float | None = None, single_precision: bool = False) -> Solve:
     """Cholesky factorization of a symmetric positive-definite ``A`` as a band matrix:
     permuted by :func:`rcm_band` (or ``order``, its result), its lower band stored in
     LAPACK's ``(b+1, n)`` layout and factorized by ``dpbtrf``; ``solve`` runs ``dpbtrs``.
@@ -359,6 +359,13 @@ def factorize_banded(A: sp.spmatrix, order: tuple[np.ndarray, int] | None = None
     triangle.  Raises :class:`OptimizationError` when ``A`` is not positive definite,
     :class:`ResourceError` when the band (twice: the matrix and its factor) is above
     ``max_memory_gb``.
+
+    ``single_precision``: factor and solves in float32 (``spbtrf``, ``spbtrs``), half
+    the band's memory traffic; ``solve`` still takes and returns float64.  Its result
+    is then exact for a matrix within about ``1e-7 |A|`` of ``A`` (rounding of the
+    factorization) and accurate to about ``κ(A)·6e-8`` relative: for a preconditioner,
+    not for a linear solve.  When the float32 factorization fails (not positive
+    definite once rounded), the float64 one is made instead.
     """
     _check_square(A)
     n = A.shape[0]
@@ -375,8 +382,14 @@ def factorize_banded(A: sp.spmatrix, order: tuple[np.ndarray, int] | None = None
     r, c = r[low], c[low]
     # ab[i - j, j] = A[i, j] for i >= j (duplicates summed, as a sparse matrix does)
     ab = np.bincount((r - c) * n + c, weights=C.data[low], minlength=(band + 1) * n).reshape(band + 1, n)
-    with _one_blas_thread():
-        cb, info = lapack.dpbtrf(ab, lower=1, overwrite_ab=1)
+    info = 1
+    if single_precision:
+        with _one_blas_thread():
+            cb, info = lapack.spbtrf(ab.astype(np.float32), lower=1, overwrite_ab=1)
+        single_precision = info == 0
+    if info != 0:
+        with _one_blas_thread():
+            cb, info = lapack.dpbtrf(ab, lower=1, overwrite_ab=1)
     if info != 0:
         raise OptimizationError(f"banded Cholesky factorization failed (dpbtrf info {info}: "
                                 f"{'not positive definite' if info > 0 else 'bad argument'})")
@@ -386,10 +399,13 @@ def factorize_banded(A: sp.spmatrix, order: tuple[np.ndarray, int] | None = None
         if b.ndim not in (1, 2) or b.shape[0] != n:
             raise ValueError(f"right-hand side of shape {b.shape} for a {n}×{n} matrix")
         with _one_blas_thread():
-            y, info = lapack.dpbtrs(cb, b[perm], lower=1)
+            if single_precision:
+                y, info = lapack.spbtrs(cb, b[perm].astype(np.float32), lower=1)
+            else:
+                y, info = lapack.dpbtrs(cb, b[perm], lower=1)
         if info != 0:
-            raise OptimizationError(f"banded Cholesky solve failed (dpbtrs info {info})")
-        x = np.empty_like(y)
+            raise OptimizationError(f"banded Cholesky solve failed (pbtrs info {info})")
+        x = np.empty(y.shape)
         x[perm] = y
         return _checked(x)
 
@@ -397,18 +413,20 @@ def factorize_banded(A: sp.spmatrix, order: tuple[np.ndarray, int] | None = None
 
 
 def factorize_spd(A: sp.spmatrix, *, backend: str = "superlu", max_memory_gb: float | None = None,
-                  stats: dict | None = None, max_banded_flops: float = BANDED_MAX_FLOPS) -> Solve:
+                  stats: dict | None = None, max_banded_flops: float = BANDED_MAX_FLOPS,
+                  single_precision: bool = False) -> Solve:
     """Factorize a symmetric positive-definite ``A`` once, the cheaper way by estimate:
     :func:`factorize_banded` when the band after reverse Cuthill-McKee makes it cost at
     most ``max_banded_flops`` (``n·(b+1)²``; the systems of a few thousand unknowns of
     a hole fill), else :func:`factorize` with ``backend``.  For a matrix factorized once
     and solved many times (the L-BFGS preconditioner of :mod:`dde.optimize`); raises as
-    :func:`factorize` does."""
+    :func:`factorize` does.  ``single_precision``: the banded route in float32 (see
+    :func:`factorize_banded`; a preconditioner's choice)."""
     _check_square(A)
     order = rcm_band(A)
     n, band = A.shape[0], order[1]
     if float(n) * (band + 1) ** 2 <= max_banded_flops:
         if stats is not None:
             stats["memory_estimate_mb"] = max(stats.get("memory_estimate_mb", 0.0), 16e-6 * n * (band + 1))
-        return factorize_banded(A, order, max_memory_gb=max_memory_gb)
+        return factorize_banded(A, order, max_memory_gb=max_memory_gb, single_precision=single_precision)
     return factorize(A, backend=backend, max_memory_gb=max_memory_gb, stats=stats)

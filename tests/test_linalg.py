@@ -185,3 +185,23 @@ def test_one_blas_thread_restores_the_thread_counts():
     assert all(fn(3) == 3 for fn in setters)
     for fn, n in zip(setters, before):
         fn(n)
+
+
+def test_single_precision_band_is_a_preconditioner_and_falls_back_to_double():
+    """factorize_banded(single_precision=True): float64 in and out, the solve accurate
+    to the float32 rounding times the condition number; a matrix that float32 rounds to
+    a singular one is factorized in float64 instead."""
+    A = _mesh_matrix()
+    rng = np.random.default_rng(8)
+    b = rng.standard_normal((A.shape[0], 3))
+    x32 = linalg.factorize_banded(A, single_precision=True)(b)
+    x64 = linalg.factorize_banded(A)(b)
+    assert x32.dtype == np.float64 and x32.shape == b.shape
+    cond = np.linalg.cond(A.toarray())
+    err = np.linalg.norm(x32 - x64) / np.linalg.norm(x64)
+    assert 0 < err < 1e-6 * cond  # not the double result, but close to it
+    # [[1, 1 - 1e-9], [1 - 1e-9, 1]] is positive definite; in float32 it is singular
+    eps = 1e-9
+    B = sp.csr_matrix(np.array([[1.0, 1 - eps], [1 - eps, 1.0]]))
+    x = linalg.factorize_banded(B, single_precision=True)(np.array([1.0, 0.0]))
+    np.testing.assert_allclose(B @ x, [1.0, 0.0], atol=1e-6)
