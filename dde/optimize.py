@@ -669,7 +669,10 @@ def _lbfgs(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence
     # factorized once: banded after reverse Cuthill-McKee when its band is narrow (the
     # hole fills of a few thousand vertices: faster than a general sparse Cholesky)
     Mk = _SQPMatrix(energy, fidx, d, fv).once(X)
-    solve_k = factorize_spd(Mk, backend=backend, max_memory_gb=st.get("max_memory_gb"), stats=st)
+    # (a band in float32: half the memory traffic of every solve, and a preconditioner
+    # needs no more; measured: the same iterations on the five bench columns but one)
+    solve_k = factorize_spd(Mk, backend=backend, max_memory_gb=st.get("max_memory_gb"), stats=st,
+                            single_precision=True)
 
     def solve(q):  # M⁻¹q; with xyz, M = I3 ⊗ 2Q_ff: one k x k solve, three columns
         return solve_k(q) if d is not None else solve_k(q.reshape(-1, 3)).reshape(-1)
