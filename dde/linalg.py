@@ -339,6 +339,8 @@ def rcm_band(A: sp.spmatrix) -> tuple[np.ndarray, int]:
     ``reverse_cuthill_mckee``) and the half-bandwidth ``b`` of ``A[perm][:, perm]``
     (``|i - j| <= b`` for every stored entry)."""
     A = sp.csr_matrix(A)
+    if A.nnz == 0:  # scipy's RCM fails on a matrix without entries (an empty system)
+        return np.arange(A.shape[0]), 0
     perm = reverse_cuthill_mckee(A, symmetric_mode=True)
     inv = np.empty(A.shape[0], dtype=np.int64)
     inv[perm] = np.arange(A.shape[0])

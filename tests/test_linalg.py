@@ -205,3 +205,10 @@ def test_single_precision_band_is_a_preconditioner_and_falls_back_to_double():
     B = sp.csr_matrix(np.array([[1.0, 1 - eps], [1 - eps, 1.0]]))
     x = linalg.factorize_banded(B, single_precision=True)(np.array([1.0, 0.0]))
     np.testing.assert_allclose(B @ x, [1.0, 0.0], atol=1e-6)
+
+
+def test_banded_route_takes_an_empty_system():
+    """A minimization with no free variable factorizes a 0 x 0 preconditioner (scipy's
+    reverse Cuthill-McKee alone fails on it)."""
+    assert linalg.rcm_band(sp.csr_matrix((0, 0)))[1] == 0
+    assert linalg.factorize_spd(sp.csr_matrix((0, 0)), single_precision=True)(np.zeros(0)).shape == (0,)
