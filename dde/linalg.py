@@ -21,6 +21,13 @@ SuperLU may still factorize it: that is what sends Newton's exact step to its PS
 fallback in :mod:`dde.optimize`.  The optional packages are imported only when their
 backend is first used.
 
+:func:`factorize_spd` factorizes an SPD matrix once for many solves (a preconditioner):
+as a band after reverse Cuthill-McKee (LAPACK ``dpbtrf``, :func:`factorize_banded`,
+optionally in single precision) when the band is narrow enough
+(:data:`BANDED_MAX_FLOPS`), else with a backend above.  On a hole fill's system of
+1,683 unknowns the band takes 1.4 ms where cholespy, whose wheel bundles the reference
+BLAS, takes 8 ms.
+
 The order of :data:`AUTO_ORDER` was chosen by measurement, on the cotangent Laplacian of
 a 35k-vertex scan and on the SQP matrix and Newton Hessian of a 4k-vertex hole fill: see
 ``scripts/bench_solvers.py``, ``benchmarks/solvers.md`` and the README.

@@ -50,10 +50,16 @@ factorizations serve all iterations.
 by the SQP matrix ``2Q_ff`` at the initial guess, factorized once, on the same line
 search as the others (:func:`_lbfgs`).  Unpreconditioned L-BFGS needs thousands of
 iterations on this energy, whose conditioning grows like ``1/h²``;
-``bfgs_preconditioner="none"`` runs scipy's L-BFGS-B that way, for comparison.
+``bfgs_preconditioner="none"`` runs scipy's L-BFGS-B that way, for comparison.  The
+preconditioner is assembled by one sparse product and, for the holes of a few thousand
+vertices, factorized as a band after reverse Cuthill-McKee in single precision
+(:func:`dde.linalg.factorize_spd`): measured on the 1,683 free vertices of face000,
+1.4 ms where cholespy took 8 ms; a larger band goes to the sparse backend.
 
-The line search compares energies through :meth:`dde.energy.MESEnergy.decrease`,
-``F(x+s) - F(x)`` formed without cancellation: near the minimum the decrease of a
+The line search compares energies through the decrease of :meth:`dde.energy.MESEnergy.trial`
+(as :meth:`~dde.energy.MESEnergy.decrease` forms it), ``F(x+s) - F(x)`` formed without
+cancellation, in one pass over the edges that also gives the gradient at the trial
+point (the next iterate when the step is accepted, as it is at most iterations): near the minimum the decrease of a
 step is below the round-off of F (about 1e-16 F), and comparing two values of F
 stalls every method there (measured: L-BFGS and SQP stopped at a relative gradient
 of 1e-6 to 1e-7 before it).
