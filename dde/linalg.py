@@ -25,8 +25,9 @@ backend is first used.
 as a band after reverse Cuthill-McKee (LAPACK ``dpbtrf``, :func:`factorize_banded`,
 optionally in single precision) when the band is narrow enough
 (:data:`BANDED_MAX_FLOPS`), else with a backend above.  On a hole fill's system of
-1,683 unknowns the band takes 1.4 ms where cholespy, whose wheel bundles the reference
-BLAS, takes 8 ms.
+1,683 unknowns (band 97) the banded route takes 2.5 ms, ordering included, where cholespy
+(whose wheel bundles the reference BLAS) takes 8.3 ms; a solve then costs 0.085 ms instead of
+0.049 ms.
 
 The order of :data:`AUTO_ORDER` was chosen by measurement, on the cotangent Laplacian of
 a 35k-vertex scan and on the SQP matrix and Newton Hessian of a 4k-vertex hole fill: see

@@ -54,7 +54,7 @@ iterations on this energy, whose conditioning grows like ``1/h²``;
 preconditioner is assembled by one sparse product and, for the holes of a few thousand
 vertices, factorized as a band after reverse Cuthill-McKee in single precision
 (:func:`dde.linalg.factorize_spd`): measured on the 1,683 free vertices of face000,
-1.4 ms where cholespy took 8 ms; a larger band goes to the sparse backend.
+2.5 ms where cholespy took 8.3 ms; a larger band goes to the sparse backend.
 
 The line search compares energies through the decrease of :meth:`dde.energy.MESEnergy.trial`
 (as :meth:`~dde.energy.MESEnergy.decrease` forms it), ``F(x+s) - F(x)`` formed without
