@@ -564,8 +564,9 @@ def _markdown_table(recs: list[dict], tg: list[dict], meta: dict) -> str:
               "gradients preconditioned with the last factorization (`reuse_factorization`, the default), "
               "refactorizing only when 20 iterations do not reach the tolerance; the *refactor* rows are "
               "the same methods with one factorization per system.  BFGS is L-BFGS preconditioned by "
-              "`2Q_ff` at the harmonic guess (one factorization); the *scipy* row is scipy's L-BFGS-B "
-              "without a preconditioner."]
+              "`2Q_ff` at the harmonic guess (one factorization: a band after reverse Cuthill-McKee, "
+              "in single precision, when the band is narrow, as on every column here, else the backend; "
+              "`dde.linalg.factorize_spd`); the *scipy* row is scipy's L-BFGS-B without a preconditioner."]
     lines += ["", "Paper (Table 1, 2003 hardware): woman 3357 free: Newton 4 it 9.2 s, BFGS 5 it 8.1 s, "
               "SQP 8 it 17 s; chair 1246: 1.5 / 1.2 / 2.8 s; statue 4109: 16 / 12 / 31 s; "
               "jigsaw 1871: 1.8 / 1.1 / 5.1 s.  A speed-up is against the paper model nearest in "
