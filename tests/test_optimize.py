@@ -177,6 +177,51 @@ def test_assembled_free_systems_are_the_restricted_matrices(case):
     assert np.array_equal(pat.matrix(data, shift=2.0).toarray() - pat.matrix(data).toarray(), 2.0 * np.eye(k))
 
 
+def test_free_pattern_lookup_table_equals_sorting_and_scipy_assembly(case, monkeypatch):
+    """The sparsity pattern of the free-variable systems is the same whether its entries
+    are deduplicated through the n² lookup table (small systems) or by sorting (large
+    ones), and a matrix of the pattern (a shallow copy of its template) is the matrix
+    scipy's COO -> CSR conversion assembles from the same blocks, canonical, with its own
+    data."""
+    import scipy.sparse as sp
+    import dde.optimize as opt
+    from dde.geometry import vertex_normals
+    V, _, fills, _ = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    en = MESEnergy.build(UV, F, weighting="consistent", free=free)
+    fidx = np.nonzero(free)[0]
+    k = fidx.size
+    d = vertex_normals(X0, F)[fidx]
+    fv = opt._FreeVariables(en, fidx, d)
+    for reduced, blocks in ((True, en.reduced_hessian_blocks(X0, fv.D, en.reduced_setup(fv.D, fv.gram))),
+                            (False, en.edge_hessian_blocks(X0))):
+        table = opt._FreeHessian(en.stencils, fv.fmap, k, reduced)
+        monkeypatch.setattr(opt, "_DENSE_PATTERN_MAX", 0)
+        sort = opt._FreeHessian(en.stencils, fv.fmap, k, reduced)
+        monkeypatch.undo()
+        for name in ("indices", "indptr", "slot", "diag"):
+            assert np.array_equal(getattr(table, name), getattr(sort, name)), name
+        # scipy: every block entry between two free variables, summed by COO -> CSR
+        n = table.n
+        ids = fv.fmap[en.stencils]
+        if not reduced:
+            ids = np.where(ids[:, :, None] >= 0, 3 * ids[:, :, None] + np.arange(3), -1).reshape(-1, 12)
+        m = ids.shape[1]
+        rows, cols = np.repeat(ids, m, axis=1).reshape(-1), np.tile(ids, (1, m)).reshape(-1)
+        ok = (rows >= 0) & (cols >= 0)
+        ref = sp.coo_matrix((blocks.reshape(-1)[ok], (rows[ok], cols[ok])), shape=(n, n)).tocsr()
+        ref.sum_duplicates()
+        A = table(blocks)
+        B = table(2.0 * blocks, shift=1.0)
+        assert isinstance(A, sp.csr_matrix) and A.has_canonical_format and A.shape == (n, n)
+        assert np.array_equal(A.indptr, ref.indptr) and np.array_equal(A.indices, ref.indices)
+        assert np.abs(A.data - ref.data).max() <= 1e-14 * np.abs(ref.data).max()
+        assert A.data is not B.data  # each matrix owns its entries
+        assert np.array_equal(B.toarray(), (2.0 * A + sp.identity(n)).toarray())
+        x = np.random.default_rng(5).standard_normal(n)
+        assert np.allclose(A @ x, ref @ x, rtol=0, atol=1e-13 * np.abs(ref.data).max() * np.abs(x).sum())
+
+
 def test_psd_projection_of_edge_blocks(case):
     V, _, fills, _ = case
     X0, UV, F, free = _local_system(V, fills["newton"])
