@@ -164,9 +164,11 @@ class MESEnergy:
         m = self.__dict__.get("_maps_cache")
         if m is None or m[3] is not self.stencils:
             E = self.stencils.shape[0]
-            # four entries per row (distinct stencil vertices): CSR arrays directly
-            indptr = np.arange(0, 8 * E + 1, 4, dtype=np.int64)
-            cols = np.tile(self.stencils.reshape(-1).astype(np.int64), 2)
+            # four entries per row (distinct stencil vertices): CSR arrays directly, in
+            # the index type scipy would pick (it converts and checks others, at a cost)
+            idx = np.int32 if max(8 * E, self.n_vertices) < np.iinfo(np.int32).max else np.int64
+            indptr = np.arange(0, 8 * E + 1, 4, dtype=idx)
+            cols = np.tile(self.stencils.reshape(-1).astype(idx), 2)
             data = np.concatenate([self.alpha.reshape(-1), self.beta.reshape(-1)])
             M = sp.csr_matrix((data, cols, indptr), shape=(2 * E, self.n_vertices))
             w2 = np.tile(self.weight, 2)
