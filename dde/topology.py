@@ -138,14 +138,18 @@ def interior_edge_stencils(F: np.ndarray, n_vertices: int | None = None) -> Edge
     tw = twins(F, n_vertices)
     h = np.nonzero(tw > np.arange(tw.size))[0]  # each interior edge once
     t = tw[h]
-    fT, pT = h // 3, h % 3
-    fU, pU = t // 3, t % 3
-    i = F[fT, pT]
-    j = F[fT, (pT + 1) % 3]
-    k = F[fT, (pT + 2) % 3]
-    l = F[fU, (pU + 2) % 3]
+    fT, pT = np.divmod(h, 3)
+    fU, pU = np.divmod(t, 3)
+    # on the flat corners, half-edge 3f + p -> its successor and predecessor in the face
+    Ff = F.reshape(-1)
+    nxt, prv = np.array([1, 1, -2]), np.array([2, -1, -1])
+    ijkl = np.empty((h.size, 4), dtype=np.int64)
+    ijkl[:, 0] = Ff[h]
+    ijkl[:, 1] = Ff[h + nxt[pT]]
+    ijkl[:, 2] = Ff[h + prv[pT]]
+    ijkl[:, 3] = Ff[t + prv[pU]]
     return EdgeStencils(
-        ijkl=np.stack([i, j, k, l], 1),
+        ijkl=ijkl,
         faces=np.stack([fT, fU], 1),
         corner=np.stack([pT, pU], 1),
     )
