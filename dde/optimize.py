@@ -349,9 +349,10 @@ def _unique_keys(key: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     a hole fill), else by ``np.unique``."""
     if n * n > _DENSE_PATTERN_MAX:
         return np.unique(key, return_inverse=True)
-    table = np.zeros(n * n, dtype=np.intp)
-    table[key] = 1
-    ukey = np.flatnonzero(table)
+    used = np.zeros(n * n, dtype=bool)  # np.flatnonzero is fastest on booleans
+    used[key] = True
+    ukey = np.flatnonzero(used)
+    table = np.empty(n * n, dtype=np.intp)  # read only where used
     table[ukey] = np.arange(ukey.size)
     return ukey, table[key]
 
@@ -376,16 +377,19 @@ class _FreeHessian:
         else:
             ids = np.where(fi[:, :, None] >= 0, 3 * fi[:, :, None] + np.arange(3), -1).reshape(E, 12)
             self.n = 3 * k
-        # entry (p, q) of block e at e m² + p m + q: row ids[e, p], column ids[e, q]
-        kept = ((ids[:, :, None] >= 0) & (ids[:, None, :] >= 0)).reshape(-1)
-        key = (ids[:, :, None] * self.n + ids[:, None, :]).reshape(-1)[kept]
+        m = ids.shape[1]
+        rows = np.repeat(ids, m, axis=1).reshape(-1)
+        cols = np.tile(ids, (1, m)).reshape(-1)
+        kept = (rows >= 0) & (cols >= 0)
+        key = rows[kept] * self.n + cols[kept]
         ukey, inv = _unique_keys(key, self.n)  # sorted row-major: CSR order
         self.indices = (ukey % self.n).astype(np.int32)
-        self.indptr = np.r_[0, np.cumsum(np.bincount(ukey // self.n, minlength=self.n))].astype(np.int32)
+        # row r's entries are the keys in [r n, (r + 1) n)
+        self.indptr = np.searchsorted(ukey, np.arange(self.n + 1) * self.n).astype(np.int32)
         self.nnz = ukey.size
         # the CSR position of every block entry; entries that touch a fixed variable go
         # to one extra slot, dropped, so the blocks are summed without a gather
-        self.slot = np.full(kept.size, self.nnz, dtype=np.int64)
+        self.slot = np.full(rows.size, self.nnz, dtype=np.int64)
         self.slot[kept] = inv
         # positions of the diagonal entries in the CSR data (every free variable has one)
         self.diag = np.searchsorted(ukey, np.arange(self.n) * (self.n + 1))
