@@ -514,7 +514,7 @@ class _ReusedFactorization:
 
     def __init__(self, backend: str, stats: dict, enabled: bool = True, max_cg: int = 20):
         self.backend, self.stats, self.enabled, self.max_cg = backend, stats, enabled, max_cg
-        self.ref = None
+        self.ref, self.ref_n = None, 0
 
     def factorize(self, A, keep: bool = True):
         """A fresh factorization (counted), or ``None`` when it fails."""
@@ -525,17 +525,31 @@ class _ReusedFactorization:
             return None
         self.stats["factorizations"] += 1
         if keep:
-            self.ref = solve
+            self.ref, self.ref_n = solve, A.shape[0]
         return solve
+
+    def _preconditioner(self, n: int):
+        """The kept factorization as a preconditioner of an ``n x n`` system: itself, or for
+        Newton with free 3D positions (``dof="xyz"``, 3k unknowns, vertex-major) after an
+        SQP warm start, whose ``2Q_ff`` is k x k and acts on x, y and z alike, applied to
+        the three coordinates at once; None when the sizes do not match."""
+        if self.ref is None:
+            return None
+        if n == self.ref_n:
+            return self.ref
+        if n == 3 * self.ref_n:
+            return lambda r, f=self.ref: f(r.reshape(-1, 3)).reshape(-1)
+        return None
 
     def solve(self, A, b: np.ndarray, tol: float):
         """``x`` with ``|b - A x| <= tol |b|`` (or exactly, by a factorization), or
         ``None`` when ``A`` cannot be factorized."""
-        if self.enabled and self.ref is not None:
+        pre = self._preconditioner(A.shape[0]) if self.enabled else None
+        if pre is not None:
             cols = [b] if b.ndim == 1 else list(b.T)  # several right-hand sides: one by one
             outs = []
             for c in cols:
-                out = _pcg(A, 0.0, c, self.ref, tol, self.max_cg)
+                out = _pcg(A, 0.0, c, pre, tol, self.max_cg)
                 if out is None:
                     break
                 self.stats["cg_iterations"] += out[1]

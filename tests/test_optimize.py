@@ -402,6 +402,23 @@ def test_sqp_warm_start_shares_its_factorization_with_newton(case):
     assert np.all(np.diff(warm.energy_trace) <= 0)
 
 
+def test_sqp_warm_start_before_newton_with_free_3d_positions(case):
+    """With ``dof="xyz"`` Newton's system is 3k x 3k while the warm start's 2Q_ff is k x k
+    (one matrix for x, y and z): the factorization preconditions CG on the three
+    coordinates at once, and Newton reaches the minimum it reaches from the harmonic guess
+    (this combination used to raise on the size mismatch)."""
+    V, _, fills, diag = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    conv = Convergence(rel_decrease=0.0, rel_gradient=1e-9, max_iterations=80)
+    kw = dict(method="newton", convergence=conv, dof="xyz", backend="superlu")
+    cold = minimize_mes(X0, UV, F, free, **kw)
+    warm = minimize_mes(X0, UV, F, free, warm_start_sqp_iterations=2, **kw)
+    assert cold.converged and warm.converged
+    assert warm.step_kinds[:2] == ["sqp", "sqp"] and warm.cg_iterations > 0
+    assert warm.energy_final == pytest.approx(cold.energy_final, rel=1e-9)
+    assert np.abs(warm.X - cold.X).max() <= 1e-6 * diag
+
+
 @pytest.mark.parametrize("attached", [False, True])
 def test_sqp_matrix_by_one_product_is_the_assembled_one(case, attached):
     """_SQPMatrix.once (R̃ᵀR̃, the L-BFGS preconditioner) has the entries of the
