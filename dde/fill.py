@@ -544,10 +544,12 @@ def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, 
                              f"outline, no new vertex (largest angle between adjacent new normals {worst:.0f}°)")
 
 
-def _outline_triangulation(V, F, loop, opt: FillOptions) -> tuple[np.ndarray, np.ndarray]:
+def _outline_triangulation(V, F, loop, opt: FillOptions, ids=None, keys=None) -> tuple[np.ndarray, np.ndarray]:
     """:func:`~dde.triangulate.min_dihedral_triangulation` of a hole's outline with the
     normals of the old faces along it: ``(faces over loop positions, the old face of
-    every outline edge)``."""
+    every outline edge)``.  Chords that are already edges of the mesh (``keys``, sorted
+    :func:`edge_keys` in the numbering ``ids``), or that join two copies of one pinched
+    vertex, are not used: the result would not be edge-manifold."""
     from .geometry import face_normals
     from .topology import halfedges
     src, dst = halfedges(F)
@@ -559,23 +561,24 @@ def _outline_triangulation(V, F, loop, opt: FillOptions) -> tuple[np.ndarray, np
     if not np.array_equal(hk[order][pos], want):
         raise TriangulationError("the outline is not a boundary loop of the chart (no old face on an edge)")
     rim_faces = order[pos] // 3
-    T = min_dihedral_triangulation(V[loop], face_normals(V, F[rim_faces]), max_loop=opt.max_dihedral_loop)
+    if loop.size > opt.max_dihedral_loop:
+        raise ResourceError(f"min-dihedral triangulation of {loop.size} outline edges refused "
+                            f"(fill.max_dihedral_loop={opt.max_dihedral_loop})")
+    g = (np.arange(V.shape[0]) if ids is None else np.asarray(ids))[loop]
+    ga, gb = np.minimum.outer(g, g), np.maximum.outer(g, g)
+    ban = ga == gb
+    if keys is not None and np.size(keys):
+        ck = (ga * (1 << 31) + gb).reshape(-1)
+        ban |= (keys[np.minimum(np.searchsorted(keys, ck), keys.size - 1)] == ck).reshape(ban.shape)
+    T = min_dihedral_triangulation(V[loop], face_normals(V, F[rim_faces]), max_loop=opt.max_dihedral_loop,
+                                   forbidden=ban)
     return T, rim_faces
 
 
 def rim_patch(V, F, loop, ids, keys, opt: FillOptions) -> np.ndarray:
-    """:func:`_outline_triangulation`'s faces (over loop positions).  Raises
-    :class:`TriangulationError` when a chord would duplicate an edge of the mesh (``keys``,
-    sorted :func:`edge_keys` in the numbering ``ids``): the result would not be
-    edge-manifold."""
-    T, _ = _outline_triangulation(V, F, loop, opt)
-    a, b = T.reshape(-1), T[:, [1, 2, 0]].reshape(-1)
-    chord = (np.abs(a - b) != 1) & (np.abs(a - b) != loop.size - 1)   # not an outline edge
-    ga, gb = ids[loop[a[chord]]], ids[loop[b[chord]]]
-    ck = np.minimum(ga, gb) * (1 << 31) + np.maximum(ga, gb)
-    if keys.size and np.any(keys[np.minimum(np.searchsorted(keys, ck), keys.size - 1)] == ck):
-        raise TriangulationError("the min-dihedral patch has a chord that is already an edge of the mesh")
-    return T
+    """:func:`_outline_triangulation`'s faces (over loop positions), none of whose chords is
+    an edge of the mesh already."""
+    return _outline_triangulation(V, F, loop, opt, ids, keys)[0]
 
 
 def _ring_tutte(V, F, loop, rings: int) -> np.ndarray:
@@ -806,7 +809,8 @@ def outline_fold_deg(V, F, loop, opt: FillOptions, cache: dict | None = None) ->
     """The fold a hole's outline forces: the largest angle between adjacent normals (the
     old faces along the outline included) of its best triangulation without new vertices
     (:func:`~dde.triangulate.min_dihedral_triangulation`), in degrees; None for an outline
-    longer than ``max_dihedral_loop`` or one that is not a boundary loop of the chart.  A
+    longer than ``max_dihedral_loop`` or one that is not a boundary loop of the chart (every
+    chord is allowed here: the value is a property of the outline's geometry).  A
     value above ``max_fold_deg`` means the rim turns back on itself in 3D (a fin of the
     scan), so that every surface spanning it folds there.  ``cache`` (a dict, per hole)
     keeps the value across the fill's attempts."""
@@ -815,7 +819,7 @@ def outline_fold_deg(V, F, loop, opt: FillOptions, cache: dict | None = None) ->
     from .geometry import face_normals
     from .topology import interior_edge_stencils
     try:
-        T, rim_faces = _outline_triangulation(V, F, loop, opt)
+        T, rim_faces = _outline_triangulation(V, F, loop, opt)   # geometry only: every chord allowed
         rim_faces = np.unique(rim_faces)             # a tooth of the rim has two outline edges
         Fl = np.vstack([F[rim_faces], loop[T]])
         st = interior_edge_stencils(Fl, V.shape[0])

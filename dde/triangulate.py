@@ -282,7 +282,8 @@ def triangulate_band(old: np.ndarray, new: np.ndarray, max_area: float, *, new_i
 
 
 def min_dihedral_triangulation(P: np.ndarray, rim_normals: np.ndarray, *, max_loop: int = 600,
-                               exact_max_loop: int = 100, angle_quantum_deg: float = 0.1) -> np.ndarray:
+                               exact_max_loop: int = 100, angle_quantum_deg: float = 0.1,
+                               forbidden: np.ndarray | None = None) -> np.ndarray:
     """A triangulation of a closed 3D polygon without new vertices, chosen by dynamic
     programming to minimize the largest angle between the normals of adjacent triangles
     (the old faces along the outline included), then the total area: the weight of
@@ -305,6 +306,8 @@ def min_dihedral_triangulation(P: np.ndarray, rim_normals: np.ndarray, *, max_lo
         upper bound of that minimum.  The area is a tie-break in both.
     angle_quantum_deg : angles within this many degrees count as equal, so that the
         area decides between them.
+    forbidden : optional ``(n, n)`` bool, chords ``(i, j)`` (``i < j``) that no triangle may
+        use (edges the mesh already has: the result would not be edge-manifold).
 
     Returns
     -------
@@ -321,8 +324,9 @@ def min_dihedral_triangulation(P: np.ndarray, rim_normals: np.ndarray, *, max_lo
     unit = lambda x: x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-300)
     Nr = unit(np.asarray(rim_normals, dtype=np.float64))
     q = np.radians(angle_quantum_deg)
+    ban = np.zeros((n, n), dtype=bool) if forbidden is None else np.asarray(forbidden, dtype=bool)
     if n <= exact_max_loop:
-        return _min_dihedral_exact(P, Nr, q)
+        return _min_dihedral_exact(P, Nr, q, ban)
     ang = np.zeros((n, n))           # best largest normal angle of the sub-polygon i..j
     area = np.zeros((n, n))          # its total area
     nadj = np.zeros((n, n, 3))       # normal of the triangle on the inner side of chord (i, j)
@@ -353,6 +357,10 @@ def min_dihedral_triangulation(P: np.ndarray, rim_normals: np.ndarray, *, max_lo
         ii, jj, mm = i[:, 0], j[:, 0], m[r, b]
         ang[ii, jj], area[ii, jj], apex[ii, jj] = wa[r, b], ar[r, b], mm
         nadj[ii, jj] = nt[r, b]
+        if L < n - 1:
+            ang[ii, jj] = np.where(ban[ii, jj], np.inf, ang[ii, jj])   # a chord the mesh has
+    if not np.isfinite(ang[0, n - 1]):
+        raise TriangulationError("every triangulation of the outline uses a chord that is already an edge")
     faces, stack = [], [(0, n - 1)]
     while stack:  # n - 2 pops: reading the triangles back from the table
         a, c = stack.pop()
@@ -364,7 +372,7 @@ def min_dihedral_triangulation(P: np.ndarray, rim_normals: np.ndarray, *, max_lo
     return np.array(faces, dtype=np.int64)
 
 
-def _min_dihedral_exact(P: np.ndarray, Nr: np.ndarray, q: float) -> np.ndarray:
+def _min_dihedral_exact(P: np.ndarray, Nr: np.ndarray, q: float, ban: np.ndarray) -> np.ndarray:
     """:func:`min_dihedral_triangulation` with the table indexed by chord and apex:
     ``W[i, j, m]`` is the best largest normal angle of the sub-polygon ``i..j`` whose
     triangle on chord ``(i, j)`` is ``(m, i, j)``, so the angle across every chord is known
@@ -411,12 +419,17 @@ def _min_dihedral_exact(P: np.ndarray, Nr: np.ndarray, q: float) -> np.ndarray:
         la, lar, lap = child(i_, m, nt)
         ra, rar, rap = child(m, j_, nt)
         W[i_, j_, m] = np.where(a2 <= 1e-12 * scale, np.pi, np.maximum(la, ra))
+        if L < n - 1:
+            W[i_, j_, m] = np.where(ban[i_, j_], np.inf, W[i_, j_, m])   # a chord the mesh has
         AR[i_, j_, m] = 0.5 * a2 + lar + rar
         NT[i_, j_, m] = nt
         CL[i_, j_, m], CR[i_, j_, m] = lap, rap
     m = np.arange(1, n - 1)
     close = np.arccos(np.clip(NT[0, n - 1, m] @ Nr[n - 1], -1.0, 1.0))
-    top = int(m[np.argmin(np.round(np.maximum(W[0, n - 1, m], close) / q) + AR[0, n - 1, m] / (0.5 * scale))])
+    key = np.round(np.maximum(W[0, n - 1, m], close) / q) + AR[0, n - 1, m] / (0.5 * scale)
+    if not np.isfinite(key).any():
+        raise TriangulationError("every triangulation of the outline uses a chord that is already an edge")
+    top = int(m[np.argmin(key)])
     faces, stack = [], [(0, n - 1, top)]
     while stack:  # n - 2 pops: reading the triangles back from the table
         a, c, mm = stack.pop()

@@ -133,3 +133,27 @@ def test_virtual_scan_holes_at_fins_are_filled_without_crossing_or_left_open_wit
     # the forced-fold rule and the min-dihedral patches)
     err = filled["maxplanck_scan3"]
     assert err is None or (err.endswith("of 17 holes not filled") and int(err.split()[0]) <= 2)
+
+
+@pytest.mark.parametrize("exact_max_loop", [100, 0])
+def test_forbidden_chords_are_not_used(exact_max_loop):
+    """A chord the mesh already has is never used (the patch would not be edge-manifold),
+    by either table; when every triangulation needs one, the call raises."""
+    from dde.errors import TriangulationError
+    n = 6
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)[::-1]
+    P = np.c_[np.cos(t), np.sin(t), 0.2 * np.cos(2 * t)]
+    Nr = np.tile([0.0, 0.0, 1.0], (n, 1))
+    kw = dict(exact_max_loop=exact_max_loop)
+    free = min_dihedral_triangulation(P, Nr, **kw)
+    uses = lambda T, a, b: any(a in f and b in f for f in T.tolist())
+    chord = next((a, b) for a in range(n) for b in range(a + 2, n) if (a, b) != (0, n - 1) and uses(free, a, b))
+    ban = np.zeros((n, n), dtype=bool)
+    ban[chord] = True
+    T = min_dihedral_triangulation(P, Nr, forbidden=ban, **kw)
+    assert T.shape == (n - 2, 3) and not uses(T, *chord)
+    Q = P[:4]
+    ban4 = np.zeros((4, 4), dtype=bool)
+    ban4[0, 2] = ban4[1, 3] = True                     # both diagonals of a quadrilateral
+    with pytest.raises(TriangulationError, match="already an edge"):
+        min_dihedral_triangulation(Q, Nr[:4], forbidden=ban4, **kw)
