@@ -784,15 +784,21 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         forced = outline_fold_deg(V, F, loop, opt, cache) if opt.accept_forced_folds else None
         crossing = None
         if forced is not None and forced > opt.max_fold_deg:
-            crossing = new_face_intersections(np.vstack([V, X_pts]), F,
-                                              np.concatenate([loop, n + np.arange(k)])[faces_poly])
+            # the outline forces folds at the rim only: one away from it is the fill's own
+            away = folded_edges(np.vstack([V[vids], X_pts]), np.vstack([Fl_old, Fn]), Fl_old.shape[0],
+                                opt.max_fold_deg, exclude_vertices=poly_local)
+            crossing = -1 if away else new_face_intersections(
+                np.vstack([V, X_pts]), F, np.concatenate([loop, n + np.arange(k)])[faces_poly])
         if crossing != 0:
             raise OptimizationError(f"the minimized surface folds over {nfold} edges (flipped triangles: "
                                     f"adjacent normals more than max_fold_deg={opt.max_fold_deg:g}° apart)"
                                     + (f", and the outline forces a fold of {forced:.0f}° but the fill crosses "
-                                       f"the surface ({crossing} pairs of triangles)" if crossing else ""))
-        fold_note = (f"{nfold} folded edges accepted: the outline itself forces adjacent normals {forced:.0f}° "
-                     f"apart (max_fold_deg={opt.max_fold_deg:g}°), and the fill crosses no triangle of the chart")
+                                       f"the surface ({crossing} pairs of triangles)" if crossing and crossing > 0
+                                       else f", and the outline forces a fold of {forced:.0f}° but the fill also "
+                                            f"folds away from the outline" if crossing else ""))
+        fold_note = (f"{nfold} folded edges accepted, all at the outline: the outline itself forces adjacent normals "
+                     f"{forced:.0f}° apart (max_fold_deg={opt.max_fold_deg:g}°), and the fill crosses no triangle of "
+                     f"the chart")
     ang = triangle_min_angles(np.vstack([V[vids], X_pts]), Fn)
     if ang.size and not np.min(ang) >= opt.min_new_angle_deg:
         raise TriangulationError(f"the minimized surface has degenerate triangles (min angle "
@@ -835,13 +841,15 @@ def outline_fold_deg(V, F, loop, opt: FillOptions, cache: dict | None = None) ->
     return val
 
 
-def folded_edges(X: np.ndarray, F: np.ndarray, first_new: int, max_deg: float = 120.0) -> int:
+def folded_edges(X: np.ndarray, F: np.ndarray, first_new: int, max_deg: float = 120.0,
+                 exclude_vertices: np.ndarray | None = None) -> int:
     """The number of interior edges of ``(X, F)`` with a face of index ``>= first_new`` (a
     new face) on either side whose two face normals are more than ``max_deg`` degrees
     apart: the surface folds back over them (a flipped triangle).  An edge between a new
     face and an old face that is already folded against another old face (a fin or a
     spike of the scan at the hole's rim) is the input's fold, not the fill's, and is not
-    counted.  Non-finite positions count as folded."""
+    counted.  Non-finite positions count as folded.  Edges with an end in
+    ``exclude_vertices`` (indices) are not counted either: the folds away from them."""
     from .geometry import face_normals
     from .topology import interior_edge_stencils
     st = interior_edge_stencils(F, X.shape[0])
@@ -856,7 +864,12 @@ def folded_edges(X: np.ndarray, F: np.ndarray, first_new: int, max_deg: float = 
     old_folded[st.faces[folded & (n_new == 0)].reshape(-1)] = True
     rim_old = np.where(st.faces[:, 0] < first_new, st.faces[:, 0], st.faces[:, 1])
     inherited = (n_new == 1) & old_folded[rim_old] & np.isfinite(cos)
-    return int(np.sum(folded & (n_new > 0) & ~inherited))
+    count = folded & (n_new > 0) & ~inherited
+    if exclude_vertices is not None:
+        ex = np.zeros(X.shape[0], dtype=bool)
+        ex[np.asarray(exclude_vertices, dtype=np.int64)] = True
+        count &= ~(ex[st.ijkl[:, 0]] | ex[st.ijkl[:, 1]])
+    return int(np.sum(count))
 
 
 def _initial_area_ratio(V, F, A, loop, rings, near: np.ndarray | None = None) -> float:

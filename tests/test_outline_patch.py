@@ -157,3 +157,16 @@ def test_forbidden_chords_are_not_used(exact_max_loop):
     ban4[0, 2] = ban4[1, 3] = True                     # both diagonals of a quadrilateral
     with pytest.raises(TriangulationError, match="already an edge"):
         min_dihedral_triangulation(Q, Nr[:4], forbidden=ban4, **kw)
+
+
+def test_folds_away_from_given_vertices_are_counted_apart():
+    """``folded_edges(..., exclude_vertices=outline)`` counts only the folds away from the
+    outline: the forced-fold rule accepts folds at the rim, never inside the fill."""
+    from dde.fill import folded_edges
+    X = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.9, 0.9, 0.05], [2, 1, 0.0]], float)
+    # face 0 old; faces 1 and 2 new, folded against each other across the edge (1, 3)
+    F = np.array([[0, 1, 2], [1, 3, 2], [1, 4, 3]])
+    X[4] = [0.2, 0.5, 0.02]                          # turns face 2 back over face 1
+    assert folded_edges(X, F, 1) >= 1
+    assert folded_edges(X, F, 1, exclude_vertices=[1]) == 0
+    assert folded_edges(X, F, 1, exclude_vertices=[0]) == folded_edges(X, F, 1)
