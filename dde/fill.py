@@ -488,6 +488,7 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
                          kind="slim", cache=cache)
     except _RETRY as exc:
         fourth = exc
+    patch = None
     try:  # the first patch triangulated in 3D (no flattening), then the LSCM of the ring and it
         patch = rim_patch(V, F, loop, ids, keys, opt)
         UVr, ring = patch_lscm(V, F, None, loop, ids, keys, opt, patch=patch)
@@ -499,13 +500,14 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
                f"with a min-dihedral first patch: {exc.message}")
     if opt.last_resort == "dihedral_patch":
         try:
-            return dihedral_patch_fill(V, F, h, loop, attributes, opt, ids, keys, why)
+            return dihedral_patch_fill(V, F, h, loop, attributes, opt, ids, keys, why, patch)
         except (TriangulationError, ResourceError) as exc:
             why += f"; the min-dihedral patch as the fill: {exc.message}"
     raise type(first)(why) from None
 
 
-def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, why: str) -> HoleFill:
+def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, why: str,
+                        patch: np.ndarray | None = None) -> HoleFill:
     """The last resort, when every DDE attempt failed (``why``): the hole closed by the
     min-dihedral triangulation of its outline (:func:`rim_patch`), with no new vertex and
     nothing optimized, so the mesh is closed there and the report says how
@@ -514,22 +516,17 @@ def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, 
     spans it folds, see :func:`folded_edges`), where every parameterization's fill folds.
     The guard on degenerate triangles (``min_new_angle_deg``) still applies, and a patch
     that crosses the chart's surface (:func:`~dde.geometry.new_face_intersections`) is
-    refused: the hole then stays open."""
-    T = rim_patch(V, F, loop, ids, keys, opt)
+    refused: the hole then stays open.  ``patch``: the :func:`rim_patch` the caller already
+    has (computed here otherwise)."""
+    T = rim_patch(V, F, loop, ids, keys, opt) if patch is None else patch
     ang = triangle_min_angles(V[loop], T)
     if not np.min(ang) >= opt.min_new_angle_deg:
         raise TriangulationError(f"it has degenerate triangles (min angle {np.min(ang):.2g}° < "
                                  f"min_new_angle_deg={opt.min_new_angle_deg})")
-    from .geometry import face_normals, new_face_intersections
-    from .topology import interior_edge_stencils
     crossing = new_face_intersections(V, F, loop[T])
     if crossing:
         raise TriangulationError(f"it would cross the chart's surface ({crossing} pairs of triangles)")
-    Nf = face_normals(V[loop], T)
-    Nf = Nf / np.maximum(np.linalg.norm(Nf, axis=1, keepdims=True), 1e-300)
-    st = interior_edge_stencils(T, loop.size)
-    worst = float(np.degrees(np.arccos(np.clip(np.min(np.einsum("ij,ij->i", Nf[st.faces[:, 0]], Nf[st.faces[:, 1]]),
-                                                       initial=1.0), -1.0, 1.0))))
+    worst = _largest_fold_deg(V[loop], T, 0)
     P = V[loop] - V[loop].mean(axis=0)
     frame = np.linalg.svd(P, full_matrices=False)[2][:2]     # the outline's best-fit plane, for the report
     none = np.zeros((0, 3))
@@ -778,24 +775,26 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     att_new = guess[nl:, 3:] if attributes is not None else None
     nfold = 0 if opt.max_fold_deg is None else folded_edges(
         np.vstack([V[vids], X_pts]), np.vstack([Fl_old, Fn]), Fl_old.shape[0], opt.max_fold_deg)
+    k = pts_uv.shape[0]
+    newF = np.concatenate([loop, n + np.arange(k)])[faces_poly]  # the new faces in chart ids
     fold_note = ""
     if nfold:  # the numerical guard: an OptimizationError, so Newton / BFGS are retried with SQP
-        k = pts_uv.shape[0]
         forced = outline_fold_deg(V, F, loop, opt, cache) if opt.accept_forced_folds else None
-        crossing = None
-        if forced is not None and forced > opt.max_fold_deg:
+        accept = forced is not None and forced > opt.max_fold_deg
+        reason = ""  # why folds that the outline forces are still refused
+        if accept and folded_edges(np.vstack([V[vids], X_pts]), np.vstack([Fl_old, Fn]), Fl_old.shape[0],
+                                   opt.max_fold_deg, exclude_vertices=poly_local):
             # the outline forces folds at the rim only: one away from it is the fill's own
-            away = folded_edges(np.vstack([V[vids], X_pts]), np.vstack([Fl_old, Fn]), Fl_old.shape[0],
-                                opt.max_fold_deg, exclude_vertices=poly_local)
-            crossing = -1 if away else new_face_intersections(
-                np.vstack([V, X_pts]), F, np.concatenate([loop, n + np.arange(k)])[faces_poly])
-        if crossing != 0:
+            accept, reason = False, f", and the outline forces a fold of {forced:.0f}° but the fill also folds " \
+                                    f"away from the outline"
+        if accept:
+            crossing = new_face_intersections(np.vstack([V, X_pts]), F, newF)
+            if crossing:
+                accept, reason = False, f", and the outline forces a fold of {forced:.0f}° but the fill crosses " \
+                                        f"the surface ({crossing} pairs of triangles)"
+        if not accept:
             raise OptimizationError(f"the minimized surface folds over {nfold} edges (flipped triangles: "
-                                    f"adjacent normals more than max_fold_deg={opt.max_fold_deg:g}° apart)"
-                                    + (f", and the outline forces a fold of {forced:.0f}° but the fill crosses "
-                                       f"the surface ({crossing} pairs of triangles)" if crossing and crossing > 0
-                                       else f", and the outline forces a fold of {forced:.0f}° but the fill also "
-                                            f"folds away from the outline" if crossing else ""))
+                                    f"adjacent normals more than max_fold_deg={opt.max_fold_deg:g}° apart){reason}")
         fold_note = (f"{nfold} folded edges accepted, all at the outline: the outline itself forces adjacent normals "
                      f"{forced:.0f}° apart (max_fold_deg={opt.max_fold_deg:g}°), and the fill crosses no triangle of "
                      f"the chart")
@@ -803,8 +802,6 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     if ang.size and not np.min(ang) >= opt.min_new_angle_deg:
         raise TriangulationError(f"the minimized surface has degenerate triangles (min angle "
                                  f"{np.min(ang):.2g}° < min_new_angle_deg={opt.min_new_angle_deg})")
-    k = pts_uv.shape[0]
-    newF = np.concatenate([loop, n + np.arange(k)])[faces_poly]
     return HoleFill(hole=h, points=X_pts, uv=pts_uv, faces=newF, attributes=att_new,
                     optimizer=res, initial_points=X_init, target_area=target,
                     local_vertices=vids, local_faces=np.vstack([Fl_old, Fn]), local_uv=UVl,
@@ -822,23 +819,34 @@ def outline_fold_deg(V, F, loop, opt: FillOptions, cache: dict | None = None) ->
     keeps the value across the fill's attempts."""
     if cache is not None and "outline_fold_deg" in cache:
         return cache["outline_fold_deg"]
-    from .geometry import face_normals
-    from .topology import interior_edge_stencils
     try:
         T, rim_faces = _outline_triangulation(V, F, loop, opt)   # geometry only: every chord allowed
         rim_faces = np.unique(rim_faces)             # a tooth of the rim has two outline edges
-        Fl = np.vstack([F[rim_faces], loop[T]])
-        st = interior_edge_stencils(Fl, V.shape[0])
-        N = face_normals(V, Fl)
-        N = N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
-        new = (st.faces >= rim_faces.size).any(axis=1)
-        c = np.einsum("ij,ij->i", N[st.faces[new, 0]], N[st.faces[new, 1]])
-        val = float(np.degrees(np.arccos(np.clip(c.min(initial=1.0), -1.0, 1.0))))
+        val = _largest_fold_deg(V, np.vstack([F[rim_faces], loop[T]]), rim_faces.size)
     except DDEError:  # too long, not a boundary loop, or the rim and patch not a surface
         val = None
     if cache is not None:
         cache["outline_fold_deg"] = val
     return val
+
+
+def _adjacent_normal_cos(X: np.ndarray, F: np.ndarray):
+    """The interior edges of ``(X, F)`` (:func:`~dde.topology.interior_edge_stencils`) and
+    the cosine of the angle between the unit normals of their two faces."""
+    from .geometry import face_normals
+    from .topology import interior_edge_stencils
+    st = interior_edge_stencils(F, X.shape[0])
+    N = face_normals(X, F)
+    N = N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
+    return st, np.einsum("ij,ij->i", N[st.faces[:, 0]], N[st.faces[:, 1]])
+
+
+def _largest_fold_deg(X: np.ndarray, F: np.ndarray, first_new: int) -> float:
+    """The largest angle (degrees) between adjacent normals over the edges with a face of
+    index ``>= first_new`` on either side; 0 without such an edge."""
+    st, cos = _adjacent_normal_cos(X, F)
+    new = (st.faces >= first_new).any(axis=1)
+    return float(np.degrees(np.arccos(np.clip(cos[new].min(initial=1.0), -1.0, 1.0))))
 
 
 def folded_edges(X: np.ndarray, F: np.ndarray, first_new: int, max_deg: float = 120.0,
@@ -850,15 +858,10 @@ def folded_edges(X: np.ndarray, F: np.ndarray, first_new: int, max_deg: float = 
     spike of the scan at the hole's rim) is the input's fold, not the fill's, and is not
     counted.  Non-finite positions count as folded.  Edges with an end in
     ``exclude_vertices`` (indices) are not counted either: the folds away from them."""
-    from .geometry import face_normals
-    from .topology import interior_edge_stencils
-    st = interior_edge_stencils(F, X.shape[0])
+    st, cos = _adjacent_normal_cos(X, F)
     n_new = (st.faces >= first_new).sum(axis=1)
     if not n_new.any():
         return 0
-    N = face_normals(X, F)
-    N = N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
-    cos = np.einsum("ij,ij->i", N[st.faces[:, 0]], N[st.faces[:, 1]])
     folded = ~(cos >= np.cos(np.radians(max_deg)))
     old_folded = np.zeros(F.shape[0], dtype=bool)
     old_folded[st.faces[folded & (n_new == 0)].reshape(-1)] = True
