@@ -74,6 +74,17 @@ def _local_system(V, fill):
     return X0, fill.local_uv, fill.local_faces, free
 
 
+def _free_setup(case):
+    """The Newton fill's local system: its harmonic guess, faces, consistent energy on the
+    free vertices, their indices and their unit normals."""
+    from dde.geometry import vertex_normals
+    V, _, fills, _ = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    en = MESEnergy.build(UV, F, weighting="consistent", free=free)
+    fidx = np.nonzero(free)[0]
+    return X0, F, en, fidx, vertex_normals(X0, F)[fidx]
+
+
 def test_case_is_the_intended_one(case):
     V, F, fills, _ = case
     assert fills["newton"].points.shape == (200, 3)
@@ -149,14 +160,9 @@ def test_assembled_free_systems_are_the_restricted_matrices(case):
     Hessian along the normals ``Dᵀ H D`` (k x k) and ``2Q_ff ∘ d dᵀ``; a shift lands on
     the diagonal."""
     import scipy.sparse as sp
-    from dde.geometry import vertex_normals
     from dde.optimize import _FreeVariables, _SQPMatrix
-    V, _, fills, _ = case
-    X0, UV, F, free = _local_system(V, fills["newton"])
-    en = MESEnergy.build(UV, F, weighting="consistent", free=free)
-    fidx = np.nonzero(free)[0]
+    X0, F, en, fidx, d = _free_setup(case)
     k = fidx.size
-    d = vertex_normals(X0, F)[fidx]
     X = X0.copy()
     X[fidx] += 0.05 * np.random.default_rng(3).standard_normal((k, 1)) * d  # off the harmonic guess
     fv = _FreeVariables(en, fidx, d)
@@ -185,13 +191,8 @@ def test_free_pattern_lookup_table_equals_sorting_and_scipy_assembly(case, monke
     data."""
     import scipy.sparse as sp
     import dde.optimize as opt
-    from dde.geometry import vertex_normals
-    V, _, fills, _ = case
-    X0, UV, F, free = _local_system(V, fills["newton"])
-    en = MESEnergy.build(UV, F, weighting="consistent", free=free)
-    fidx = np.nonzero(free)[0]
+    X0, F, en, fidx, d = _free_setup(case)
     k = fidx.size
-    d = vertex_normals(X0, F)[fidx]
     fv = opt._FreeVariables(en, fidx, d)
     for reduced, blocks in ((True, en.reduced_hessian_blocks(X0, fv.D, en.reduced_setup(fv.D, fv.gram))),
                             (False, en.edge_hessian_blocks(X0))):
