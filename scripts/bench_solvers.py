@@ -276,13 +276,12 @@ def lscm_charts(meshes: list[str], radius: float = 0.02) -> list[tuple]:
 
 
 def _best(fn, repeats: int) -> tuple[float, object]:
+    """:func:`bench_optimizers.best_time` after one warm-up call."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from bench_optimizers import best_time
+
     fn()  # warm-up
-    best, out = np.inf, None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+    return best_time(fn, repeats)
 
 
 def bench_lscm(charts: list[tuple], repeats: int) -> list[dict]:
