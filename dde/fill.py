@@ -23,12 +23,12 @@ import numpy as np
 from .errors import DDEError, OptimizationError, ParameterizationError, ResourceError, TriangulationError
 from .laplacian import harmonic_interpolation
 from .fairness import smooth_parameterization
-from .geometry import face_areas, new_face_intersections
+from .geometry import face_areas, face_normals, new_face_intersections
 from .metrics import triangle_min_angles
 from .skinny import interpolate_points, mes_reoptimizer, remove_skinny_triangles
 from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
 from .parameterize import check_parameterization, lscm, signed_areas
-from .topology import ring_faces, vertex_face_incidence
+from .topology import halfedges, interior_edge_stencils, ring_faces, vertex_face_incidence
 from .triangulate import (PolygonTriangulation, min_dihedral_triangulation, points_in_polygon, polygon_signed_area,
                           triangulate_polygon)
 
@@ -547,8 +547,6 @@ def _outline_triangulation(V, F, loop, opt: FillOptions, ids=None, keys=None) ->
     every outline edge)``.  Chords that are already edges of the mesh (``keys``, sorted
     :func:`edge_keys` in the numbering ``ids``), or that join two copies of one pinched
     vertex, are not used: the result would not be edge-manifold."""
-    from .geometry import face_normals
-    from .topology import halfedges
     src, dst = halfedges(F)
     base = int(F.max()) + 1
     hk = src * base + dst
@@ -833,8 +831,6 @@ def outline_fold_deg(V, F, loop, opt: FillOptions, cache: dict | None = None) ->
 def _adjacent_normal_cos(X: np.ndarray, F: np.ndarray):
     """The interior edges of ``(X, F)`` (:func:`~dde.topology.interior_edge_stencils`) and
     the cosine of the angle between the unit normals of their two faces."""
-    from .geometry import face_normals
-    from .topology import interior_edge_stencils
     st = interior_edge_stencils(F, X.shape[0])
     N = face_normals(X, F)
     N = N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
