@@ -59,6 +59,17 @@ def test_global_chart_strategy_on_scan_with_border(tmp_path):
     assert any(c["strategy"] == "global" for c in rep["charts"])
 
 
+def test_auto_charts_are_per_hole_unless_global_max_faces_allows_the_component(tmp_path):
+    # the default: every hole in its own ring chart of ring_width_edges (5) face rings
+    rep = run(shared("scan_patch_many_holes.ply"), tmp_path / "a", ["report_html=false"])
+    assert rep["charts"] and {c["strategy"] for c in rep["charts"]} == {"per_hole"}
+    assert rep["charts"][0]["ring_width_edges"] == 5
+    # a disc-with-holes component up to global_max_faces faces gets one global chart
+    rep = run(shared("scan_patch_many_holes.ply"), tmp_path / "b",
+              ["report_html=false", "charts.global_max_faces=1000000"])
+    assert rep["charts"][0]["strategy"] == "global" and rep["charts"][0]["ring_width_edges"] is None
+
+
 def test_scan_patch_interior_holes_filled_outer_border_left_open(tmp_path):
     rep = run(shared("scan_patch_many_holes.ply"), tmp_path)
     loops = rep["loops"]
