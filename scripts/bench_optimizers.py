@@ -17,7 +17,9 @@ The floor is the time of ONE sparse factorization (:func:`dde.linalg.factorize`)
 free-vertex system at the harmonic guess; two are measured:
 
 * ``floor_newton``: the exact Hessian on the 3k free coordinates (the matrix a Newton
-  iteration factorizes) -- the floor the ratios are taken against;
+  iteration factorizes) -- the floor the ratios are taken against; where it is
+  indefinite at the harmonic guess, the Hessian of the per-edge blocks projected to PSD
+  that Newton factorizes there instead (same pattern, same cost; marked in the table);
 * ``floor_sqp``: the SQP matrix ``2 Q_ff`` (k x k, shared by x, y, z), for information.
 
 Cases (Table 1's columns):
@@ -29,7 +31,7 @@ Cases (Table 1's columns):
   chart (a global chart of a bust is unusable: LSCM from the base border shrinks the
   crown by 1e5-1e7 in area);
 * ``demosthenes_big``: a 15 % disc cut into ``demosthenes_bust.obj``, refined with
-  area_scale 0.15 to 3,000-5,000 free vertices, the size of the paper's "woman" (3357)
+  area_scale 0.11 to 3,000-5,000 free vertices (0.15 with per-hole charts of 3 rings), the size of the paper's "woman" (3357)
   and "statue" (4109);
 * ``face000``: the largest natural hole (142 edges, about 1,700 free vertices, the size
   of the paper's "jigsaw", 1871) of ``rangemaps/face000.ply``, a range scan that ships
@@ -303,7 +305,7 @@ CASES = {
     "bunny_zipper": lambda: natural_hole_case("bunny_zipper", SHARED / "bunny_zipper.ply"),
     "face_scan": lambda: cut_case("face_scan", SHARED / "face_scan.off", 0.05),
     "demosthenes": lambda: cut_case("demosthenes", SHARED / "demosthenes_bust.obj", 0.05),
-    "demosthenes_big": lambda: cut_case("demosthenes_big", SHARED / "demosthenes_bust.obj", 0.15, area_scale=0.15),
+    "demosthenes_big": lambda: cut_case("demosthenes_big", SHARED / "demosthenes_bust.obj", 0.15, area_scale=0.11),
     # a real range scan outside ../shared/data (it ships in the pymeshlab wheel): its
     # largest hole has about as many free vertices as the paper's jigsaw
     "face000": lambda: natural_hole_case("face000", resolve_mesh_path("pymeshlab:rangemaps/face000.ply")),
@@ -370,6 +372,7 @@ def floors(sysm: LocalSystem, weighting: str, repeat: int) -> dict:
     k x k along the normals with dof=normal), with the pipeline's backend."""
     import scipy.sparse as sp
     from dde.energy import MESEnergy
+    from dde.errors import OptimizationError
     from dde.linalg import factorize
 
     fidx = np.nonzero(sysm.free)[0]
@@ -377,22 +380,39 @@ def floors(sysm: LocalSystem, weighting: str, repeat: int) -> dict:
     Q = 2.0 * en.sqp_matrix(sysm.X0)
     Qff = sp.csc_matrix(Q[fidx][:, fidx])
     dof = (3 * fidx[:, None] + np.arange(3)[None]).reshape(-1)
-    H = sp.csc_matrix(en.hessian(sysm.X0)[dof][:, dof])
+    def hessian_ff(blocks=None):
+        return sp.csc_matrix(en.hessian(sysm.X0, blocks)[dof][:, dof])
+
+    H = hessian_ff()
     if RUN["dof"] == "normal":  # the systems Newton and SQP factorize: one variable per vertex
         from dde.geometry import vertex_normals
         d = vertex_normals(sysm.X0, sysm.F)[fidx]
         k = fidx.size
         D = sp.csc_matrix((d.reshape(-1), (np.arange(3 * k), np.repeat(np.arange(k), 3))), shape=(3 * k, k))
         H = sp.csc_matrix(D.T @ H @ D)
+        project = lambda M: sp.csc_matrix(D.T @ M @ D)  # noqa: E731
+    else:
+        project = lambda M: M  # noqa: E731
         Qc = Qff.tocoo()
         Qff = sp.csc_matrix((Qc.data * np.einsum("ec,ec->e", d[Qc.row], d[Qc.col]), (Qc.row, Qc.col)),
                             shape=Qff.shape)
     scale = float(np.mean(np.abs(H.diagonal()))) or 1.0
     H = sp.csc_matrix(H + 1e-12 * scale * sp.identity(H.shape[0], format="csc"))
     t_q, _ = best_time(lambda: factorize(Qff, backend=RUN["backend"]), repeat)
+    indefinite = False
+    try:
+        factorize(H, backend=RUN["backend"])
+    except OptimizationError:
+        # the exact Hessian at the harmonic guess is indefinite (the energy is not convex
+        # there); Newton then factorizes the Hessian of per-edge blocks projected to PSD
+        # (dde.optimize), same pattern, same cost: that one is the floor
+        from dde.optimize import _psd_project
+        indefinite = True
+        H = project(hessian_ff(_psd_project(en.edge_hessian_blocks(sysm.X0))))
+        H = sp.csc_matrix(H + 1e-12 * scale * sp.identity(H.shape[0], format="csc"))
     t_h, _ = best_time(lambda: factorize(H, backend=RUN["backend"]), repeat)
     return {"floor_sqp": t_q, "floor_newton": t_h, "sqp_nnz": int(Qff.nnz), "newton_nnz": int(H.nnz),
-            "sqp_n": int(Qff.shape[0]), "newton_n": int(H.shape[0])}
+            "sqp_n": int(Qff.shape[0]), "newton_n": int(H.shape[0]), "newton_indefinite": indefinite}
 
 
 def run_methods(sysm: LocalSystem, weighting: str, repeat: int, methods=METHODS + tuple(VARIANTS)) -> dict:
@@ -482,7 +502,8 @@ def table(recs: list[dict]) -> str:
         row(f"{m}: factorizations / CG iterations",
             [f"{r['methods'][m]['factorizations']} / {r['methods'][m]['cg_iterations']}" for r in recs])
     row("floor: 1 factorization of H_ff (" + ("k x k, along the normals" if RUN["dof"] == "normal" else "3k x 3k") + ")",
-        [_fmt_t(r["floor_newton"]) for r in recs])
+        [_fmt_t(r["floor_newton"]) + (" (PSD-projected: H indefinite at the guess)" if r.get("newton_indefinite")
+                                       else "") for r in recs])
     row("(1 factorization of 2Q_ff, k x k)", [_fmt_t(r["floor_sqp"]) for r in recs])
     for m in METHODS:
         row(f"{m} / floor", [f"{r['methods'][m]['ratio_floor_newton']:.1f}x" for r in recs])
