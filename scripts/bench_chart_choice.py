@@ -2,6 +2,8 @@
 """Which charts DDE fills holes in: one global chart per component, or per-hole rings.
 
     python scripts/bench_chart_choice.py [-k 8] [--radii 0.05 0.1] [--out benchmarks]
+    python scripts/bench_chart_choice.py --variant "default:" --variant "area x4:fill.area_scale=4" \
+        --out outputs/area_scale      # any other configurations, the first one the reference
 
 The cut-hole cases of ``bench_accuracy.py`` (every mesh of ``accuracy_cases``, ``k`` seeds
 per mesh and radius: more than the accuracy table's 3, so that a change of a few per cent
@@ -84,10 +86,10 @@ def summarize(rows, variants) -> dict:
     return out
 
 
-def markdown(s, meta) -> str:
+def markdown(s, meta, title="Chart choice for hole filling: global or per-hole charts") -> str:
     labels = s["variants"]
     meshes = [k for k in s["geomean_ratio"][labels[0]] if k not in ("all", "cases")]
-    L = ["# Chart choice for hole filling: global or per-hole charts", "",
+    L = [f"# {title}", "",
          f"Produced by `{meta['command']}` on {meta['platform']} ({meta['cpus']} CPUs), {meta['date']}.", "",
          "DDE alone on the cut holes of `bench_accuracy.py`; the ratio is the geometric mean over the cases of "
          f"the RMS distance (ground truth → fill) to that of **{labels[0]}** (below 1: closer to the ground truth). "
@@ -110,21 +112,30 @@ def main(argv=None) -> int:
     ap.add_argument("-k", type=int, default=8, help="seeds per mesh and radius")
     ap.add_argument("--radii", nargs="+", type=float, default=[0.05, 0.10])
     ap.add_argument("--meshes", nargs="*", default=None)
+    ap.add_argument("--variant", action="append", default=None, metavar="LABEL:OVERRIDE,OVERRIDE",
+                    help="a configuration to compare instead of the chart variants (repeatable; the first is the "
+                         "reference), e.g. 'area x4:fill.area_scale=4'")
     ap.add_argument("--out", default=str(ROOT / "benchmarks"))
     a = ap.parse_args(argv)
+    variants = VARIANTS
+    if a.variant:
+        variants = []
+        for v in a.variant:
+            label, _, ov = v.partition(":")
+            variants.append((label.strip(), [o.strip() for o in ov.split(",") if o.strip()]))
     if not ba.ac.bo.SHARED.exists():
         print(f"{ba.ac.bo.SHARED} is not available", file=sys.stderr)
         return 2
     cases = ba.ac.make_cases(a.meshes, radii=tuple(a.radii), k=a.k, virtual=[])
-    print(f"{len(cases)} cases, {len(VARIANTS)} chart variants", flush=True)
-    rows = run(cases, VARIANTS)
-    s = summarize(rows, VARIANTS)
+    print(f"{len(cases)} cases, {len(variants)} variants", flush=True)
+    rows = run(cases, variants)
+    s = summarize(rows, variants)
     meta = {"command": "python scripts/bench_chart_choice.py " + " ".join(sys.argv[1:] if argv is None else argv),
             "platform": platform.platform(), "cpus": __import__("os").cpu_count(),
             "date": time.strftime("%Y-%m-%d %H:%M")}
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    text = markdown(s, meta)
+    text = markdown(s, meta) if variants is VARIANTS else markdown(s, meta, "Configurations compared on the cut holes")
     (out / "charts_accuracy.md").write_text(text)
     (out / "charts_accuracy.json").write_text(json.dumps({"meta": meta, "summary": s, "rows": rows}, indent=1,
                                                          default=float))
