@@ -364,27 +364,36 @@ def vertex_face_incidence(F: np.ndarray, n_vertices: int) -> sp.csr_matrix:
         (np.ones(3 * m), (F.reshape(-1), np.repeat(np.arange(m), 3))), shape=(n_vertices, m))
 
 
-def ring_faces(F: np.ndarray, n_vertices: int, seeds: np.ndarray, rings: int,
-               VF: sp.csr_matrix | None = None) -> np.ndarray:
-    """Faces within ``rings`` face-rings of the seed vertices (a count of edges).
+def ring_face_ids(F: np.ndarray, n_vertices: int, seeds: np.ndarray, rings: int,
+                  VF: sp.csr_matrix | None = None) -> np.ndarray:
+    """The sorted ids of the faces within ``rings`` face-rings of the seed vertices (a
+    count of edges): ring 1 is every face that uses a seed vertex; ring k+1 adds every
+    face that uses a vertex of ring k.
 
-    Ring 1 is every face that uses a seed vertex; ring k+1 adds every face that uses
-    a vertex of ring k.  Returns a boolean ``(m,)`` mask.
+    Only the CSR rows of the current ring's vertices are read (a face is in the next ring
+    iff one of its vertices is) and only the ring's faces are indexed, so the cost is that
+    of the rings, not of the whole mesh (no mask over every face per ring: 100 holes in a
+    2M-face scan made 5 rings x 2 passes over 2M faces each).
     """
     VF = vertex_face_incidence(F, n_vertices) if VF is None else VF.tocsr()
-    # Only the CSR rows of the current ring's vertices are read (a face is in the next
-    # ring iff one of its vertices is), so the cost is that of the rings, not of the
-    # whole mesh; same mask as ``(VF.T @ vmask) > 0``.
     vidx = np.unique(np.asarray(seeds, dtype=np.int64))
-    fmask = np.zeros(F.shape[0], dtype=bool)
+    faces = np.zeros(0, dtype=np.int64)
     for r in range(max(int(rings), 0)):
         starts, ends = VF.indptr[vidx], VF.indptr[vidx + 1]
         cnt = ends - starts
         pos = np.repeat(ends - np.cumsum(cnt), cnt) + np.arange(int(cnt.sum()))
-        fmask = np.zeros(F.shape[0], dtype=bool)
-        fmask[VF.indices[pos[VF.data[pos] != 0]]] = True
+        faces = np.unique(VF.indices[pos[VF.data[pos] != 0]]).astype(np.int64, copy=False)
         if r + 1 < rings:
-            vidx = np.unique(F[fmask].reshape(-1))
+            vidx = np.unique(F[faces].reshape(-1))
+    return faces
+
+
+def ring_faces(F: np.ndarray, n_vertices: int, seeds: np.ndarray, rings: int,
+               VF: sp.csr_matrix | None = None) -> np.ndarray:
+    """:func:`ring_face_ids` as a boolean ``(m,)`` mask; same mask as iterating
+    ``(VF.T @ vmask) > 0``."""
+    fmask = np.zeros(np.asarray(F).shape[0], dtype=bool)
+    fmask[ring_face_ids(F, n_vertices, seeds, rings, VF)] = True
     return fmask
 
 

@@ -28,14 +28,15 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from dde.topology import LocalChart, face_components, local_chart, ring_faces
+from dde.topology import LocalChart, face_components, local_chart, ring_face_ids
 from .state import Chart, MeshState
 
 STRATEGIES = ("auto", "global", "per_hole")
 
 
 def extract_chart(state: MeshState, face_mask: np.ndarray, hole_ids: list[int], lc: LocalChart | None = None):
-    """Local arrays of the chart made of ``face_mask``; ``None`` unless it is a connected
+    """Local arrays of the chart made of ``face_mask`` (a boolean mask over the faces, or
+    their ids); ``None`` unless it is a connected
     genus-0 disc with holes whose boundary contains every listed hole.  ``lc``: the
     :func:`~dde.topology.local_chart` of those faces when the caller already has it.
 
@@ -43,7 +44,8 @@ def extract_chart(state: MeshState, face_mask: np.ndarray, hole_ids: list[int], 
     ``loops``: every :class:`~dde.topology.BoundaryLoop` of the chart (local ids, longest
     first), which LSCM's pin choice reads instead of tracing them again.
     """
-    faces = np.nonzero(face_mask)[0]
+    face_mask = np.asarray(face_mask)
+    faces = np.nonzero(face_mask)[0] if face_mask.dtype == bool else np.unique(face_mask.astype(np.int64))
     lc = local_chart(state.F, faces) if lc is None else lc
     F2, vertices, loops, chi = lc.F, lc.vertices, lc.loops, lc.euler
     if lc.components != 1:
@@ -100,8 +102,10 @@ def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], ne
             break
         # each hole's ring as face ids: a dense (holes x faces) float matrix would take
         # 8 bytes x holes x faces (1.6 GB for 100 holes in a 1M-vertex scan)
-        rings = [np.nonzero(ring_faces(state.F, n, state.loops[h].vertices, w, VF)
-                            & (state.face_component == state.loops[h].component))[0] for h in todo]
+        rings = []
+        for h in todo:  # one iteration per hole: index arrays of its ring, no mask over every face
+            ids = ring_face_ids(state.F, n, state.loops[h].vertices, w, VF)
+            rings.append(ids[state.face_component[ids] == state.loops[h].component])
         rows = np.repeat(np.arange(len(todo)), [r.size for r in rings])
         cols = np.concatenate(rings)
         M = sp.csr_matrix((np.ones(cols.size), (rows, cols)), shape=(len(todo), state.F.shape[0]))
@@ -110,9 +114,8 @@ def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], ne
         nxt = []
         for g in range(ng):  # one iteration per group of holes
             members = [todo[i] for i in np.nonzero(glab == g)[0]]
-            mask = np.zeros(state.F.shape[0], dtype=bool)
-            mask[np.concatenate([rings[i] for i in np.nonzero(glab == g)[0]])] = True
-            got, reason = extract_chart(state, mask, members)
+            ids = np.concatenate([rings[i] for i in np.nonzero(glab == g)[0]])  # its faces, not a mask
+            got, reason = extract_chart(state, ids, members)
             if got is None:
                 nxt += members
                 for h in members:

@@ -122,3 +122,24 @@ def test_twins_pair_every_half_edge_with_its_reverse(demo_scan):
         with pytest.raises(TopologyError):
             twins(bad)
     assert np.array_equal(twins(np.array([[0, 1, 2], [1, 0, 3]])), [3, -1, -1, 0, -1, -1])
+
+
+@pytest.mark.parametrize("rings", [0, 1, 3, 5])
+def test_ring_face_ids_match_iterated_incidence_products(demo_scan, rings):
+    from dde.topology import ring_face_ids, ring_faces, vertex_face_incidence
+    V, F, _, _ = read_mesh(demo_scan)
+    n = V.shape[0]
+    seeds = boundary_loops(F, n)[0].vertices
+    VF = vertex_face_incidence(F, n)
+    vmask = np.zeros(n, dtype=bool)
+    vmask[seeds] = True
+    fmask = np.zeros(F.shape[0], dtype=bool)
+    for _ in range(rings):  # the definition: faces at the ring's vertices, then their vertices
+        fmask = (VF.T @ vmask.astype(float)) > 0
+        vmask = np.zeros(n, dtype=bool)
+        vmask[F[fmask].reshape(-1)] = True
+    ids = ring_face_ids(F, n, seeds, rings, VF)
+    assert np.array_equal(ids, np.nonzero(fmask)[0])
+    assert np.array_equal(ring_faces(F, n, seeds, rings), fmask)
+    if rings:
+        assert 0 < ids.size < F.shape[0]
