@@ -58,11 +58,13 @@ def _config(overrides: tuple):
     return _CONFIGS[overrides]
 
 
-def dde_fill(V, F, holes, overrides=()):
+def dde_fill(V, F, holes, overrides=(), info: dict | None = None):
     """Fill exactly ``holes`` with the pipeline's stages (default config).
 
     Returns ``(V_out, F_out, new_face_mask, seconds, error)``; ``seconds`` is the time of
     the charts, dde and merge stages (the fill itself, not loading or measuring).
+    ``info``: a dict that receives the final ``MeshState`` (``"state"``: its charts and
+    fills), for measures of the fill that need the parameterization.
     """
     from dde.errors import DDEError
     from stages import charts, dde, holes as holes_stage, merge
@@ -82,6 +84,8 @@ def dde_fill(V, F, holes, overrides=()):
     except DDEError as exc:
         return None, None, None, time.perf_counter() - t0, f"{type(exc).__name__}: {exc.message}"
     dt = time.perf_counter() - t0
+    if info is not None:
+        info["state"] = st
     unfilled = [L.id for L in st.loops if L.kind == "hole" and not L.filled]
     err = f"{len(unfilled)} of {len(want)} holes not filled" if unfilled else None
     return st.V, st.F, st.new_faces, dt, err

@@ -32,24 +32,39 @@ import bench_accuracy as ba  # noqa: E402
 
 # (label, pipeline overrides); the first is the reference of the ratios
 VARIANTS = [
-    ("global (<= 20000 faces), rings 3", ["charts=auto", "charts.global_max_faces=20000",
-                                          "charts.ring_width_edges=3", "charts.max_ring_width_edges=6"]),
-    ("per-hole, rings 3", ["charts=auto", "charts.ring_width_edges=3", "charts.max_ring_width_edges=6"]),
-    ("per-hole, rings 5 (default)", ["charts=auto"]),
+    ("global (<= 20000 faces), rings 3", ["charts=auto", "charts.global_max_faces=20000"]),
+    ("per-hole, rings 3 (default)", ["charts=auto"]),
+    ("per-hole, rings 5", ["charts=auto", "charts.ring_width_edges=5", "charts.max_ring_width_edges=8"]),
     ("per-hole, rings 8", ["charts=auto", "charts.ring_width_edges=8", "charts.max_ring_width_edges=12"]),
 ]
+
+
+def new_face_distortion(state) -> np.ndarray:
+    """σmax/σmin of the map from the chart's parameter space to every new face of every
+    fill with new vertices (1: conformal; what a texture mapped through the
+    parameterization would be stretched by)."""
+    from dde.metrics import conformal_distortion
+
+    out = [conformal_distortion(np.vstack([state.V[ch.vertices], f.points]), np.vstack([ch.UV, f.uv]), f.faces)
+           for ch, _, f in state.fills if ch.UV is not None and f.points.shape[0]]
+    return np.concatenate(out) if out else np.zeros(0)
 
 
 def run(cases, variants) -> list[dict]:
     rows = []
     for c in cases:  # one iteration per case; the variants in turn on it
         for label, ov in variants:
-            V, F, mask, sec, err = ba.dde_fill(c.V_holed, c.F_holed, c.holes, tuple(ov))
+            info: dict = {}
+            V, F, mask, sec, err = ba.dde_fill(c.V_holed, c.F_holed, c.holes, tuple(ov), info=info)
             rec = {"case": c.name, "mesh": c.mesh, "radius_rel": c.radius_rel, "variant": label,
                    "seconds": sec, "error": err}
             if V is not None:
                 m = ba.am.measure(c, V, F, new_face_mask=mask, seconds=sec)
                 rec.update({k: m[k] for k in ("gt_to_fill_rms_permille", "valid", "new_vertices")})
+                d = new_face_distortion(info["state"])
+                d = d[np.isfinite(d)]
+                if d.size:
+                    rec.update({"distortion_mean": float(d.mean()), "distortion_max": float(d.max())})
             rows.append(rec)
             print(f"{c.name:28s} {label:34s} rms={rec.get('gt_to_fill_rms_permille', float('nan')):8.3f}‰ "
                   f"valid={rec.get('valid')} t={sec * 1e3:.1f} ms", flush=True)
@@ -79,6 +94,12 @@ def summarize(rows, variants) -> dict:
         mine = [r for r in rows if r["variant"] == lab]
         out["valid"][lab] = [int(sum(bool(r.get("valid")) for r in mine)), len(mine)]
         out["median_ms"][lab] = float(1e3 * np.median([r["seconds"] for r in mine]))
+        dm = [r["distortion_mean"] for r in mine if "distortion_mean" in r]
+        dx = [r["distortion_max"] for r in mine if "distortion_max" in r]
+        out.setdefault("distortion", {})[lab] = {
+            "median_of_means": float(np.median(dm)) if dm else None,
+            "median_of_max": float(np.median(dx)) if dx else None,
+            "p90_of_max": float(np.percentile(dx, 90)) if dx else None, "cases": len(dx)}
         out["median_rms"][lab] = {
             f"{m} {rad:g}": float(np.median([r.get("gt_to_fill_rms_permille", np.nan) for r in mine
                                              if r["mesh"] == m and r["radius_rel"] == rad]))
@@ -93,13 +114,19 @@ def markdown(s, meta, title="Chart choice for hole filling: global or per-hole c
          f"Produced by `{meta['command']}` on {meta['platform']} ({meta['cpus']} CPUs), {meta['date']}.", "",
          "DDE alone on the cut holes of `bench_accuracy.py`; the ratio is the geometric mean over the cases of "
          f"the RMS distance (ground truth → fill) to that of **{labels[0]}** (below 1: closer to the ground truth). "
-         "Time: the median of the fill (charts, dde and merge stages), the variants in turn on each case.", "",
-         "| variant | all | " + " | ".join(meshes) + " | valid | median time (ms) |",
-         "|---|---|" + "---|" * len(meshes) + "---|---|"]
+         "Time: the median of the fill (charts, dde and merge stages), the variants in turn on each case. "
+         "Distortion: σmax/σmin of the map from the chart's parameter space to the new faces (1: conformal; "
+         "the stretch of a texture mapped through the parameterization), per case its mean and its maximum "
+         "over the new faces, then the median over the cases (and the 90th percentile of the maxima).", "",
+         "| variant | all | " + " | ".join(meshes) + " | valid | median time (ms) | distortion: mean | max | max p90 |",
+         "|---|---|" + "---|" * len(meshes) + "---|---|---|---|---|"]
     for lab in labels:
         g = s["geomean_ratio"][lab]
+        dd = s.get("distortion", {}).get(lab, {})
+        f = lambda x: "–" if x is None else f"{x:.3f}"  # noqa: E731
         L.append(f"| {lab} | {g['all']:.3f} ({g['cases']}) | " + " | ".join(f"{g.get(m, float('nan')):.3f}" for m in meshes)
-                 + f" | {s['valid'][lab][0]}/{s['valid'][lab][1]} | {s['median_ms'][lab]:.1f} |")
+                 + f" | {s['valid'][lab][0]}/{s['valid'][lab][1]} | {s['median_ms'][lab]:.1f} | "
+                 + f"{f(dd.get('median_of_means'))} | {f(dd.get('median_of_max'))} | {f(dd.get('p90_of_max'))} |")
     L += ["", "## Median RMS distance, ground truth → fill (‰)", "",
           "| mesh radius | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
     for key in s["median_rms"][labels[0]]:

@@ -31,7 +31,7 @@ Cases (Table 1's columns):
   chart (a global chart of a bust is unusable: LSCM from the base border shrinks the
   crown by 1e5-1e7 in area);
 * ``demosthenes_big``: a 15 % disc cut into ``demosthenes_bust.obj``, refined with
-  area_scale 0.11 to 3,000-5,000 free vertices (0.15 with per-hole charts of 3 rings), the size of the paper's "woman" (3357)
+  area_scale 0.15 to 3,000-5,000 free vertices, the size of the paper's "woman" (3357)
   and "statue" (4109);
 * ``face000``: the largest natural hole (142 edges, about 1,700 free vertices, the size
   of the paper's "jigsaw", 1871) of ``rangemaps/face000.ply``, a range scan that ships
@@ -305,7 +305,7 @@ CASES = {
     "bunny_zipper": lambda: natural_hole_case("bunny_zipper", SHARED / "bunny_zipper.ply"),
     "face_scan": lambda: cut_case("face_scan", SHARED / "face_scan.off", 0.05),
     "demosthenes": lambda: cut_case("demosthenes", SHARED / "demosthenes_bust.obj", 0.05),
-    "demosthenes_big": lambda: cut_case("demosthenes_big", SHARED / "demosthenes_bust.obj", 0.15, area_scale=0.11),
+    "demosthenes_big": lambda: cut_case("demosthenes_big", SHARED / "demosthenes_bust.obj", 0.15, area_scale=0.15),
     # a real range scan outside ../shared/data (it ships in the pymeshlab wheel): its
     # largest hole has about as many free vertices as the paper's jigsaw
     "face000": lambda: natural_hole_case("face000", resolve_mesh_path("pymeshlab:rangemaps/face000.ply")),

@@ -11,13 +11,15 @@ holes) whose boundary holds the holes it fills.  Strategies (``charts.strategy``
 * ``auto``: ``per_hole``, except for components that are discs with holes (genus 0 with
   at least one border loop, which bounds the chart) of at most ``global_max_faces`` faces,
   which get ``global``.  The default ``global_max_faces`` is 0, so every hole gets its
-  per-hole chart: on the cut holes of ``bench_accuracy.py`` (96 cases,
+  per-hole chart (3 rings by default): on the cut holes of ``bench_accuracy.py`` (96 cases,
   ``scripts/bench_chart_choice.py``, ``benchmarks/charts_accuracy.md``) the global chart
-  was no closer to the ground truth than a ring of 3-8 faces around the hole, and its LSCM
-  costs a solve over the whole component for each run (2-4x the time of the fill on the
-  open scans) and shrinks far regions by factors up to 1e5-1e7 in area (measured on
-  demosthenes_bust.obj).  A hole that fails in its global chart is retried in a per-hole
-  chart when ``retry_per_hole`` is true.
+  was no closer to the ground truth than rings of 3, 5 or 8 faces around the hole, its new
+  faces were the least conformal to the parameterization, and its LSCM costs a solve over
+  the whole component for each run (2-4x the time of the fill on the open scans) and
+  shrinks far regions by factors up to 1e5-1e7 in area (measured on
+  demosthenes_bust.obj); of the rings, 3 gave the most conformal fills and the fastest.  A
+  hole that fails in its global chart is retried in a per-hole chart when
+  ``retry_per_hole`` is true.
 
 Pinched vertices inside a chart are split, one copy per fan, so that the chart is a
 manifold disc; the copies are merged back by the *merge* stage.

@@ -60,10 +60,10 @@ def test_global_chart_strategy_on_scan_with_border(tmp_path):
 
 
 def test_auto_charts_are_per_hole_unless_global_max_faces_allows_the_component(tmp_path):
-    # the default: every hole in its own ring chart of ring_width_edges (5) face rings
+    # the default: every hole in its own ring chart of ring_width_edges (3) face rings
     rep = run(shared("scan_patch_many_holes.ply"), tmp_path / "a", ["report_html=false"])
     assert rep["charts"] and {c["strategy"] for c in rep["charts"]} == {"per_hole"}
-    assert rep["charts"][0]["ring_width_edges"] == 5
+    assert rep["charts"][0]["ring_width_edges"] == 3
     # a disc-with-holes component up to global_max_faces faces gets one global chart
     rep = run(shared("scan_patch_many_holes.ply"), tmp_path / "b",
               ["report_html=false", "charts.global_max_faces=1000000"])
