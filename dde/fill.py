@@ -50,7 +50,7 @@ class FillOptions(OptimizerSettings):
     min_new_angle_deg: float = 0.5     # guard: a fill whose new 3D triangles have a smaller angle (degrees) fails
     max_dihedral_loop: int = 300       # the min-dihedral first patch (last fallbacks): largest outline (a count of edges)
     accept_forced_folds: bool = True   # accept a folded fill that crosses nothing when the outline forces the fold
-    last_resort: str = "dihedral_patch"  # when every DDE attempt fails: "dihedral_patch" (close it, no new vertex) or "none"
+    last_resort: str = "dihedral_patch"  # when every DDE attempt fails: "dihedral_patch" (close it: the min-dihedral patch, else a centroid fan) or "none"
     max_fold_deg: float | None = 120.0  # guard: normals of adjacent faces at a new face further apart (degrees) are a fold
     skinny_max_rounds: int = 4         # paper step 6: rounds of refinement (a count; 0 disables)
     skinny_score: str = "area"         # "area": A_3D / target area; "ratio": the paper's A_3D / A_uv
@@ -83,7 +83,7 @@ class HoleFill:
     local_uv: np.ndarray        # (nl + k, 2) the parameterization used
     # "lscm", "lscm_local" (flips elsewhere in the chart), "lscm_inverted" (invert_uv), "lscm_capped",
     # "projection", "tutte_lscm" (patch_lscm), "tutte", "slim", "dihedral_lscm" (patch_lscm of rim_patch),
-    # or "dihedral_patch" (the last resort: no new vertex, not DDE)
+    # "dihedral_patch" (the last resort: no new vertex, not DDE) or "centroid_fan" (after it: one new vertex)
     parameterization: str = "lscm"
     skinny: dict | None = None      # what step 6 did, when it ran
     refinements: list = field(default_factory=list)  # re-minimizations after steps 6 and §2.4
@@ -503,7 +503,49 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
             return dihedral_patch_fill(V, F, h, loop, attributes, opt, ids, keys, why, patch)
         except (TriangulationError, ResourceError) as exc:
             why += f"; the min-dihedral patch as the fill: {exc.message}"
+        try:
+            return centroid_fan_fill(V, F, h, loop, attributes, opt, why)
+        except TriangulationError as exc:
+            why += f"; a fan around the outline's centroid: {exc.message}"
     raise type(first)(why) from None
+
+
+def centroid_fan_fill(V, F, h, loop, attributes, opt: FillOptions, why: str) -> HoleFill:
+    """The last resort after :func:`dihedral_patch_fill`: the hole closed by a fan of
+    triangles around one new vertex at the centroid of its outline, with nothing
+    optimized (``parameterization="centroid_fan"``, ``fallback`` says why).  For the
+    small holes where every triangulation of the outline reuses an edge of the mesh (a
+    4-edge pocket whose two diagonals are edges already, left by the cleanup of
+    non-manifold edges) or crosses the surface, and every DDE fill degenerated: every new
+    edge then ends at the new vertex, so none duplicates an existing one.  Refused, and
+    the hole left open, when a triangle is degenerate (``min_new_angle_deg``) or the fan
+    crosses the chart's surface (:func:`~dde.geometry.new_face_intersections`)."""
+    n = V.shape[0]
+    c = V[loop].mean(axis=0)
+    faces = np.stack([np.roll(loop, -1), loop, np.full(loop.size, n)], axis=1)  # the outline's edges reversed
+    X = np.vstack([V, c])
+    ang = triangle_min_angles(X, faces)
+    if not np.min(ang) >= opt.min_new_angle_deg:
+        raise TriangulationError(f"it has degenerate triangles (min angle {np.min(ang):.2g}° < "
+                                 f"min_new_angle_deg={opt.min_new_angle_deg})")
+    crossing = new_face_intersections(X, F, faces)
+    if crossing:
+        raise TriangulationError(f"it would cross the chart's surface ({crossing} pairs of triangles)")
+    P = V[loop] - c
+    frame = np.linalg.svd(P, full_matrices=False)[2][:2]   # the outline's best-fit plane, for the report
+    point = c[None]
+    res = OptimizeResult(X=point, method="none", iterations=0, energy_initial=float("nan"),
+                         energy_final=float("nan"), converged=True, stop_reason="nothing optimized")
+    k = loop.size
+    return HoleFill(hole=h, points=point, uv=np.zeros((1, 2)), faces=faces,
+                    attributes=None if attributes is None else attributes[loop].mean(axis=0, keepdims=True),
+                    optimizer=res, initial_points=point.copy(), target_area=float("nan"),
+                    local_vertices=loop.copy(), local_faces=np.stack([np.roll(np.arange(k), -1), np.arange(k),
+                                                                      np.full(k, k)], axis=1),
+                    local_uv=np.vstack([P @ frame.T, np.zeros((1, 2))]), parameterization="centroid_fan",
+                    fallback=f"every DDE attempt and the min-dihedral patch failed ({why}); closed by a fan of "
+                             f"{k} triangles around one new vertex at the outline's centroid, nothing optimized "
+                             f"(min angle {np.min(ang):.1f}°)")
 
 
 def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, why: str,

@@ -509,3 +509,36 @@ def test_lscm_with_a_fold_far_from_the_hole_still_fills_it(monkeypatch):
     _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=fill.FillOptions(skinny_max_rounds=0))
     assert isinstance(r, fill.HoleFill) and r.parameterization == "lscm_local"
     assert np.all(np.isfinite(r.points)) and r.points.shape[0] > 10
+
+
+def test_when_every_attempt_and_the_dihedral_patch_fail_a_centroid_fan_closes_the_hole(monkeypatch):
+    """The last resort's second half (dde/fill.py:centroid_fan_fill): every DDE fill of
+    the hole fails and so does its min-dihedral patch (as for a 4-edge pocket whose two
+    diagonals are edges of the mesh already); a fan around one new vertex at the outline's
+    centroid closes it, oriented with the chart, and the fill says why.  A fan that would
+    cross the surface is refused and the hole stays open with every reason."""
+    import dde.fill as fill
+    from dde.errors import TriangulationError
+    from dde.topology import boundary_loops, edge_face_counts
+    V, F, hole = _disc_with_hole(0.1, (0.0, 0.0))
+
+    def fails(*a, **kw):
+        raise TriangulationError("forced failure (test)")
+    monkeypatch.setattr(fill, "_solve_in", fails)
+    monkeypatch.setattr(fill, "dihedral_patch_fill", fails)
+    _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=fill.FillOptions(skinny_max_rounds=0))
+    assert isinstance(r, fill.HoleFill) and r.parameterization == "centroid_fan"
+    assert np.allclose(r.points, V[hole].mean(axis=0)[None]) and r.faces.shape == (hole.size, 3)
+    assert "forced failure" in r.fallback and "centroid" in r.fallback
+    Fo = np.vstack([F, r.faces])
+    Vo = np.vstack([V, r.points])
+    ec = edge_face_counts(Fo)
+    assert ec["non_manifold_edges"] == 0 and ec["misoriented_edges"] == 0
+    assert len(boundary_loops(Fo, Vo.shape[0])) == len(boundary_loops(F, V.shape[0])) - 1
+    # a flap of surface through the hole at the centroid's height: the fan would cross it, refused
+    centre = V[hole].mean(axis=0)
+    flap = np.array([[-2.0, -2.0, centre[2] - 1e-3], [2.0, -2.0, centre[2] - 1e-3], [0.0, 2.5, centre[2] + 1e-3]])
+    V2 = np.vstack([V, flap])
+    F2 = np.vstack([F, [[V.shape[0], V.shape[0] + 1, V.shape[0] + 2]]])
+    _, (r2,) = fill.fill_holes_in_chart(V2, F2, [hole], options=fill.FillOptions(skinny_max_rounds=0))
+    assert isinstance(r2, fill.HoleFailure) and "a fan around the outline's centroid: it would cross" in r2.reason

@@ -9,7 +9,7 @@ min_new_angle_deg: 0.5     # guard: a hole whose optimized new triangles have a 
 max_fold_deg: 120.0        # guard: normals of two adjacent faces at a new face more than this apart (degrees) are a fold (flipped triangles): retried with SQP, then the next parameterization, then reported (null: off)
 accept_forced_folds: true  # a folded fill is accepted when the outline itself forces the fold (its best triangulation without new vertices folds past max_fold_deg: a fin of the scan at the rim) and the fill crosses no triangle of its chart
 max_dihedral_loop: 300     # the min-dihedral triangulation of an outline (forced folds, last fallbacks) runs on outlines up to this many edges (a count; its cost is cubic: ~1 s at 275)
-last_resort: dihedral_patch  # when every parameterization fails: dihedral_patch (close the hole with the outline's min-dihedral triangulation, no new vertex, unless it crosses the surface; reported) | none (leave it open)
+last_resort: dihedral_patch  # when every parameterization fails: dihedral_patch (close the hole with the outline's min-dihedral triangulation, no new vertex, unless it crosses the surface or reuses an edge; else with a fan around one new vertex at the outline's centroid, unless that crosses the surface; reported) | none (leave it open)
 skinny_max_rounds: 4       # paper step 6: rounds of inserting vertices where new triangles are large in 3D (a count; 0: off)
 skinny_score: area         # area: A_3D / target area (decreases under refinement) | ratio: the paper's literal A_3D / A_uv
 skinny_round_iterations: 0 # SQP iterations after each step-6 round (a count; 0: only the paper's "re-optimize afterwards", one full minimization of the final mesh; 5 is 30 % slower and no more accurate)
