@@ -4,7 +4,14 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .linalg import factorize
+from .errors import OptimizationError
+from .linalg import factorize, factorize_spd
+
+# from this many free vertices on, the harmonic system is factorized as SPD (a banded
+# LAPACK Cholesky after reverse Cuthill-McKee where the band is narrow,
+# dde.linalg.factorize_spd): measured on refined squares, 95 unknowns 0.20 against
+# SuperLU's 0.17 ms, 284: 0.31 against 0.64 ms, 1185: 1.3 against 3.1 ms
+SPD_MIN_UNKNOWNS = 150
 
 
 def cotangent_weights(P: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -51,7 +58,10 @@ def harmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, fre
     setting), ``values`` is ``(n, d)`` or ``(n,)``; returns a copy with the free rows
     replaced.  One factorization of ``-L_ff`` (assembled directly from the cotangent
     weights of the half-edges, without building and slicing the whole ``L``), ``d``
-    right-hand sides ``L_fc x_c`` accumulated per free vertex.
+    right-hand sides ``L_fc x_c`` accumulated per free vertex.  From
+    :data:`SPD_MIN_UNKNOWNS` free vertices on the factorization is an SPD one
+    (:func:`~dde.linalg.factorize_spd`), SuperLU below that or when ``-L_ff`` is not
+    positive definite.
     """
     n = P.shape[0]
     free = np.asarray(free)
@@ -77,6 +87,13 @@ def harmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, fre
     X = out.reshape(n, -1)
     rhs = np.stack([np.bincount(pa[fc], weights=ww[fc] * X[b[fc], c], minlength=k) for c in range(X.shape[1])],
                    axis=1)                      # one column per value: no loop over vertices
-    sol = factorize(A)(rhs)
+    sol = None
+    if k >= SPD_MIN_UNKNOWNS:  # -L_ff is SPD unless negative cotangent weights dominate
+        try:
+            sol = factorize_spd(A)(rhs)
+        except OptimizationError:  # not positive definite: the general LU below
+            sol = None
+    if sol is None:
+        sol = factorize(A)(rhs)
     X[fidx] = sol.reshape(k, -1)
     return out

@@ -76,3 +76,29 @@ def test_harmonic_interpolation_keeps_the_fixed_values_and_solves_the_dirichlet_
     np.testing.assert_allclose((L @ got)[free], 0.0, atol=1e-10)
     nothing = harmonic_interpolation(V[:, :2], F, vals, np.zeros(len(V), dtype=bool))
     np.testing.assert_array_equal(nothing, vals)
+
+
+def test_harmonic_interpolation_routes_agree_spd_and_lu(monkeypatch):
+    """From SPD_MIN_UNKNOWNS free vertices on the system is solved as SPD (banded
+    Cholesky); the result equals the LU (SuperLU) solution, and a system that is not
+    positive definite (strongly negative cotangent weights) falls back to LU."""
+    import dde.laplacian as lp
+    UV, F = disc(1.0, 0.003)
+    free = np.linalg.norm(UV, axis=1) < 0.9
+    assert free.sum() >= lp.SPD_MIN_UNKNOWNS
+    vals = np.c_[np.cos(3 * UV[:, 0]), UV[:, 1] ** 2, UV[:, 0] * UV[:, 1]]
+    spd = harmonic_interpolation(UV, F, vals, free)
+    monkeypatch.setattr(lp, "SPD_MIN_UNKNOWNS", 10 ** 9)
+    lu = harmonic_interpolation(UV, F, vals, free)
+    assert np.allclose(spd, lu, rtol=0, atol=1e-10) and np.array_equal(spd[~free], vals[~free])
+    monkeypatch.setattr(lp, "SPD_MIN_UNKNOWNS", 1)
+    called = {}
+    real = lp.factorize_spd
+
+    def not_pd(A, **kw):  # as for a -L_ff that is not positive definite
+        called["spd"] = True
+        from dde.errors import OptimizationError
+        raise OptimizationError("not positive definite (test)")
+    monkeypatch.setattr(lp, "factorize_spd", not_pd)
+    assert np.allclose(harmonic_interpolation(UV, F, vals, free), lu, rtol=0, atol=1e-12) and called["spd"]
+    monkeypatch.setattr(lp, "factorize_spd", real)
