@@ -391,11 +391,11 @@ def floors(sysm: LocalSystem, weighting: str, repeat: int) -> dict:
         D = sp.csc_matrix((d.reshape(-1), (np.arange(3 * k), np.repeat(np.arange(k), 3))), shape=(3 * k, k))
         H = sp.csc_matrix(D.T @ H @ D)
         project = lambda M: sp.csc_matrix(D.T @ M @ D)  # noqa: E731
-    else:
-        project = lambda M: M  # noqa: E731
         Qc = Qff.tocoo()
         Qff = sp.csc_matrix((Qc.data * np.einsum("ec,ec->e", d[Qc.row], d[Qc.col]), (Qc.row, Qc.col)),
                             shape=Qff.shape)
+    else:
+        project = lambda M: M  # noqa: E731
     scale = float(np.mean(np.abs(H.diagonal()))) or 1.0
     H = sp.csc_matrix(H + 1e-12 * scale * sp.identity(H.shape[0], format="csc"))
     t_q, _ = best_time(lambda: factorize(Qff, backend=RUN["backend"]), repeat)
