@@ -40,13 +40,12 @@ VARIANTS = [
 
 
 def new_face_distortion(state) -> np.ndarray:
-    """σmax/σmin of the map from the chart's parameter space to every new face of every
-    fill with new vertices (1: conformal; what a texture mapped through the
-    parameterization would be stretched by)."""
-    from dde.metrics import conformal_distortion
+    """σmax/σmin of the map from each fill's parameterization to its new faces (1:
+    conformal; what a texture mapped through it would be stretched by), as the metrics
+    stage reports it (:func:`stages.metrics.fill_distortions`)."""
+    from stages.metrics import fill_distortions
 
-    out = [conformal_distortion(np.vstack([state.V[ch.vertices], f.points]), np.vstack([ch.UV, f.uv]), f.faces)
-           for ch, _, f in state.fills if ch.UV is not None and f.points.shape[0]]
+    out = [d[nold:] for d, nold in fill_distortions(state)]
     return np.concatenate(out) if out else np.zeros(0)
 
 

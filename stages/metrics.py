@@ -64,15 +64,24 @@ def self_intersections(V: np.ndarray, F: np.ndarray, new_mask: np.ndarray, group
     return {"self_intersections": pairs_all, "self_intersecting_new_faces": len(hit_faces)}
 
 
+def fill_distortions(state: MeshState) -> list[tuple[np.ndarray, int]]:
+    """Per filled hole, σmax/σmin of the map from the parameterization the fill used
+    (``fill.local_uv``) to its local system's faces, old faces along the hole first, and
+    the number of those old faces: ``d[nold:]`` are the new faces."""
+    out = []
+    for chart, hid, fill in state.fills:  # one iteration per filled hole
+        V = np.vstack([state.V[chart.vertices[fill.local_vertices]], fill.points])
+        out.append((conformal_distortion(V, fill.local_uv, fill.local_faces),
+                    fill.local_faces.shape[0] - fill.faces.shape[0]))
+    return out
+
+
 def run(state: MeshState, cfg) -> MeshState:
     dist_all, dist_new, dist_chart = [], [], []
     for chart in state.charts:  # LSCM quality of every chart, on the input geometry
         if chart.UV is not None:
             dist_chart.append(conformal_distortion(state.V[chart.vertices], chart.UV, chart.F))
-    for chart, hid, fill in state.fills:  # one iteration per filled hole
-        V = np.vstack([state.V[chart.vertices[fill.local_vertices]], fill.points])
-        d = conformal_distortion(V, fill.local_uv, fill.local_faces)
-        nold = fill.local_faces.shape[0] - fill.faces.shape[0]
+    for d, nold in fill_distortions(state):
         dist_all.append(d)
         dist_new.append(d[nold:])
     cat = lambda xs: np.concatenate(xs) if xs else np.zeros(0)
