@@ -36,18 +36,16 @@ from .state import Chart, MeshState
 STRATEGIES = ("auto", "global", "per_hole")
 
 
-def extract_chart(state: MeshState, face_mask: np.ndarray, hole_ids: list[int], lc: LocalChart | None = None):
-    """Local arrays of the chart made of ``face_mask`` (a boolean mask over the faces, or
-    their ids); ``None`` unless it is a connected
-    genus-0 disc with holes whose boundary contains every listed hole.  ``lc``: the
+def extract_chart(state: MeshState, faces: np.ndarray, hole_ids: list[int], lc: LocalChart | None = None):
+    """Local arrays of the chart made of the faces ``faces`` (sorted unique ids; a ring of
+    a large mesh is indexed by its faces, not by a mask over all of them); ``None`` unless
+    it is a connected genus-0 disc with holes whose boundary contains every listed hole.  ``lc``: the
     :func:`~dde.topology.local_chart` of those faces when the caller already has it.
 
     Returns ``(faces, vertices, F_local, hole_loops, loops)`` or ``(None, reason)``;
     ``loops``: every :class:`~dde.topology.BoundaryLoop` of the chart (local ids, longest
     first), which LSCM's pin choice reads instead of tracing them again.
     """
-    face_mask = np.asarray(face_mask)
-    faces = np.nonzero(face_mask)[0] if face_mask.dtype == bool else np.unique(face_mask.astype(np.int64))
     lc = local_chart(state.F, faces) if lc is None else lc
     F2, vertices, loops, chi = lc.F, lc.vertices, lc.loops, lc.euler
     if lc.components != 1:
@@ -61,7 +59,7 @@ def extract_chart(state: MeshState, face_mask: np.ndarray, hole_ids: list[int], 
     hole_loops = []
     for hid in hole_ids:
         h = int(state.loops[hid].halfedges[0])
-        p = int(np.searchsorted(faces, h // 3))  # faces is sorted (np.nonzero)
+        p = int(np.searchsorted(faces, h // 3))  # faces is sorted
         lf = p if p < faces.size and faces[p] == h // 3 else -1
         li = he_to_loop[3 * lf + h % 3] if lf >= 0 else -1
         if li < 0:
@@ -80,8 +78,7 @@ def global_charts(state: MeshState, comp: int, hole_ids: list[int], next_id: int
         outer = max(comp_loops, key=lambda L: (L.perimeter, -L.id)).id
         failures[outer] = "outer boundary of the global chart (use charts=auto or charts=per_hole)"
         hole_ids = [h for h in hole_ids if h != outer]
-    mask = state.face_component == comp
-    got, reason = extract_chart(state, mask, hole_ids, lc)
+    got, reason = extract_chart(state, np.flatnonzero(state.face_component == comp), hole_ids, lc)
     if got is None:
         return [], {**failures, **{h: reason for h in hole_ids}}
     faces, vertices, Fl, hl, loops = got
@@ -116,8 +113,8 @@ def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], ne
         nxt = []
         for g in range(ng):  # one iteration per group of holes
             members = [todo[i] for i in np.nonzero(glab == g)[0]]
-            ids = np.concatenate([rings[i] for i in np.nonzero(glab == g)[0]])  # its faces, not a mask
-            got, reason = extract_chart(state, ids, members)
+            got, reason = extract_chart(state, np.unique(np.concatenate([rings[i] for i in np.nonzero(glab == g)[0]])),
+                                        members)
             if got is None:
                 nxt += members
                 for h in members:
@@ -148,8 +145,9 @@ def component_chart(state: MeshState, comp: int) -> LocalChart | None:
     every loop is a hole is treated as closed."""
     if not any(L.component == comp and L.kind == "border" for L in state.loops):
         return None
-    lc = local_chart(state.F, np.nonzero(state.face_component == comp)[0])
-    got, _ = extract_chart(state, state.face_component == comp, [], lc)
+    faces = np.flatnonzero(state.face_component == comp)
+    lc = local_chart(state.F, faces)
+    got, _ = extract_chart(state, faces, [], lc)
     return lc if got is not None else None
 
 

@@ -152,10 +152,8 @@ def select_region(state: MeshState, s) -> tuple[np.ndarray, dict]:
 def _split(state: MeshState, faces: np.ndarray, max_faces: int, depth: int = 0) -> list:
     """Face sets (global ids) of patches that are discs with holes, splitting ``faces`` in
     two along the principal axis of their centroids while they are not (or too big)."""
-    mask = np.zeros(state.F.shape[0], dtype=bool)
-    mask[faces] = True
     if faces.size <= max_faces:
-        got, _ = extract_chart(state, mask, [])
+        got, _ = extract_chart(state, np.unique(faces), [])
         if got is not None and got[4]:  # a disc with holes, not closed
             return [faces]
     if faces.size < 8 or depth > 24:
@@ -267,8 +265,7 @@ def run(state: MeshState, cfg) -> MeshState:
                               f"(smooth.time_budget_s={budget}) was used up")
                 out_of_time = True
                 continue
-            mask = core_mask(F.shape[0], pf)
-            got, why = extract_chart(state, mask, [])
+            got, why = extract_chart(state, np.unique(pf), [])
             if got is None:
                 failed.append(f"patch {pi - 1}: {why}")
                 continue
