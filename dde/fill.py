@@ -510,6 +510,36 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
     raise type(first)(why) from None
 
 
+def _closed_without_dde(V, F, h, loop, points, T, attributes, opt: FillOptions, kind: str, stop_reason: str,
+                        fallback) -> HoleFill:
+    """A hole closed by the faces ``T`` over ``[loop positions, new points]`` with nothing
+    optimized (the last resorts: :func:`dihedral_patch_fill`, :func:`centroid_fan_fill`).
+    Refused with :class:`TriangulationError` when a triangle is degenerate
+    (``min_new_angle_deg``) or the faces cross the chart's surface
+    (:func:`~dde.geometry.new_face_intersections`).  ``fallback(min_angle)`` gives the
+    report's text; the new points get the mean of the outline's attributes, and the
+    parameterization reported is the projection onto the outline's best-fit plane."""
+    n, k = V.shape[0], points.shape[0]
+    faces = np.concatenate([loop, n + np.arange(k)])[T]
+    X = np.vstack([V, points])
+    ang = triangle_min_angles(X, faces)
+    if not np.min(ang) >= opt.min_new_angle_deg:
+        raise TriangulationError(f"it has degenerate triangles (min angle {np.min(ang):.2g}° < "
+                                 f"min_new_angle_deg={opt.min_new_angle_deg})")
+    crossing = new_face_intersections(X, F, faces)
+    if crossing:
+        raise TriangulationError(f"it would cross the chart's surface ({crossing} pairs of triangles)")
+    c = V[loop].mean(axis=0)
+    frame = np.linalg.svd(V[loop] - c, full_matrices=False)[2][:2]   # the outline's best-fit plane
+    res = OptimizeResult(X=points, method="none", iterations=0, energy_initial=float("nan"),
+                         energy_final=float("nan"), converged=True, stop_reason=stop_reason)
+    att = None if attributes is None else np.repeat(attributes[loop].mean(axis=0, keepdims=True), k, axis=0)
+    return HoleFill(hole=h, points=points, uv=(points - c) @ frame.T, faces=faces, attributes=att,
+                    optimizer=res, initial_points=points.copy(), target_area=float("nan"),
+                    local_vertices=loop.copy(), local_faces=T, local_uv=(np.vstack([V[loop], points]) - c) @ frame.T,
+                    parameterization=kind, fallback=fallback(float(np.min(ang))))
+
+
 def centroid_fan_fill(V, F, h, loop, attributes, opt: FillOptions, why: str) -> HoleFill:
     """The last resort after :func:`dihedral_patch_fill`: the hole closed by a fan of
     triangles around one new vertex at the centroid of its outline, with nothing
@@ -518,34 +548,13 @@ def centroid_fan_fill(V, F, h, loop, attributes, opt: FillOptions, why: str) -> 
     4-edge pocket whose two diagonals are edges already, left by the cleanup of
     non-manifold edges) or crosses the surface, and every DDE fill degenerated: every new
     edge then ends at the new vertex, so none duplicates an existing one.  Refused, and
-    the hole left open, when a triangle is degenerate (``min_new_angle_deg``) or the fan
-    crosses the chart's surface (:func:`~dde.geometry.new_face_intersections`)."""
-    n = V.shape[0]
-    c = V[loop].mean(axis=0)
-    faces = np.stack([np.roll(loop, -1), loop, np.full(loop.size, n)], axis=1)  # the outline's edges reversed
-    X = np.vstack([V, c])
-    ang = triangle_min_angles(X, faces)
-    if not np.min(ang) >= opt.min_new_angle_deg:
-        raise TriangulationError(f"it has degenerate triangles (min angle {np.min(ang):.2g}° < "
-                                 f"min_new_angle_deg={opt.min_new_angle_deg})")
-    crossing = new_face_intersections(X, F, faces)
-    if crossing:
-        raise TriangulationError(f"it would cross the chart's surface ({crossing} pairs of triangles)")
-    P = V[loop] - c
-    frame = np.linalg.svd(P, full_matrices=False)[2][:2]   # the outline's best-fit plane, for the report
-    point = c[None]
-    res = OptimizeResult(X=point, method="none", iterations=0, energy_initial=float("nan"),
-                         energy_final=float("nan"), converged=True, stop_reason="nothing optimized")
+    the hole left open, as :func:`_closed_without_dde` says."""
     k = loop.size
-    return HoleFill(hole=h, points=point, uv=np.zeros((1, 2)), faces=faces,
-                    attributes=None if attributes is None else attributes[loop].mean(axis=0, keepdims=True),
-                    optimizer=res, initial_points=point.copy(), target_area=float("nan"),
-                    local_vertices=loop.copy(), local_faces=np.stack([np.roll(np.arange(k), -1), np.arange(k),
-                                                                      np.full(k, k)], axis=1),
-                    local_uv=np.vstack([P @ frame.T, np.zeros((1, 2))]), parameterization="centroid_fan",
-                    fallback=f"every DDE attempt and the min-dihedral patch failed ({why}); closed by a fan of "
-                             f"{k} triangles around one new vertex at the outline's centroid, nothing optimized "
-                             f"(min angle {np.min(ang):.1f}°)")
+    T = np.stack([np.roll(np.arange(k), -1), np.arange(k), np.full(k, k)], axis=1)  # the outline's edges reversed
+    return _closed_without_dde(
+        V, F, h, loop, V[loop].mean(axis=0, keepdims=True), T, attributes, opt, "centroid_fan", "nothing optimized",
+        lambda ang: f"every DDE attempt and the min-dihedral patch failed ({why}); closed by a fan of {k} triangles "
+                    f"around one new vertex at the outline's centroid, nothing optimized (min angle {ang:.1f}°)")
 
 
 def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, why: str,
@@ -556,31 +565,14 @@ def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, 
     (``parameterization="dihedral_patch"``, ``fallback``).  Used for the holes whose
     outline turns back on itself in 3D (a fin of the scan at the rim: every surface that
     spans it folds, see :func:`folded_edges`), where every parameterization's fill folds.
-    The guard on degenerate triangles (``min_new_angle_deg``) still applies, and a patch
-    that crosses the chart's surface (:func:`~dde.geometry.new_face_intersections`) is
-    refused: the hole then stays open.  ``patch``: the :func:`rim_patch` the caller already
-    has (computed here otherwise)."""
+    Refused, and the hole left open, when a triangle is degenerate or the patch crosses
+    the chart's surface (:func:`_closed_without_dde`).  ``patch``: the :func:`rim_patch`
+    the caller already has (computed here otherwise)."""
     T = rim_patch(V, F, loop, ids, keys, opt) if patch is None else patch
-    ang = triangle_min_angles(V[loop], T)
-    if not np.min(ang) >= opt.min_new_angle_deg:
-        raise TriangulationError(f"it has degenerate triangles (min angle {np.min(ang):.2g}° < "
-                                 f"min_new_angle_deg={opt.min_new_angle_deg})")
-    crossing = new_face_intersections(V, F, loop[T])
-    if crossing:
-        raise TriangulationError(f"it would cross the chart's surface ({crossing} pairs of triangles)")
-    worst = _largest_fold_deg(V[loop], T, 0)
-    P = V[loop] - V[loop].mean(axis=0)
-    frame = np.linalg.svd(P, full_matrices=False)[2][:2]     # the outline's best-fit plane, for the report
-    none = np.zeros((0, 3))
-    res = OptimizeResult(X=none, method="none", iterations=0, energy_initial=float("nan"),
-                         energy_final=float("nan"), converged=True, stop_reason="no new vertex")
-    return HoleFill(hole=h, points=none, uv=np.zeros((0, 2)), faces=loop[T],
-                    attributes=None if attributes is None else np.zeros((0, attributes.shape[1])),
-                    optimizer=res, initial_points=none, target_area=float("nan"),
-                    local_vertices=loop.copy(), local_faces=T, local_uv=P @ frame.T,
-                    parameterization="dihedral_patch",
-                    fallback=f"every DDE attempt failed ({why}); closed by the min-dihedral triangulation of the "
-                             f"outline, no new vertex (largest angle between adjacent new normals {worst:.0f}°)")
+    return _closed_without_dde(
+        V, F, h, loop, np.zeros((0, 3)), T, attributes, opt, "dihedral_patch", "no new vertex",
+        lambda ang: f"every DDE attempt failed ({why}); closed by the min-dihedral triangulation of the outline, "
+                    f"no new vertex (largest angle between adjacent new normals {_largest_fold_deg(V[loop], T, 0):.0f}°)")
 
 
 def _outline_triangulation(V, F, loop, opt: FillOptions, ids=None, keys=None) -> tuple[np.ndarray, np.ndarray]:
