@@ -381,17 +381,22 @@ def test_preconditioned_lbfgs_needs_far_fewer_iterations_than_scipys(case):
     assert np.abs(pre.X - newton.X).max() <= 1e-6 * diag
 
 
+def _cold_and_warm_newton(case, dof: str, max_iterations: int):
+    """Newton on the case's local system from the harmonic guess, and after 2 SQP
+    iterations (relative gradient 1e-9, SuperLU): ``(cold, warm, diagonal)``."""
+    V, _, fills, diag = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    conv = Convergence(rel_decrease=0.0, rel_gradient=1e-9, max_iterations=max_iterations)
+    kw = dict(method="newton", convergence=conv, dof=dof, backend="superlu")
+    return minimize_mes(X0, UV, F, free, **kw), minimize_mes(X0, UV, F, free, warm_start_sqp_iterations=2, **kw), diag
+
+
 def test_sqp_warm_start_shares_its_factorization_with_newton(case):
     """Newton after 2 SQP iterations (the pipeline's default) reaches the same minimum as
     Newton from the harmonic guess; the SQP steps are counted, the stopping test is
     relative to the harmonic guess's gradient, and Newton's systems are solved by CG
     preconditioned with the SQP factorization (no second factorization here)."""
-    V, _, fills, diag = case
-    X0, UV, F, free = _local_system(V, fills["newton"])
-    conv = Convergence(rel_decrease=0.0, rel_gradient=1e-9, max_iterations=50)
-    kw = dict(method="newton", convergence=conv, dof="normal", backend="superlu")
-    cold = minimize_mes(X0, UV, F, free, **kw)
-    warm = minimize_mes(X0, UV, F, free, warm_start_sqp_iterations=2, **kw)
+    cold, warm, diag = _cold_and_warm_newton(case, dof="normal", max_iterations=50)
     assert cold.converged and warm.converged and warm.stop_reason == "rel_gradient"
     assert warm.step_kinds[:2] == ["sqp", "sqp"] and set(warm.step_kinds[2:]) == {"exact"}
     assert warm.iterations == len(warm.step_kinds) == len(warm.energy_trace) - 1
@@ -408,12 +413,7 @@ def test_sqp_warm_start_before_newton_with_free_3d_positions(case):
     (one matrix for x, y and z): the factorization preconditions CG on the three
     coordinates at once, and Newton reaches the minimum it reaches from the harmonic guess
     (this combination used to raise on the size mismatch)."""
-    V, _, fills, diag = case
-    X0, UV, F, free = _local_system(V, fills["newton"])
-    conv = Convergence(rel_decrease=0.0, rel_gradient=1e-9, max_iterations=80)
-    kw = dict(method="newton", convergence=conv, dof="xyz", backend="superlu")
-    cold = minimize_mes(X0, UV, F, free, **kw)
-    warm = minimize_mes(X0, UV, F, free, warm_start_sqp_iterations=2, **kw)
+    cold, warm, diag = _cold_and_warm_newton(case, dof="xyz", max_iterations=80)
     assert cold.converged and warm.converged
     assert warm.step_kinds[:2] == ["sqp", "sqp"] and warm.cg_iterations > 0
     assert warm.energy_final == pytest.approx(cold.energy_final, rel=1e-9)
