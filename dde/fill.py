@@ -744,6 +744,12 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     Xl = guess0[:, :3].copy()
     res = minimize_mes(Xl, UVl, np.vstack([Fl_old, Fn]), free, **min_kw)
     pts_uv, faces_poly, X_pts = tri.points, tri.faces, res.X[nl:]
+    # the fold guard once here already, so that a folded first minimum fails the attempt
+    # before step 6 and its re-minimization (measured on the 127 fills of bench_accuracy's
+    # cut holes and virtual scans: neither ever removed a fold of the first minimum; on
+    # the bottom of a virtual scan of pymeshlab's bunny the failing attempts took 3.7 s)
+    _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, np.concatenate([loop, n + np.arange(tri.points.shape[0])])
+                [tri.faces], X_pts, opt, cache)
     skinny = None
     # paper step 6: refine where the new triangles came out large in 3D
     refinements: list = []
@@ -805,31 +811,9 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         guess = harmonic(UVl, Fn, free, attributes)
     X_init = guess[nl:, :3]
     att_new = guess[nl:, 3:] if attributes is not None else None
-    nfold = 0 if opt.max_fold_deg is None else folded_edges(
-        np.vstack([V[vids], X_pts]), np.vstack([Fl_old, Fn]), Fl_old.shape[0], opt.max_fold_deg)
     k = pts_uv.shape[0]
     newF = np.concatenate([loop, n + np.arange(k)])[faces_poly]  # the new faces in chart ids
-    fold_note = ""
-    if nfold:  # the numerical guard: an OptimizationError, so Newton / BFGS are retried with SQP
-        forced = outline_fold_deg(V, F, loop, opt, cache) if opt.accept_forced_folds else None
-        accept = forced is not None and forced > opt.max_fold_deg
-        reason = ""  # why folds that the outline forces are still refused
-        if accept and folded_edges(np.vstack([V[vids], X_pts]), np.vstack([Fl_old, Fn]), Fl_old.shape[0],
-                                   opt.max_fold_deg, exclude_vertices=poly_local):
-            # the outline forces folds at the rim only: one away from it is the fill's own
-            accept, reason = False, f", and the outline forces a fold of {forced:.0f}° but the fill also folds " \
-                                    f"away from the outline"
-        if accept:
-            crossing = new_face_intersections(np.vstack([V, X_pts]), F, newF)
-            if crossing:
-                accept, reason = False, f", and the outline forces a fold of {forced:.0f}° but the fill crosses " \
-                                        f"the surface ({crossing} pairs of triangles)"
-        if not accept:
-            raise OptimizationError(f"the minimized surface folds over {nfold} edges (flipped triangles: "
-                                    f"adjacent normals more than max_fold_deg={opt.max_fold_deg:g}° apart){reason}")
-        fold_note = (f"{nfold} folded edges accepted, all at the outline: the outline itself forces adjacent normals "
-                     f"{forced:.0f}° apart (max_fold_deg={opt.max_fold_deg:g}°), and the fill crosses no triangle of "
-                     f"the chart")
+    fold_note = _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt, cache)
     ang = triangle_min_angles(np.vstack([V[vids], X_pts]), Fn)
     if ang.size and not np.min(ang) >= opt.min_new_angle_deg:
         raise TriangulationError(f"the minimized surface has degenerate triangles (min angle "
@@ -839,6 +823,42 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
                     local_vertices=vids, local_faces=np.vstack([Fl_old, Fn]), local_uv=UVl,
                     parameterization=kind, skinny=skinny, refinements=refinements, fold_note=fold_note)
 
+
+def _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt: FillOptions,
+                cache: dict | None) -> str:
+    """The numerical guard on folds of a minimized fill (``X_pts``, the new vertices; the
+    local system ``[Fl_old; Fn]`` over ``vids`` and the new vertices; ``newF`` the new faces
+    in chart ids): an :class:`OptimizationError` when it folds over an edge (adjacent
+    normals more than ``max_fold_deg`` apart, :func:`folded_edges`), so that Newton / BFGS
+    are retried with SQP, unless the outline itself forces the folds
+    (:func:`outline_fold_deg`, with ``accept_forced_folds``), they all sit at the outline
+    and the fill crosses no triangle of the chart; then the note that says so ("" without
+    folds)."""
+    if opt.max_fold_deg is None:
+        return ""
+    Xl = np.vstack([V[vids], X_pts])
+    Fl = np.vstack([Fl_old, Fn])
+    nfold = folded_edges(Xl, Fl, Fl_old.shape[0], opt.max_fold_deg)
+    if not nfold:
+        return ""
+    forced = outline_fold_deg(V, F, loop, opt, cache) if opt.accept_forced_folds else None
+    accept = forced is not None and forced > opt.max_fold_deg
+    reason = ""  # why folds that the outline forces are still refused
+    if accept and folded_edges(Xl, Fl, Fl_old.shape[0], opt.max_fold_deg, exclude_vertices=poly_local):
+        # the outline forces folds at the rim only: one away from it is the fill's own
+        accept, reason = False, f", and the outline forces a fold of {forced:.0f}° but the fill also folds " \
+                                f"away from the outline"
+    if accept:
+        crossing = new_face_intersections(np.vstack([V, X_pts]), F, newF)
+        if crossing:
+            accept, reason = False, f", and the outline forces a fold of {forced:.0f}° but the fill crosses " \
+                                    f"the surface ({crossing} pairs of triangles)"
+    if not accept:
+        raise OptimizationError(f"the minimized surface folds over {nfold} edges (flipped triangles: "
+                                f"adjacent normals more than max_fold_deg={opt.max_fold_deg:g}° apart){reason}")
+    return (f"{nfold} folded edges accepted, all at the outline: the outline itself forces adjacent normals "
+            f"{forced:.0f}° apart (max_fold_deg={opt.max_fold_deg:g}°), and the fill crosses no triangle of "
+            f"the chart")
 
 def outline_fold_deg(V, F, loop, opt: FillOptions, cache: dict | None = None) -> float | None:
     """The fold a hole's outline forces: the largest angle between adjacent normals (the

@@ -370,6 +370,32 @@ def test_a_folded_newton_result_is_retried_with_sqp_then_a_typed_failure(monkeyp
     _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=opts)
     assert isinstance(r, fill.HoleFill) and r.parameterization == "dihedral_patch" and r.points.shape == (0, 3)
     assert "folds over" in r.fallback and r.faces.shape == (hole.size - 2, 3)
+
+
+def test_a_folded_first_minimum_fails_the_attempt_before_step_6(monkeypatch):
+    """The fold guard runs on the first minimum too: a Newton result that folds is
+    refused before paper step 6 and its re-minimization, so step 6 runs once, for the
+    SQP retry that does not fold."""
+    import dde.fill as fill
+    V, F, hole = _disc_with_hole(0.1, (0.0, 0.0))
+    real_min, real_skinny = fill.minimize_mes, fill.remove_skinny_triangles
+    step6 = []
+
+    def folds(X0, UV, Fl, free, **kw):
+        r = real_min(X0, UV, Fl, free, **kw)
+        if kw.get("method") == "newton":
+            k = np.nonzero(np.asarray(free))[0][0]
+            r.X[k] = r.X[k] + 50.0 * (r.X[k] - X0[~np.asarray(free)].mean(axis=0))
+        return r
+
+    def skinny(*a, **kw):
+        step6.append(a[3].shape[0])  # the new vertices it starts from
+        return real_skinny(*a, **kw)
+    monkeypatch.setattr(fill, "minimize_mes", folds)
+    monkeypatch.setattr(fill, "remove_skinny_triangles", skinny)
+    _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=fill.FillOptions(method="newton"))
+    assert isinstance(r, fill.HoleFill) and r.optimizer.method == "sqp" and "folds over" in r.fallback
+    assert len(step6) == 1 and r.skinny is not None
     Fo = np.vstack([F, r.faces])
     from dde.topology import boundary_loops, edge_face_counts
     ec = edge_face_counts(Fo)
