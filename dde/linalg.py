@@ -181,13 +181,29 @@ def _c_stdout_silenced():
         os.close(devnull)
 
 
+def lower_triangle_csr(A) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The lower triangle of the symmetric matrix ``A`` as CSR arrays ``(indptr, indices,
+    data)`` (int32, int32, float64; sorted, no duplicates), by one mask over the entries.
+
+    ``scipy.sparse.tril`` goes through COO and back: 138 µs against 17 µs on the 129
+    unknowns of a hole fill's system, where CHOLMOD's factorization itself takes 130 µs.
+    A CSC matrix's arrays are read as the CSR arrays of ``Aᵀ``, which is ``A``."""
+    if not (sp.issparse(A) and A.format in ("csr", "csc") and A.has_canonical_format):
+        A = sp.csr_matrix(A, dtype=np.float64, copy=True)
+        A.sum_duplicates()  # sorted, duplicates summed (on the copy)
+    n = A.shape[0]
+    rows = np.repeat(np.arange(n, dtype=A.indices.dtype), np.diff(A.indptr))
+    keep = A.indices <= rows
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(rows[keep], minlength=n), out=indptr[1:])
+    return (indptr, np.ascontiguousarray(A.indices[keep], dtype=np.int32),
+            np.ascontiguousarray(A.data[keep], dtype=np.float64))
+
+
 def _cholespy(A) -> Solve:
     cholespy = _module("cholespy")
     n = A.shape[0]
-    A = sp.tril(sp.csr_matrix(A, dtype=np.float64), format="csr")  # CHOLMOD reads the lower half
-    indptr = np.ascontiguousarray(A.indptr, dtype=np.int32)
-    indices = np.ascontiguousarray(A.indices, dtype=np.int32)
-    data = np.ascontiguousarray(A.data, dtype=np.float64)
+    indptr, indices, data = lower_triangle_csr(A)  # CHOLMOD reads the lower half
     try:
         with _c_stdout_silenced():
             chol = cholespy.CholeskySolverD(n, indptr, indices, data, cholespy.MatrixType.CSR)

@@ -66,6 +66,34 @@ def test_backend_leaves_the_right_hand_side_alone_and_accepts_any_layout(backend
     assert _rel_residual(A.tocsr(), x, b) < 1e-10
 
 
+def test_lower_triangle_is_scipys_tril_for_every_layout():
+    """``lower_triangle_csr`` (what the Cholesky backend reads) equals ``sp.tril`` for CSR,
+    CSC and COO input, with unsorted indices and duplicate entries, and leaves the input
+    unchanged."""
+    A = _spd(150, seed=4)
+    ref = sp.tril(A, format="csr")
+    ref.sort_indices()
+    coo = A.tocoo()
+    half = coo.nnz // 2  # the same matrix with its entries split into duplicates
+    dup = sp.coo_matrix((np.r_[coo.data[:half], 0.5 * coo.data[half:], 0.5 * coo.data[half:]],
+                         (np.r_[coo.row, coo.row[half:]], np.r_[coo.col, coo.col[half:]])), shape=A.shape)
+    unsorted = A.copy()
+    for r in range(0, A.shape[0], 3):  # reverse the column order of every third row
+        a, b = unsorted.indptr[r], unsorted.indptr[r + 1]
+        unsorted.indices[a:b] = unsorted.indices[a:b][::-1].copy()
+        unsorted.data[a:b] = unsorted.data[a:b][::-1].copy()
+    unsorted.has_sorted_indices = False
+    for M in (A, A.tocsc(), coo, dup, unsorted, dup.tocsr()):
+        before = M.copy()
+        indptr, indices, data = linalg.lower_triangle_csr(M)
+        assert indptr.dtype == indices.dtype == np.int32 and data.dtype == np.float64
+        L = sp.csr_matrix((data, indices, indptr), shape=A.shape)
+        assert L.has_sorted_indices and np.array_equal(L.indptr, ref.indptr)
+        assert np.array_equal(L.indices, ref.indices)
+        np.testing.assert_allclose(L.data, ref.data, rtol=1e-15)
+        assert (abs(M - before)).nnz == 0
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_singular_matrix_raises_optimization_error(backend):
     _require(backend)
