@@ -748,8 +748,8 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     # before step 6 and its re-minimization (measured on the 127 fills of bench_accuracy's
     # cut holes and virtual scans: neither ever removed a fold of the first minimum; on
     # the bottom of a virtual scan of pymeshlab's bunny the failing attempts took 3.7 s)
-    _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, np.concatenate([loop, n + np.arange(tri.points.shape[0])])
-                [tri.faces], X_pts, opt, cache)
+    newF = np.concatenate([loop, n + np.arange(tri.points.shape[0])])[tri.faces]  # in chart ids
+    _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt, cache)
     skinny = None
     # paper step 6: refine where the new triangles came out large in 3D
     refinements: list = []
@@ -859,6 +859,7 @@ def _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt: Fill
     return (f"{nfold} folded edges accepted, all at the outline: the outline itself forces adjacent normals "
             f"{forced:.0f}° apart (max_fold_deg={opt.max_fold_deg:g}°), and the fill crosses no triangle of "
             f"the chart")
+
 
 def outline_fold_deg(V, F, loop, opt: FillOptions, cache: dict | None = None) -> float | None:
     """The fold a hole's outline forces: the largest angle between adjacent normals (the
