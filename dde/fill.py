@@ -4,8 +4,9 @@
 3. each hole's outline is triangulated in parameter space (constrained Delaunay);
 4. the triangulation is refined to the average parameter-space area of the
    initial triangles around the hole;
-5. the new vertices, started from a harmonic interpolation in parameter space,
-   are moved to minimize the discrete MES energy of §2.3.
+5. the new vertices, started from a thin-plate (biharmonic) interpolation in parameter
+   space (``initial_guess``; or harmonic), are moved to minimize the discrete MES
+   energy of §2.3.
 
 Arrays in, arrays out: no mesh library, no files.  The caller (``stages/dde.py``)
 cuts the chart and merges the result.
@@ -21,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import DDEError, OptimizationError, ParameterizationError, ResourceError, TriangulationError
-from .laplacian import harmonic_interpolation
+from .laplacian import biharmonic_interpolation, harmonic_interpolation
 from .fairness import smooth_parameterization
 from .geometry import face_areas, face_normals, new_face_intersections
 from .metrics import triangle_min_angles
@@ -34,6 +35,7 @@ from .triangulate import (PolygonTriangulation, min_dihedral_triangulation, poin
 
 
 LAST_RESORTS = ("dihedral_patch", "none")
+INITIAL_GUESSES = ("harmonic", "biharmonic")
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,7 @@ class FillOptions(OptimizerSettings):
     skinny_max_rounds: int = 4         # paper step 6: rounds of refinement (a count; 0 disables)
     skinny_score: str = "area"         # "area": A_3D / target area; "ratio": the paper's A_3D / A_uv
     skinny_round_iterations: int = 0   # SQP iterations after each round (a count; 0: the paper's "re-optimize afterwards" only)
+    initial_guess: str = "biharmonic"  # start of step 5's minimization: "biharmonic" (thin plate in UV, leaves the rim tangentially) or "harmonic"
     inner_fairness: bool = False       # §2.4: smooth the hole's triangulation in UV, re-minimize
     inner_fairness_iterations: int = 50  # damped umbrella iterations (a count)
     method: str = "sqp"                # the dataclass default; the pipeline passes optimize.method
@@ -75,7 +78,7 @@ class HoleFill:
     faces: np.ndarray        # (t, 3)
     attributes: np.ndarray | None  # (k, d) harmonic interpolation of the chart's attributes
     optimizer: OptimizeResult   # step 5 on the first triangulation (steps 6 / §2.4 in ``refinements``)
-    initial_points: np.ndarray  # (k, 3) the harmonic guess on the final triangulation
+    initial_points: np.ndarray  # (k, 3) the initial guess (FillOptions.initial_guess) on the final triangulation
     target_area: float
     # the local system that was optimized: old faces along the hole plus the new faces
     local_vertices: np.ndarray  # (nl,) chart ids of its old vertices; new ones follow
@@ -733,14 +736,25 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         free[nl:] = True
         return np.vstack([UV[vids], points_uv]), Fn, free
 
-    def harmonic(UVl, Fn, free, extra=None):
+    def start_points(UVl, Fn, free, extra=None):
+        """Step 4's initial guess of the new vertices (and the attributes' values there):
+        harmonic in UV over the new faces, as in the paper; with ``initial_guess:
+        biharmonic`` the positions minimize the thin-plate energy in UV over the new faces
+        and the old ones along the hole (:func:`~dde.laplacian.biharmonic_interpolation`),
+        the attributes stay harmonic (no overshoot of colours)."""
         vals = np.vstack([V[vids], np.zeros((int(free.sum()), 3))])
         if extra is not None:
             vals = np.c_[vals, np.vstack([extra[vids], np.zeros((int(free.sum()), extra.shape[1]))])]
-        return harmonic_interpolation(UVl, Fn, vals, free) if free.any() else vals
+        if not free.any():
+            return vals
+        if opt.initial_guess == "harmonic":
+            return harmonic_interpolation(UVl, Fn, vals, free)
+        out = vals if extra is None else harmonic_interpolation(UVl, Fn, vals, free)
+        out[:, :3] = biharmonic_interpolation(UVl, np.vstack([Fl_old, Fn]), vals[:, :3], free)
+        return out
 
     UVl, Fn, free = system(tri.points, tri.faces)
-    guess0 = harmonic(UVl, Fn, free, attributes)
+    guess0 = start_points(UVl, Fn, free, attributes)
     Xl = guess0[:, :3].copy()
     res = minimize_mes(Xl, UVl, np.vstack([Fl_old, Fn]), free, **min_kw)
     pts_uv, faces_poly, X_pts = tri.points, tri.faces, res.X[nl:]
@@ -808,7 +822,7 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         guess = guess0
     else:
         UVl, Fn, free = system(pts_uv, faces_poly)
-        guess = harmonic(UVl, Fn, free, attributes)
+        guess = start_points(UVl, Fn, free, attributes)
     X_init = guess[nl:, :3]
     att_new = guess[nl:, 3:] if attributes is not None else None
     k = pts_uv.shape[0]

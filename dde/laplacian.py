@@ -97,3 +97,61 @@ def harmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, fre
         sol = factorize(A)(rhs)
     X[fidx] = sol.reshape(k, -1)
     return out
+
+
+def vertex_areas(P: np.ndarray, F: np.ndarray, n: int | None = None) -> np.ndarray:
+    """Barycentric (lumped) area of every vertex: a third of the area of each face
+    around it, in the metric of ``P`` (``(n, 2)`` or ``(n, 3)``); 0 for an unused vertex."""
+    P = np.asarray(P, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    n = P.shape[0] if n is None else n
+    q = P[F]
+    u, v = q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]
+    if P.shape[1] == 2:
+        a = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+    else:
+        a = 0.5 * np.linalg.norm(np.cross(u, v), axis=1)
+    return np.bincount(F.reshape(-1), weights=np.repeat(a / 3.0, 3), minlength=n)
+
+
+def biharmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """Minimize the discrete thin-plate energy ``Σ_v (L x)_v² / m_v`` over the free
+    vertices, the others fixed at ``values`` (``L`` the cotangent Laplacian and ``m`` the
+    barycentric areas, both in the metric of ``P``): solve ``Q_ff x_f = -Q_fc x_c`` with
+    ``Q = Lᵀ M⁻¹ L``.
+
+    Unlike :func:`harmonic_interpolation`, the rows of ``L`` at the fixed vertices next to
+    the free ones count, so the faces given beyond the free region (a ring of old faces
+    around a hole) make the result leave it tangentially (C¹ in the limit) instead of
+    with a crease.  ``L`` is symmetric, so the rows at the free vertices, ``B = L[f]``
+    (``k x n``), give ``Q_ff = B M⁻¹ Bᵀ`` and ``Q_fc x_c = B M⁻¹ L x⁰`` (``x⁰``: ``values``
+    with the free rows zeroed): two sparse products, no slicing of ``Q``.  ``Q_ff`` is SPD
+    when every free vertex is connected to a fixed one; factorized as in
+    :func:`harmonic_interpolation` (SPD from :data:`SPD_MIN_UNKNOWNS` unknowns on).
+    """
+    n = P.shape[0]
+    free = np.asarray(free)
+    fidx = np.nonzero(free)[0] if free.dtype == bool else np.unique(free.astype(np.int64))
+    out = np.array(values, dtype=np.float64, copy=True)
+    if fidx.size == 0:
+        return out
+    k = fidx.size
+    X = out.reshape(n, -1)
+    L = cotangent_laplacian(P, F, n)
+    m = vertex_areas(P, F, n)
+    winv = np.divide(1.0, m, out=np.zeros(n), where=m > 0)
+    B = L[fidx]                                  # (k, n): the rows at the free vertices
+    X0 = X.copy()
+    X0[fidx] = 0.0
+    A = sp.csc_matrix(B @ sp.diags(winv) @ B.T)
+    rhs = -(B @ (winv[:, None] * (L @ X0)))
+    sol = None
+    if k >= SPD_MIN_UNKNOWNS:
+        try:
+            sol = factorize_spd(A)(rhs)
+        except OptimizationError:
+            sol = None
+    if sol is None:
+        sol = factorize(A)(rhs)
+    X[fidx] = sol.reshape(k, -1)
+    return out

@@ -31,7 +31,7 @@ shrinking tenfold after each success.  An exact step that needed backtracking me
 the quadratic model is poor here, so the next iteration starts from the projected
 one; after a full exact step or a projected step, the exact one is tried again.
 Near the minimum the exact Hessian is positive definite, full steps are accepted
-and the convergence is quadratic (from the harmonic guess of a hole fill, a handful
+and the convergence is quadratic (from the initial guess of a hole fill, a handful
 of iterations, all exact).  A relative diagonal shift ``1e-12·mean|diag H|`` guards
 the factorization against singularity; it does not move the stationary point, since
 the gradient is exact.
@@ -43,7 +43,7 @@ last factorization (:class:`_ReusedFactorization`); a fresh factorization is mad
 only when they do not converge in 20 iterations or meet negative curvature.  The
 matrix is still the exact Hessian; the Newton system is solved to the forcing term
 ``min(1e-2, |g|/|g_0|)``, which keeps the convergence quadratic (inexact Newton,
-Nocedal and Wright §7.1).  On the harmonic guess of a hole fill, one or two
+Nocedal and Wright §7.1).  On the initial guess of a hole fill, one or two
 factorizations serve all iterations.
 
 ``method="bfgs"`` is L-BFGS (memory 10; Nocedal and Wright, Alg. 7.4) preconditioned
@@ -81,8 +81,8 @@ The largest estimate of a minimization is ``memory_estimate_mb`` in its result.
 
 What this does not handle: F is not convex, and from a crude initial guess with
 folded triangles none of the methods is guaranteed to reach the minimum of the
-harmonic guess; Newton then takes many damped iterations (the pipeline starts from
-the harmonic guess, where it takes a handful).
+initial guess; Newton then takes many damped iterations (the pipeline starts from
+the initial guess, where it takes a handful).
 """
 from __future__ import annotations
 
@@ -208,7 +208,7 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
     """The loop shared by SQP and Newton: steps, Armijo backtracking, stopping test.
 
     The relative-gradient test compares with ``g_ref`` when given (after an SQP warm
-    start: the gradient at the harmonic guess, so that the warm start and Newton stop
+    start: the gradient at the initial guess, so that the warm start and Newton stop
     on one criterion), else with the gradient at ``X``.  ``start``: ``(F, ∇F_f)`` at
     ``X`` if known (``∇F_f``: the ``(k, 3)`` rows of the free vertices); ``end``: a dict
     that receives ``F`` and ``∇F_f`` at the returned point (``"E"``, ``"G"``), so that a
@@ -900,7 +900,7 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
         SQP: 1e-4), but most iterations cost a few triangular solves instead of a
         factorization.  ``False`` factorizes every system.
     warm_start_sqp_iterations : for Newton and BFGS, first run up to this many SQP
-        iterations (a count).  F is not convex: from the harmonic guess of a large hole,
+        iterations (a count).  F is not convex: from the initial guess of a large hole,
         Newton and BFGS can fall into a basin with collapsed triangles that SQP's
         conservative model avoids (measured on the base of ``demosthenes_bust.obj``).
     max_memory_gb : the resource guard: a sparse factorization whose memory estimate
@@ -947,7 +947,7 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     stats = {"factorizations": 0, "cg_iterations": 0, "max_memory_gb": max_memory_gb, "memory_estimate_mb": 0.0}
     # with an SQP warm start, Newton's first systems are solved by CG preconditioned with
     # the warm start's factorization of 2Q_ff (the paper's approximation of ∇²F), and
-    # both stop on the gradient relative to the harmonic guess
+    # both stop on the gradient relative to the initial guess
     lin, g_ref, start = None, None, None
     fv = _FreeVariables(energy, np.nonzero(free)[0], d)
     if method != "sqp" and warm_start_sqp_iterations > 0:
@@ -971,7 +971,7 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
         else:
             out = _bfgs(energy, X, free, convergence, d=d)
     X, it, E0, trace, kinds, g0, g1, conv, reason = out
-    if warm is not None:  # one trace from the harmonic guess; gradients relative to it
+    if warm is not None:  # one trace from the initial guess; gradients relative to it
         it, E0, g0 = it + warm[1], warm[2], warm[5]
         trace = list(warm[3]) + list(trace[1:])
         kinds = list(warm[4]) + list(kinds)

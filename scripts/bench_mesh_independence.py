@@ -17,8 +17,9 @@ included) and each sample's distance to the other patch is the exact distance to
 nearest of the candidate triangles found through a k-d tree on sample points (an upper
 bound of the true distance, so the Hausdorff figure is conservative).
 
-For reference the table also gives the Hausdorff distance between the two harmonic
-initial guesses, the largest move of the optimizer (fill vs. its harmonic guess), and,
+Every fill starts from the pipeline's initial guess (``FillOptions.initial_guess``,
+biharmonic), and one more row gives the default weighting from the harmonic guess.  For
+reference the table also gives the Hausdorff distance between the two initial guesses, the largest move of the optimizer (fill vs. its initial guess), and,
 for a cut hole, the distance from the fill to the surface that was removed.
 
 Cases: the largest natural hole of ``bunny_zipper.ply`` and a 5 % / 10 % geodesic disc cut
@@ -44,6 +45,7 @@ sys.path.insert(0, str(ROOT / "scripts"))
 import bench_optimizers as bo  # noqa: E402  (cases, local system, shared data folder)
 
 WEIGHTINGS = ("paper", "consistent")
+HARMONIC_ROW = "consistent, harmonic start"  # the comparison row: FillOptions.initial_guess="harmonic"
 TARGET_PERCENT = 0.1
 
 CASES = {
@@ -134,20 +136,21 @@ def hausdorff(VA, FA, VB, FB, *, samples: int = 8) -> dict:
 
 
 # ---------------------------------------------------------------------------- fills
-def fill_patch(case: "bo.Case", UV, area_scale: float, weighting: str, method: str = "newton") -> dict:
-    """Fill the case's hole: steps 3-4 and the harmonic guess by
+def fill_patch(case: "bo.Case", UV, area_scale: float, weighting: str, method: str = "newton",
+               initial_guess: str | None = None) -> dict:
+    """Fill the case's hole: steps 3-4 and the initial guess by
     :func:`dde.fill.fill_holes_in_chart` (zero optimizer iterations), then
     :func:`dde.optimize.minimize_mes` on its local system to relative gradient 1e-8.
     (Calling the optimizer directly keeps a fill whose triangles degenerate, so that it
     can be measured; the pipeline would refuse it.)
 
-    Returns the new triangles as a mesh ``(V, F)``, the harmonic guess ``V0`` on the same
+    Returns the new triangles as a mesh ``(V, F)``, the initial guess ``V0`` on the same
     faces, the optimizer's result and the smallest angle of the new triangles.
     """
     from dde.metrics import triangle_min_angles
     from dde.optimize import Convergence, minimize_mes
 
-    sysm = bo.local_system(case, UV, area_scale=area_scale, weighting=weighting)
+    sysm = bo.local_system(case, UV, area_scale=area_scale, weighting=weighting, initial_guess=initial_guess)
     conv = Convergence(rel_decrease=bo.REL_DECREASE, rel_gradient=bo.REL_GRADIENT,
                        max_iterations=bo.CAPS[method])
     res = minimize_mes(sysm.X0, sysm.UV, sysm.F, sysm.free, method=method, weighting=weighting,
@@ -186,9 +189,11 @@ def bench_case(case: "bo.Case", scales, samples: int) -> dict:
     rec = {"case": case.name, "source": case.source, "how": case.how, "diag": case.diag,
            "area_scales": list(scales), "weightings": {}}
     gt = removed_surface(case)
-    for w in WEIGHTINGS:  # two weightings
+    # the two weightings from the pipeline's initial guess, and the default weighting from the
+    # harmonic guess (C0 at the rim: the start the pipeline used before, for comparison)
+    for label, w, guess in [(w, w, None) for w in WEIGHTINGS] + [(HARMONIC_ROW, "consistent", "harmonic")]:
         t0 = time.perf_counter()
-        a, b = (fill_patch(case, UV, s, w) for s in scales)
+        a, b = (fill_patch(case, UV, s, w, initial_guess=guess) for s in scales)
         h = hausdorff(a["V"], a["F"], b["V"], b["F"], samples=samples)
         h0 = hausdorff(a["V0"], a["F"], b["V0"], b["F"], samples=samples)
         wr = {
@@ -203,7 +208,7 @@ def bench_case(case: "bo.Case", scales, samples: int) -> dict:
             "hausdorff_pct": 100 * h["hausdorff"] / case.diag,
             "one_sided_pct": [100 * h["a_to_b"] / case.diag, 100 * h["b_to_a"] / case.diag],
             "mean_pct": 100 * h["mean"] / case.diag,
-            "harmonic_hausdorff_pct": 100 * h0["hausdorff"] / case.diag,
+            "guess_hausdorff_pct": 100 * h0["hausdorff"] / case.diag,
             "max_move_pct": [100 * x["move"] / case.diag for x in (a, b)],
             "seconds": 0.0,
         }
@@ -212,7 +217,7 @@ def bench_case(case: "bo.Case", scales, samples: int) -> dict:
                                             / case.diag for x in (a, b)]
         wr["seconds"] = time.perf_counter() - t0
         wr["meets_target"] = bool(wr["hausdorff_pct"] < TARGET_PERCENT)
-        rec["weightings"][w] = wr
+        rec["weightings"][label] = wr
     return rec
 
 
@@ -223,7 +228,7 @@ def markdown(recs, meta) -> str:
              f"with area_scale {s0:g} and {s1:g} (Newton to relative gradient 1e-8); distances are "
              f"symmetric Hausdorff, point-to-triangle, in % of the bounding-box diagonal.  Target < {TARGET_PERCENT:g} %.",
              "", "| case | weighting | new vertices (coarse / fine) | Newton iters (conv.) | Hausdorff coarse-fine | "
-             "mean distance | harmonic guesses' Hausdorff | max optimizer move | fill to removed surface (coarse / fine) | "
+             "mean distance | initial guesses' Hausdorff | max optimizer move | fill to removed surface (coarse / fine) | "
              "min angle of new triangles (coarse / fine) | target met |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in recs:
@@ -231,12 +236,12 @@ def markdown(recs, meta) -> str:
             nw = " / ".join(f"{n['iterations']}{'' if n['converged'] else '*'}" for n in x["newton"])
             gt = " / ".join(f"{v:.3f} %" for v in x["to_removed_surface_pct"]) if "to_removed_surface_pct" in x else "n/a"
             lines.append(f"| {r['case']} | {w} | {x['new_vertices'][0]:,} / {x['new_vertices'][1]:,} | {nw} | "
-                         f"**{x['hausdorff_pct']:.3f} %** | {x['mean_pct']:.3f} % | {x['harmonic_hausdorff_pct']:.3f} % | "
+                         f"**{x['hausdorff_pct']:.3f} %** | {x['mean_pct']:.3f} % | {x['guess_hausdorff_pct']:.3f} % | "
                          f"{max(x['max_move_pct']):.2f} % | {gt} | "
                          + " / ".join(f"{v:.2g}°" for v in x["min_angle_deg"])
                          + f" | {'yes' if x['meets_target'] else '**no**'} |")
     lines += ["", "`*`: Newton did not reach the relative gradient 1e-8 (cap 50 iterations).  \"max optimizer move\": the largest "
-              "distance between a new vertex and its harmonic initial guess (the size of what the "
+              "distance between a new vertex and its initial guess (the size of what the "
               "optimizer changes; the mesh dependence should be small next to it).", "", "Cases:", ""]
     for r in recs:
         lines.append(f"- **{r['case']}** (`{r['source']}`): {r['how']}.")
@@ -268,11 +273,15 @@ def recommend(recs) -> str:
     per = "; ".join(f"{r['case']}: paper {r['weightings']['paper']['hausdorff_pct']:.3f} %, consistent "
                     f"{r['weightings']['consistent']['hausdorff_pct']:.3f} %" for r in recs)
     conv = sum(not n["converged"] for r in recs for w in WEIGHTINGS for n in r["weightings"][w]["newton"])
-    return (f"Over these holes: {txt} ({per}).  Neither meets the bound.  `{better}` has the smaller "
-            f"worst case, so it is the better default on these numbers; but {conv} of the "
-            f"{2 * len(WEIGHTINGS) * len(recs)} fills did not converge and the refined fills have "
-            "nearly degenerate triangles (vertices slide tangentially) with either weighting; the "
-            "weighting fixes neither.")
+    text = (f"Over these holes: {txt} ({per}).  Neither meets the bound.  `{better}` has the smaller "
+            f"worst case, so it is the better default on these numbers; {conv} of the "
+            f"{2 * len(WEIGHTINGS) * len(recs)} fills did not converge.")
+    if all(HARMONIC_ROW in r["weightings"] for r in recs):
+        hw = max(r["weightings"][HARMONIC_ROW]["hausdorff_pct"] for r in recs)
+        text += (f"  From the harmonic guess `consistent` has a worst case of {hw:.3f} % "
+                 f"against {worst['consistent']:.3f} % from the pipeline's biharmonic one: the start "
+                 "matters more than the weighting, since the fill moves along the start's normals.")
+    return text
 
 
 def main(argv=None) -> int:

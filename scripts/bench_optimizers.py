@@ -14,11 +14,11 @@ too, for comparison only: Newton and SQP factorizing every system
 (``reuse_factorization=False``), and scipy's unpreconditioned L-BFGS-B.
 
 The floor is the time of ONE sparse factorization (:func:`dde.linalg.factorize`) of the
-free-vertex system at the harmonic guess; two are measured:
+free-vertex system at the initial guess; two are measured:
 
 * ``floor_newton``: the exact Hessian on the 3k free coordinates (the matrix a Newton
   iteration factorizes) -- the floor the ratios are taken against; where it is
-  indefinite at the harmonic guess, the Hessian of the per-edge blocks projected to PSD
+  indefinite at the initial guess, the Hessian of the per-edge blocks projected to PSD
   that Newton factorizes there instead (same pattern, same cost; marked in the table);
 * ``floor_sqp``: the SQP matrix ``2 Q_ff`` (k x k, shared by x, y, z), for information.
 
@@ -317,7 +317,7 @@ CASES = {
 class LocalSystem:
     """The hole's local optimization problem, as :func:`dde.fill._fill_one` builds it."""
 
-    X0: np.ndarray     # (nl + k, 3) old vertices then the harmonic guess
+    X0: np.ndarray     # (nl + k, 3) old vertices then the initial guess
     UV: np.ndarray     # (nl + k, 2)
     F: np.ndarray      # (ml, 3)
     free: np.ndarray   # (nl + k,) bool
@@ -337,13 +337,14 @@ def pipeline_warm_start(method: str) -> int:
 
 
 def local_system(case: Case, UV: np.ndarray, *, area_scale: float | None = None,
-                 weighting: str = "paper") -> LocalSystem:
+                 weighting: str = "paper", initial_guess: str | None = None) -> LocalSystem:
     from dde.fill import FillOptions, HoleFill, fill_holes_in_chart
     from dde.optimize import Convergence
 
     opts = FillOptions(area_scale=case.area_scale if area_scale is None else area_scale,
                        method="newton", weighting=weighting, convergence=Convergence(max_iterations=0),
-                       skinny_max_rounds=0)
+                       skinny_max_rounds=0,
+                       **({} if initial_guess is None else {"initial_guess": initial_guess}))
     t0 = time.perf_counter()
     _, res = fill_holes_in_chart(case.V, case.F, [case.loop], UV=UV, options=opts,
                                  vertex_ids=case.vertex_ids, existing_edges=case.existing_edges)
@@ -403,7 +404,7 @@ def floors(sysm: LocalSystem, weighting: str, repeat: int) -> dict:
     try:
         factorize(H, backend=RUN["backend"])
     except OptimizationError:
-        # the exact Hessian at the harmonic guess is indefinite (the energy is not convex
+        # the exact Hessian at the initial guess is indefinite (the energy is not convex
         # there); Newton then factorizes the Hessian of per-edge blocks projected to PSD
         # (dde.optimize), same pattern, same cost: that one is the floor
         from dde.optimize import _psd_project
@@ -549,7 +550,7 @@ def _markdown_table(recs: list[dict], tg: list[dict], meta: dict) -> str:
              f"{meta['date']}; best of {meta['repeat']} runs (once for a run over {LONG_RUN:g} s), "
              f"weighting `{meta['weighting']}`.", "",
              "Convergence test shared by the three methods: relative gradient "
-             f"{REL_GRADIENT:g} (|grad F_f| / its value at the harmonic guess), relative decrease "
+             f"{REL_GRADIENT:g} (|grad F_f| / its value at the initial guess), relative decrease "
              f"{REL_DECREASE:g} (off: the line search measures decreases exactly), caps newton {CAPS['newton']}, bfgs {CAPS['bfgs']}, sqp {CAPS['sqp']}. "
              "The bracket after the iteration count is the relative gradient reached.  "
              "Each method runs with its pipeline config (`configs/optimize/<method>.yaml`): warm start "
@@ -557,7 +558,7 @@ def _markdown_table(recs: list[dict], tg: list[dict], meta: dict) -> str:
              " SQP iterations, counted in the method's iterations and time (Newton's first systems are "
              "then solved by CG preconditioned with the SQP factorization).", "",
              "The floor is the time of one `dde.linalg.factorize` (backend " + f"`{meta.get('backend', RUN['backend'])}`"
-             + ") of the Newton Hessian of the free variables at the harmonic guess: " +
+             + ") of the Newton Hessian of the free variables at the initial guess: " +
              ("one displacement along the normal per free vertex (k x k, `dof=normal`, the pipeline's default)"
               if meta.get("dof", RUN["dof"]) == "normal" else "the 3k free coordinates (`dof=xyz`)") +
              "; `2Q_ff` (the SQP matrix, k x k) is shown for information.  Method times are "
@@ -578,14 +579,14 @@ def _markdown_table(recs: list[dict], tg: list[dict], meta: dict) -> str:
               "writes Triangle's area switch as `a{max_area:.17g}`, and Triangle reads no exponent, so a "
               "target area below 1e-4 (e.g. `a8.26e-05`) is read as 8.26 and the hole is not refined. "
               "Unscaled, bunny_zipper's largest hole gets 37 new vertices instead of 242.",
-              "- The floor is one factorization at the harmonic guess, with the same backend as the methods.",
+              "- The floor is one factorization at the initial guess, with the same backend as the methods.",
               "- `not conv.`: the method stopped above relative gradient 1e-8: at its cap "
               "(`max_iterations`), or on a step that lowered F not at all (`no_descent`).",
               "- Factorize once, solve many: Newton and SQP solve each system after the first by conjugate "
               "gradients preconditioned with the last factorization (`reuse_factorization`, the default), "
               "refactorizing only when 20 iterations do not reach the tolerance; the *refactor* rows are "
               "the same methods with one factorization per system.  BFGS is L-BFGS preconditioned by "
-              "`2Q_ff` at the harmonic guess (one factorization: a band after reverse Cuthill-McKee, "
+              "`2Q_ff` at the initial guess (one factorization: a band after reverse Cuthill-McKee, "
               "in single precision, when the band is narrow, as on every column here, else the backend; "
               "`dde.linalg.factorize_spd`); the *scipy* row is scipy's L-BFGS-B without a preconditioner."]
     lines += ["", "Paper (Table 1, 2003 hardware): woman 3357 free: Newton 4 it 9.2 s, BFGS 5 it 8.1 s, "

@@ -21,7 +21,7 @@
    the new-vertex count.
 3. For that series the dde stage is compared with ONE sparse factorization of the same
    free-vertex system: the k x k reduced Newton Hessian and the k x k SQP matrix of the
-   final triangulation at its harmonic guess (``scripts/bench_optimizers.py:floors``,
+   final triangulation at its initial guess (``scripts/bench_optimizers.py:floors``,
    the pipeline's backend).
 4. Targets (issue 4): a 1M-vertex scan with 100 holes end to end in under 60 s with a
    peak memory under 4 GB; per-hole cost at most n log n.
@@ -502,7 +502,7 @@ def tail_exponents(res: dict) -> None:
         # where the growth comes from: each part of the dde stage fitted over the same holes
         parts = {"first minimization": [r["optimizer_seconds"] for r in big],
                  "re-minimizations": [_refine_seconds(r) for r in big],
-                 "rest (step-6 rounds, triangulation, harmonic guesses, chart)":
+                 "rest (step-6 rounds, triangulation, initial guesses, chart)":
                      [r["dde_seconds"] - (r["optimizer_seconds"] or 0) - _refine_seconds(r) for r in big],
                  "one factorization": [r["floor_newton"] for r in big]}
         res["part_exponents_tail"] = {k: fit_exponent(n, v) for k, v in parts.items()}

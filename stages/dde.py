@@ -21,7 +21,7 @@ from collections import deque
 import numpy as np
 
 from dde.errors import ConfigError, DDEError
-from dde.fill import LAST_RESORTS, FillOptions, HoleFill, edge_keys, fill_holes_in_chart, merge_edge_keys, new_chord_keys
+from dde.fill import INITIAL_GUESSES, LAST_RESORTS, FillOptions, HoleFill, edge_keys, fill_holes_in_chart, merge_edge_keys, new_chord_keys
 from dde.optimize import Convergence
 from .charts import per_hole_charts, ring_widths
 from .state import MeshState
@@ -78,6 +78,8 @@ def fill_options(cfg) -> FillOptions:
     f, o = cfg.fill, cfg.optimize
     if str(f.get("last_resort", "dihedral_patch")) not in LAST_RESORTS:
         raise ConfigError(f"fill.last_resort must be one of {LAST_RESORTS}, got {f.get('last_resort')!r}")
+    if str(f.get("initial_guess", "biharmonic")) not in INITIAL_GUESSES:
+        raise ConfigError(f"fill.initial_guess must be one of {INITIAL_GUESSES}, got {f.get('initial_guess')!r}")
     return FillOptions(
         area_reference=str(f.area_reference), local_rings=int(f.local_rings),
         area_scale=float(f.area_scale), min_angle_deg=float(f.min_angle_deg),
@@ -85,7 +87,7 @@ def fill_options(cfg) -> FillOptions:
         min_new_angle_deg=float(f.min_new_angle_deg), skinny_max_rounds=int(f.skinny_max_rounds),
         max_fold_deg=None if f.get("max_fold_deg", 120.0) is None else float(f.get("max_fold_deg", 120.0)),
         skinny_score=str(f.skinny_score), skinny_round_iterations=int(f.skinny_round_iterations),
-        inner_fairness=bool(f.inner_fairness),
+        inner_fairness=bool(f.inner_fairness), initial_guess=str(f.get("initial_guess", "biharmonic")),
         inner_fairness_iterations=int(f.inner_fairness_iterations),
         accept_forced_folds=bool(f.get("accept_forced_folds", True)),
         max_dihedral_loop=int(f.get("max_dihedral_loop", 300)), last_resort=str(f.get("last_resort", "dihedral_patch")),

@@ -101,7 +101,7 @@ def run(state: MeshState, cfg) -> MeshState:
         "conformal_distortion_charts_lscm": summarize(cat(dist_chart)),
         "mes_energy": {"before": e0, "after": e1,
                        "note": "sum over holes of the §2.3 energy of the edges that touch new vertices; "
-                               "before = harmonic initial guess"},
+                               "before = initial guess"},
         "new_triangle_min_angle_deg": summarize(triangle_min_angles(state.V, new_F)) if new_F.size else None,
         "holes_filled": int(sum(L.filled for L in state.loops)),
         "holes_to_fill": int(sum(L.kind == "hole" for L in state.loops)),

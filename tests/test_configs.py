@@ -16,3 +16,13 @@ def test_defaults_and_overrides():
     assert cfg.fill.min_angle_deg == 25 and cfg.charts.strategy == "per_hole"
     assert cfg.optimize.max_iterations == 3
     assert list(cfg.chain) == ["load", "cleanup", "blend", "holes", "charts", "dde", "merge", "extrapolate", "smooth", "metrics", "save"]
+
+
+def test_the_fill_options_carry_the_initial_guess_and_refuse_an_unknown_one():
+    from dde.errors import ConfigError
+    from stages.dde import fill_options
+
+    assert fill_options(compose(["input=a.ply"])).initial_guess == "biharmonic"
+    assert fill_options(compose(["input=a.ply", "fill.initial_guess=harmonic"])).initial_guess == "harmonic"
+    with pytest.raises(ConfigError, match="fill.initial_guess must be one of"):
+        fill_options(compose(["input=a.ply", "fill.initial_guess=cubic"]))

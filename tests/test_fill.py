@@ -4,7 +4,7 @@ import pytest
 
 from conftest import cut, disc
 from dde.errors import ResourceError, TriangulationError
-from dde.fill import HoleFill, fill_holes_in_chart
+from dde.fill import FillOptions, HoleFill, fill_holes_in_chart
 from dde.topology import boundary_loops, is_edge_manifold
 from dde.triangulate import triangulate_polygon
 
@@ -59,16 +59,25 @@ def test_hole_in_sphere_is_filled_close_to_the_sphere():
 
 
 def test_smooth_height_field_fill_improves_on_harmonic_guess():
+    """From the harmonic guess (a membrane, C⁰ at the rim) the MES fill is far closer to
+    the height field (NOTES.md prototype: about 11x; measured 1.2e-2 -> 4.7e-4).  From the
+    default biharmonic guess (already 3.5e-4 away) it reaches the same accuracy, at a lower
+    energy (a deeper minimum along the start's normals)."""
     UV, F = _holed_disc()
     z = lambda p: 0.3 * np.sin(1.5 * p[:, 0]) * np.cos(p[:, 1]) + 0.2 * p[:, 0] ** 2
     V = np.c_[UV, z(UV)]
     hole = boundary_loops(F, len(V))[1].vertices
-    _, (r,) = fill_holes_in_chart(V, F, [hole])
+    _, (r,) = fill_holes_in_chart(V, F, [hole], options=FillOptions(initial_guess="harmonic"))
     e0 = np.max(np.abs(r.initial_points[:, 2] - z(r.initial_points)))
     e1 = np.max(np.abs(r.points[:, 2] - z(r.points)))
     assert e1 < e0 / 5  # NOTES.md prototype: about 11x better
     assert r.optimizer.energy_final < r.optimizer.energy_initial
     assert np.all(np.diff(r.optimizer.energy_trace) <= 0)
+    _, (b,) = fill_holes_in_chart(V, F, [hole])
+    assert FillOptions().initial_guess == "biharmonic" and b.optimizer.energy_final < r.optimizer.energy_final
+    assert np.max(np.abs(b.initial_points[:, 2] - z(b.initial_points))) < e0 / 10
+    assert np.max(np.abs(b.points[:, 2] - z(b.points))) < 1.2 * e1
+    assert np.all(np.diff(b.optimizer.energy_trace) <= 0)
 
 
 def test_triangulation_keeps_boundary_and_respects_area():

@@ -1,13 +1,14 @@
-"""The cotangent Laplacian and harmonic interpolation (dde/laplacian.py), against exact
-properties: symmetry, zero row sums, linear precision on planar triangulations, and a
-per-face reference assembly."""
+"""The cotangent Laplacian, harmonic and biharmonic interpolation (dde/laplacian.py),
+against exact properties: symmetry, zero row sums, linear precision on planar
+triangulations, stationarity of the thin-plate energy, and a per-face reference
+assembly."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from conftest import disc
-from dde.laplacian import cotangent_laplacian, harmonic_interpolation
+from dde.laplacian import biharmonic_interpolation, cotangent_laplacian, harmonic_interpolation, vertex_areas
 
 
 def _reference_laplacian(P, F, n):
@@ -102,3 +103,51 @@ def test_harmonic_interpolation_routes_agree_spd_and_lu(monkeypatch):
     monkeypatch.setattr(lp, "factorize_spd", not_pd)
     assert np.allclose(harmonic_interpolation(UV, F, vals, free), lu, rtol=0, atol=1e-12) and called["spd"]
     monkeypatch.setattr(lp, "factorize_spd", real)
+
+
+def test_biharmonic_interpolation_is_the_thin_plate_minimum_with_linear_precision(planar):
+    """With the free vertices two rings or more inside the mesh, an affine map is
+    reproduced exactly (the Laplacian vanishes on it wherever a free vertex sees it); in
+    general the result is stationary for ``Σ (Lx)²/m`` (``L[f] M⁻¹ L x = 0``), no random
+    change of the free rows lowers that energy, the fixed rows and the input are kept."""
+    V, F = planar
+    uv = V[:, :2]
+    A = np.array([[0.3, -1.2], [2.0, 0.7], [-0.4, 0.1]])
+    aff = uv @ A.T + np.array([1.0, -2.0, 0.5])
+    free = np.linalg.norm(uv, axis=1) < 0.7
+    got = biharmonic_interpolation(uv, F, np.where(free[:, None], 0.0, aff), free)
+    np.testing.assert_allclose(got, aff, atol=1e-10)
+    rng = np.random.default_rng(5)
+    vals = rng.standard_normal((len(V), 3))
+    before = vals.copy()
+    got = biharmonic_interpolation(uv, F, vals, free)
+    np.testing.assert_array_equal(vals, before)
+    np.testing.assert_array_equal(got[~free], vals[~free])
+    L = cotangent_laplacian(uv, F)
+    m = vertex_areas(uv, F)
+    e1, e2 = uv[F[:, 1]] - uv[F[:, 0]], uv[F[:, 2]] - uv[F[:, 0]]
+    assert np.isclose(m.sum(), 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]).sum())  # the disc's area
+    grad = L[np.nonzero(free)[0]] @ ((L @ got) / m[:, None])
+    assert np.abs(grad).max() < 1e-9 * np.abs(L @ got).max() / m.min()
+
+    def energy(X):
+        return float(np.sum((L @ X) ** 2 / m[:, None]))
+    for _ in range(5):
+        d = np.zeros_like(got)
+        d[free] = 1e-3 * rng.standard_normal((int(free.sum()), 3))
+        assert energy(got + d) > energy(got)
+
+
+def test_biharmonic_fill_of_a_paraboloid_leaves_the_rim_tangentially(planar):
+    """A hole cut in the height field ``z = x² + y²`` over the disc: the harmonic fill is a
+    membrane (C⁰ at the rim: it sags below the surface by about the hole's depth), the
+    biharmonic one reproduces the bowl to a small fraction of that (``Δ²z = 0``)."""
+    V, F = planar
+    uv = V[:, :2]
+    z = (uv ** 2).sum(axis=1)
+    free = np.linalg.norm(uv, axis=1) < 0.6
+    start = np.where(free, 0.0, z)
+    err_h = np.abs(harmonic_interpolation(uv, F, start, free) - z)[free].max()
+    err_b = np.abs(biharmonic_interpolation(uv, F, start, free) - z)[free].max()
+    assert err_h > 0.2  # measured 0.41: the membrane spans the rim at z = 0.36 over a bowl 0.36 deep
+    assert err_b < 0.05 * err_h, (err_b, err_h)  # measured 0.0049

@@ -3,16 +3,20 @@ not affected by the discretization"), on real holes.
 
 Each hole is filled at two refinement levels (``area_scale`` 1 and 0.25: four times as
 many new vertices), Newton to relative gradient 1e-8 with the pipeline's defaults
-(displacements along the normals), and the symmetric Hausdorff distance between the
-two patches (point-to-triangle, in % of the bbox diagonal) is measured; the issue's
-bound is 0.1 %.  ``scripts/bench_mesh_independence.py`` measured (see
-benchmarks/mesh_independence.md):
+(displacements along the normals of the biharmonic initial guess), and the symmetric
+Hausdorff distance between the two patches (point-to-triangle, in % of the bbox
+diagonal) is measured; the issue's bound is 0.1 %.  ``scripts/bench_mesh_independence.py``
+measured (see benchmarks/mesh_independence.md):
 
-* bunny_zipper's largest hole: paper 0.128 %, consistent 0.062 %;
-* a 5 % disc cut into demosthenes_bust: paper 0.53 %, consistent 0.21 %.
+* bunny_zipper's largest hole: paper 0.100 %, consistent 0.054 % (0.062 % from the
+  harmonic guess);
+* a 5 % disc cut into demosthenes_bust: paper 0.155 %, consistent 0.128 % (0.214 % from
+  the harmonic guess, which did not converge under further refinement: 0.265 % between
+  the next two levels, against 0.070 % from the biharmonic guess).
 
-So ``weighting: consistent`` is the default, it meets the bound on bunny_zipper, and the
-demosthenes case is an expected failure of the bound with a regression guard.
+So ``weighting: consistent`` and ``initial_guess: biharmonic`` are the defaults, the bound
+holds on bunny_zipper, and on the demosthenes cut it is an expected failure at the
+issue's two levels with a regression guard, and met between the next two.
 """
 from __future__ import annotations
 
@@ -32,10 +36,11 @@ def _measure(case):
 
     UV = lscm(case.V, case.F)
     out = {}
-    for w in ("paper", "consistent"):
-        a, b = (mi.fill_patch(case, UV, s, w) for s in (1.0, 0.25))
+    for label, w, guess in (("paper", "paper", None), ("consistent", "consistent", None),
+                            ("harmonic start", "consistent", "harmonic")):
+        a, b = (mi.fill_patch(case, UV, s, w, initial_guess=guess) for s in (1.0, 0.25))
         h = mi.hausdorff(a["V"], a["F"], b["V"], b["F"], samples=6)
-        out[w] = {"coarse": a, "fine": b, "hausdorff_pct": 100 * h["hausdorff"] / case.diag}
+        out[label] = {"coarse": a, "fine": b, "hausdorff_pct": 100 * h["hausdorff"] / case.diag}
     return out
 
 
@@ -72,13 +77,45 @@ def test_consistent_weighting_is_less_mesh_dependent(bunny, demosthenes):
     new triangles shrink next to the old ones, and biases the fill."""
     for res in (bunny, demosthenes):
         assert res["consistent"]["hausdorff_pct"] < res["paper"]["hausdorff_pct"]
-    assert demosthenes["consistent"]["hausdorff_pct"] < 0.3  # regression guard (0.21 % measured)
+    assert demosthenes["consistent"]["hausdorff_pct"] < 0.16  # regression guard (0.128 % measured)
 
 
-@pytest.mark.xfail(reason="issue 3 item 6: on the demosthenes cut the two levels differ by 0.21 % "
+def test_the_biharmonic_start_is_less_mesh_dependent_than_the_harmonic_one(bunny, demosthenes):
+    """The reason for ``initial_guess: biharmonic``: the fill moves along the normals of its
+    start, and a harmonic start (C⁰ at the rim) is a membrane that the optimizer must bend
+    a long way (0.87 % of the diagonal on the bust) along normals that differ between the
+    levels; from the thin-plate start it moves 0.13 %."""
+    for res in (bunny, demosthenes):
+        assert res["consistent"]["hausdorff_pct"] < res["harmonic start"]["hausdorff_pct"]
+    assert demosthenes["consistent"]["hausdorff_pct"] < 0.75 * demosthenes["harmonic start"]["hausdorff_pct"]
+    for lv in ("coarse", "fine"):
+        assert demosthenes["consistent"][lv]["move"] < 0.4 * demosthenes["harmonic start"][lv]["move"]
+
+
+@pytest.mark.xfail(reason="issue 3 item 6: on the demosthenes cut the two levels differ by 0.128 % "
                           "(consistent) of the diagonal, above the 0.1 % bound", strict=False)
 def test_demosthenes_cut_meets_the_bound(demosthenes):
     assert demosthenes["consistent"]["hausdorff_pct"] < TARGET_PERCENT
+
+
+def test_demosthenes_fills_converge_under_refinement():
+    """One level further (area ×1/16, 2,123 new vertices) the fills of the bust's 5 % cut
+    get closer: 0.128 % between ×1 and ×1/4, 0.070 % between ×1/4 and ×1/16, under the
+    bound (from the harmonic guess: 0.214 % then 0.265 %, no convergence)."""
+    path = shared("demosthenes_bust.obj")
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import bench_mesh_independence as mi
+    import bench_optimizers as bo
+    from dde.parameterize import lscm
+
+    case = bo.cut_case("demosthenes_5", path, 0.05)
+    UV = lscm(case.V, case.F)
+    f = [mi.fill_patch(case, UV, s, "consistent") for s in (1.0, 0.25, 0.0625)]
+    assert all(x["opt"].converged for x in f) and f[2]["free"] > 15 * f[0]["free"]
+    h = [100 * mi.hausdorff(a["V"], a["F"], b["V"], b["F"], samples=6)["hausdorff"] / case.diag
+         for a, b in zip(f, f[1:])]
+    assert h[1] < 0.7 * h[0], h
+    assert h[1] < TARGET_PERCENT, h
 
 
 # ------------------------------------------------------------ uniform refinement (oracle)
@@ -113,21 +150,25 @@ def test_fill_converges_when_the_whole_surface_is_refined():
     """§1.2's claim in the setting where it can hold: refining the surface around the
     hole with the fill (area target and outline sampling halved in edge length per
     level, the old triangles resampled from the smooth surface) makes the fills
-    converge, about linearly in the edge length (measured 0.241 % then 0.129 % of the
-    diagonal).  With this smooth outline (a circle sampled at the edge length), refining the new triangles
-    only (the issue's protocol) shrinks the distance too (0.203 % then 0.138 %); with a
-    jagged outline made by removing whole faces, as in the real cuts above, it does
-    not (0.185 % then 0.231 %): see README, "The optimizers, and two choices made by measurement"."""
+    converge.  From the pipeline's biharmonic start: 0.239 % then 0.178 % of the
+    diagonal (0.104 % at the next level), and the optimizer's largest move shrinks
+    (0.27, 0.23, 0.16 %: the thin-plate start and the MES minimum converge to each other);
+    from the harmonic start, about linearly in the edge length (0.241 % then 0.129 %),
+    the optimizer moving 2.6-2.7 % at every level.  With a jagged outline made by removing
+    whole faces, as in the real cuts above, and the harmonic start, refining the new
+    triangles only does not converge (0.185 % then 0.231 %): see README, "The optimizers,
+    and two choices made by measurement"."""
     sys.path.insert(0, str(ROOT / "scripts"))
     import bench_mesh_independence as mi
     from dde.parameterize import lscm
 
-    fills = []
-    for area, nb in ((0.01, 24), (0.0025, 48), (0.000625, 96)):
-        case = _analytic_case(area, nb)
-        fills.append(mi.fill_patch(case, lscm(case.V, case.F), 1.0, "consistent"))
-        assert fills[-1]["opt"].converged
-    h = [mi.hausdorff(a["V"], a["F"], b["V"], b["F"], samples=6)["hausdorff"] for a, b in zip(fills, fills[1:])]
-    # the diagonal is 100: distances are in % of it
-    assert h[1] < 0.6 * h[0], h
-    assert h[1] < 0.15, h
+    levels = [_analytic_case(area, nb) for area, nb in ((0.01, 24), (0.0025, 48), (0.000625, 96))]
+    for guess, ratio in (("biharmonic", 0.8), ("harmonic", 0.6)):
+        fills = [mi.fill_patch(c, lscm(c.V, c.F), 1.0, "consistent", initial_guess=guess) for c in levels]
+        assert all(f["opt"].converged for f in fills)
+        h = [mi.hausdorff(a["V"], a["F"], b["V"], b["F"], samples=6)["hausdorff"] for a, b in zip(fills, fills[1:])]
+        # the diagonal is 100: distances are in % of it
+        assert h[1] < ratio * h[0], (guess, h)
+        assert h[1] < 0.2, (guess, h)
+        if guess == "biharmonic":
+            assert fills[2]["move"] < 0.7 * fills[0]["move"], [f["move"] for f in fills]

@@ -51,7 +51,9 @@ def _disc_with_hole():
 @pytest.fixture(scope="module", params=["xyz", "normal"])
 def case(request):
     """The same hole filled with each method, for the paper's free 3D vertices (xyz)
-    and for displacements along the normals (the pipeline's default)."""
+    and for displacements along the normals (the pipeline's default), from the harmonic
+    guess: a start far from the minimum (the energy falls fourfold), which asks more of
+    the optimizers than the pipeline's biharmonic one."""
     V, F = _disc_with_hole()
     loops = boundary_loops(F, V.shape[0])
     assert len(loops) == 2  # the disc's outline, then the hole
@@ -59,14 +61,14 @@ def case(request):
     for m in METHODS:
         _, res = fill_holes_in_chart(V, F, [loops[1].vertices],
                                      options=FillOptions(method=m, convergence=TIGHT[m], skinny_max_rounds=0,
-                                                         dof=request.param))
+                                                         dof=request.param, initial_guess="harmonic"))
         fills[m] = res[0]
     diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
     return V, F, fills, diag
 
 
 def _local_system(V, fill):
-    """The system that fill_holes_in_chart optimized: X0 (harmonic guess), UV, F, free."""
+    """The system that fill_holes_in_chart optimized: X0 (its initial guess), UV, F, free."""
     nl = fill.local_vertices.size
     X0 = np.vstack([V[fill.local_vertices], fill.initial_points])
     free = np.zeros(X0.shape[0], dtype=bool)

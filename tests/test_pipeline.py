@@ -161,7 +161,9 @@ def test_virtual_scan_holes_are_filled_or_refused_as_folds(tmp_path):
     kitten's handle) every flattening's minimized surface folds (adjacent normals up to
     180° apart), until the first patch is the outline's min-dihedral triangulation in 3D
     (``dihedral_lscm``).  All eight are filled, with no fold and no self-intersection; with
-    the guard off (``fill.max_fold_deg=null``) the first folded fill is kept instead."""
+    the guard off (``fill.max_fold_deg=null``) and the harmonic start
+    (``fill.initial_guess=harmonic``, C⁰ at the rim) the first folded fill is kept instead
+    (from the default biharmonic start no attempt folds there: 0 folded edges either way)."""
     import sys
 
     from conftest import ROOT
@@ -179,7 +181,8 @@ def test_virtual_scan_holes_are_filled_or_refused_as_folds(tmp_path):
     assert np.array_equal(V[:n0], case.V_holed) and folded_edges(V, F, m0) == 0
     from stages.metrics import self_intersections
     assert self_intersections(V, F, np.arange(len(F)) >= m0)["self_intersections"] == 0
-    V, F, new, _, err = dde_fill(case.V_holed, case.F_holed, case.holes, ["fill.max_fold_deg=null"])
+    V, F, new, _, err = dde_fill(case.V_holed, case.F_holed, case.holes,
+                                 ["fill.max_fold_deg=null", "fill.initial_guess=harmonic"])
     assert err is None, err
     assert is_edge_manifold(F) and boundary_loops(F, len(V)) == []
     assert np.array_equal(V[:n0], case.V_holed) and folded_edges(V, F, m0) > 0

@@ -75,7 +75,8 @@ def test_paper_literal_ratio_stalls_and_keeps_the_surface():
     P, Xb = c.UV[c.loop], c.V[c.loop]
     res = remove_skinny_triangles(P, r.uv, c.Fp, r.points, Xb, target, reoptimize=None)
     assert res.ratio_initial > 2 * target
-    assert res.stop_reason == "stalled" and res.rounds == 1 and res.inserted[0] > 0
+    # stalled within two rounds (one from the harmonic guess, two from the biharmonic one)
+    assert res.stop_reason == "stalled" and res.rounds <= 2 and res.inserted[0] > 0
     assert res.ratio_final > 0.95 * res.ratio_initial  # no real progress
     # without re-optimization the old points do not move and the new ones lie on the
     # old piecewise-linear surface: the total 3D area is unchanged
