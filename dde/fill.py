@@ -53,6 +53,7 @@ class FillOptions(OptimizerSettings):
     max_dihedral_loop: int = 300       # the min-dihedral first patch (last fallbacks): largest outline (a count of edges)
     accept_forced_folds: bool = True   # accept a folded fill that crosses nothing when the outline forces the fold
     last_resort: str = "dihedral_patch"  # when every DDE attempt fails: "dihedral_patch" (close it: the min-dihedral patch, else a centroid fan) or "none"
+    last_resort_min_angle_deg: float = 0.05  # guard of the last resorts: a smaller angle (degrees) refuses the patch or fan
     max_fold_deg: float | None = 120.0  # guard: normals of adjacent faces at a new face further apart (degrees) are a fold
     skinny_max_rounds: int = 4         # paper step 6: rounds of refinement (a count; 0 disables)
     skinny_score: str = "area"         # "area": A_3D / target area; "ratio": the paper's A_3D / A_uv
@@ -518,17 +519,21 @@ def _closed_without_dde(V, F, h, loop, points, T, attributes, opt: FillOptions, 
     """A hole closed by the faces ``T`` over ``[loop positions, new points]`` with nothing
     optimized (the last resorts: :func:`dihedral_patch_fill`, :func:`centroid_fan_fill`).
     Refused with :class:`TriangulationError` when a triangle is degenerate
-    (``min_new_angle_deg``) or the faces cross the chart's surface
+    (``last_resort_min_angle_deg``) or the faces cross the chart's surface
     (:func:`~dde.geometry.new_face_intersections`).  ``fallback(min_angle)`` gives the
     report's text; the new points get the mean of the outline's attributes, and the
     parameterization reported is the projection onto the outline's best-fit plane."""
     n, k = V.shape[0], points.shape[0]
     faces = np.concatenate([loop, n + np.arange(k)])[T]
     X = np.vstack([V, points])
+    # the last resorts' own angle guard, below min_new_angle_deg: a sliver of a hole (three
+    # nearly collinear outline vertices, a crack the scanner missed at a grazing angle)
+    # can only be closed by a sliver triangle, while min_new_angle_deg catches optimized
+    # fills whose triangles collapsed
     ang = triangle_min_angles(X, faces)
-    if not np.min(ang) >= opt.min_new_angle_deg:
+    if not np.min(ang) >= opt.last_resort_min_angle_deg:
         raise TriangulationError(f"it has degenerate triangles (min angle {np.min(ang):.2g}° < "
-                                 f"min_new_angle_deg={opt.min_new_angle_deg})")
+                                 f"last_resort_min_angle_deg={opt.last_resort_min_angle_deg})")
     crossing = new_face_intersections(X, F, faces)
     if crossing:
         raise TriangulationError(f"it would cross the chart's surface ({crossing} pairs of triangles)")

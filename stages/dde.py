@@ -91,6 +91,7 @@ def fill_options(cfg) -> FillOptions:
         inner_fairness_iterations=int(f.inner_fairness_iterations),
         accept_forced_folds=bool(f.get("accept_forced_folds", True)),
         max_dihedral_loop=int(f.get("max_dihedral_loop", 300)), last_resort=str(f.get("last_resort", "dihedral_patch")),
+        last_resort_min_angle_deg=float(f.get("last_resort_min_angle_deg", 0.05)),
         **optimizer_options(o))
 
 

@@ -568,3 +568,29 @@ def test_when_every_attempt_and_the_dihedral_patch_fail_a_centroid_fan_closes_th
     F2 = np.vstack([F, [[V.shape[0], V.shape[0] + 1, V.shape[0] + 2]]])
     _, (r2,) = fill.fill_holes_in_chart(V2, F2, [hole], options=fill.FillOptions(skinny_max_rounds=0))
     assert isinstance(r2, fill.HoleFailure) and "a fan around the outline's centroid: it would cross" in r2.reason
+
+
+def test_a_sliver_hole_is_closed_by_the_last_resort_under_its_own_angle_guard():
+    """A crack the scanner missed at a grazing angle: a 3-edge hole with a 0.35° corner.
+    Every DDE attempt is refused by min_new_angle_deg (0.5°); the min-dihedral patch, the
+    only triangle there is, passes the last resorts' own guard (last_resort_min_angle_deg,
+    0.05°) and closes it; with that guard at 1° the hole stays open with every reason."""
+    import triangle
+
+    import dde.fill as fill
+    from dde.metrics import triangle_min_angles
+    from dde.topology import boundary_loops
+    sq = np.array([[-1, -1], [2, -1], [2, 1], [-1, 1]], float)
+    sl = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 0.003]])
+    seg = np.array([[0, 1], [1, 2], [2, 3], [3, 0], [4, 5], [5, 6], [6, 4]])
+    t = triangle.triangulate({"vertices": np.vstack([sq, sl]), "segments": seg, "holes": [sl.mean(0)]}, "pYq25a0.05Q")
+    P, F = t["vertices"], t["triangles"].astype(np.int64)
+    V = np.c_[P, 0.1 * P[:, 1]]
+    hole = min(boundary_loops(F, len(V)), key=lambda L: len(L.vertices)).vertices
+    assert hole.size == 3 and 0.3 < triangle_min_angles(V, [hole])[0] < 0.4
+    _, (r,) = fill.fill_holes_in_chart(V, F, [hole])
+    assert isinstance(r, fill.HoleFill) and r.parameterization == "dihedral_patch"
+    assert r.points.shape == (0, 3) and sorted(r.faces[0]) == sorted(hole)
+    assert "min_new_angle_deg=0.5" in r.fallback
+    _, (r,) = fill.fill_holes_in_chart(V, F, [hole], options=fill.FillOptions(last_resort_min_angle_deg=1.0))
+    assert isinstance(r, fill.HoleFailure) and "last_resort_min_angle_deg=1.0" in r.reason
