@@ -51,6 +51,26 @@ def cotangent_laplacian(P: np.ndarray, F: np.ndarray, n: int | None = None) -> s
                          shape=(n, n))
 
 
+def _free_and_copy(free, values) -> tuple[np.ndarray, np.ndarray]:
+    """The free vertices' indices (from a mask or indices, sorted) and a float copy of
+    ``values`` to write the solution into."""
+    free = np.asarray(free)
+    fidx = np.nonzero(free)[0] if free.dtype == bool else np.unique(free.astype(np.int64))
+    return fidx, np.array(values, dtype=np.float64, copy=True)
+
+
+def _solve_free(A: sp.spmatrix, rhs: np.ndarray) -> np.ndarray:
+    """``A⁻¹ rhs`` for the free-vertex system ``A`` (SPD in theory): factorized as SPD
+    (:func:`~dde.linalg.factorize_spd`) from :data:`SPD_MIN_UNKNOWNS` unknowns on, by
+    SuperLU below that or when the SPD factorization finds it not positive definite."""
+    if A.shape[0] >= SPD_MIN_UNKNOWNS:
+        try:
+            return factorize_spd(A)(rhs)
+        except OptimizationError:  # not positive definite: the general LU below
+            pass
+    return factorize(A)(rhs)
+
+
 def harmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, free: np.ndarray) -> np.ndarray:
     """Solve ``L x = 0`` on the free vertices with the others fixed at ``values``.
 
@@ -64,9 +84,7 @@ def harmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, fre
     positive definite.
     """
     n = P.shape[0]
-    free = np.asarray(free)
-    fidx = np.nonzero(free)[0] if free.dtype == bool else np.unique(free.astype(np.int64))
-    out = np.array(values, dtype=np.float64, copy=True)
+    fidx, out = _free_and_copy(free, values)
     if fidx.size == 0:
         return out
     k = fidx.size
@@ -87,14 +105,7 @@ def harmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, fre
     X = out.reshape(n, -1)
     rhs = np.stack([np.bincount(pa[fc], weights=ww[fc] * X[b[fc], c], minlength=k) for c in range(X.shape[1])],
                    axis=1)                      # one column per value: no loop over vertices
-    sol = None
-    if k >= SPD_MIN_UNKNOWNS:  # -L_ff is SPD unless negative cotangent weights dominate
-        try:
-            sol = factorize_spd(A)(rhs)
-        except OptimizationError:  # not positive definite: the general LU below
-            sol = None
-    if sol is None:
-        sol = factorize(A)(rhs)
+    sol = _solve_free(A, rhs)  # -L_ff is SPD unless negative cotangent weights dominate
     X[fidx] = sol.reshape(k, -1)
     return out
 
@@ -130,9 +141,7 @@ def biharmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, f
     :func:`harmonic_interpolation` (SPD from :data:`SPD_MIN_UNKNOWNS` unknowns on).
     """
     n = P.shape[0]
-    free = np.asarray(free)
-    fidx = np.nonzero(free)[0] if free.dtype == bool else np.unique(free.astype(np.int64))
-    out = np.array(values, dtype=np.float64, copy=True)
+    fidx, out = _free_and_copy(free, values)
     if fidx.size == 0:
         return out
     k = fidx.size
@@ -145,13 +154,6 @@ def biharmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, f
     X0[fidx] = 0.0
     A = sp.csc_matrix(B @ sp.diags(winv) @ B.T)
     rhs = -(B @ (winv[:, None] * (L @ X0)))
-    sol = None
-    if k >= SPD_MIN_UNKNOWNS:
-        try:
-            sol = factorize_spd(A)(rhs)
-        except OptimizationError:
-            sol = None
-    if sol is None:
-        sol = factorize(A)(rhs)
+    sol = _solve_free(A, rhs)
     X[fidx] = sol.reshape(k, -1)
     return out
