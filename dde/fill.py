@@ -77,9 +77,9 @@ class HoleFill:
     points: np.ndarray       # (k, 3) optimized positions of the new vertices
     uv: np.ndarray           # (k, 2) their parameter-space positions
     faces: np.ndarray        # (t, 3)
-    attributes: np.ndarray | None  # (k, d) harmonic interpolation of the chart's attributes
+    attributes: np.ndarray | None  # (k, d) harmonic interpolation of the chart's attributes (as initial_points)
     optimizer: OptimizeResult   # step 5 on the first triangulation (steps 6 / §2.4 in ``refinements``)
-    initial_points: np.ndarray  # (k, 3) the initial guess (FillOptions.initial_guess) on the final triangulation
+    initial_points: np.ndarray  # (k, 3) the initial guess (FillOptions.initial_guess) of the first triangulation, at the final points
     target_area: float
     # the local system that was optimized: old faces along the hole plus the new faces
     local_vertices: np.ndarray  # (nl,) chart ids of its old vertices; new ones follow
@@ -753,9 +753,9 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         if not free.any():
             return vals
         if opt.initial_guess == "harmonic":
-            return harmonic_interpolation(UVl, Fn, vals, free)
-        out = vals if extra is None else harmonic_interpolation(UVl, Fn, vals, free)
-        out[:, :3] = biharmonic_interpolation(UVl, np.vstack([Fl_old, Fn]), vals[:, :3], free)
+            return harmonic_interpolation(UVl, Fn, vals, free, backend=opt.backend)
+        out = vals if extra is None else harmonic_interpolation(UVl, Fn, vals, free, backend=opt.backend)
+        out[:, :3] = biharmonic_interpolation(UVl, np.vstack([Fl_old, Fn]), vals[:, :3], free, backend=opt.backend)
         return out
 
     UVl, Fn, free = system(tri.points, tri.faces)
@@ -827,7 +827,11 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         guess = guess0
     else:
         UVl, Fn, free = system(pts_uv, faces_poly)
-        guess = start_points(UVl, Fn, free, attributes)
+        # the start (and the attributes) on the final triangulation: the first one's,
+        # interpolated at the final points, instead of a second solve (on a hole of 34k new
+        # vertices the biharmonic solve takes about a second)
+        guess = np.vstack([guess0[:nl], interpolate_points(pts_uv, np.vstack([P, tri.points]),
+                                                           np.vstack([guess0[poly_local], guess0[nl:]]), tri.faces)])
     X_init = guess[nl:, :3]
     att_new = guess[nl:, 3:] if attributes is not None else None
     k = pts_uv.shape[0]

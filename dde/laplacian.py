@@ -59,19 +59,21 @@ def _free_and_copy(free, values) -> tuple[np.ndarray, np.ndarray]:
     return fidx, np.array(values, dtype=np.float64, copy=True)
 
 
-def _solve_free(A: sp.spmatrix, rhs: np.ndarray) -> np.ndarray:
+def _solve_free(A: sp.spmatrix, rhs: np.ndarray, backend: str = "superlu") -> np.ndarray:
     """``A⁻¹ rhs`` for the free-vertex system ``A`` (SPD in theory): factorized as SPD
-    (:func:`~dde.linalg.factorize_spd`) from :data:`SPD_MIN_UNKNOWNS` unknowns on, by
-    SuperLU below that or when the SPD factorization finds it not positive definite."""
+    (:func:`~dde.linalg.factorize_spd`: a band where it is narrow, else ``backend``) from
+    :data:`SPD_MIN_UNKNOWNS` unknowns on, by SuperLU below that or when the SPD
+    factorization finds it not positive definite."""
     if A.shape[0] >= SPD_MIN_UNKNOWNS:
         try:
-            return factorize_spd(A)(rhs)
+            return factorize_spd(A, backend=backend)(rhs)
         except OptimizationError:  # not positive definite: the general LU below
             pass
     return factorize(A)(rhs)
 
 
-def harmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, free: np.ndarray) -> np.ndarray:
+def harmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, free: np.ndarray, *,
+                           backend: str = "superlu") -> np.ndarray:
     """Solve ``L x = 0`` on the free vertices with the others fixed at ``values``.
 
     ``P`` gives the geometry of the Laplacian (parameter space for the paper's
@@ -81,7 +83,8 @@ def harmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, fre
     right-hand sides ``L_fc x_c`` accumulated per free vertex.  From
     :data:`SPD_MIN_UNKNOWNS` free vertices on the factorization is an SPD one
     (:func:`~dde.linalg.factorize_spd`), SuperLU below that or when ``-L_ff`` is not
-    positive definite.
+    positive definite.  ``backend``: :func:`~dde.linalg.factorize`'s, for an SPD system
+    too wide for the band (tens of thousands of unknowns).
     """
     n = P.shape[0]
     fidx, out = _free_and_copy(free, values)
@@ -105,7 +108,7 @@ def harmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, fre
     X = out.reshape(n, -1)
     rhs = np.stack([np.bincount(pa[fc], weights=ww[fc] * X[b[fc], c], minlength=k) for c in range(X.shape[1])],
                    axis=1)                      # one column per value: no loop over vertices
-    sol = _solve_free(A, rhs)  # -L_ff is SPD unless negative cotangent weights dominate
+    sol = _solve_free(A, rhs, backend)  # -L_ff is SPD unless negative cotangent weights dominate
     X[fidx] = sol.reshape(k, -1)
     return out
 
@@ -125,7 +128,8 @@ def vertex_areas(P: np.ndarray, F: np.ndarray, n: int | None = None) -> np.ndarr
     return np.bincount(F.reshape(-1), weights=np.repeat(a / 3.0, 3), minlength=n)
 
 
-def biharmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, free: np.ndarray) -> np.ndarray:
+def biharmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, free: np.ndarray, *,
+                             backend: str = "superlu") -> np.ndarray:
     """Minimize the discrete thin-plate energy ``Σ_v (L x)_v² / m_v`` over the free
     vertices, the others fixed at ``values`` (``L`` the cotangent Laplacian and ``m`` the
     barycentric areas, both in the metric of ``P``): solve ``Q_ff x_f = -Q_fc x_c`` with
@@ -154,6 +158,6 @@ def biharmonic_interpolation(P: np.ndarray, F: np.ndarray, values: np.ndarray, f
     X0[fidx] = 0.0
     A = sp.csc_matrix(B @ sp.diags(winv) @ B.T)
     rhs = -(B @ (winv[:, None] * (L @ X0)))
-    sol = _solve_free(A, rhs)
+    sol = _solve_free(A, rhs, backend)
     X[fidx] = sol.reshape(k, -1)
     return out
