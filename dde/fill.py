@@ -768,7 +768,7 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     # cut holes and virtual scans: neither ever removed a fold of the first minimum; on
     # the bottom of a virtual scan of pymeshlab's bunny the failing attempts took 3.7 s)
     newF = np.concatenate([loop, n + np.arange(tri.points.shape[0])])[tri.faces]  # in chart ids
-    _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt, cache)
+    fold_note = _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt, cache)
     skinny = None
     # paper step 6: refine where the new triangles came out large in 3D
     refinements: list = []
@@ -823,8 +823,8 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         r2 = minimize_mes(np.vstack([V[vids], X_pts]), UVs, np.vstack([Fl_old, Fn]), free, **min_kw)
         pts_uv, X_pts = UVs[nl:], r2.X[nl:]
         refinements.append({"step": "inner_fairness", **r2.summary()})
-    if pts_uv is tri.points and faces_poly is tri.faces:  # steps 6 and §2.4 changed nothing
-        guess = guess0
+    if pts_uv is tri.points and faces_poly is tri.faces:  # steps 6 and §2.4 changed nothing:
+        guess = guess0                                    # the fill is the first minimum, guarded above
     else:
         UVl, Fn, free = system(pts_uv, faces_poly)
         # the start (and the attributes) on the final triangulation: the first one's,
@@ -832,11 +832,10 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         # vertices the biharmonic solve takes about a second)
         guess = np.vstack([guess0[:nl], interpolate_points(pts_uv, np.vstack([P, tri.points]),
                                                            np.vstack([guess0[poly_local], guess0[nl:]]), tri.faces)])
+        newF = np.concatenate([loop, n + np.arange(pts_uv.shape[0])])[faces_poly]  # the new faces in chart ids
+        fold_note = _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt, cache)
     X_init = guess[nl:, :3]
     att_new = guess[nl:, 3:] if attributes is not None else None
-    k = pts_uv.shape[0]
-    newF = np.concatenate([loop, n + np.arange(k)])[faces_poly]  # the new faces in chart ids
-    fold_note = _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt, cache)
     ang = triangle_min_angles(np.vstack([V[vids], X_pts]), Fn)
     if ang.size and not np.min(ang) >= opt.min_new_angle_deg:
         raise TriangulationError(f"the minimized surface has degenerate triangles (min angle "
