@@ -31,9 +31,11 @@ if [ ! -f "$STAMP" ] || [ pyproject.toml -nt "$STAMP" ]; then
   touch "$STAMP"
 fi
 # Open3D's wheel links libusb-1.0 (see ../shared/NOTES.md)
-if ! "$VENV/bin/python" -c "import open3d" >/dev/null 2>&1; then
-  if "$VENV/bin/python" -c "import open3d" 2>&1 | grep -q libusb; then
-    need_root_apt libusb-1.0-0
-  fi
+# (the import's message is captured first: under pipefail, `python | grep -q` has
+# python's failing status, so a pipe would never see the missing library)
+if ! o3d_err="$("$VENV/bin/python" -c "import open3d" 2>&1)"; then
+  case "$o3d_err" in
+    *libusb*) need_root_apt libusb-1.0-0 ;;
+  esac
   "$VENV/bin/python" -c "import open3d" || { echo "setup: open3d does not import" >&2; exit 1; }
 fi
