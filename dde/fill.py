@@ -18,6 +18,7 @@ parameter space (a global overlap, §2.1) is refused with
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -35,6 +36,8 @@ from .triangulate import (PolygonTriangulation, min_dihedral_triangulation, poin
 
 
 LAST_RESORTS = ("dihedral_patch", "none")
+# obstacles(lo, hi) -> (t, 3, 3): triangles near a fill that it must not cross
+Obstacles = Callable[[np.ndarray, np.ndarray], np.ndarray]
 INITIAL_GUESSES = ("harmonic", "biharmonic")
 
 
@@ -55,6 +58,7 @@ class FillOptions(OptimizerSettings):
     last_resort: str = "dihedral_patch"  # when every DDE attempt fails: "dihedral_patch" (close it: the min-dihedral patch, else a centroid fan) or "none"
     last_resort_min_angle_deg: float = 0.05  # guard of the last resorts: a smaller angle (degrees) refuses the patch or fan
     max_fold_deg: float | None = 120.0  # guard: normals of adjacent faces at a new face further apart (degrees) are a fold
+    reject_crossings: bool = True      # guard: a fill whose new triangles cross the surface (the chart, the obstacles, each other) fails its attempt
     skinny_max_rounds: int = 4         # paper step 6: rounds of refinement (a count; 0 disables)
     skinny_score: str = "area"         # "area": A_3D / target area; "ratio": the paper's A_3D / A_uv
     skinny_round_iterations: int = 0   # SQP iterations after each round (a count; 0: the paper's "re-optimize afterwards" only)
@@ -120,7 +124,7 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
                         UV: np.ndarray | None = None, attributes: np.ndarray | None = None,
                         options: FillOptions = FillOptions(), vertex_ids: np.ndarray | None = None,
                         existing_edges: np.ndarray | None = None,
-                        loops: list | None = None) -> tuple[np.ndarray, list]:
+                        loops: list | None = None, obstacles: Obstacles | None = None) -> tuple[np.ndarray, list]:
     """Fill the given holes of one chart.
 
     Parameters
@@ -139,6 +143,12 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
         chart's own edges.
     loops : the chart's :func:`~dde.topology.boundary_loops` when the caller has them
         (the charts stage does); the LSCM's pins are chosen on the longest.
+    obstacles : ``obstacles(lo, hi) -> (t, 3, 3)``, the triangles of the caller's mesh
+        outside the chart (and of its fills so far) whose bounding boxes overlap the box
+        ``[lo, hi]``, in the coordinates of ``V``.  With ``reject_crossings`` a fill whose
+        new triangles cross one of them, a face of the chart, an earlier fill of the
+        chart or each other fails its attempt (:func:`surface_crossings`); default: the
+        chart and its fills alone.
 
     Returns
     -------
@@ -163,11 +173,21 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
     ids = np.arange(n) if vertex_ids is None else np.asarray(vertex_ids, dtype=np.int64)
     keys = edge_keys(F, ids) if existing_edges is None else np.asarray(existing_edges, dtype=np.int64)
     results: list = []
+    placed: list = []  # the triangles of this chart's fills so far, (t, 3, 3) each
+
+    def around(lo, hi):  # the caller's obstacles and the earlier fills of the chart
+        parts = [] if obstacles is None else [np.asarray(obstacles(lo, hi), dtype=np.float64).reshape(-1, 3, 3)]
+        for T in placed:  # one iteration per earlier fill
+            parts.append(T[np.all(T.max(1) >= lo, axis=1) & np.all(T.min(1) <= hi, axis=1)])
+        return np.concatenate(parts) if parts else np.zeros((0, 3, 3))
+
     for h, loop in enumerate(holes):  # one iteration per hole
         loop = np.asarray(loop, dtype=np.int64)
         try:
-            r = _fill_one(V, F, UV, A, h, loop, attributes, options, ids, keys, lscm_error, UV_flipped)
+            r = _fill_one(V, F, UV, A, h, loop, attributes, options, ids, keys, lscm_error, UV_flipped,
+                          obstacles=around)
             results.append(r)
+            placed.append(np.vstack([V, r.points])[r.faces])
             keys = merge_edge_keys(keys, new_chord_keys(r.faces, n, ids))  # later holes must not reuse them
         except DDEError as exc:
             results.append(HoleFailure(hole=h, reason=f"{type(exc).__name__}: {exc.message}",
@@ -391,6 +411,25 @@ def tutte_disc_map(V: np.ndarray, F: np.ndarray, hole: np.ndarray | None = None)
 _RETRY = (TriangulationError, ParameterizationError, OptimizationError)
 
 
+def surface_crossings(V, F, points, new_faces, obstacles: Obstacles | None = None) -> int:
+    """Crossing pairs of triangles (:func:`~dde.geometry.new_face_intersections`) of the
+    new faces ``new_faces`` (over ``[V; points]``) with the chart's faces ``F``, among
+    themselves, and with the triangles ``obstacles(lo, hi)`` returns for their bounding
+    box ``[lo, hi]`` (see :func:`fill_holes_in_chart`)."""
+    X = np.vstack([V, points])
+    new_faces = np.asarray(new_faces, dtype=np.int64).reshape(-1, 3)
+    if new_faces.size == 0:
+        return 0
+    Fo = F
+    if obstacles is not None:
+        q = X[new_faces]
+        T = np.asarray(obstacles(q.min(axis=(0, 1)), q.max(axis=(0, 1))), dtype=np.float64).reshape(-1, 3, 3)
+        if T.size:  # obstacle triangles as faces over vertices of their own
+            Fo = np.vstack([F, X.shape[0] + np.arange(3 * T.shape[0]).reshape(-1, 3)])
+            X = np.vstack([X, T.reshape(-1, 3)])
+    return new_face_intersections(X, Fo, new_faces)
+
+
 def _solve_in(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *, kind: str,
               region: np.ndarray | None = None, cache: dict | None = None) -> HoleFill:
     """:func:`_fill_in_uv` with the configured optimizer; when its solve fails (a singular
@@ -409,7 +448,8 @@ def _solve_in(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *, 
 
 
 def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
-              lscm_error: DDEError | None = None, UV_flipped: np.ndarray | None = None) -> HoleFill:
+              lscm_error: DDEError | None = None, UV_flipped: np.ndarray | None = None,
+              obstacles: Obstacles | None = None) -> HoleFill:
     """Fill one hole with the chart's LSCM; on failure (or when LSCM failed for the
     whole chart) with a planar projection of the hole's ring, then with Tutte's
     embedding of the capped chart, then with that embedding refined by SLIM.  In each
@@ -425,7 +465,9 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
     (``kind="lscm_local"``)."""
     if lscm_error is not None and not opt.projection_fallback:
         raise lscm_error
-    cache: dict = {}  # per hole: the fold its outline forces (outline_fold_deg), computed once
+    # per hole: the fold its outline forces (outline_fold_deg, computed once) and the
+    # triangles around the chart that a fill must not cross
+    cache: dict = {"obstacles": obstacles}
     if lscm_error is not None and UV_flipped is not None:
         # the first fallback (after the caller's retries in flip-free charts)
         n = V.shape[0]
@@ -504,23 +546,23 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
                f"with a min-dihedral first patch: {exc.message}")
     if opt.last_resort == "dihedral_patch":
         try:
-            return dihedral_patch_fill(V, F, h, loop, attributes, opt, ids, keys, why, patch)
+            return dihedral_patch_fill(V, F, h, loop, attributes, opt, ids, keys, why, patch, obstacles=obstacles)
         except (TriangulationError, ResourceError) as exc:
             why += f"; the min-dihedral patch as the fill: {exc.message}"
         try:
-            return centroid_fan_fill(V, F, h, loop, attributes, opt, why)
+            return centroid_fan_fill(V, F, h, loop, attributes, opt, why, obstacles=obstacles)
         except TriangulationError as exc:
             why += f"; a fan around the outline's centroid: {exc.message}"
     raise type(first)(why) from None
 
 
 def _closed_without_dde(V, F, h, loop, points, T, attributes, opt: FillOptions, kind: str, stop_reason: str,
-                        fallback) -> HoleFill:
+                        fallback, obstacles: Obstacles | None = None) -> HoleFill:
     """A hole closed by the faces ``T`` over ``[loop positions, new points]`` with nothing
     optimized (the last resorts: :func:`dihedral_patch_fill`, :func:`centroid_fan_fill`).
     Refused with :class:`TriangulationError` when a triangle is degenerate
-    (``last_resort_min_angle_deg``) or the faces cross the chart's surface
-    (:func:`~dde.geometry.new_face_intersections`).  ``fallback(min_angle)`` gives the
+    (``last_resort_min_angle_deg``) or the faces cross the chart's surface or the
+    ``obstacles`` (:func:`surface_crossings`, whatever ``reject_crossings`` says).  ``fallback(min_angle)`` gives the
     report's text; the new points get the mean of the outline's attributes, and the
     parameterization reported is the projection onto the outline's best-fit plane."""
     n, k = V.shape[0], points.shape[0]
@@ -534,9 +576,9 @@ def _closed_without_dde(V, F, h, loop, points, T, attributes, opt: FillOptions, 
     if not np.min(ang) >= opt.last_resort_min_angle_deg:
         raise TriangulationError(f"it has degenerate triangles (min angle {np.min(ang):.2g}° < "
                                  f"last_resort_min_angle_deg={opt.last_resort_min_angle_deg})")
-    crossing = new_face_intersections(X, F, faces)
+    crossing = surface_crossings(V, F, points, faces, obstacles)
     if crossing:
-        raise TriangulationError(f"it would cross the chart's surface ({crossing} pairs of triangles)")
+        raise TriangulationError(f"it would cross the surface ({crossing} pairs of triangles)")
     c = V[loop].mean(axis=0)
     frame = np.linalg.svd(V[loop] - c, full_matrices=False)[2][:2]   # the outline's best-fit plane
     res = OptimizeResult(X=points, method="none", iterations=0, energy_initial=float("nan"),
@@ -548,7 +590,8 @@ def _closed_without_dde(V, F, h, loop, points, T, attributes, opt: FillOptions, 
                     parameterization=kind, fallback=fallback(float(np.min(ang))))
 
 
-def centroid_fan_fill(V, F, h, loop, attributes, opt: FillOptions, why: str) -> HoleFill:
+def centroid_fan_fill(V, F, h, loop, attributes, opt: FillOptions, why: str,
+                      obstacles: Obstacles | None = None) -> HoleFill:
     """The last resort after :func:`dihedral_patch_fill`: the hole closed by a fan of
     triangles around one new vertex at the centroid of its outline, with nothing
     optimized (``parameterization="centroid_fan"``, ``fallback`` says why).  For the
@@ -562,11 +605,12 @@ def centroid_fan_fill(V, F, h, loop, attributes, opt: FillOptions, why: str) -> 
     return _closed_without_dde(
         V, F, h, loop, V[loop].mean(axis=0, keepdims=True), T, attributes, opt, "centroid_fan", "nothing optimized",
         lambda ang: f"every DDE attempt and the min-dihedral patch failed ({why}); closed by a fan of {k} triangles "
-                    f"around one new vertex at the outline's centroid, nothing optimized (min angle {ang:.1f}°)")
+                    f"around one new vertex at the outline's centroid, nothing optimized (min angle {ang:.1f}°)",
+        obstacles)
 
 
 def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, why: str,
-                        patch: np.ndarray | None = None) -> HoleFill:
+                        patch: np.ndarray | None = None, obstacles: Obstacles | None = None) -> HoleFill:
     """The last resort, when every DDE attempt failed (``why``): the hole closed by the
     min-dihedral triangulation of its outline (:func:`rim_patch`), with no new vertex and
     nothing optimized, so the mesh is closed there and the report says how
@@ -580,7 +624,8 @@ def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, 
     return _closed_without_dde(
         V, F, h, loop, np.zeros((0, 3)), T, attributes, opt, "dihedral_patch", "no new vertex",
         lambda ang: f"every DDE attempt failed ({why}); closed by the min-dihedral triangulation of the outline, "
-                    f"no new vertex (largest angle between adjacent new normals {_largest_fold_deg(V[loop], T, 0):.0f}°)")
+                    f"no new vertex (largest angle between adjacent new normals {_largest_fold_deg(V[loop], T, 0):.0f}°)",
+        obstacles)
 
 
 def _outline_triangulation(V, F, loop, opt: FillOptions, ids=None, keys=None) -> tuple[np.ndarray, np.ndarray]:
@@ -840,6 +885,13 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     if ang.size and not np.min(ang) >= opt.min_new_angle_deg:
         raise TriangulationError(f"the minimized surface has degenerate triangles (min angle "
                                  f"{np.min(ang):.2g}° < min_new_angle_deg={opt.min_new_angle_deg})")
+    if opt.reject_crossings:
+        # the last guard: the fill must not pass through the surface (a thin part of the
+        # scan next to the hole, a leg of the model near a cut); not an optimizer failure,
+        # so the next parameterization is tried, not SQP on the same one
+        crossing = surface_crossings(V, F, X_pts, newF, None if cache is None else cache.get("obstacles"))
+        if crossing:
+            raise TriangulationError(f"the minimized surface crosses the surface ({crossing} pairs of triangles)")
     return HoleFill(hole=h, points=X_pts, uv=pts_uv, faces=newF, attributes=att_new,
                     optimizer=res, initial_points=X_init, target_area=target,
                     local_vertices=vids, local_faces=np.vstack([Fl_old, Fn]), local_uv=UVl,
@@ -854,8 +906,8 @@ def _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt: Fill
     normals more than ``max_fold_deg`` apart, :func:`folded_edges`), so that Newton / BFGS
     are retried with SQP, unless the outline itself forces the folds
     (:func:`outline_fold_deg`, with ``accept_forced_folds``), they all sit at the outline
-    and the fill crosses no triangle of the chart; then the note that says so ("" without
-    folds)."""
+    and the fill crosses nothing (:func:`surface_crossings`: the chart, the obstacles);
+    then the note that says so ("" without folds)."""
     if opt.max_fold_deg is None:
         return ""
     Xl = np.vstack([V[vids], X_pts])
@@ -871,7 +923,7 @@ def _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt: Fill
         accept, reason = False, f", and the outline forces a fold of {forced:.0f}° but the fill also folds " \
                                 f"away from the outline"
     if accept:
-        crossing = new_face_intersections(np.vstack([V, X_pts]), F, newF)
+        crossing = surface_crossings(V, F, X_pts, newF, None if cache is None else cache.get("obstacles"))
         if crossing:
             accept, reason = False, f", and the outline forces a fold of {forced:.0f}° but the fill crosses " \
                                     f"the surface ({crossing} pairs of triangles)"
@@ -879,8 +931,7 @@ def _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt: Fill
         raise OptimizationError(f"the minimized surface folds over {nfold} edges (flipped triangles: "
                                 f"adjacent normals more than max_fold_deg={opt.max_fold_deg:g}° apart){reason}")
     return (f"{nfold} folded edges accepted, all at the outline: the outline itself forces adjacent normals "
-            f"{forced:.0f}° apart (max_fold_deg={opt.max_fold_deg:g}°), and the fill crosses no triangle of "
-            f"the chart")
+            f"{forced:.0f}° apart (max_fold_deg={opt.max_fold_deg:g}°), and the fill crosses no triangle")
 
 
 def outline_fold_deg(V, F, loop, opt: FillOptions, cache: dict | None = None) -> float | None:

@@ -90,28 +90,165 @@ def triangle_pairs_intersect(X: np.ndarray, T1: np.ndarray, T2: np.ndarray) -> n
     return hit & (ns < 2)
 
 
+def _boxes(X: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)``, the bounding boxes ``(m, 3)`` of the faces ``F`` (elementwise minima of
+    the three corners: a reduction over an axis of length 3 costs several times more)."""
+    a, b, c = X[F[:, 0]], X[F[:, 1]], X[F[:, 2]]
+    return np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+
+
+def _cells(lo, hi, origin, h):
+    """The grid cells (of side ``h`` from ``origin``) that every box ``[lo, hi]`` overlaps:
+    ``(box, ix, iy, iz)`` arrays, one row per (box, cell)."""
+    i0 = np.floor((lo - origin) / h).astype(np.int64)
+    c = np.floor((hi - origin) / h).astype(np.int64) - i0 + 1   # cells per axis, >= 1
+    tot = c[:, 0] * c[:, 1] * c[:, 2]
+    box = np.repeat(np.arange(lo.shape[0]), tot)
+    k = np.arange(box.size) - np.repeat(np.cumsum(tot) - tot, tot)  # rank within the box's cells
+    cx, cy = c[box, 0], c[box, 1]
+    return box, i0[box, 0] + k % cx, i0[box, 1] + (k // cx) % cy, i0[box, 2] + k // (cx * cy)
+
+
+# up to this many (first box, second box) pairs they are compared all against all
+_DENSE_PAIRS_MAX = 100_000
+
+
+def _overlapping_pairs(lo_n, hi_n, lo_c, hi_c) -> tuple[np.ndarray, np.ndarray]:
+    """``(a, b)``: every pair of a box ``a`` of ``[lo_n, hi_n]`` and a box ``b`` of
+    ``[lo_c, hi_c]`` that overlap (closed boxes): all against all when there are few
+    (:data:`_DENSE_PAIRS_MAX`), else through a uniform grid whose cells are
+    about the size of the boxes (their 90th percentile extent): the two sets are put in
+    the cells they overlap, matched cell by cell by one sort, each pair kept in one cell
+    only (the one that holds the corner ``max(lo_a, lo_b)``), then the exact test."""
+    nn, nc = lo_n.shape[0], lo_c.shape[0]
+    if nn == 0 or nc == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    if nn * nc <= _DENSE_PAIRS_MAX:  # small: all against all, per axis
+        over = (hi_n[:, None, 0] >= lo_c[None, :, 0]) & (lo_n[:, None, 0] <= hi_c[None, :, 0])
+        for ax in (1, 2):
+            over &= (hi_n[:, None, ax] >= lo_c[None, :, ax]) & (lo_n[:, None, ax] <= hi_c[None, :, ax])
+        return np.nonzero(over)
+    ext = np.concatenate([(hi_n - lo_n).max(1), (hi_c - lo_c).max(1)])
+    origin = np.minimum(lo_n.min(0), lo_c.min(0))
+    h = float(np.quantile(ext, 0.9))
+    span = float(np.max(np.maximum(hi_n.max(0), hi_c.max(0)) - origin))
+    h = max(h, span / 1e5, 1e-300)   # at most 10⁵ cells per axis: the keys fit in 64 bits
+    P = np.int64(1 << 20)
+    bn, *gn = _cells(lo_n, hi_n, origin, h)
+    bc, *gc = _cells(lo_c, hi_c, origin, h)
+    kn = (gn[0] * P + gn[1]) * P + gn[2]
+    kc = (gc[0] * P + gc[1]) * P + gc[2]
+    order = np.argsort(kc, kind="stable")
+    kcs = kc[order]
+    start = np.searchsorted(kcs, kn, side="left")
+    cnt = np.searchsorted(kcs, kn, side="right") - start
+    row = np.repeat(np.arange(kn.size), cnt)
+    pos = np.repeat(start, cnt) + np.arange(row.size) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    a, b = bn[row], bc[order[pos]]
+    # the pair's reference cell: the one holding max(lo_a, lo_b); count the pair there only
+    # (per axis on contiguous columns: gathers of rows of an (m, 3) array cost several times more)
+    keep = np.ones(a.size, dtype=bool)
+    for ax in range(3):  # three axes
+        la, lb = np.take(np.ascontiguousarray(lo_n[:, ax]), a), np.take(np.ascontiguousarray(lo_c[:, ax]), b)
+        keep &= np.take(np.ascontiguousarray(hi_n[:, ax]), a) >= lb
+        keep &= la <= np.take(np.ascontiguousarray(hi_c[:, ax]), b)
+        keep &= np.floor((np.maximum(la, lb) - origin[ax]) / h).astype(np.int64) == gn[ax][row]
+    return a[keep], b[keep]
+
+
+def _separated(X: np.ndarray, T1: np.ndarray, T2: np.ndarray) -> np.ndarray:
+    """Row-wise: does the plane of ``T1[p]`` leave every vertex of ``T2[p]`` on one side
+    (up to 1e-9 of the largest distance: a shared vertex lies on it), or that of ``T2[p]``
+    every vertex of ``T1[p]``?  Then the two triangles cannot cross: the cheap rejection
+    before :func:`triangle_pairs_intersect` (most candidate pairs of a surface are
+    neighbours that only touch; coplanar pairs are never counted as crossing there)."""
+    out = np.zeros(T1.shape[0], dtype=bool)
+    C = [np.ascontiguousarray(X[:, c]) for c in range(3)]   # coordinate columns: cheap gathers
+    for Ta, Tb in ((T1, T2), (T2, T1)):  # both planes
+        P = [[np.take(C[c], Ta[:, k]) for c in range(3)] for k in range(3)]  # P[corner][coord]
+        u = [P[1][c] - P[0][c] for c in range(3)]
+        v = [P[2][c] - P[0][c] for c in range(3)]
+        n = (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
+        d = [sum((np.take(C[c], Tb[:, k]) - P[0][c]) * n[c] for c in range(3)) for k in range(3)]
+        tol = 1e-9 * np.maximum(np.maximum(np.abs(d[0]), np.abs(d[1])), np.abs(d[2]))
+        out |= ((d[0] <= tol) & (d[1] <= tol) & (d[2] <= tol)) | ((d[0] >= -tol) & (d[1] >= -tol) & (d[2] >= -tol))
+    return out
+
+
 def new_face_intersections(X: np.ndarray, F_old: np.ndarray, F_new: np.ndarray) -> int:
     """The number of crossing pairs (:func:`triangle_pairs_intersect`) between the faces
     ``F_new`` and those of ``F_old``, and among ``F_new``; candidates by bounding-box
-    overlap (vectorized over the pairs)."""
+    overlap (:func:`_overlapping_pairs`), pairs that share an edge or lie on one side of
+    a plane (:func:`_separated`) dropped, the exact test vectorized over the rest."""
     F_old = np.asarray(F_old, dtype=np.int64).reshape(-1, 3)
     F_new = np.asarray(F_new, dtype=np.int64).reshape(-1, 3)
     if F_new.size == 0:
         return 0
-    lo_n, hi_n = X[F_new].min(1), X[F_new].max(1)
+    lo_n, hi_n = _boxes(X, F_new)
     blo, bhi = lo_n.min(0), hi_n.max(0)
-    qo = X[F_old] if F_old.size else np.zeros((0, 3, 3))
-    near = np.nonzero(np.all(qo.max(1) >= blo, axis=1) & np.all(qo.min(1) <= bhi, axis=1))[0]
+    lo_o, hi_o = _boxes(X, F_old)
+    near = np.nonzero(np.all(hi_o >= blo, axis=1) & np.all(lo_o <= bhi, axis=1))[0]
     cand = np.vstack([F_old[near], F_new])
-    lo_c, hi_c = X[cand].min(1), X[cand].max(1)
+    lo_c, hi_c = np.vstack([lo_o[near], lo_n]), np.vstack([hi_o[near], hi_n])
     total = 0
-    step = max(1, 2_000_000 // max(cand.shape[0], 1))
+    step = 20_000
     for s0 in range(0, F_new.shape[0], step):  # chunks of new faces bound the pair arrays' memory
         i = np.arange(s0, min(s0 + step, F_new.shape[0]))
-        over = np.all(hi_n[i, None] >= lo_c[None], axis=2) & np.all(lo_n[i, None] <= hi_c[None], axis=2)
-        a, b = np.nonzero(over)
+        a, b = _overlapping_pairs(lo_n[i], hi_n[i], lo_c, hi_c)
         a = i[a]
         keep = (b < near.size) | (b - near.size > a)          # each new-new pair once, never a face with itself
         a, b = a[keep], b[keep]
-        total += int(np.count_nonzero(triangle_pairs_intersect(X, F_new[a], cand[b])))
+        T1, T2 = F_new[a], cand[b]
+        shared = ((T1[:, :, None] == T2[:, None, :]).sum(axis=(1, 2)))
+        T1, T2 = T1[shared < 2], T2[shared < 2]               # neighbours across an edge never cross
+        far = _separated(X, T1, T2)
+        T1, T2 = T1[~far], T2[~far]
+        for c0 in range(0, T1.shape[0], 1_000_000):  # the exact test in chunks of a million pairs
+            total += int(np.count_nonzero(triangle_pairs_intersect(X, T1[c0:c0 + 1_000_000],
+                                                                   T2[c0:c0 + 1_000_000])))
     return total
+
+
+# up to this many faces a box query tests every face's box (a few ms at 10⁶ faces);
+# above it, through a k-d tree of the boxes' centres
+_INDEX_SCAN_MAX = 400_000
+
+
+class TriangleIndex:
+    """The triangles of a mesh, indexed for box queries: which faces have a bounding box
+    that overlaps ``[lo, hi]`` (their boxes computed on the first query; a scan of them,
+    or for large meshes a k-d tree of their centres and then the exact box test).  For
+    the guard that a hole's fill does not cross the rest of the mesh
+    (:func:`dde.fill.surface_crossings`)."""
+
+    def __init__(self, X: np.ndarray, F: np.ndarray):
+        self.X = np.asarray(X, dtype=np.float64)
+        self.F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+        self._lo = self._tree = None
+
+    def _build(self):
+        self._lo, self._hi = _boxes(self.X, self.F)
+        self._loc = [np.ascontiguousarray(self._lo[:, ax]) for ax in range(3)]
+        self._hic = [np.ascontiguousarray(self._hi[:, ax]) for ax in range(3)]
+        if self.F.shape[0] > _INDEX_SCAN_MAX:
+            from scipy.spatial import cKDTree
+            self._tree = cKDTree(0.5 * (self._lo + self._hi))
+            self._reach = float(0.5 * np.linalg.norm(self._hi - self._lo, axis=1).max())
+
+    def faces_in_box(self, lo, hi) -> np.ndarray:
+        """Ids of the faces whose bounding boxes overlap the box ``[lo, hi]``, sorted."""
+        if self.F.shape[0] == 0:
+            return np.zeros(0, dtype=np.int64)
+        if self._lo is None:
+            self._build()
+        lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+        if self._tree is None:  # per axis on contiguous columns (an axis-1 reduction costs more)
+            m = (self._hic[0] >= lo[0]) & (self._loc[0] <= hi[0])
+            for ax in (1, 2):
+                m &= (self._hic[ax] >= lo[ax]) & (self._loc[ax] <= hi[ax])
+            return np.flatnonzero(m)
+        r = 0.5 * float(np.linalg.norm(hi - lo)) + self._reach
+        cand = np.asarray(self._tree.query_ball_point(0.5 * (lo + hi), r * (1 + 1e-9), return_sorted=True),
+                          dtype=np.int64)
+        keep = np.all(self._hi[cand] >= lo, axis=1) & np.all(self._lo[cand] <= hi, axis=1)
+        return cand[keep]

@@ -92,6 +92,7 @@ def fill_options(cfg) -> FillOptions:
         accept_forced_folds=bool(f.get("accept_forced_folds", True)),
         max_dihedral_loop=int(f.get("max_dihedral_loop", 300)), last_resort=str(f.get("last_resort", "dihedral_patch")),
         last_resort_min_angle_deg=float(f.get("last_resort_min_angle_deg", 0.05)),
+        reject_crossings=bool(f.get("reject_crossings", True)),
         **optimizer_options(o))
 
 
@@ -118,6 +119,30 @@ def chart_texture(state: MeshState, chart) -> bool:
     return True
 
 
+def chart_obstacles(state: MeshState, chart, ctx: dict):
+    """``obstacles(lo, hi)`` for :func:`~dde.fill.fill_holes_in_chart`: the triangles of
+    the mesh outside ``chart`` and of the fills of earlier charts whose bounding boxes
+    overlap ``[lo, hi]``, so that a fill passing through another part of the scan (a leg
+    next to a cut, the far side of a thin wall) is refused (``fill.reject_crossings``).
+    The faces are indexed once per stage (:class:`~dde.geometry.TriangleIndex`, on the
+    first query)."""
+    from dde.geometry import TriangleIndex
+
+    if "index" not in ctx:
+        ctx["index"] = TriangleIndex(state.V, state.F)
+    index = ctx["index"]
+    inside = np.zeros(state.F.shape[0], dtype=bool)
+    inside[chart.faces] = True
+
+    def obstacles(lo, hi):
+        ids = index.faces_in_box(lo, hi)
+        parts = [state.V[state.F[ids[~inside[ids]]]]]
+        for T in ctx["placed"]:  # the fills of earlier charts, one array each
+            parts.append(T[np.all(T.max(1) >= lo, axis=1) & np.all(T.min(1) <= hi, axis=1)])
+        return np.concatenate(parts)
+    return obstacles
+
+
 def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, retry: bool) -> None:
     """Fill the holes of the queued charts; failed holes are retried in smaller per-hole
     charts when ``retry``.  ``reasons`` maps every unfilled hole to why."""
@@ -141,7 +166,9 @@ def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, re
         try:
             UV, results = fill_holes_in_chart(Vc, chart.F, chart.hole_loops, attributes=att, options=opts,
                                               vertex_ids=chart.vertices, existing_edges=ctx["keys"],
-                                              loops=chart.loops)
+                                              loops=chart.loops,
+                                              obstacles=chart_obstacles(state, chart, ctx) if opts.reject_crossings
+                                              else None)
             chart.UV = UV
         except DDEError as exc:
             results = [None] * len(chart.holes)
@@ -151,6 +178,7 @@ def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, re
         for hid, r in zip(chart.holes, results):
             if isinstance(r, HoleFill):
                 state.fills.append((chart, hid, r))
+                ctx["placed"].append(np.vstack([Vc, r.points])[r.faces])
                 ctx["keys"] = merge_edge_keys(ctx["keys"], new_chord_keys(r.faces, chart.vertices.size,
                                                                           chart.vertices))
                 state.loops[hid].chart = chart.id
@@ -185,7 +213,7 @@ def run(state: MeshState, cfg) -> MeshState:
         if L.kind == "hole":
             at_hole[L.vertices] = True
     ctx = {"keys": edge_keys(state.F[at_hole[state.F].any(axis=1)]), "done": [], "t0": time.perf_counter(),
-           "refused": set()}
+           "refused": set(), "placed": []}
     # pass 1: LSCM charts only, retried in smaller per-hole charts; pass 2: the holes left,
     # in their per-hole chart, with the fallback parameterizations (planar projection, Tutte)
     strict = dataclasses.replace(opts, projection_fallback=False)

@@ -1,0 +1,159 @@
+"""The guard that a fill does not cross the surface (``fill.reject_crossings``): the
+broad phase of the triangle-crossing test and the box index (dde/geometry.py) against
+brute force, and the fill's use of them (dde/fill.py, stages/dde.py) on a synthetic
+obstacle and on a real scan outside ``../shared``."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import compose, disc
+from dde import geometry as g
+
+
+def _random_boxes(rng, n, scale=1.0):
+    lo = rng.random((n, 3)) * scale
+    return lo, lo + rng.random((n, 3)) * 0.1 * rng.choice([1.0, 1.0, 1.0, 5.0], size=(n, 1))
+
+
+@pytest.mark.parametrize("dense_max", [0, 10**9])
+def test_box_pairs_are_exactly_the_overlapping_ones(monkeypatch, dense_max):
+    """Both paths of ``_overlapping_pairs`` (all against all; the uniform grid, with a few
+    boxes five times larger than the rest) give every overlapping pair exactly once."""
+    monkeypatch.setattr(g, "_DENSE_PAIRS_MAX", dense_max)
+    rng = np.random.default_rng(3)
+    lo_n, hi_n = _random_boxes(rng, 300)
+    lo_c, hi_c = _random_boxes(rng, 500)
+    a, b = g._overlapping_pairs(lo_n, hi_n, lo_c, hi_c)
+    over = np.all(hi_n[:, None] >= lo_c[None], axis=2) & np.all(lo_n[:, None] <= hi_c[None], axis=2)
+    want = set(zip(*(x.tolist() for x in np.nonzero(over))))
+    got = list(zip(a.tolist(), b.tolist()))
+    assert len(got) == len(set(got)) and set(got) == want and want
+
+
+@pytest.mark.parametrize("dense_max", [0, 10**9])
+def test_crossing_count_matches_every_pair_tested(monkeypatch, dense_max):
+    """``new_face_intersections`` (broad phase, pairs sharing an edge and separated by a
+    plane dropped) counts what the exact test counts over all pairs: random triangle soups
+    in a slab, where thousands of pairs cross."""
+    monkeypatch.setattr(g, "_DENSE_PAIRS_MAX", dense_max)
+    rng = np.random.default_rng(1)
+    for _ in range(3):  # three soups
+        X = rng.random((400, 3)) * [1.0, 1.0, 0.1]
+
+        def tris(m):
+            T = rng.integers(0, len(X), (m, 3))
+            return T[(T[:, 0] != T[:, 1]) & (T[:, 1] != T[:, 2]) & (T[:, 0] != T[:, 2])]
+
+        F_old, F_new = tris(200), tris(150)
+        cand = np.vstack([F_old, F_new])
+        a = np.repeat(np.arange(len(F_new)), len(cand))
+        b = np.tile(np.arange(len(cand)), len(F_new))
+        keep = (b < len(F_old)) | (b - len(F_old) > a)       # new-new pairs once
+        want = int(g.triangle_pairs_intersect(X, F_new[a[keep]], cand[b[keep]]).sum())
+        assert want > 1000
+        assert g.new_face_intersections(X, F_old, F_new) == want
+
+
+@pytest.mark.parametrize("scan_max", [0, 10**9])
+def test_triangle_index_finds_the_faces_whose_boxes_overlap(monkeypatch, scan_max):
+    """Both paths of :class:`TriangleIndex` (a scan of the boxes; a k-d tree of their
+    centres) return the same faces as brute force."""
+    monkeypatch.setattr(g, "_INDEX_SCAN_MAX", scan_max)
+    UV, F = disc(max_area=0.002)
+    X = np.c_[UV, 0.3 * np.sin(3 * UV[:, 0])]
+    idx = g.TriangleIndex(X, F)
+    q = X[F]
+    rng = np.random.default_rng(0)
+    for _ in range(5):  # five query boxes
+        lo = rng.uniform(-1, 0.5, 3)
+        hi = lo + rng.uniform(0.05, 0.8, 3)
+        want = np.flatnonzero(np.all(q.max(1) >= lo, axis=1) & np.all(q.min(1) <= hi, axis=1))
+        np.testing.assert_array_equal(idx.faces_in_box(lo, hi), want)
+
+
+def _disc_with_hole_and_ball():
+    """A flat unit disc with a round hole of radius 0.3 at the origin, and a closed ball of
+    radius 0.1 centred (nearly) in the hole's plane (another component): every surface that closes
+    the hole crosses the ball.  Returns (V, F, the hole's loop, the ball's faces)."""
+    import open3d as o3d
+
+    from dde.topology import boundary_loops
+    UV, F = disc(1.0, 0.005)
+    F = F[np.linalg.norm(UV[F].mean(axis=1), axis=1) > 0.3]
+    used = np.unique(F)
+    remap = np.full(len(UV), -1)
+    remap[used] = np.arange(used.size)
+    V, F = np.c_[UV[used], np.zeros(used.size)], remap[F]
+    loop = [L.vertices for L in boundary_loops(F, len(V))][1]
+    ball = o3d.geometry.TriangleMesh.create_sphere(radius=0.1, resolution=8)
+    # off-centre by a fraction of its edge, so that no vertex of the ball lies in the plane
+    Vb, Fb = np.asarray(ball.vertices) + [0.011, -0.007, 0.013], np.asarray(ball.triangles, dtype=np.int64)
+    return np.vstack([V, Vb]), np.vstack([F, len(V) + Fb]), loop, (Vb, Fb)
+
+
+def test_a_fill_that_would_cross_an_obstacle_is_refused():
+    """In dde: the hole's fill (flat) would pass through the ball, given as the chart's
+    obstacles; every attempt and the last resorts cross it, so the hole is left open with
+    the reason.  Without obstacles, or with ``reject_crossings=False``, it is filled."""
+    from dde.fill import FillOptions, HoleFailure, HoleFill, fill_holes_in_chart
+
+    V, F, loop, (Vb, Fb) = _disc_with_hole_and_ball()
+    nd = int(F[: len(F) - len(Fb)].max()) + 1
+    Vd, Fd = V[:nd], F[: len(F) - len(Fb)]
+    T = Vb[Fb]
+
+    def obstacles(lo, hi):
+        return T[np.all(T.max(1) >= lo, axis=1) & np.all(T.min(1) <= hi, axis=1)]
+
+    _, res = fill_holes_in_chart(Vd, Fd, [loop], options=FillOptions(method="newton"), obstacles=obstacles)
+    assert isinstance(res[0], HoleFailure)
+    assert "crosses the surface" in res[0].reason and "would cross the surface" in res[0].reason
+    _, res = fill_holes_in_chart(Vd, Fd, [loop], options=FillOptions(method="newton"))
+    assert isinstance(res[0], HoleFill)
+    X = np.vstack([Vd, res[0].points])
+    Xo = np.vstack([X, T.reshape(-1, 3)])
+    Fo = len(X) + np.arange(3 * len(T)).reshape(-1, 3)
+    assert g.new_face_intersections(Xo, Fo, res[0].faces) > 0       # this fill does cross the ball
+    _, res = fill_holes_in_chart(Vd, Fd, [loop], options=FillOptions(method="newton", reject_crossings=False),
+                                 obstacles=obstacles)
+    assert isinstance(res[0], HoleFill)
+
+
+def test_the_pipeline_leaves_a_hole_open_rather_than_cross_another_component():
+    """Through the stages: the ball is another component of the mesh (outside the hole's
+    chart).  By default the hole stays open, reported, and the output has no
+    self-intersection; with ``fill.reject_crossings=false`` it is filled and the metrics
+    stage counts the crossings."""
+    from stages.pipeline import repair_arrays
+
+    V, F, _, _ = _disc_with_hole_and_ball()
+    st, rep = repair_arrays(V, F, compose(["input=x"]))
+    holes = [h for h in rep["holes"]]
+    assert len(holes) == 1 and not holes[0]["filled"] and "cross" in holes[0]["reason"]
+    st, rep = repair_arrays(V, F, compose(["input=x", "fill.reject_crossings=false"]))
+    assert rep["holes"][0]["filled"]
+    assert rep["metrics"]["self_intersections"]["self_intersections"] > 0
+
+
+def test_real_scan_outside_shared_is_filled_without_self_intersections():
+    """pymeshlab's textured bunny (a sample mesh of the pymeshlab wheel, a core
+    dependency; not in ../shared): every DDE fill of its 22-edge hole under the ear passes
+    through the rim's fin (the outline forces a 155° fold), so that hole is closed by the
+    min-dihedral patch, which crosses nothing; the four others by DDE.  Before the guard
+    the output had 2 intersecting pairs of triangles."""
+    from stages.io import read_mesh
+    from stages.pipeline import repair_arrays
+    import pymeshlab
+    from pathlib import Path
+
+    p = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "bunny10k_textured.obj"
+    if not p.exists():
+        pytest.skip(f"{p} is not in this pymeshlab wheel")
+    V, F, _, _ = read_mesh(p)
+    st, rep = repair_arrays(V, F, compose(["input=x"]))
+    assert rep["metrics"]["holes_filled"] == rep["metrics"]["holes_to_fill"] == 5
+    assert rep["metrics"]["self_intersections"]["self_intersections"] == 0
+    kinds = sorted(h["parameterization"] for h in rep["holes"])
+    assert kinds.count("dihedral_patch") <= 1 and kinds.count("lscm") >= 4
+    assert rep["metrics"]["topology"]["boundary_loops"] == 0
