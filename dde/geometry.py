@@ -191,7 +191,7 @@ def new_face_intersections(X: np.ndarray, F_old: np.ndarray, F_new: np.ndarray) 
     cand = np.vstack([F_old[near], F_new])
     lo_c, hi_c = np.vstack([lo_o[near], lo_n]), np.vstack([hi_o[near], hi_n])
     total = 0
-    step = 20_000
+    step = 250_000  # new faces per chunk: the pair arrays of a chunk hold about 30 pairs per face
     for s0 in range(0, F_new.shape[0], step):  # chunks of new faces bound the pair arrays' memory
         i = np.arange(s0, min(s0 + step, F_new.shape[0]))
         a, b = _overlapping_pairs(lo_n[i], hi_n[i], lo_c, hi_c)
@@ -201,23 +201,28 @@ def new_face_intersections(X: np.ndarray, F_old: np.ndarray, F_new: np.ndarray) 
         T1, T2 = F_new[a], cand[b]
         shared = ((T1[:, :, None] == T2[:, None, :]).sum(axis=(1, 2)))
         T1, T2 = T1[shared < 2], T2[shared < 2]               # neighbours across an edge never cross
+        if T1.shape[0] == 0:
+            continue
         far = _separated(X, T1, T2)
         T1, T2 = T1[~far], T2[~far]
-        for c0 in range(0, T1.shape[0], 1_000_000):  # the exact test in chunks of a million pairs
+        for c0 in range(0, T1.shape[0], 1_000_000):  # the exact test in chunks of a million pairs (none: skipped)
             total += int(np.count_nonzero(triangle_pairs_intersect(X, T1[c0:c0 + 1_000_000],
                                                                    T2[c0:c0 + 1_000_000])))
     return total
 
 
-# up to this many faces a box query tests every face's box (a few ms at 10⁶ faces);
-# above it, through a k-d tree of the boxes' centres
+# a box query scans every face's box (about 5 ms per 10⁶ faces); a mesh with more faces
+# than this gets a k-d tree of the boxes' centres once it has been asked this many times
+# (building it costs about as much as 60 scans: a few holes never pay for it)
 _INDEX_SCAN_MAX = 400_000
+_INDEX_TREE_AFTER = 64
 
 
 class TriangleIndex:
     """The triangles of a mesh, indexed for box queries: which faces have a bounding box
     that overlaps ``[lo, hi]`` (their boxes computed on the first query; a scan of them,
-    or for large meshes a k-d tree of their centres and then the exact box test).  For
+    or for a large mesh asked many times a k-d tree of their centres and then the exact
+    box test).  For
     the guard that a hole's fill does not cross the rest of the mesh
     (:func:`dde.fill.surface_crossings`)."""
 
@@ -225,15 +230,25 @@ class TriangleIndex:
         self.X = np.asarray(X, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
         self._lo = self._tree = None
+        self.queries = 0
+        self.seconds = 0.0  # spent building the boxes and the tree
 
     def _build(self):
+        import time
+        t0 = time.perf_counter()
         self._lo, self._hi = _boxes(self.X, self.F)
         self._loc = [np.ascontiguousarray(self._lo[:, ax]) for ax in range(3)]
         self._hic = [np.ascontiguousarray(self._hi[:, ax]) for ax in range(3)]
-        if self.F.shape[0] > _INDEX_SCAN_MAX:
-            from scipy.spatial import cKDTree
-            self._tree = cKDTree(0.5 * (self._lo + self._hi))
-            self._reach = float(0.5 * np.linalg.norm(self._hi - self._lo, axis=1).max())
+        self.seconds += time.perf_counter() - t0
+
+    def _build_tree(self):
+        import time
+
+        from scipy.spatial import cKDTree
+        t0 = time.perf_counter()
+        self._tree = cKDTree(0.5 * (self._lo + self._hi))
+        self._reach = float(0.5 * np.linalg.norm(self._hi - self._lo, axis=1).max())
+        self.seconds += time.perf_counter() - t0
 
     def faces_in_box(self, lo, hi) -> np.ndarray:
         """Ids of the faces whose bounding boxes overlap the box ``[lo, hi]``, sorted."""
@@ -241,6 +256,9 @@ class TriangleIndex:
             return np.zeros(0, dtype=np.int64)
         if self._lo is None:
             self._build()
+        self.queries += 1
+        if self._tree is None and self.F.shape[0] > _INDEX_SCAN_MAX and self.queries > _INDEX_TREE_AFTER:
+            self._build_tree()
         lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
         if self._tree is None:  # per axis on contiguous columns (an axis-1 reduction costs more)
             m = (self._hic[0] >= lo[0]) & (self._loc[0] <= hi[0])

@@ -349,6 +349,9 @@ def hole_series(args, cache: Path) -> dict:
                      "removed_vertices": info["removed_vertices"], "new_vertices": k,
                      "new_faces": int(fill.faces.shape[0]), "chart_vertices": int(chart.vertices.size),
                      "dde_seconds": st["dde"], "stages": st,
+                     # the crossing guard's face index (dde.geometry.TriangleIndex): built once per
+                     # mesh, not per hole, so the per-hole cost is the dde stage's time less it
+                     "index_seconds": float((rep.get("crossing_index") or {}).get("seconds", 0.0)),
                      "newton_iterations": opt.get("iterations"), "optimizer_seconds": opt.get("seconds"),
                      "refinements": [{"step": r["step"], "iterations": r.get("iterations"),
                                       "seconds": r.get("seconds")} for r in hr.get("refinements", [])],
@@ -443,15 +446,16 @@ def markdown(res: dict) -> str:
               f"Mesh: {hs['mesh']} ({hs['mesh_vertices']:,} vertices).  The floor is ONE factorization "
               "(pipeline backend) of the free-vertex system of the final triangulation at its harmonic "
               "guess: the k x k reduced Newton Hessian (dof=normal) and the k x k SQP matrix.", "",
-              "| radius (edges) | hole edges | new vertices | dde s | first min. s | Newton iters | re-min. s | step-6 rounds | rest s | 1 fact. H (ms) | 1 fact. SQP (ms) | dde / fact. H | dde / fact. SQP | dde µs per n log2 n |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| radius (edges) | hole edges | new vertices | dde s | index s | first min. s | Newton iters | re-min. s | step-6 rounds | rest s | 1 fact. H (ms) | 1 fact. SQP (ms) | dde / fact. H | dde / fact. SQP | dde µs per n log2 n |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in hs["rows"]:
             n = r["new_vertices"]
             ref = _refine_seconds(r)
             opt = r["optimizer_seconds"] or 0.0
-            L.append(f"| {r['radius_edges']:g} | {r['hole_edges']} | {n:,} | {r['dde_seconds']:.3f} | {opt:.3f} | "
+            ix = r.get("index_seconds", 0.0)
+            L.append(f"| {r['radius_edges']:g} | {r['hole_edges']} | {n:,} | {r['dde_seconds']:.3f} | {ix:.3f} | {opt:.3f} | "
                      f"{r['newton_iterations']} | {ref:.3f} | {(r.get('skinny') or {}).get('rounds')} | "
-                     f"{r['dde_seconds'] - opt - ref:.3f} | {r['floor_newton'] * 1e3:.2f} | {r['floor_sqp'] * 1e3:.2f} | "
+                     f"{r['dde_seconds'] - ix - opt - ref:.3f} | {r['floor_newton'] * 1e3:.2f} | {r['floor_sqp'] * 1e3:.2f} | "
                      f"{r['dde_over_floor_newton']:.0f} | {r['dde_over_floor_sqp']:.0f} | "
                      f"{1e6 * r['dde_seconds'] / (n * np.log2(max(n, 2))):.2f} |")
         if res.get("hole_exponent_tail") is not None:
@@ -464,8 +468,10 @@ def markdown(res: dict) -> str:
                       + "; ".join(f"{k} {v:.2f}" for k, v in pe.items() if v is not None)
                       + f"; Newton iterations of the first minimization {res['newton_iterations_tail']}, "
                         f"step-6 rounds {res['skinny_rounds_tail']}.  \"first min.\": step 5 on the first "
-                        "triangulation; \"re-min.\": the full re-minimization after step 6; \"rest\": the dde "
-                        "stage's time less those two."]
+                        "triangulation; \"re-min.\": the full re-minimization after step 6; \"index\": the "
+                        "crossing guard's face index of the whole mesh (`fill.reject_crossings`), built once per "
+                        "mesh; \"rest\": the dde stage's time less those three.  The exponents are fitted to "
+                        "the per-hole cost, the dde stage's time less the index."]
         L += ["", f"Fitted exponent of the dde stage against new vertices: {res['hole_exponent']:.2f} "
               f"(n log n over the same range: {res['nlogn_exponent']:.2f}); of one factorization: "
               f"{res['floor_exponent']:.2f}.", ""]
@@ -488,22 +494,26 @@ def markdown(res: dict) -> str:
 
 
 def tail_exponents(res: dict) -> None:
-    """The whole-series fit is flattened by the dde stage's fixed cost (the mesh-wide edge
-    keys, ~0.4 s on 300k vertices), so the verdict uses the holes with >= 1000 new
-    vertices and the last pair of points (the local exponent at the largest size)."""
+    """The whole-series fit is flattened by the dde stage's fixed costs (the mesh-wide edge
+    keys; the crossing guard's face index, ``index_seconds``, ~0.1 s on 300k vertices), so
+    the verdict uses the per-hole cost (the dde stage less the index) of the holes with
+    >= 1000 new vertices and the last pair of points (the local exponent at the largest
+    size)."""
     rows = res["hole_series"]["rows"]
     big = [r for r in rows if r["new_vertices"] >= 1000]
     n = np.array([r["new_vertices"] for r in big], float)
     if n.size >= 2:
-        res["hole_exponent_tail"] = fit_exponent(n, [r["dde_seconds"] for r in big])
+        per_hole = [r["dde_seconds"] - r.get("index_seconds", 0.0) for r in big]
+        res["hole_exponent_tail"] = fit_exponent(n, per_hole)
         res["nlogn_exponent_tail"] = fit_exponent(n, n * np.log(n))
-        res["hole_exponent_last"] = fit_exponent(n[-2:], [r["dde_seconds"] for r in big[-2:]])
+        res["hole_exponent_last"] = fit_exponent(n[-2:], per_hole[-2:])
         res["nlogn_exponent_last"] = fit_exponent(n[-2:], n[-2:] * np.log(n[-2:]))
         # where the growth comes from: each part of the dde stage fitted over the same holes
         parts = {"first minimization": [r["optimizer_seconds"] for r in big],
                  "re-minimizations": [_refine_seconds(r) for r in big],
                  "rest (step-6 rounds, triangulation, initial guesses, chart)":
-                     [r["dde_seconds"] - (r["optimizer_seconds"] or 0) - _refine_seconds(r) for r in big],
+                     [r["dde_seconds"] - r.get("index_seconds", 0.0) - (r["optimizer_seconds"] or 0) - _refine_seconds(r)
+                      for r in big],
                  "one factorization": [r["floor_newton"] for r in big]}
         res["part_exponents_tail"] = {k: fit_exponent(n, v) for k, v in parts.items()}
         res["newton_iterations_tail"] = [r["newton_iterations"] for r in big]

@@ -137,8 +137,12 @@ def chart_obstacles(state: MeshState, chart, ctx: dict):
     def obstacles(lo, hi):
         ids = index.faces_in_box(lo, hi)
         parts = [state.V[state.F[ids[~inside[ids]]]]]
-        for T in ctx["placed"]:  # the fills of earlier charts, one array each
-            parts.append(T[np.all(T.max(1) >= lo, axis=1) & np.all(T.min(1) <= hi, axis=1)])
+        placed = ctx["placed"]
+        if placed["T"]:  # the fills of earlier charts whose boxes overlap, then their triangles
+            blo, bhi = np.asarray(placed["lo"]), np.asarray(placed["hi"])
+            for i in np.flatnonzero(np.all(bhi >= lo, axis=1) & np.all(blo <= hi, axis=1)):
+                T = placed["T"][i]
+                parts.append(T[np.all(T.max(1) >= lo, axis=1) & np.all(T.min(1) <= hi, axis=1)])
         return np.concatenate(parts)
     return obstacles
 
@@ -178,7 +182,10 @@ def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, re
         for hid, r in zip(chart.holes, results):
             if isinstance(r, HoleFill):
                 state.fills.append((chart, hid, r))
-                ctx["placed"].append(np.vstack([Vc, r.points])[r.faces])
+                T = np.vstack([Vc, r.points])[r.faces]
+                ctx["placed"]["T"].append(T)
+                ctx["placed"]["lo"].append(T.min(axis=(0, 1)))
+                ctx["placed"]["hi"].append(T.max(axis=(0, 1)))
                 ctx["keys"] = merge_edge_keys(ctx["keys"], new_chord_keys(r.faces, chart.vertices.size,
                                                                           chart.vertices))
                 state.loops[hid].chart = chart.id
@@ -213,7 +220,7 @@ def run(state: MeshState, cfg) -> MeshState:
         if L.kind == "hole":
             at_hole[L.vertices] = True
     ctx = {"keys": edge_keys(state.F[at_hole[state.F].any(axis=1)]), "done": [], "t0": time.perf_counter(),
-           "refused": set(), "placed": []}
+           "refused": set(), "placed": {"T": [], "lo": [], "hi": []}}
     # pass 1: LSCM charts only, retried in smaller per-hole charts; pass 2: the holes left,
     # in their per-hole chart, with the fallback parameterizations (planar projection, Tutte)
     strict = dataclasses.replace(opts, projection_fallback=False)
@@ -226,6 +233,10 @@ def run(state: MeshState, cfg) -> MeshState:
     state.report["charts"] = [  # every chart tried, in order (the charts stage's, then retries)
         {"id": c.id, "strategy": c.strategy, "faces": int(c.faces.size), "vertices": int(c.vertices.size),
          "holes": list(c.holes), "ring_width_edges": c.ring_width} for c in state.charts]
+    if "index" in ctx:  # the crossing guard's face index: a cost of the mesh, not of a hole
+        ix = ctx["index"]
+        state.report["crossing_index"] = {"faces": int(ix.F.shape[0]), "queries": ix.queries,
+                                          "tree": ix._tree is not None, "seconds": ix.seconds}
     for h, why in reasons.items():
         state.loops[h].reason = why
     return state

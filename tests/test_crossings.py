@@ -58,8 +58,9 @@ def test_crossing_count_matches_every_pair_tested(monkeypatch, dense_max):
 @pytest.mark.parametrize("scan_max", [0, 10**9])
 def test_triangle_index_finds_the_faces_whose_boxes_overlap(monkeypatch, scan_max):
     """Both paths of :class:`TriangleIndex` (a scan of the boxes; a k-d tree of their
-    centres) return the same faces as brute force."""
+    centres, built after a few queries) return the same faces as brute force."""
     monkeypatch.setattr(g, "_INDEX_SCAN_MAX", scan_max)
+    monkeypatch.setattr(g, "_INDEX_TREE_AFTER", 2)   # the tree from the third query on
     UV, F = disc(max_area=0.002)
     X = np.c_[UV, 0.3 * np.sin(3 * UV[:, 0])]
     idx = g.TriangleIndex(X, F)
