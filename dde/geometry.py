@@ -212,8 +212,9 @@ def new_face_intersections(X: np.ndarray, F_old: np.ndarray, F_new: np.ndarray) 
 
 
 # a box query scans every face's box (about 5 ms per 10⁶ faces); a mesh with more faces
-# than this gets a k-d tree of the boxes' centres once it has been asked this many times
-# (building it costs about as much as 60 scans: a few holes never pay for it)
+# than this gets a k-d tree of the boxes' centres when it is to be asked, or has been
+# asked, this many times (building it costs about as much as 70 scans: a few holes never
+# pay for it)
 _INDEX_SCAN_MAX = 400_000
 _INDEX_TREE_AFTER = 64
 
@@ -226,11 +227,12 @@ class TriangleIndex:
     the guard that a hole's fill does not cross the rest of the mesh
     (:func:`dde.fill.surface_crossings`)."""
 
-    def __init__(self, X: np.ndarray, F: np.ndarray):
+    def __init__(self, X: np.ndarray, F: np.ndarray, expected_queries: int = 0):
         self.X = np.asarray(X, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
         self._lo = self._tree = None
         self.queries = 0
+        self.expected_queries = int(expected_queries)  # e.g. the holes to fill: the tree at once
         self.seconds = 0.0  # spent building the boxes and the tree
 
     def _build(self):
@@ -246,7 +248,7 @@ class TriangleIndex:
 
         from scipy.spatial import cKDTree
         t0 = time.perf_counter()
-        self._tree = cKDTree(0.5 * (self._lo + self._hi))
+        self._tree = cKDTree(0.5 * (self._lo + self._hi), balanced_tree=False, compact_nodes=False)  # 3x faster to build
         self._reach = float(0.5 * np.linalg.norm(self._hi - self._lo, axis=1).max())
         self.seconds += time.perf_counter() - t0
 
@@ -257,7 +259,8 @@ class TriangleIndex:
         if self._lo is None:
             self._build()
         self.queries += 1
-        if self._tree is None and self.F.shape[0] > _INDEX_SCAN_MAX and self.queries > _INDEX_TREE_AFTER:
+        if (self._tree is None and self.F.shape[0] > _INDEX_SCAN_MAX
+                and max(self.queries, self.expected_queries) > _INDEX_TREE_AFTER):
             self._build_tree()
         lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
         if self._tree is None:  # per axis on contiguous columns (an axis-1 reduction costs more)

@@ -128,8 +128,9 @@ def chart_obstacles(state: MeshState, chart, ctx: dict):
     first query)."""
     from dde.geometry import TriangleIndex
 
-    if "index" not in ctx:
-        ctx["index"] = TriangleIndex(state.V, state.F)
+    if "index" not in ctx:  # one query per fill attempt: at least one per hole
+        ctx["index"] = TriangleIndex(state.V, state.F,
+                                     expected_queries=sum(L.kind == "hole" for L in state.loops))
     index = ctx["index"]
     inside = np.zeros(state.F.shape[0], dtype=bool)
     inside[chart.faces] = True
