@@ -243,6 +243,11 @@ class TriangleIndex:
         self._hic = [np.ascontiguousarray(self._hi[:, ax]) for ax in range(3)]
         self.seconds += time.perf_counter() - t0
 
+    @property
+    def uses_tree(self) -> bool:
+        """Whether the queries go through the k-d tree (else a scan of the boxes)."""
+        return self._tree is not None
+
     def _build_tree(self):
         import time
 

@@ -237,7 +237,7 @@ def run(state: MeshState, cfg) -> MeshState:
     if "index" in ctx:  # the crossing guard's face index: a cost of the mesh, not of a hole
         ix = ctx["index"]
         state.report["crossing_index"] = {"faces": int(ix.F.shape[0]), "queries": ix.queries,
-                                          "tree": ix._tree is not None, "seconds": ix.seconds}
+                                          "tree": ix.uses_tree, "seconds": ix.seconds}
     for h, why in reasons.items():
         state.loops[h].reason = why
     return state
