@@ -139,9 +139,9 @@ def test_the_pipeline_leaves_a_hole_open_rather_than_cross_another_component():
 
 def test_real_scan_outside_shared_is_filled_without_self_intersections():
     """pymeshlab's textured bunny (a sample mesh of the pymeshlab wheel, a core
-    dependency; not in ../shared): every DDE fill of its 22-edge hole under the ear passes
-    through the rim's fin (the outline forces a 155° fold), so that hole is closed by the
-    min-dihedral patch, which crosses nothing; the four others by DDE.  Before the guard
+    dependency; not in ../shared): the rim of its 22-edge hole runs along a fin (the outline
+    forces a 155° fold) and every DDE attempt at it crosses the scan or folds, so that hole is
+    closed by the min-dihedral patch, which crosses nothing; the four others by DDE.  Before the guard
     the output had 2 intersecting pairs of triangles."""
     from stages.io import read_mesh
     from stages.pipeline import repair_arrays
