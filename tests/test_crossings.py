@@ -1,7 +1,7 @@
 """The guard that a fill does not cross the surface (``fill.reject_crossings``): the
 broad phase of the triangle-crossing test and the box index (dde/geometry.py) against
 brute force, and the fill's use of them (dde/fill.py, stages/dde.py) on a synthetic
-obstacle and on a real scan outside ``../shared``."""
+obstacle and on a real scan (the textured bunny)."""
 from __future__ import annotations
 
 import numpy as np
@@ -137,9 +137,10 @@ def test_the_pipeline_leaves_a_hole_open_rather_than_cross_another_component():
     assert rep["metrics"]["self_intersections"]["self_intersections"] > 0
 
 
-def test_real_scan_outside_shared_is_filled_without_self_intersections():
-    """pymeshlab's textured bunny (a sample mesh of the pymeshlab wheel, a core
-    dependency; not in ../shared): the rim of its 22-edge hole runs along a fin (the outline
+def test_textured_bunny_is_filled_without_self_intersections():
+    """The textured bunny of ``../shared/data/bunny10k_textured`` (read here from the
+    pymeshlab wheel, a core dependency, which ships the same file, so a user's clone runs
+    it too): the rim of its 22-edge hole runs along a fin (the outline
     forces a 155° fold) and every DDE attempt at it crosses the scan or folds, so that hole is
     closed by the min-dihedral patch, which crosses nothing; the four others by DDE.  Before the guard
     the output had 2 intersecting pairs of triangles."""
