@@ -128,6 +128,8 @@ def test_other_real_scans_end_with_a_valid_mesh(name, tmp_path):
     assert rep["output"]["edge_manifold"] is True
     for h in rep["holes"]:
         assert h["filled"] or h["reason"]
+    # no fill passes through the scan (fill.reject_crossings; the textured bunny's had 2 pairs)
+    assert rep["metrics"]["self_intersections"]["self_intersections"] == 0
 
 
 def test_step6_raises_the_minimum_angle_without_moving_the_surface(tmp_path):
