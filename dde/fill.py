@@ -25,7 +25,7 @@ import numpy as np
 from .errors import DDEError, OptimizationError, ParameterizationError, ResourceError, TriangulationError
 from .laplacian import biharmonic_interpolation, harmonic_interpolation
 from .fairness import smooth_parameterization
-from .geometry import face_areas, face_normals, new_face_intersections
+from .geometry import PlacedTriangles, face_areas, face_normals, new_face_intersections
 from .metrics import triangle_min_angles
 from .skinny import interpolate_points, mes_reoptimizer, remove_skinny_triangles
 from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
@@ -173,14 +173,13 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
     ids = np.arange(n) if vertex_ids is None else np.asarray(vertex_ids, dtype=np.int64)
     keys = edge_keys(F, ids) if existing_edges is None else np.asarray(existing_edges, dtype=np.int64)
     results: list = []
-    placed: list = []  # this chart's fills so far: (triangles (t, 3, 3), box low, box high)
+    placed = PlacedTriangles()  # this chart's fills so far
 
     def around(lo, hi):  # the caller's obstacles and the earlier fills of the chart
-        parts = [] if obstacles is None else [np.asarray(obstacles(lo, hi), dtype=np.float64).reshape(-1, 3, 3)]
-        for T, blo, bhi in placed:  # one iteration per earlier fill: its box first
-            if np.all(bhi >= lo) and np.all(blo <= hi):
-                parts.append(T[np.all(T.max(1) >= lo, axis=1) & np.all(T.min(1) <= hi, axis=1)])
-        return np.concatenate(parts) if parts else np.zeros((0, 3, 3))
+        mine = placed.in_box(lo, hi)
+        if obstacles is None:
+            return mine
+        return np.concatenate([np.asarray(obstacles(lo, hi), dtype=np.float64).reshape(-1, 3, 3), mine])
 
     for h, loop in enumerate(holes):  # one iteration per hole
         loop = np.asarray(loop, dtype=np.int64)
@@ -188,8 +187,7 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
             r = _fill_one(V, F, UV, A, h, loop, attributes, options, ids, keys, lscm_error, UV_flipped,
                           obstacles=around)
             results.append(r)
-            T = np.vstack([V, r.points])[r.faces]
-            placed.append((T, T.min(axis=(0, 1)), T.max(axis=(0, 1))))
+            placed.add(np.vstack([V, r.points])[r.faces])
             keys = merge_edge_keys(keys, new_chord_keys(r.faces, n, ids))  # later holes must not reuse them
         except DDEError as exc:
             results.append(HoleFailure(hole=h, reason=f"{type(exc).__name__}: {exc.message}",

@@ -211,6 +211,35 @@ def new_face_intersections(X: np.ndarray, F_old: np.ndarray, F_new: np.ndarray) 
     return total
 
 
+class PlacedTriangles:
+    """Triangle soups added one at a time (the fills placed so far), queried by box: the
+    triangles whose bounding boxes overlap ``[lo, hi]``, each soup's own box tested first."""
+
+    def __init__(self):
+        self._T: list = []
+        self._lo: list = []
+        self._hi: list = []
+
+    def add(self, T: np.ndarray) -> None:
+        """Add the ``(t, 3, 3)`` triangles ``T``."""
+        T = np.asarray(T, dtype=np.float64).reshape(-1, 3, 3)
+        if T.size:
+            self._T.append(T)
+            self._lo.append(T.min(axis=(0, 1)))
+            self._hi.append(T.max(axis=(0, 1)))
+
+    def in_box(self, lo, hi) -> np.ndarray:
+        """``(t, 3, 3)``: the added triangles whose bounding boxes overlap ``[lo, hi]``."""
+        if not self._T:
+            return np.zeros((0, 3, 3))
+        blo, bhi = np.asarray(self._lo), np.asarray(self._hi)
+        parts = [np.zeros((0, 3, 3))]
+        for i in np.flatnonzero(np.all(bhi >= lo, axis=1) & np.all(blo <= hi, axis=1)):  # overlapping soups
+            T = self._T[i]
+            parts.append(T[np.all(T.max(1) >= lo, axis=1) & np.all(T.min(1) <= hi, axis=1)])
+        return np.concatenate(parts)
+
+
 # a box query scans every face's box (about 5 ms per 10⁶ faces); a mesh with more faces
 # than this gets a k-d tree of the boxes' centres when it is to be asked, or has been
 # asked, this many times (building it costs about as much as 70 scans: a few holes never

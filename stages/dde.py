@@ -22,6 +22,7 @@ import numpy as np
 
 from dde.errors import ConfigError, DDEError
 from dde.fill import INITIAL_GUESSES, LAST_RESORTS, FillOptions, HoleFill, edge_keys, fill_holes_in_chart, merge_edge_keys, new_chord_keys
+from dde.geometry import PlacedTriangles, TriangleIndex
 from dde.optimize import Convergence
 from .charts import per_hole_charts, ring_widths
 from .state import MeshState
@@ -126,8 +127,6 @@ def chart_obstacles(state: MeshState, chart, ctx: dict):
     next to a cut, the far side of a thin wall) is refused (``fill.reject_crossings``).
     The faces are indexed once per stage (:class:`~dde.geometry.TriangleIndex`, on the
     first query)."""
-    from dde.geometry import TriangleIndex
-
     if "index" not in ctx:  # one query per fill attempt: at least one per hole
         ctx["index"] = TriangleIndex(state.V, state.F,
                                      expected_queries=sum(L.kind == "hole" for L in state.loops))
@@ -137,14 +136,7 @@ def chart_obstacles(state: MeshState, chart, ctx: dict):
 
     def obstacles(lo, hi):
         ids = index.faces_in_box(lo, hi)
-        parts = [state.V[state.F[ids[~inside[ids]]]]]
-        placed = ctx["placed"]
-        if placed["T"]:  # the fills of earlier charts whose boxes overlap, then their triangles
-            blo, bhi = np.asarray(placed["lo"]), np.asarray(placed["hi"])
-            for i in np.flatnonzero(np.all(bhi >= lo, axis=1) & np.all(blo <= hi, axis=1)):
-                T = placed["T"][i]
-                parts.append(T[np.all(T.max(1) >= lo, axis=1) & np.all(T.min(1) <= hi, axis=1)])
-        return np.concatenate(parts)
+        return np.concatenate([state.V[state.F[ids[~inside[ids]]]], ctx["placed"].in_box(lo, hi)])
     return obstacles
 
 
@@ -183,10 +175,7 @@ def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, re
         for hid, r in zip(chart.holes, results):
             if isinstance(r, HoleFill):
                 state.fills.append((chart, hid, r))
-                T = np.vstack([Vc, r.points])[r.faces]
-                ctx["placed"]["T"].append(T)
-                ctx["placed"]["lo"].append(T.min(axis=(0, 1)))
-                ctx["placed"]["hi"].append(T.max(axis=(0, 1)))
+                ctx["placed"].add(np.vstack([Vc, r.points])[r.faces])
                 ctx["keys"] = merge_edge_keys(ctx["keys"], new_chord_keys(r.faces, chart.vertices.size,
                                                                           chart.vertices))
                 state.loops[hid].chart = chart.id
@@ -221,7 +210,7 @@ def run(state: MeshState, cfg) -> MeshState:
         if L.kind == "hole":
             at_hole[L.vertices] = True
     ctx = {"keys": edge_keys(state.F[at_hole[state.F].any(axis=1)]), "done": [], "t0": time.perf_counter(),
-           "refused": set(), "placed": {"T": [], "lo": [], "hi": []}}
+           "refused": set(), "placed": PlacedTriangles()}
     # pass 1: LSCM charts only, retried in smaller per-hole charts; pass 2: the holes left,
     # in their per-hole chart, with the fallback parameterizations (planar projection, Tutte)
     strict = dataclasses.replace(opts, projection_fallback=False)

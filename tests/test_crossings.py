@@ -159,3 +159,20 @@ def test_textured_bunny_is_filled_without_self_intersections():
     kinds = sorted(h["parameterization"] for h in rep["holes"])
     assert kinds.count("dihedral_patch") <= 1 and kinds.count("lscm") >= 4
     assert rep["metrics"]["topology"]["boundary_loops"] == 0
+
+
+def test_placed_triangles_returns_the_triangles_whose_boxes_overlap():
+    """:class:`PlacedTriangles` (the fills placed so far) against brute force over the
+    union of its soups, an empty soup included."""
+    rng = np.random.default_rng(5)
+    soups = [rng.random((n, 3, 3)) * 0.2 + rng.random(3) for n in (30, 0, 50, 20)]
+    pt = g.PlacedTriangles()
+    assert pt.in_box(np.zeros(3), np.ones(3)).shape == (0, 3, 3)
+    for T in soups:
+        pt.add(T)
+    allT = np.concatenate(soups)
+    for _ in range(5):  # five query boxes
+        lo = rng.uniform(0, 1, 3)
+        hi = lo + rng.uniform(0.05, 0.5, 3)
+        want = allT[np.all(allT.max(1) >= lo, axis=1) & np.all(allT.min(1) <= hi, axis=1)]
+        np.testing.assert_array_equal(pt.in_box(lo, hi), want)
