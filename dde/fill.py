@@ -195,6 +195,47 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
     return UV, results
 
 
+def close_without_chart(V: np.ndarray, F: np.ndarray, loop: np.ndarray, why: str, *,
+                        attributes: np.ndarray | None = None, options: FillOptions = FillOptions(),
+                        vertex_ids: np.ndarray | None = None, existing_edges: np.ndarray | None = None,
+                        obstacles: Obstacles | None = None) -> HoleFill | HoleFailure:
+    """The last resorts alone, for a hole that no chart holds (``why``): every ring of
+    faces around it fails the disc test (a ring that closes a handle, a neighbourhood of
+    non-manifold edges in a decimated scan), so there is no parameterization and no DDE
+    fill.  The hole is closed by the min-dihedral triangulation of its outline
+    (:func:`dihedral_patch_fill`), else by a fan around its centroid
+    (:func:`centroid_fan_fill`), with the guards of the last resorts inside a chart: no
+    degenerate triangle, no chord that is an edge already, no crossing of ``F`` or of the
+    ``obstacles``.  With ``last_resort="none"`` the hole is left open.
+
+    ``V``, ``F``: the faces around the hole's vertices, as they are (no disc test, no
+    pinched vertex split); ``loop``: the hole, a simple loop of local ids in the faces'
+    orientation (a loop through a vertex twice is refused).  ``vertex_ids``,
+    ``existing_edges``, ``obstacles``: as for :func:`fill_holes_in_chart`.  Returns a
+    :class:`HoleFill` (``fallback`` says how it was closed) or a :class:`HoleFailure`.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    loop = np.asarray(loop, dtype=np.int64)
+    ids = np.arange(V.shape[0]) if vertex_ids is None else np.asarray(vertex_ids, dtype=np.int64)
+    keys = edge_keys(F, ids) if existing_edges is None else np.asarray(existing_edges, dtype=np.int64)
+    if options.last_resort == "none":
+        return HoleFailure(hole=0, reason=f"{why}; fill.last_resort=none")
+    if np.unique(ids[loop]).size != loop.size:
+        return HoleFailure(hole=0, reason=f"{why}; the outline passes through a vertex twice, "
+                                          "so it is not closed without a chart")
+    try:
+        return dihedral_patch_fill(V, F, 0, loop, attributes, options, ids, keys, why, obstacles=obstacles,
+                                   lead="no DDE fill")
+    except (TriangulationError, ResourceError) as exc:
+        why += f"; the min-dihedral patch as the fill: {exc.message}"
+    try:
+        return centroid_fan_fill(V, F, 0, loop, attributes, options, why, obstacles=obstacles,
+                                 lead="no DDE fill, and the min-dihedral patch failed")
+    except TriangulationError as exc:
+        return HoleFailure(hole=0, reason=f"{why}; a fan around the outline's centroid: {exc.message}")
+
+
 def invert_uv(UV: np.ndarray, F: np.ndarray, loop: np.ndarray) -> np.ndarray:
     """Möbius inversion ``z -> 1/(z - c)`` of a chart's parameterization.
 
@@ -591,7 +632,8 @@ def _closed_without_dde(V, F, h, loop, points, T, attributes, opt: FillOptions, 
 
 
 def centroid_fan_fill(V, F, h, loop, attributes, opt: FillOptions, why: str,
-                      obstacles: Obstacles | None = None) -> HoleFill:
+                      obstacles: Obstacles | None = None, lead: str = "every DDE attempt and the min-dihedral patch failed"
+                      ) -> HoleFill:
     """The last resort after :func:`dihedral_patch_fill`: the hole closed by a fan of
     triangles around one new vertex at the centroid of its outline, with nothing
     optimized (``parameterization="centroid_fan"``, ``fallback`` says why).  For the
@@ -599,18 +641,19 @@ def centroid_fan_fill(V, F, h, loop, attributes, opt: FillOptions, why: str,
     4-edge pocket whose two diagonals are edges already, left by the cleanup of
     non-manifold edges) or crosses the surface, and every DDE fill degenerated: every new
     edge then ends at the new vertex, so none duplicates an existing one.  Refused, and
-    the hole left open, as :func:`_closed_without_dde` says."""
+    the hole left open, as :func:`_closed_without_dde` says; ``lead``: the report's opening words."""
     k = loop.size
     T = np.stack([np.roll(np.arange(k), -1), np.arange(k), np.full(k, k)], axis=1)  # the outline's edges reversed
     return _closed_without_dde(
         V, F, h, loop, V[loop].mean(axis=0, keepdims=True), T, attributes, opt, "centroid_fan", "nothing optimized",
-        lambda ang: f"every DDE attempt and the min-dihedral patch failed ({why}); closed by a fan of {k} triangles "
+        lambda ang: f"{lead} ({why}); closed by a fan of {k} triangles "
                     f"around one new vertex at the outline's centroid, nothing optimized (min angle {ang:.1f}°)",
         obstacles)
 
 
 def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, why: str,
-                        patch: np.ndarray | None = None, obstacles: Obstacles | None = None) -> HoleFill:
+                        patch: np.ndarray | None = None, obstacles: Obstacles | None = None,
+                        lead: str = "every DDE attempt failed") -> HoleFill:
     """The last resort, when every DDE attempt failed (``why``): the hole closed by the
     min-dihedral triangulation of its outline (:func:`rim_patch`), with no new vertex and
     nothing optimized, so the mesh is closed there and the report says how
@@ -619,11 +662,11 @@ def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, 
     spans it folds, see :func:`folded_edges`), where every parameterization's fill folds.
     Refused, and the hole left open, when a triangle is degenerate or the patch crosses
     the chart's surface (:func:`_closed_without_dde`).  ``patch``: the :func:`rim_patch`
-    the caller already has (computed here otherwise)."""
+    the caller already has (computed here otherwise); ``lead``: the report's opening words."""
     T = rim_patch(V, F, loop, ids, keys, opt) if patch is None else patch
     return _closed_without_dde(
         V, F, h, loop, np.zeros((0, 3)), T, attributes, opt, "dihedral_patch", "no new vertex",
-        lambda ang: f"every DDE attempt failed ({why}); closed by the min-dihedral triangulation of the outline, "
+        lambda ang: f"{lead} ({why}); closed by the min-dihedral triangulation of the outline, "
                     f"no new vertex (largest angle between adjacent new normals {_largest_fold_deg(V[loop], T, 0):.0f}°)",
         obstacles)
 

@@ -89,7 +89,8 @@ def global_charts(state: MeshState, comp: int, hole_ids: list[int], next_id: int
 def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], next_id: int):
     """Per-hole charts for the given holes, trying the ring widths in order.
 
-    Returns ``(charts, failures)`` with ``failures`` mapping hole id to a reason.
+    Returns ``(charts, failures)`` with ``failures`` mapping hole id to a reason; the
+    loops of the failures are marked ``unchartable`` (those of the charts are not).
     """
     n = state.V.shape[0]
     VF = state.vertex_faces()
@@ -126,8 +127,24 @@ def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], ne
                                 loops=loops))
             for h in members:
                 reasons.pop(h, None)
+                state.loops[h].unchartable = False
         todo = nxt
+    for h in todo:  # the last resorts alone may close them (stages.dde, rim_chart)
+        state.loops[h].unchartable = True
     return charts, {h: reasons.get(h, "no valid chart") for h in todo}
+
+
+def rim_chart(state: MeshState, hole_id: int, chart_id: int) -> Chart:
+    """The faces around a hole's vertices (one ring), as they are: not tested for being a
+    disc, no pinched vertex split (``strategy="rim"``).  For the holes that no chart
+    holds, which only the last resorts close (:func:`dde.fill.close_without_chart`):
+    they need the faces along the outline (the normals of its min-dihedral patch) and
+    those that share its vertices (the crossing test by index, not by coordinates)."""
+    L = state.loops[hole_id]
+    faces = ring_face_ids(state.F, state.V.shape[0], L.vertices, 1, state.vertex_faces())
+    vertices, Fl = np.unique(state.F[faces], return_inverse=True)
+    return Chart(id=chart_id, strategy="rim", faces=faces, vertices=vertices, F=Fl.reshape(-1, 3),
+                 holes=[hole_id], hole_loops=[np.searchsorted(vertices, L.vertices)], ring_width=1)
 
 
 def ring_widths(cfg, below: int | None = None) -> list[int]:

@@ -9,8 +9,12 @@ parameter space, ...) is retried in a smaller per-hole chart when
 ``charts.retry_per_hole`` is true.  Only then, for the holes left, the per-hole chart is
 tried once more with the fallback parameterizations of :mod:`dde.fill` (a planar
 projection of the hole's ring, then Tutte's embedding), which are less conformal than
-LSCM.  A hole that fails everywhere is reported with its reason and left open, and the
-other holes are still filled.
+LSCM.  A hole that no chart holds (every ring of faces around it closes a handle or
+meets non-manifold edges, as in decimated scans) gets the last resorts alone, in the
+faces around it (:func:`stages.charts.rim_chart`, :func:`dde.fill.close_without_chart`):
+the min-dihedral patch of its outline, else a fan, with no new surface crossed.  A hole
+that fails everywhere is reported with its reason and left open, and the other holes
+are still filled.
 """
 from __future__ import annotations
 
@@ -21,10 +25,11 @@ from collections import deque
 import numpy as np
 
 from dde.errors import ConfigError, DDEError
-from dde.fill import INITIAL_GUESSES, LAST_RESORTS, FillOptions, HoleFill, edge_keys, fill_holes_in_chart, merge_edge_keys, new_chord_keys
+from dde.fill import (INITIAL_GUESSES, LAST_RESORTS, FillOptions, HoleFill, close_without_chart, edge_keys,
+                      fill_holes_in_chart, merge_edge_keys, new_chord_keys)
 from dde.geometry import PlacedTriangles, TriangleIndex
 from dde.optimize import Convergence
-from .charts import per_hole_charts, ring_widths
+from .charts import per_hole_charts, rim_chart, ring_widths
 from .state import MeshState
 
 
@@ -158,6 +163,8 @@ def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, re
         chart = queue.popleft()
         chart.id = len(ctx["done"])
         ctx["done"].append(chart)
+        if opts.projection_fallback:  # the last resorts are tried in this chart
+            ctx["last_resorts"].update(chart.holes)
         Vc = state.V[chart.vertices]
         att = chart_attributes(state, chart)
         try:
@@ -174,12 +181,7 @@ def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, re
         failed = []
         for hid, r in zip(chart.holes, results):
             if isinstance(r, HoleFill):
-                state.fills.append((chart, hid, r))
-                ctx["placed"].add(np.vstack([Vc, r.points])[r.faces])
-                ctx["keys"] = merge_edge_keys(ctx["keys"], new_chord_keys(r.faces, chart.vertices.size,
-                                                                          chart.vertices))
-                state.loops[hid].chart = chart.id
-                reasons.pop(hid, None)
+                _place(state, chart, hid, r, reasons, ctx)
             else:
                 if r is not None:
                     reasons[hid] = f"chart {chart.id} ({chart.strategy}): {r.reason}"
@@ -199,6 +201,42 @@ def _run_charts(state: MeshState, cfg, queue, opts, reasons: dict, ctx: dict, re
     prog.close()
 
 
+def _place(state: MeshState, chart, hid: int, r: HoleFill, reasons: dict, ctx: dict) -> None:
+    """Record the fill ``r`` of hole ``hid`` made in ``chart``: later fills must not cross
+    its triangles nor reuse its chords."""
+    state.fills.append((chart, hid, r))
+    ctx["placed"].add(np.vstack([state.V[chart.vertices], r.points])[r.faces])
+    ctx["keys"] = merge_edge_keys(ctx["keys"], new_chord_keys(r.faces, chart.vertices.size, chart.vertices))
+    state.loops[hid].chart = chart.id
+    reasons.pop(hid, None)
+
+
+def _close_unchartable(state: MeshState, cfg, opts: FillOptions, reasons: dict, ctx: dict) -> None:
+    """The holes that no per-hole chart holds (``Loop.unchartable``), so no chart tried
+    their last resorts: closed in the faces around them without DDE (:func:`~dde.fill.close_without_chart`), or left open
+    with every reason."""
+    filled = {h for _, h, _ in state.fills}
+    left = [L.id for L in state.loops if L.kind == "hole" and L.unchartable and L.id not in filled
+            and L.id not in ctx["last_resorts"] and L.id not in ctx["refused"]]
+    budget = cfg.fill.get("time_budget_s")
+    for hid in left:  # one iteration per hole that no chart holds (a few, small)
+        why = reasons.get(hid) or state.loops[hid].reason or "no chart"
+        if budget is not None and time.perf_counter() - ctx["t0"] > float(budget):
+            reasons[hid] = f"{why}; not closed: the dde stage's time budget (fill.time_budget_s={budget}) was used up"
+            continue
+        chart = rim_chart(state, hid, len(ctx["done"]))
+        ctx["done"].append(chart)
+        r = close_without_chart(state.V[chart.vertices], chart.F, chart.hole_loops[0], why,
+                                attributes=chart_attributes(state, chart), options=opts,
+                                vertex_ids=chart.vertices, existing_edges=ctx["keys"],
+                                obstacles=chart_obstacles(state, chart, ctx))
+        if isinstance(r, HoleFill):
+            _place(state, chart, hid, r, reasons, ctx)
+            state.loops[hid].reason = ""
+        else:
+            reasons[hid] = r.reason
+
+
 def run(state: MeshState, cfg) -> MeshState:
     opts = fill_options(cfg)
     state.fills = []
@@ -210,7 +248,7 @@ def run(state: MeshState, cfg) -> MeshState:
         if L.kind == "hole":
             at_hole[L.vertices] = True
     ctx = {"keys": edge_keys(state.F[at_hole[state.F].any(axis=1)]), "done": [], "t0": time.perf_counter(),
-           "refused": set(), "placed": PlacedTriangles()}
+           "refused": set(), "placed": PlacedTriangles(), "last_resorts": set()}
     # pass 1: LSCM charts only, retried in smaller per-hole charts; pass 2: the holes left,
     # in their per-hole chart, with the fallback parameterizations (planar projection, Tutte)
     strict = dataclasses.replace(opts, projection_fallback=False)
@@ -219,6 +257,8 @@ def run(state: MeshState, cfg) -> MeshState:
         left = sorted(set(reasons) - ctx["refused"])
         new, fails = per_hole_charts(state, left, ring_widths(cfg.charts), len(ctx["done"]))
         _run_charts(state, cfg, deque(new), opts, reasons, ctx, retry=False)
+    if opts.projection_fallback:  # as in a chart, the last resorts come after every parameterization
+        _close_unchartable(state, cfg, opts, reasons, ctx)
     state.charts = ctx["done"]
     state.report["charts"] = [  # every chart tried, in order (the charts stage's, then retries)
         {"id": c.id, "strategy": c.strategy, "faces": int(c.faces.size), "vertices": int(c.vertices.size),

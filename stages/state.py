@@ -21,6 +21,7 @@ class Loop:
     chart: int | None = None  # chart that filled it
     filled: bool = False
     texture: str | None = None  # how its new faces were textured: "seamless" or "seam"
+    unchartable: bool = False  # no per-hole ring around it, at any width tried, is a disc with holes
 
     @property
     def edges(self) -> int:
