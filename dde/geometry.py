@@ -97,7 +97,7 @@ def _boxes(X: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
 
 
-def _cells(lo, hi, origin, h):
+def grid_cells(lo, hi, origin, h):
     """The grid cells (of side ``h`` from ``origin``) that every box ``[lo, hi]`` overlaps:
     ``(box, ix, iy, iz)`` arrays, one row per (box, cell)."""
     i0 = np.floor((lo - origin) / h).astype(np.int64)
@@ -134,8 +134,8 @@ def _overlapping_pairs(lo_n, hi_n, lo_c, hi_c) -> tuple[np.ndarray, np.ndarray]:
     span = float(np.max(np.maximum(hi_n.max(0), hi_c.max(0)) - origin))
     h = max(h, span / 1e5, 1e-300)   # at most 10⁵ cells per axis: the keys fit in 64 bits
     P = np.int64(1 << 20)
-    bn, *gn = _cells(lo_n, hi_n, origin, h)
-    bc, *gc = _cells(lo_c, hi_c, origin, h)
+    bn, *gn = grid_cells(lo_n, hi_n, origin, h)
+    bc, *gc = grid_cells(lo_c, hi_c, origin, h)
     kn = (gn[0] * P + gn[1]) * P + gn[2]
     kc = (gc[0] * P + gc[1]) * P + gc[2]
     order = np.argsort(kc, kind="stable")

@@ -20,16 +20,65 @@ from dde.topology import topology_summary
 from .state import MeshState
 
 
-def self_intersections(V: np.ndarray, F: np.ndarray, new_mask: np.ndarray, groups=None) -> dict:
+# faces per Open3D call: get_self_intersecting_triangles compares every pair of the faces
+# it is given, so a large fill is tested cell by cell (about this many faces each)
+CELL_FACES = 4000
+
+
+def _open3d_pairs(V: np.ndarray, F: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Open3D's intersecting pairs among the faces ``idx``, as ``(p, 2)`` face ids (the
+    faces keep their shared vertices, so neighbours are not counted)."""
+    import open3d as o3d
+
+    used, inv = np.unique(F[idx].reshape(-1), return_inverse=True)
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V[used]),
+                                  o3d.utility.Vector3iVector(inv.reshape(-1, 3).astype(np.int32)))
+    return idx[np.asarray(m.get_self_intersecting_triangles(), dtype=np.int64).reshape(-1, 2)]
+
+
+def _pairs_by_cells(V: np.ndarray, F: np.ndarray, idx: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                    cell_faces: int) -> np.ndarray:
+    """:func:`_open3d_pairs` of the faces ``idx``, by cells of a uniform grid when they
+    are more than ``cell_faces``: each face goes to every cell its bounding box meets (two
+    triangles that cross have overlapping boxes, so they share a cell), Open3D tests each
+    cell's faces, and a pair found in several cells is counted once.  The cell side is
+    chosen so that a surface crossing a cell leaves about ``cell_faces / 2`` faces in it
+    (from the mean face area).  Sorted unique ``(p, 2)`` pairs, smaller id first."""
+    if idx.size <= cell_faces:
+        pairs = _open3d_pairs(V, F, idx)
+    else:
+        from dde.geometry import face_areas, grid_cells
+
+        origin = lo[idx].min(axis=0)
+        span = float(np.max(hi[idx].max(axis=0) - origin))
+        ext = (hi[idx] - lo[idx]).max(axis=1)  # cells no smaller than nearly every face's box
+        h = max(float(np.sqrt(0.5 * cell_faces * face_areas(V, F[idx]).mean())), float(np.quantile(ext, 0.99)),
+                span / 1e5, 1e-300)
+        box, ix, iy, iz = grid_cells(lo[idx], hi[idx], origin, h)
+        key = (ix * (1 << 20) + iy) * (1 << 20) + iz
+        order = np.argsort(key, kind="stable")
+        cuts = np.flatnonzero(np.diff(key[order])) + 1
+        found = [np.zeros((0, 2), dtype=np.int64)]
+        for cell in np.split(idx[box[order]], cuts):  # one Open3D call per occupied cell
+            if cell.size > 1:
+                found.append(_open3d_pairs(V, F, cell))
+        pairs = np.concatenate(found)
+    pairs = np.sort(pairs, axis=1)
+    return np.unique(pairs, axis=0) if pairs.size else pairs
+
+
+def self_intersections(V: np.ndarray, F: np.ndarray, new_mask: np.ndarray, groups=None, *,
+                       cell_faces: int = CELL_FACES) -> dict:
     """Intersecting triangle pairs that involve a new face (Open3D's exact test).
 
     Each group of new faces (one filled hole; default: all of them) is tested against
     the faces whose bounding boxes overlap the group's, so a fill that pokes through a
-    distant part of the mesh is found too.  Returns ``{"self_intersections": pairs,
+    distant part of the mesh is found too.  Open3D compares every pair of the faces it is
+    given, so a group with more than ``cell_faces`` faces around it is tested by cells
+    (:func:`_pairs_by_cells`; the same pairs: 68k new faces of a 34k-vertex fill took
+    34 s in one call).  Returns ``{"self_intersections": pairs,
     "self_intersecting_new_faces": count}``.
     """
-    import open3d as o3d
-
     new_idx = np.nonzero(new_mask)[0]
     if new_idx.size == 0:
         return {"self_intersections": 0, "self_intersecting_new_faces": 0}
@@ -49,14 +98,9 @@ def self_intersections(V: np.ndarray, F: np.ndarray, new_mask: np.ndarray, group
         near = np.zeros(F.shape[0], dtype=bool)
         near[cand[np.all(hi[cand] >= blo, axis=1) & np.all(lo[cand] <= bhi, axis=1)]] = True
         near[g] = True
-        idx = np.nonzero(near)[0]
-        used, inv = np.unique(F[idx].reshape(-1), return_inverse=True)
-        m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V[used]),
-                                      o3d.utility.Vector3iVector(inv.reshape(-1, 3).astype(np.int32)))
-        pairs = np.asarray(m.get_self_intersecting_triangles()).reshape(-1, 2)
-        if pairs.size == 0:
+        glob = _pairs_by_cells(V, F, np.nonzero(near)[0], lo, hi, cell_faces)
+        if glob.size == 0:
             continue
-        glob = idx[pairs]
         mine = np.isin(glob, g)
         keep = mine.any(axis=1)
         pairs_all += int(keep.sum())

@@ -176,3 +176,22 @@ def test_placed_triangles_returns_the_triangles_whose_boxes_overlap():
         hi = lo + rng.uniform(0.05, 0.5, 3)
         want = allT[np.all(allT.max(1) >= lo, axis=1) & np.all(allT.min(1) <= hi, axis=1)]
         np.testing.assert_array_equal(pt.in_box(lo, hi), want)
+
+
+def test_the_self_intersection_metric_by_cells_finds_the_pairs_of_one_open3d_call():
+    """stages.metrics.self_intersections tests a large fill cell by cell (Open3D compares
+    every pair it is given): the same pairs and faces as one call, on two interpenetrating
+    spheres (hundreds of crossing pairs, every face new, and half of them new)."""
+    import open3d as o3d
+
+    from stages.metrics import self_intersections
+
+    s = o3d.geometry.TriangleMesh.create_sphere(radius=1.0, resolution=30)
+    V1, F1 = np.asarray(s.vertices), np.asarray(s.triangles)
+    V = np.vstack([V1, V1 + [0.9, 0.2, 0.1]])
+    F = np.vstack([F1, F1 + V1.shape[0]])
+    for new in (np.ones(F.shape[0], dtype=bool), np.arange(F.shape[0]) >= F1.shape[0]):
+        one = self_intersections(V, F, new, cell_faces=10**9)
+        assert one["self_intersections"] > 200
+        for cell_faces in (50, 400):
+            assert self_intersections(V, F, new, cell_faces=cell_faces) == one
