@@ -18,7 +18,9 @@
 2. **Hole size.**  One geodesic disc of growing radius is cut into a subdivided scan
    (``--hole-mesh-size`` vertices) and the in-memory stages run
    (:func:`stages.pipeline.repair_arrays`); the dde stage's seconds are fitted against
-   the new-vertex count.
+   the new-vertex count.  The same holed mesh then runs end to end as a subprocess
+   (``dde-pipeline``, as in series 1): every stage's seconds and the peak memory against
+   the hole size (``--no-hole-process`` skips it).
 3. For that series the dde stage is compared with ONE sparse factorization of the same
    free-vertex system: the k x k reduced Newton Hessian and the k x k SQP matrix of the
    final triangulation at its initial guess (``scripts/bench_optimizers.py:floors``,
@@ -362,6 +364,18 @@ def hole_series(args, cache: Path) -> dict:
         r = rows[-1]
         print(f"  radius {re_:g} edges: {k:,} new vertices, dde {r['dde_seconds']:.3f} s, "
               f"1 factorization {r['floor_newton'] * 1e3:.1f} ms (ratio {r['dde_over_floor_newton']:.0f})", flush=True)
+        if args.hole_process:  # the whole pipeline on the same holed mesh, in a child: its time and peak memory
+            with tempfile.TemporaryDirectory(prefix="dde_scale_hole_") as d:
+                mesh_p = Path(d) / f"hole_r{re_:g}.ply"
+                _write(mesh_p, V2, F2)
+                ch = run_child(mesh_p, Path(d) / "out", list(args.hole_overrides))
+            crep = ch["report"]
+            r["process"] = {"returncode": ch["returncode"], "wall_seconds": ch["wall_seconds"],
+                            "max_rss_bytes": ch["max_rss_bytes"], "seconds_total": crep.get("seconds_total"),
+                            "stages": {x["name"]: x["seconds"] for x in crep.get("stages", [])},
+                            "holes_filled": int(sum(h["filled"] for h in crep.get("holes", [])))}
+            print(f"    pipeline {r['process']['seconds_total'] or float('nan'):.2f} s (process "
+                  f"{ch['wall_seconds']:.2f} s), peak RSS {_gb(ch['max_rss_bytes']):.2f} GB", flush=True)
     out = {"mesh": how, "mesh_vertices": int(V.shape[0]), "mean_edge": h, "rows": rows}
     if args.profile and rows:  # cProfile of the in-memory stages on the largest hole
         import cProfile, io, pstats
@@ -472,6 +486,27 @@ def markdown(res: dict) -> str:
                         "crossing guard's face index of the whole mesh (`fill.reject_crossings`), built once per "
                         "mesh; \"rest\": the dde stage's time less those three.  The exponents are fitted to "
                         "the per-hole cost, the dde stage's time less the index."]
+        pr = [r for r in hs["rows"] if r.get("process")]
+        if pr:
+            L += ["", "End to end on the same holed meshes (`dde-pipeline` in a subprocess, the overrides of the "
+                  "series): seconds from report.json, peak memory = the child's max RSS.  \"per hole\": "
+                  "dde + merge, the stages that work on the hole; load, cleanup, holes and most of metrics "
+                  "(curvature, distances over every face) are costs of the mesh.", "",
+                  "| radius (edges) | new vertices | filled | " + " | ".join(STAGES)
+                  + " | per hole s | total s | process s | peak RSS GB |",
+                  "|" + "---|" * (len(STAGES) + 7)]
+            for r in pr:
+                p = r["process"]
+                L.append(f"| {r['radius_edges']:g} | {r['new_vertices']:,} | {p['holes_filled']} | "
+                         + " | ".join(f"{p['stages'].get(s, float('nan')):.2f}" for s in STAGES)
+                         + f" | {_per_hole_pipeline(p):.2f} | {p['seconds_total'] or float('nan'):.2f} | "
+                           f"{p['wall_seconds']:.2f} | {_gb(p['max_rss_bytes']):.2f} |")
+            if res.get("pipeline_exponent_tail") is not None:
+                L += ["", f"Per-hole pipeline cost over the holes with >= 1000 new vertices: exponent "
+                      f"{res['pipeline_exponent_tail']:.2f} (n log n: {res['nlogn_exponent_tail']:.2f}); metrics "
+                      f"{res['metrics_exponent_tail']:.2f} (its self-intersection test of the new faces runs by "
+                      f"cells: one Open3D call over the 68k new faces of the largest hole took 34 s); "
+                      f"peak RSS {res['rss_exponent_tail']:.2f}."]
         L += ["", f"Fitted exponent of the dde stage against new vertices: {res['hole_exponent']:.2f} "
               f"(n log n over the same range: {res['nlogn_exponent']:.2f}); of one factorization: "
               f"{res['floor_exponent']:.2f}.", ""]
@@ -516,8 +551,19 @@ def tail_exponents(res: dict) -> None:
                       for r in big],
                  "one factorization": [r["floor_newton"] for r in big]}
         res["part_exponents_tail"] = {k: fit_exponent(n, v) for k, v in parts.items()}
+        pbig = [r for r in big if r.get("process") and r["process"]["stages"]]
+        if len(pbig) >= 2:
+            m = np.array([r["new_vertices"] for r in pbig], float)
+            res["pipeline_exponent_tail"] = fit_exponent(m, [_per_hole_pipeline(r["process"]) for r in pbig])
+            res["metrics_exponent_tail"] = fit_exponent(m, [r["process"]["stages"].get("metrics", 0) for r in pbig])
+            res["rss_exponent_tail"] = fit_exponent(m, [r["process"]["max_rss_bytes"] for r in pbig])
         res["newton_iterations_tail"] = [r["newton_iterations"] for r in big]
         res["skinny_rounds_tail"] = [(r.get("skinny") or {}).get("rounds") for r in big]
+
+
+def _per_hole_pipeline(p: dict) -> float:
+    """The stages of one end-to-end run that work on the hole: dde and merge."""
+    return float(sum(p["stages"].get(s, 0.0) for s in ("dde", "merge")))
 
 
 def _refine_seconds(r: dict) -> float:
@@ -572,6 +618,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=2, help="runs per point, best kept (one for runs > 30 s / 20 s)")
     ap.add_argument("--hole-repeat", type=int, default=1,
                     help="runs per hole size, best dde time kept (default 1: each run re-runs every stage)")
+    ap.add_argument("--no-hole-process", dest="hole_process", action="store_false",
+                    help="skip the end-to-end subprocess run of each holed mesh (its time and peak memory)")
     ap.add_argument("--profile", action="store_true", help="cProfile the in-memory stages on the largest mesh")
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "dde_scale_cache")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks", help="folder for scale.{md,json}")
