@@ -122,18 +122,46 @@ def circumcenters(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return a + off, np.linalg.norm(off, axis=1)
 
 
-def distance_to_polygon(Q: np.ndarray, P: np.ndarray, chunk: int = 2048) -> np.ndarray:
+def _segment_distances(q: np.ndarray, A: np.ndarray, E: np.ndarray, EE: np.ndarray) -> np.ndarray:
+    """Distances ``(c, m)`` of the points ``q (c, 1, d)`` to the segments ``A + t E``
+    (``(c, m, d)`` or ``(1, L, d)`` arrays, ``EE = |E|²``)."""
+    t = np.clip(np.sum((q - A) * E, axis=2) / EE, 0.0, 1.0)
+    d = q - (A + t[..., None] * E)
+    return np.sqrt(np.sum(d * d, axis=2))
+
+
+def distance_to_polygon(Q: np.ndarray, P: np.ndarray, chunk: int = 2048, near: int = 8) -> np.ndarray:
     """Distance ``(k,)`` of points ``Q (k, d)`` to the edges of the closed polygon (or 3D
-    polyline) ``P (L, d)``, in any dimension ``d``."""
+    polyline) ``P (L, d)``, in any dimension ``d``.
+
+    Each point is compared with the ``near`` edges whose midpoints are nearest to it (a
+    k-d tree of the midpoints); that minimum ``r`` is exact when the ``near``-th midpoint
+    is farther than ``r`` plus half the longest edge (no other edge can then come closer),
+    and the points where it is not are compared with every edge.  So a point costs about
+    ``log L`` instead of ``L`` (a 34k-vertex fill of a 518-edge hole: 18 million pairs per
+    call before); the same values."""
+    Q = np.asarray(Q, dtype=np.float64)
+    P = np.asarray(P, dtype=np.float64)
     out = np.empty(Q.shape[0])
-    A = P[None]
-    E = (np.roll(P, -1, axis=0) - P)[None]
-    EE = np.maximum(np.sum(E * E, axis=2), 1e-300)
-    for s in range(0, Q.shape[0], chunk):  # chunks of points
-        q = Q[s:s + chunk][:, None]
-        t = np.clip(np.sum((q - A) * E, axis=2) / EE, 0.0, 1.0)
-        d = q - (A + t[..., None] * E)
-        out[s:s + chunk] = np.sqrt(np.min(np.sum(d * d, axis=2), axis=1))
+    if Q.shape[0] == 0:
+        return out
+    E = np.roll(P, -1, axis=0) - P
+    EE = np.maximum(np.sum(E * E, axis=1), 1e-300)
+    todo = np.arange(Q.shape[0])
+    m = min(near, P.shape[0])
+    if Q.shape[0] * P.shape[0] > 4 * chunk * m:  # worth a tree
+        from scipy.spatial import cKDTree
+
+        half = 0.5 * float(np.sqrt(EE.max()))
+        dm, j = cKDTree(P + 0.5 * E).query(Q, k=m)
+        dm, j = dm.reshape(Q.shape[0], m), j.reshape(Q.shape[0], m)
+        r = np.min(_segment_distances(Q[:, None], P[j], E[j], EE[j]), axis=1)
+        exact = dm[:, -1] - half > r + 1e-9 * half if m < P.shape[0] else np.ones(Q.shape[0], dtype=bool)
+        out[exact] = r[exact]
+        todo = np.flatnonzero(~exact)
+    for s in range(0, todo.size, chunk):  # chunks of points, against every edge
+        i = todo[s:s + chunk]
+        out[i] = np.min(_segment_distances(Q[i][:, None], P[None], E[None], EE[None]), axis=1)
     return out
 
 

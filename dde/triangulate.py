@@ -58,23 +58,49 @@ def polygon_self_intersections(P: np.ndarray, chunk: int = 1024) -> int:
     return count
 
 
-def points_in_polygon(Q: np.ndarray, P: np.ndarray, chunk: int = 4096) -> np.ndarray:
+def points_in_polygon(Q: np.ndarray, P: np.ndarray, max_pairs: int = 4_000_000) -> np.ndarray:
     """Boolean mask of the points ``Q (k, 2)`` strictly inside the polygon ``P (L, 2)``
-    (crossing-number test; points on an edge count as outside only up to rounding)."""
-    inside = np.zeros(Q.shape[0], dtype=bool)
-    if Q.shape[0] == 0:
+    (crossing-number test; points on an edge count as outside only up to rounding).
+
+    Only the (edge, point) pairs where the point's height is within the edge's
+    (``min(y) <= q_y < max(y)``, the edges a horizontal ray from the point can cross)
+    are tested: the points sorted by height, each edge's points are a contiguous range
+    found by binary search.  For a hole's outline a horizontal line meets a few edges, so
+    the cost is about ``k log k + L log k`` instead of ``k L`` (a 34k-vertex fill of a
+    518-edge hole: 18 million pairs before); the same test, so the same answers.  The pairs
+    are expanded at most ``max_pairs`` at a time."""
+    Q = np.asarray(Q, dtype=np.float64)
+    P = np.asarray(P, dtype=np.float64)
+    k = Q.shape[0]
+    inside = np.zeros(k, dtype=bool)
+    if k == 0:
         return inside
     A = P
     B = np.roll(P, -1, axis=0)
-    for s in range(0, Q.shape[0], chunk):
-        q = Q[s:s + chunk][:, None]
-        ya, yb = A[None, :, 1], B[None, :, 1]
-        straddle = (ya > q[..., 1]) != (yb > q[..., 1])
+    order = np.argsort(Q[:, 1], kind="stable")
+    ys = Q[order, 1]
+    lo = np.searchsorted(ys, np.minimum(A[:, 1], B[:, 1]), side="left")
+    hi = np.searchsorted(ys, np.maximum(A[:, 1], B[:, 1]), side="left")
+    cnt = hi - lo
+    crossings = np.zeros(k, dtype=np.int64)
+    edges = np.flatnonzero(cnt)
+    if edges.size == 0:
+        return inside
+    cum = np.cumsum(cnt[edges])
+    a = 0
+    while a < edges.size:  # chunks of edges, about max_pairs (edge, point) pairs each
+        b = max(a + 1, int(np.searchsorted(cum, (cum[a - 1] if a else 0) + max_pairs, side="right")))
+        e = edges[a:b]
+        a = b
+        c = cnt[e]
+        row = np.repeat(e, c)
+        pos = np.repeat(lo[e], c) + np.arange(row.size) - np.repeat(np.cumsum(c) - c, c)
+        qi = order[pos]
+        ya, yb, qy = A[row, 1], B[row, 1], Q[qi, 1]
         with np.errstate(divide="ignore", invalid="ignore"):
-            xint = A[None, :, 0] + (q[..., 1] - ya) * (B[None, :, 0] - A[None, :, 0]) / (yb - ya)
-        hits = straddle & (q[..., 0] < xint)
-        inside[s:s + chunk] = (np.sum(hits, axis=1) % 2) == 1
-    return inside
+            xint = A[row, 0] + (qy - ya) * (B[row, 0] - A[row, 0]) / (yb - ya)
+        crossings += np.bincount(qi[Q[qi, 0] < xint], minlength=k)
+    return (crossings % 2) == 1
 
 
 @dataclass
