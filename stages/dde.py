@@ -125,16 +125,17 @@ def chart_texture(state: MeshState, chart) -> bool:
     return True
 
 
-def chart_obstacles(state: MeshState, chart, ctx: dict):
+def chart_obstacles(state: MeshState, chart, ctx: dict, queries: int | None = None):
     """``obstacles(lo, hi)`` for :func:`~dde.fill.fill_holes_in_chart`: the triangles of
     the mesh outside ``chart`` and of the fills of earlier charts whose bounding boxes
     overlap ``[lo, hi]``, so that a fill passing through another part of the scan (a leg
     next to a cut, the far side of a thin wall) is refused (``fill.reject_crossings``).
-    The faces are indexed once per stage (:class:`~dde.geometry.TriangleIndex`, on the
-    first query)."""
+    The faces are indexed once per stage (:class:`~dde.geometry.TriangleIndex`, built
+    for about ``queries`` queries, by default one per hole); ``ctx["placed"]``: the
+    :class:`~dde.geometry.PlacedTriangles` of the stage so far."""
     if "index" not in ctx:  # one query per fill attempt: at least one per hole
-        ctx["index"] = TriangleIndex(state.V, state.F,
-                                     expected_queries=sum(L.kind == "hole" for L in state.loops))
+        ctx["index"] = TriangleIndex(state.V, state.F, expected_queries=sum(L.kind == "hole" for L in state.loops)
+                                     if queries is None else queries)
     index = ctx["index"]
     inside = np.zeros(state.F.shape[0], dtype=bool)
     inside[chart.faces] = True

@@ -40,11 +40,12 @@ import numpy as np
 
 from dde.errors import ConfigError, DDEError, InputError, ResourceError, TriangulationError
 from dde.extrapolate import ExtendOptions, chart_parameterization, extend_border
+from dde.fill import surface_crossings
 from dde.skinny import distance_to_polygon
-from dde.geometry import vertex_normals
+from dde.geometry import PlacedTriangles, vertex_normals
 from dde.topology import face_components
 from .charts import per_hole_charts
-from .dde import chart_texture, optimizer_options
+from .dde import chart_obstacles, chart_texture, optimizer_options
 from .merge import check_new_faces, new_face_texture
 from .io import write_json, write_png
 from .state import MeshState
@@ -256,6 +257,8 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None, given_polygon=Non
     exts, tex_parts = [], []
     budget = e.get("time_budget_s")
     rep["time_budget_s"] = budget
+    # the crossing guard: the mesh's faces indexed once (on the first query), the bands so far
+    guard = {"placed": PlacedTriangles(), "queries": len(ids)} if bool(e.get("reject_crossings", True)) else None
     t0 = time.perf_counter()
     for bid in ids:  # one iteration per border
         L = state.loops[bid]
@@ -268,7 +271,7 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None, given_polygon=Non
             rec["attempts"] = []
             continue
         got = _extend_one(state, bid, e, mode, dist, polygon, opts, poly_rings if mode == "polygon" else None,
-                          (prepared or {}).get(bid))
+                          (prepared or {}).get(bid), guard)
         rec["attempts"] = got["attempts"]
         if "chart" in got:
             chart, loop, Vc, UV, kind = got["chart"], got["loop"], got["V"], got["UV"], got["kind"]
@@ -300,6 +303,8 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None, given_polygon=Non
         groups.append(mbase + np.arange(newF.shape[0]))
         removed[chart.faces[ext.removed_faces]] = True
         ext.chart_V = Vc  # for the report's pictures
+        if guard is not None:  # later bands must not cross this one
+            guard["placed"].add(np.vstack([Vc, ext.points])[ext.faces])
         exts.append((bid, chart, ext))
         base += k
         mbase += newF.shape[0]
@@ -310,6 +315,10 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None, given_polygon=Non
                     "optimizer": ext.optimizer.summary() if ext.optimizer is not None else None,
                     **{kk: v for kk, v in ext.info.items() if kk not in ("new_vertices", "removed_faces")}})
         L.reason = (L.reason + "; " if L.reason else "") + f"extended ({mode})"
+    if guard is not None and "index" in guard:
+        ix = guard["index"]
+        rep["crossing_index"] = {"faces": int(ix.F.shape[0]), "queries": ix.queries, "tree": ix.uses_tree,
+                                 "seconds": ix.seconds}
     if not exts:
         return state
     V = np.vstack(Vs)
@@ -376,12 +385,18 @@ def prepare_border(state: MeshState, bid: int, w: int, opts: ExtendOptions) -> t
 
 
 def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, rings=None,
-                prepared: dict | None = None) -> dict:
+                prepared: dict | None = None, guard: dict | None = None) -> dict:
     """Chart, parameterize and extend one border, trying the chart widths in turn: a
     ring too narrow puts the caps of :func:`dde.extrapolate.capped_lscm` next to the
     border, one too wide can overlap itself.  Returns the last chart tried and the
     extension (``None`` on failure), with every attempt's reason.  A ``prepared`` chart
-    (:func:`prepare_border`) is used as it is, without trying widths."""
+    (:func:`prepare_border`) is used as it is, without trying widths.
+
+    ``guard`` (``extrapolate.reject_crossings``): an extension whose new triangles cross
+    the chart's faces that it keeps, the rest of the mesh, the bands placed so far
+    (``guard["placed"]``) or each other fails its attempt (:func:`dde.fill.surface_crossings`,
+    the test of the hole fills), so the next width is tried; the mesh's faces are indexed
+    once, in ``guard["index"]``."""
     attempts: list = []
     out: dict = {"attempts": attempts}
     widths = chart_widths(e)
@@ -401,9 +416,16 @@ def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, r
         chart_texture(state, chart)
         att = state.colors[chart.vertices] if state.colors is not None else None
         try:
-            out["ext"] = extend_border(Vc, chart.F, loop, UV=UV, uv_kind=kind, distance=dist,
-                                       polygon_uv=polygon, attributes=att, linear_attributes=chart.tex_uv,
-                                       options=opts)
+            ext = extend_border(Vc, chart.F, loop, UV=UV, uv_kind=kind, distance=dist,
+                                polygon_uv=polygon, attributes=att, linear_attributes=chart.tex_uv,
+                                options=opts)
+            if guard is not None:
+                crossing = surface_crossings(Vc, chart.F[~ext.removed_faces], ext.points, ext.faces,
+                                             chart_obstacles(state, chart, guard, guard["queries"]))
+                if crossing:
+                    raise TriangulationError(f"the band would cross the surface ({crossing} pairs of triangles; "
+                                             "extrapolate.reject_crossings)")
+            out["ext"] = ext
             attempts.append({"chart_rings": w, "reason": "ok"})
             return out
         except DDEError as exc:

@@ -390,3 +390,34 @@ def test_face_scan_border_extended(tmp_path):
     assert bs and rep["metrics"]["self_intersections"]["self_intersections"] == 0
     assert bs[0]["border_moved"]["median_rel_diag"] == pytest.approx(0.05, rel=0.2)
     assert bs[0]["new_triangle_min_angle_deg"]["count"] > 0
+
+
+def test_a_band_that_would_cross_the_scan_is_refused(tmp_path):
+    """extrapolate.reject_crossings: a wall stands just beyond the disc's border, so the
+    10 % band passes through it.  With the guard every chart width's band crosses it and
+    the border is left as it is, with the reason; without it the band is kept and the
+    metrics (Open3D's test) count as many crossing pairs as the guard saw in that band."""
+    from stages.io import write_mesh
+    from stages.pipeline import run_pipeline
+
+    UV, F = _disc(area=0.004)
+    V = np.c_[UV, _height(UV[:, 0], UV[:, 1])]
+    y, z = np.meshgrid(np.linspace(-0.3, 0.3, 7), np.linspace(-0.5, 0.5, 11), indexing="ij")
+    W = np.c_[np.full(y.size, 0.76), y.ravel(), z.ravel()]  # the wall, at x = 0.76 (the disc's radius: 0.7)
+    i, j = (a.ravel() for a in np.meshgrid(np.arange(6), np.arange(10), indexing="ij"))
+    q = lambda a, b: a * 11 + b  # noqa: E731
+    FW = np.concatenate([np.c_[q(i, j), q(i + 1, j), q(i + 1, j + 1)], np.c_[q(i, j), q(i + 1, j + 1), q(i, j + 1)]])
+    path = write_mesh(tmp_path / "disc_wall.ply", np.vstack([V, W]), np.vstack([F, FW + len(V)]))
+    base = [f"input={path}", "extrapolate=offset", "extrapolate.distance_rel_diag=0.1", "extrapolate.borders=[0]"]
+    rep = run_pipeline(compose(base), tmp_path / "on")
+    (b,) = rep["extrapolation"]["borders"]
+    assert not b["extended"] and "would cross the surface" in b["reason"]
+    assert len(b["attempts"]) > 1 and all("cross" in a["reason"] for a in b["attempts"])
+    assert rep["metrics"]["self_intersections"]["self_intersections"] == 0
+    assert rep["extrapolation"]["crossing_index"]["queries"] == len(b["attempts"])
+    first = b["attempts"][0]  # the width the unguarded run keeps: the guard's count, Open3D's below
+    pairs = int(first["reason"].split("surface (")[1].split()[0])
+    rep = run_pipeline(compose(base + ["extrapolate.reject_crossings=false"]), tmp_path / "off")
+    (b,) = rep["extrapolation"]["borders"]
+    assert b["extended"] and b["chart_ring_width_edges"] == first["chart_rings"]
+    assert rep["metrics"]["self_intersections"]["self_intersections"] == pairs > 0

@@ -23,4 +23,5 @@ calibration_iterations: 2    # offset: rounds that rescale the offset so the ini
 skinny_max_rounds: 4         # paper step 6 on the band: rounds of inserting vertices where new triangles are large in 3D (a count; 0: off)
 skinny_round_iterations: 5   # SQP iterations after each round (a count)
 min_new_angle_deg: 0.5       # guard: an extension whose new 3D triangles have a smaller angle (degrees) fails
+reject_crossings: true       # guard: an extension whose new triangles cross the surface (the kept chart, the rest of the mesh, the bands so far, each other) fails its attempt, so the next chart width is tried, else the border is left as it is (false: keep it; metrics.self_intersections counts it)
 time_budget_s: null          # resource guard: borders not started within this many seconds of the stage are reported, not attempted (null: none)
