@@ -610,7 +610,7 @@ def main(argv=None) -> int:
     ap.add_argument("--hole-mesh-size", type=int, default=300_000,
                     help="vertex count of the mesh of the hole-size series (default 300000)")
     ap.add_argument("--hole-radii-edges", type=float, nargs="*",
-                    default=[4, 8, 16, 32, 64, 100],
+                    default=[4, 8, 16, 32, 64, 100, 132],
                     help="radii of the single hole, in mean edge lengths (none: skip the series)")
     ap.add_argument("--hole-overrides", nargs="*", default=["holes.longest_loop_is_border=false"],
                     help="config overrides for the hole series (default: the one loop is a hole even when it "
