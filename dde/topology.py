@@ -85,14 +85,15 @@ def unique_edges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return E, counts, inv.reshape(-1)
 
 
-def edge_face_counts(F: np.ndarray) -> dict:
+def edge_face_counts(F: np.ndarray, edges: tuple | None = None) -> dict:
     """Counts that describe how manifold a mesh is.
 
     Returns a dict with ``boundary_edges`` (used by one face), ``interior_edges`` (two
     faces with opposite orientation), ``non_manifold_edges`` (three or more faces) and
     ``misoriented_edges`` (two faces that traverse the edge in the same direction).
+    ``edges``: the :func:`unique_edges` of ``F`` when the caller already has them.
     """
-    E, counts, he_edge = unique_edges(F)
+    E, counts, he_edge = unique_edges(F) if edges is None else edges
     src, _ = halfedges(F)
     # an edge with 2 faces is well oriented iff its two half-edges start at different vertices
     two = counts == 2
@@ -424,14 +425,16 @@ def topology_summary(F: np.ndarray, n_vertices: int) -> TopologySummary:
     used = np.unique(F.reshape(-1)) if F.size else np.zeros(0, dtype=np.int64)
     if F.shape[0] == 0:
         return TopologySummary(int(used.size), 0, 0, 0, 0, None, True, 0)
-    counts = edge_face_counts(F)
+    edges = unique_edges(F)  # shared by the counts and the components, the twins by the loops and fans
+    counts = edge_face_counts(F, edges)
     manifold = counts["non_manifold_edges"] == 0 and counts["misoriented_edges"] == 0
-    ncomp, _ = face_components(F, n_vertices)
+    ncomp, _ = face_components(F, n_vertices, edges)
     chi = int(used.size - counts["edges"] + F.shape[0])
     if not manifold:
         return TopologySummary(int(used.size), int(F.shape[0]), ncomp, -1, chi, None, False, 0)
-    loops = boundary_loops(F, n_vertices)
-    F2, origin = split_pinched_vertices(F, n_vertices)
+    tw = twins(F, n_vertices)
+    loops = boundary_loops(F, n_vertices, tw)
+    F2, origin = split_pinched_vertices(F, n_vertices, tw)
     pinched = int(np.unique(origin[n_vertices:]).size)
     chi2 = chi + int(origin.size - n_vertices)
     # sum over components of (2 - 2g - b) = chi2

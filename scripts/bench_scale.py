@@ -373,6 +373,7 @@ def hole_series(args, cache: Path) -> dict:
             r["process"] = {"returncode": ch["returncode"], "wall_seconds": ch["wall_seconds"],
                             "max_rss_bytes": ch["max_rss_bytes"], "seconds_total": crep.get("seconds_total"),
                             "stages": {x["name"]: x["seconds"] for x in crep.get("stages", [])},
+                            "index_seconds": float((crep.get("crossing_index") or {}).get("seconds", 0.0)),
                             "holes_filled": int(sum(h["filled"] for h in crep.get("holes", [])))}
             print(f"    pipeline {r['process']['seconds_total'] or float('nan'):.2f} s (process "
                   f"{ch['wall_seconds']:.2f} s), peak RSS {_gb(ch['max_rss_bytes']):.2f} GB", flush=True)
@@ -490,8 +491,11 @@ def markdown(res: dict) -> str:
         if pr:
             L += ["", "End to end on the same holed meshes (`dde-pipeline` in a subprocess, the overrides of the "
                   "series): seconds from report.json, peak memory = the child's max RSS.  \"per hole\": "
-                  "dde + merge, the stages that work on the hole; load, cleanup, holes and most of metrics "
-                  "(curvature, distances over every face) are costs of the mesh.", "",
+                  "dde (less the face index) + merge, the stages that work on the hole; load, cleanup, holes "
+                  "and most of metrics (curvature, distances over every face) are costs of the mesh.  A "
+                  "child's dde stage also pays the process's first calls (imports, first factorization), "
+                  "so its small holes cost more than in the series above and its fit is flatter: the "
+                  "target is judged on the in-memory series.", "",
                   "| radius (edges) | new vertices | filled | " + " | ".join(STAGES)
                   + " | per hole s | total s | process s | peak RSS GB |",
                   "|" + "---|" * (len(STAGES) + 7)]
@@ -562,8 +566,9 @@ def tail_exponents(res: dict) -> None:
 
 
 def _per_hole_pipeline(p: dict) -> float:
-    """The stages of one end-to-end run that work on the hole: dde and merge."""
-    return float(sum(p["stages"].get(s, 0.0) for s in ("dde", "merge")))
+    """The stages of one end-to-end run that work on the hole: dde (less the crossing
+    guard's face index, a cost of the mesh) and merge."""
+    return float(sum(p["stages"].get(s, 0.0) for s in ("dde", "merge")) - p.get("index_seconds", 0.0))
 
 
 def _refine_seconds(r: dict) -> float:

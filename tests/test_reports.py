@@ -188,3 +188,25 @@ def test_report_html_renders_in_headless_chromium(tmp_path):
     img = np.asarray(_o3d().io.read_image(str(shot)))
     assert img.shape[0] >= 1000 and img.std() > 10  # a page with pictures, not a blank one
     print(f"screenshot: {shot}")
+
+
+def test_curvature_energy_after_a_fill_is_that_of_the_whole_output():
+    """stages.metrics.willmore_after: the output's ∫H² from the input's and the terms
+    of the appended faces' vertices equals the whole output's, on the demo scan's fills;
+    and with an old vertex moved (as smoothing does) it is the whole computation."""
+    from conftest import ROOT, compose
+    from stages.io import read_mesh
+    from stages.metrics import willmore_after
+    from stages.pipeline import repair_arrays
+
+    V, F, _, _ = read_mesh(ROOT / "data" / "bunny_5k_holes.ply")
+    st, rep = repair_arrays(V, F, compose(["input=unused"]))
+    assert rep["metrics"]["holes_filled"] == 5
+    whole = willmore_energy(st.V, st.F)
+    before = willmore_energy(st.clean_V, st.clean_F)
+    assert rep["metrics"]["curvature_energy"]["after"] == pytest.approx(whole, rel=1e-12)
+    assert willmore_after(st, before) == pytest.approx(whole, rel=1e-12)
+    assert abs(whole - before) > 1e-6 * whole  # the fills changed it
+    st.V = st.V.copy()
+    st.V[0] += 0.01 * st.diag
+    assert willmore_after(st, before) == willmore_energy(st.V, st.F)
