@@ -491,7 +491,7 @@ def orient_faces(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray
         return F.copy(), np.zeros((0, 2), dtype=np.int64)
     flip = (src[h1] == src[h2]).astype(np.int8)  # same direction: orientations disagree
     # a super-root (node m) joined to one face per component makes one BFS
-    ncomp, lab = face_components(F, n_vertices)
+    ncomp, lab = face_components(F, n_vertices, (E, counts, he_edge))
     roots = np.full(ncomp, m, dtype=np.int64)
     np.minimum.at(roots, lab, np.arange(m))
     rows = np.concatenate([f1, f2, np.full(ncomp, m), roots])
