@@ -40,7 +40,10 @@ def run(state: MeshState, cfg) -> MeshState:
             mesh.remove_triangles_by_mask(~keep)
         step("duplicated_triangles_any_orientation", any_orientation)
     if cfg.remove_non_manifold_edges:
-        step("non_manifold_edges", mesh.remove_non_manifold_edges)
+        def non_manifold():  # Open3D's pass costs 5 s on 2M faces: skipped when no edge has 3+ faces
+            if edge_face_counts(np.asarray(mesh.triangles).astype(np.int64))["non_manifold_edges"]:
+                mesh.remove_non_manifold_edges()
+        step("non_manifold_edges", non_manifold)
     if cfg.orient:
         def orient():
             removed = 0
