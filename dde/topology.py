@@ -248,8 +248,10 @@ def face_components(F: np.ndarray, n_vertices: int | None = None, edges: tuple |
     g = sp.csr_matrix((np.ones(3 * m), (f, m + he_edge)), shape=(m + E.shape[0], m + E.shape[0]))
     n, lab = connected_components(g, directed=False)
     lab = lab[:m]
-    _, lab = np.unique(lab, return_inverse=True)  # number the face components 0..k-1
-    return int(lab.max()) + 1, lab.astype(np.int64)
+    present = np.zeros(n, dtype=bool)  # number the face components 0..k-1, in the order of their labels
+    present[lab] = True
+    remap = np.cumsum(present) - 1
+    return int(remap[-1]) + 1, remap[lab].astype(np.int64)
 
 
 def vertex_fans(F: np.ndarray, n_vertices: int, tw: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -422,9 +424,9 @@ def topology_summary(F: np.ndarray, n_vertices: int) -> TopologySummary:
     Unreferenced vertices are not counted.
     """
     F = np.asarray(F, dtype=np.int64)
-    used = np.unique(F.reshape(-1)) if F.size else np.zeros(0, dtype=np.int64)
     if F.shape[0] == 0:
-        return TopologySummary(int(used.size), 0, 0, 0, 0, None, True, 0)
+        return TopologySummary(0, 0, 0, 0, 0, None, True, 0)
+    used = np.flatnonzero(np.bincount(F.reshape(-1), minlength=n_vertices))  # the referenced vertices
     edges = unique_edges(F)  # shared by the counts and the components, the twins by the loops and fans
     counts = edge_face_counts(F, edges)
     manifold = counts["non_manifold_edges"] == 0 and counts["misoriented_edges"] == 0
