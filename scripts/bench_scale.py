@@ -70,6 +70,18 @@ NOTES = [
     "new vertices: 39 of 57 s of the 33k-vertex hole); it now takes candidates from a k-d tree of face "
     "centroids (the 33k-vertex hole: 55 s -> 17.5 s).  Next on big holes: the Newton factorizations "
     "(their iterations grow from 3 to 7 with the hole) and the rounds of step 6.",
+    "stages/metrics.py:self_intersections gave the new faces of a hole and those around them to one "
+    "Open3D call, which compares every pair: 34 s for the 68k new faces of the 34k-vertex hole (metrics "
+    "42 s); they are now tested by grid cells of about 4,000 faces (same pairs).  points_in_polygon and "
+    "distance_to_polygon compared every point with every outline edge (k x L, about n^1.5 for a hole); "
+    "they now sort the points by height / query a k-d tree of the edges' midpoints (same answers; the "
+    "34k-vertex hole's dde stage 5.3 -> 4.4 s).",
+    "At 1M vertices: the metrics stage computes the edges and twins once and the output's curvature "
+    "energy from the input's (18.3 -> 11.6 s), the input's topology counts vertices and numbers "
+    "components without sorts (load 7.1 -> 4.0 s), cleanup skips Open3D's non-manifold-edge pass "
+    "when no edge has 3+ faces (14.9 -> 11.8 s); outputs identical.  The machine's speed moved by up "
+    "to 50 % between runs of the same code (the 1M case 35.9 and 53.5 s by the report), so the 1M "
+    "case is now the best of 2 runs as well.",
 ]
 STAGES = ("load", "cleanup", "holes", "charts", "dde", "merge", "metrics", "save")
 
@@ -285,7 +297,7 @@ def size_series(args, cache: Path, work: Path) -> list[dict]:
         runs = []
         for r in range(args.repeat):  # best of --repeat
             runs.append(run_child(Path(meta["path"]), work / f"size_{n}_{r}"))
-            if runs[-1]["wall_seconds"] > 30:
+            if runs[-1]["wall_seconds"] > 120:  # the 1M-vertex run too: one run of it moved by 50 % with the machine
                 break
         best = min(runs, key=lambda x: x["report"].get("seconds_total", np.inf))
         rep = best["report"]
@@ -620,7 +632,7 @@ def main(argv=None) -> int:
     ap.add_argument("--hole-overrides", nargs="*", default=["holes.longest_loop_is_border=false"],
                     help="config overrides for the hole series (default: the one loop is a hole even when it "
                          "covers more than 10 %% of the closed surface, which `auto` would call a border)")
-    ap.add_argument("--repeat", type=int, default=2, help="runs per point, best kept (one for runs > 30 s / 20 s)")
+    ap.add_argument("--repeat", type=int, default=2, help="runs per point, best kept (one for runs > 120 s, and for holes > 20 s)")
     ap.add_argument("--hole-repeat", type=int, default=1,
                     help="runs per hole size, best dde time kept (default 1: each run re-runs every stage)")
     ap.add_argument("--no-hole-process", dest="hole_process", action="store_false",
