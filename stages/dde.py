@@ -214,8 +214,8 @@ def _place(state: MeshState, chart, hid: int, r: HoleFill, reasons: dict, ctx: d
 
 def _close_unchartable(state: MeshState, cfg, opts: FillOptions, reasons: dict, ctx: dict) -> None:
     """The holes that no per-hole chart holds (``Loop.unchartable``), so no chart tried
-    their last resorts: closed in the faces around them without DDE (:func:`~dde.fill.close_without_chart`), or left open
-    with every reason."""
+    their last resorts: closed in the faces around them without DDE
+    (:func:`~dde.fill.close_without_chart`), or left open with every reason."""
     filled = {h for _, h, _ in state.fills}
     left = [L.id for L in state.loops if L.kind == "hole" and L.unchartable and L.id not in filled
             and L.id not in ctx["last_resorts"] and L.id not in ctx["refused"]]
