@@ -254,7 +254,8 @@ class TriangleIndex:
     or for a large mesh asked many times a k-d tree of their centres and then the exact
     box test).  For
     the guard that a hole's fill does not cross the rest of the mesh
-    (:func:`dde.fill.surface_crossings`)."""
+    (:func:`dde.fill.surface_crossings`) and for the self-intersection metric
+    (:func:`stages.metrics.self_intersections`)."""
 
     def __init__(self, X: np.ndarray, F: np.ndarray, expected_queries: int = 0):
         self.X = np.asarray(X, dtype=np.float64)
@@ -271,6 +272,12 @@ class TriangleIndex:
         self._loc = [np.ascontiguousarray(self._lo[:, ax]) for ax in range(3)]
         self._hic = [np.ascontiguousarray(self._hi[:, ax]) for ax in range(3)]
         self.seconds += time.perf_counter() - t0
+
+    def boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, hi)``, the ``(m, 3)`` bounding boxes of the faces (built on first use)."""
+        if self._lo is None:
+            self._build()
+        return self._lo, self._hi
 
     @property
     def uses_tree(self) -> bool:
@@ -290,8 +297,7 @@ class TriangleIndex:
         """Ids of the faces whose bounding boxes overlap the box ``[lo, hi]``, sorted."""
         if self.F.shape[0] == 0:
             return np.zeros(0, dtype=np.int64)
-        if self._lo is None:
-            self._build()
+        self.boxes()
         self.queries += 1
         if (self._tree is None and self.F.shape[0] > _INDEX_SCAN_MAX
                 and max(self.queries, self.expected_queries) > _INDEX_TREE_AFTER):

@@ -82,21 +82,15 @@ def self_intersections(V: np.ndarray, F: np.ndarray, new_mask: np.ndarray, group
     new_idx = np.nonzero(new_mask)[0]
     if new_idx.size == 0:
         return {"self_intersections": 0, "self_intersecting_new_faces": 0}
-    from scipy.spatial import cKDTree
+    from dde.geometry import TriangleIndex
 
-    q = V[F]
-    lo, hi = q.min(1), q.max(1)
-    centre = 0.5 * (lo + hi)
-    reach = float(np.max(np.linalg.norm(hi - lo, axis=1))) * 0.5  # largest face half-diagonal
-    tree = cKDTree(centre)  # faces near a fill, without a pass over every face per fill
     groups = [new_idx] if groups is None else groups
+    index = TriangleIndex(V, F, expected_queries=len(groups))  # the faces near a fill, by box
+    lo, hi = index.boxes()
     pairs_all, hit_faces = 0, set()
     for g in groups:  # one iteration per filled hole
-        blo, bhi = lo[g].min(0), hi[g].max(0)
-        cand = np.asarray(tree.query_ball_point(0.5 * (blo + bhi), 0.5 * np.linalg.norm(bhi - blo) + reach),
-                          dtype=np.int64)
         near = np.zeros(F.shape[0], dtype=bool)
-        near[cand[np.all(hi[cand] >= blo, axis=1) & np.all(lo[cand] <= bhi, axis=1)]] = True
+        near[index.faces_in_box(lo[g].min(0), hi[g].max(0))] = True
         near[g] = True
         glob = _pairs_by_cells(V, F, np.nonzero(near)[0], lo, hi, cell_faces)
         if glob.size == 0:
