@@ -202,9 +202,8 @@ def close_without_chart(V: np.ndarray, F: np.ndarray, loop: np.ndarray, why: str
     """The last resorts alone, for a hole that no chart holds (``why``): every ring of
     faces around it fails the disc test (a ring that closes a handle, a neighbourhood of
     non-manifold edges in a decimated scan), so there is no parameterization and no DDE
-    fill.  The hole is closed by the min-dihedral triangulation of its outline
-    (:func:`dihedral_patch_fill`), else by a fan around its centroid
-    (:func:`centroid_fan_fill`), with the guards of the last resorts inside a chart: no
+    fill.  The hole is closed by :func:`last_resorts` (the min-dihedral triangulation of
+    its outline, else a fan around its centroid), with the guards of the last resorts inside a chart: no
     degenerate triangle, no chord that is an edge already, no crossing of ``F`` or of the
     ``obstacles``.  With ``last_resort="none"`` the hole is left open.
 
@@ -225,15 +224,10 @@ def close_without_chart(V: np.ndarray, F: np.ndarray, loop: np.ndarray, why: str
         return HoleFailure(hole=0, reason=f"{why}; the outline passes through a vertex twice, "
                                           "so it is not closed without a chart")
     try:
-        return dihedral_patch_fill(V, F, 0, loop, attributes, options, ids, keys, why, obstacles=obstacles,
-                                   lead="no DDE fill")
-    except (TriangulationError, ResourceError) as exc:
-        why += f"; the min-dihedral patch as the fill: {exc.message}"
-    try:
-        return centroid_fan_fill(V, F, 0, loop, attributes, options, why, obstacles=obstacles,
-                                 lead="no DDE fill, and the min-dihedral patch failed")
+        return last_resorts(V, F, 0, loop, attributes, options, ids, keys, why, obstacles=obstacles,
+                            leads=("no DDE fill", "no DDE fill, and the min-dihedral patch failed"))
     except TriangulationError as exc:
-        return HoleFailure(hole=0, reason=f"{why}; a fan around the outline's centroid: {exc.message}")
+        return HoleFailure(hole=0, reason=exc.message)
 
 
 def invert_uv(UV: np.ndarray, F: np.ndarray, loop: np.ndarray) -> np.ndarray:
@@ -587,14 +581,29 @@ def _fill_one(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys,
                f"with a min-dihedral first patch: {exc.message}")
     if opt.last_resort == "dihedral_patch":
         try:
-            return dihedral_patch_fill(V, F, h, loop, attributes, opt, ids, keys, why, patch, obstacles=obstacles)
-        except (TriangulationError, ResourceError) as exc:
-            why += f"; the min-dihedral patch as the fill: {exc.message}"
-        try:
-            return centroid_fan_fill(V, F, h, loop, attributes, opt, why, obstacles=obstacles)
+            return last_resorts(V, F, h, loop, attributes, opt, ids, keys, why, patch, obstacles=obstacles)
         except TriangulationError as exc:
-            why += f"; a fan around the outline's centroid: {exc.message}"
+            why = exc.message
     raise type(first)(why) from None
+
+
+def last_resorts(V, F, h, loop, attributes, opt: FillOptions, ids, keys, why: str,
+                 patch: np.ndarray | None = None, obstacles: Obstacles | None = None,
+                 leads: tuple[str, str] = ("every DDE attempt failed",
+                                           "every DDE attempt and the min-dihedral patch failed")) -> HoleFill:
+    """The hole closed without DDE (``why``: what failed before): by the min-dihedral
+    patch of its outline (:func:`dihedral_patch_fill`), else by a fan around its centroid
+    (:func:`centroid_fan_fill`); ``leads``: the opening words of their reports.  Raises
+    :class:`TriangulationError` with ``why`` and both refusals when neither closes it."""
+    try:
+        return dihedral_patch_fill(V, F, h, loop, attributes, opt, ids, keys, why, leads[0], patch,
+                                   obstacles=obstacles)
+    except (TriangulationError, ResourceError) as exc:
+        why += f"; the min-dihedral patch as the fill: {exc.message}"
+    try:
+        return centroid_fan_fill(V, F, h, loop, attributes, opt, why, leads[1], obstacles=obstacles)
+    except TriangulationError as exc:
+        raise TriangulationError(f"{why}; a fan around the outline's centroid: {exc.message}") from None
 
 
 def _closed_without_dde(V, F, h, loop, points, T, attributes, opt: FillOptions, kind: str, stop_reason: str,
@@ -631,9 +640,8 @@ def _closed_without_dde(V, F, h, loop, points, T, attributes, opt: FillOptions, 
                     parameterization=kind, fallback=fallback(float(np.min(ang))))
 
 
-def centroid_fan_fill(V, F, h, loop, attributes, opt: FillOptions, why: str,
-                      obstacles: Obstacles | None = None, lead: str = "every DDE attempt and the min-dihedral patch failed"
-                      ) -> HoleFill:
+def centroid_fan_fill(V, F, h, loop, attributes, opt: FillOptions, why: str, lead: str,
+                      obstacles: Obstacles | None = None) -> HoleFill:
     """The last resort after :func:`dihedral_patch_fill`: the hole closed by a fan of
     triangles around one new vertex at the centroid of its outline, with nothing
     optimized (``parameterization="centroid_fan"``, ``fallback`` says why).  For the
@@ -651,9 +659,8 @@ def centroid_fan_fill(V, F, h, loop, attributes, opt: FillOptions, why: str,
         obstacles)
 
 
-def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, why: str,
-                        patch: np.ndarray | None = None, obstacles: Obstacles | None = None,
-                        lead: str = "every DDE attempt failed") -> HoleFill:
+def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, why: str, lead: str,
+                        patch: np.ndarray | None = None, obstacles: Obstacles | None = None) -> HoleFill:
     """The last resort, when every DDE attempt failed (``why``): the hole closed by the
     min-dihedral triangulation of its outline (:func:`rim_patch`), with no new vertex and
     nothing optimized, so the mesh is closed there and the report says how
