@@ -193,14 +193,15 @@ def distances_to_input(V0: np.ndarray, F0: np.ndarray, V1: np.ndarray, F1: np.nd
             "output_to_input_max": float(a.max()), "input_to_output_max": float(b.max())}
 
 
-def willmore_after(state: MeshState, before: float | None) -> float:
+def willmore_after(state: MeshState, before: float | None, known: tuple | None = None) -> float:
     """∫H² of the output (:func:`dde.metrics.willmore_energy`).  When the output is the
     cleaned input with faces and vertices appended (old vertices and faces unchanged and
     first: fills and offset bands, no crop, blend or smoothing), only the terms of the
     vertices of the appended faces change (a term depends on the vertex's star alone), so
     it is ``before`` less their old terms plus their new ones: two local sums instead of a
     second cotangent Laplacian of the whole mesh (2.5 s at 1M vertices); the same value up
-    to the order of the sum."""
+    to the order of the sum.  ``known``: ``(vertices, their ∫H² in the output)`` when the
+    caller has it (the report's ``new_region``), used when they are those vertices."""
     V, F = state.V, state.F
     V0, F0 = state.clean_V, state.clean_F
     if (before is None or V.shape[0] < V0.shape[0] or F.shape[0] < F0.shape[0]
@@ -210,7 +211,8 @@ def willmore_after(state: MeshState, before: float | None) -> float:
     if touched.size == 0:
         return before
     old = touched[touched < V0.shape[0]]
-    return before - (willmore_energy(V0, F0, old) if old.size else 0.0) + willmore_energy(V, F, touched)
+    now = known[1] if known is not None and np.array_equal(known[0], touched) else willmore_energy(V, F, touched)
+    return before - (willmore_energy(V0, F0, old) if old.size else 0.0) + now
 
 
 def quality_metrics(state: MeshState, cfg) -> dict:
@@ -222,10 +224,10 @@ def quality_metrics(state: MeshState, cfg) -> dict:
     new = state.new_faces if state.new_faces is not None else np.zeros(F.shape[0], dtype=bool)
     newv = np.unique(F[new]) if new.any() else np.zeros(0, dtype=np.int64)
     e_before = willmore_energy(state.clean_V, state.clean_F) if state.clean_V is not None else None
+    e_new = willmore_energy(V, F, newv) if newv.size else 0.0
     out["curvature_energy"] = {
         "note": "integral of H^2 (mean curvature), cotangent Laplacian, boundary vertices excluded",
-        "before": e_before, "after": willmore_after(state, e_before),
-        "new_region": willmore_energy(V, F, newv) if newv.size else 0.0}
+        "before": e_before, "after": willmore_after(state, e_before, (newv, e_new)), "new_region": e_new}
     if new.any():
         out["new_triangle_aspect_ratio"] = {**summarize(aspect_ratios(V, F[new])),
                                             "histogram": histogram(aspect_ratios(V, F[new]))}
