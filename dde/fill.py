@@ -935,10 +935,12 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
     if ang.size and not np.min(ang) >= opt.min_new_angle_deg:
         raise TriangulationError(f"the minimized surface has degenerate triangles (min angle "
                                  f"{np.min(ang):.2g}° < min_new_angle_deg={opt.min_new_angle_deg})")
-    if opt.reject_crossings:
+    if opt.reject_crossings and not fold_note:
         # the last guard: the fill must not pass through the surface (a thin part of the
         # scan next to the hole, a leg of the model near a cut); not an optimizer failure,
-        # so the next parameterization is tried, not SQP on the same one
+        # so the next parameterization is tried, not SQP on the same one.  A fill with
+        # accepted forced folds (fold_note) was just tested, final points and faces, by
+        # _fold_guard
         crossing = surface_crossings(V, F, X_pts, newF, None if cache is None else cache.get("obstacles"))
         if crossing:
             raise TriangulationError(f"the minimized surface crosses the surface ({crossing} pairs of triangles)")
