@@ -109,6 +109,13 @@ def grid_cells(lo, hi, origin, h):
     return box, i0[box, 0] + k % cx, i0[box, 1] + (k // cx) % cy, i0[box, 2] + k // (cx * cy)
 
 
+def cell_keys(ix, iy, iz) -> np.ndarray:
+    """One int64 key per grid cell of :func:`grid_cells` (20 bits an axis: the callers keep
+    to at most 10⁵ cells per axis)."""
+    P = np.int64(1 << 20)
+    return (ix * P + iy) * P + iz
+
+
 # up to this many (first box, second box) pairs they are compared all against all
 _DENSE_PAIRS_MAX = 100_000
 
@@ -133,11 +140,9 @@ def _overlapping_pairs(lo_n, hi_n, lo_c, hi_c) -> tuple[np.ndarray, np.ndarray]:
     h = float(np.quantile(ext, 0.9))
     span = float(np.max(np.maximum(hi_n.max(0), hi_c.max(0)) - origin))
     h = max(h, span / 1e5, 1e-300)   # at most 10⁵ cells per axis: the keys fit in 64 bits
-    P = np.int64(1 << 20)
     bn, *gn = grid_cells(lo_n, hi_n, origin, h)
     bc, *gc = grid_cells(lo_c, hi_c, origin, h)
-    kn = (gn[0] * P + gn[1]) * P + gn[2]
-    kc = (gc[0] * P + gc[1]) * P + gc[2]
+    kn, kc = cell_keys(*gn), cell_keys(*gc)
     order = np.argsort(kc, kind="stable")
     kcs = kc[order]
     start = np.searchsorted(kcs, kn, side="left")

@@ -47,15 +47,15 @@ def _pairs_by_cells(V: np.ndarray, F: np.ndarray, idx: np.ndarray, lo: np.ndarra
     if idx.size <= cell_faces:
         pairs = _open3d_pairs(V, F, idx)
     else:
-        from dde.geometry import face_areas, grid_cells
+        from dde.geometry import cell_keys, face_areas, grid_cells
 
         origin = lo[idx].min(axis=0)
         span = float(np.max(hi[idx].max(axis=0) - origin))
         ext = (hi[idx] - lo[idx]).max(axis=1)  # cells no smaller than nearly every face's box
         h = max(float(np.sqrt(0.5 * cell_faces * face_areas(V, F[idx]).mean())), float(np.quantile(ext, 0.99)),
                 span / 1e5, 1e-300)
-        box, ix, iy, iz = grid_cells(lo[idx], hi[idx], origin, h)
-        key = (ix * (1 << 20) + iy) * (1 << 20) + iz
+        box, *cells = grid_cells(lo[idx], hi[idx], origin, h)
+        key = cell_keys(*cells)
         order = np.argsort(key, kind="stable")
         cuts = np.flatnonzero(np.diff(key[order])) + 1
         found = [np.zeros((0, 2), dtype=np.int64)]
