@@ -915,6 +915,12 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         # §2.4 inner fairness: smooth the triangulation in parameter space, re-minimize
         UVl, Fn, free = system(pts_uv, faces_poly)
         UVs = smooth_parameterization(UVl, Fn, free, iterations=opt.inner_fairness_iterations)
+        # "the vertices slide along the surface": each new vertex starts at the point of
+        # the minimized surface (the map UVl -> X over the new faces) at its smoothed
+        # parameter position, so the re-minimization starts from the same shape; kept at
+        # its old 3D position, it would be tied to a parameterization that no longer
+        # matches it, and along the normals (dof="normal") it could not slide there
+        X_pts = interpolate_points(UVs[nl:], UVl, np.vstack([V[vids], X_pts]), Fn)
         r2 = minimize_mes(np.vstack([V[vids], X_pts]), UVs, np.vstack([Fl_old, Fn]), free, **min_kw)
         pts_uv, X_pts = UVs[nl:], r2.X[nl:]
         refinements.append({"step": "inner_fairness", **r2.summary()})

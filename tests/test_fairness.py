@@ -78,3 +78,33 @@ def test_bad_arguments():
         smooth_parameterization(UV, t.faces, np.arange(8, len(UV)), weights="cotan")
     out = smooth_parameterization(UV, t.faces, np.zeros(len(UV), bool))
     assert np.array_equal(out, UV)
+
+
+@pytest.mark.parametrize("warp", [0.0, 0.5])
+def test_fill_with_inner_fairness_along_the_normals(warp):
+    """The pipeline's fill (vertices moving along their normals, ``dof="normal"``) with
+    §2.4 on: the new vertices slide along the minimized surface to their smoothed uv
+    positions before MES is minimized again, so the shape stays and the triangles get
+    better.  Kept at their 3D positions instead, they were tied to a parameterization
+    that no longer matched them: the re-minimization started from a 4x higher energy,
+    and on finer fills it folded and the hole fell back to the last resort."""
+    base = dict(dof="normal", weighting="consistent", area_scale=0.5)
+    off = filled_hole(warp, FillOptions(**base))
+    on = filled_hole(warp, FillOptions(**base, inner_fairness=True))
+    r0, r1 = off.fill, on.fill
+    assert r1.parameterization == r0.parameterization and r1.points.shape == r0.points.shape
+    steps = [s["step"] for s in r1.refinements]
+    assert steps[-1] == "inner_fairness" and r1.refinements[-1]["converged"]
+    # the re-minimization starts on the surface it was given (measured: 6 % above its
+    # minimum at warp 0, 1 % at warp 0.5)
+    assert r1.refinements[-1]["energy_initial"] < 1.2 * r1.refinements[-1]["energy_final"]
+    diag = float(np.linalg.norm(np.ptp(on.V, axis=0)))
+    assert height_error(r1.points) < 1e-3 * diag
+    assert height_error(r1.points) < height_error(r0.points) + 2e-4 * diag
+    Fn = r1.local_faces[on.n_old_faces:]
+    X0 = np.vstack([off.V[r0.local_vertices], r0.points])
+    X1 = np.vstack([on.V[r1.local_vertices], r1.points])
+    a0 = triangle_min_angles(X0, r0.local_faces[off.n_old_faces:])
+    a1 = triangle_min_angles(X1, Fn)
+    # measured: min 15.9° -> 18.9°, p5 30.2° -> 36.6° (warp 0); 15.8° -> 17.4°, 29.4° -> 35.4°
+    assert a1.min() > a0.min() and np.percentile(a1, 5) > np.percentile(a0, 5) + 3
