@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Mesh independence of the fill (issue 3 item 6): coarse and refined fills of one hole.
 
-    python scripts/bench_mesh_independence.py [--cases NAME ...] [--scales A B] [--out DIR]
+    python scripts/bench_mesh_independence.py [--cases NAME ...] [--wide] [--scales A B] [--out DIR]
 
 Lévy 2003 (§2.3) claims that "the global shape of the surface is not affected by the
 discretization".  For each real hole, the hole is filled twice, with
@@ -22,8 +22,12 @@ biharmonic), and one more row gives the default weighting from the harmonic gues
 reference the table also gives the Hausdorff distance between the two initial guesses, the largest move of the optimizer (fill vs. its initial guess), and,
 for a cut hole, the distance from the fill to the surface that was removed.
 
+Two more rows fill each hole as the pipeline does (:func:`pipeline_patch`: the options of
+``pipeline.yaml``, steps 3-6 and then the inner fairness of §2.4, off and on).
+
 Cases: the largest natural hole of ``bunny_zipper.ply`` and a 5 % / 10 % geodesic disc cut
-into ``demosthenes_bust.obj`` (see ``bench_optimizers.py``).  Writes
+into ``demosthenes_bust.obj`` (see ``bench_optimizers.py``); with ``--wide``, the pipeline
+rows on 24 more cuts (5 % and 10 % at two seeds on six shared meshes).  Writes
 ``benchmarks/mesh_independence.md`` and ``.json``.
 """
 from __future__ import annotations
@@ -46,6 +50,10 @@ import bench_optimizers as bo  # noqa: E402  (cases, local system, shared data f
 
 WEIGHTINGS = ("paper", "consistent")
 HARMONIC_ROW = "consistent, harmonic start"  # the comparison row: FillOptions.initial_guess="harmonic"
+# the pipeline's whole fill (pipeline_patch), with §2.4 off and on; the pipeline's default is
+# the row whose override matches configs/fill/default.yaml
+PIPELINE_ROWS = {"pipeline: steps 3-6": ("fill.inner_fairness=false",),
+                 "pipeline: steps 3-6 + §2.4": ("fill.inner_fairness=true",)}
 TARGET_PERCENT = 0.1
 
 CASES = {
@@ -53,6 +61,13 @@ CASES = {
     "demosthenes_5": lambda: bo.cut_case("demosthenes_5", bo.SHARED / "demosthenes_bust.obj", 0.05),
     "demosthenes_10": lambda: bo.cut_case("demosthenes_10", bo.SHARED / "demosthenes_bust.obj", 0.10),
 }
+# --wide: more real holes, geodesic discs of 5 % and 10 % of the diagonal at two seeds of
+# the accuracy bench's farthest-point sampling on every shared mesh (the pipeline rows only)
+WIDE_MESHES = {"face_scan": "face_scan.off", "kitten": "kitten_genus1.off", "maxplanck": "maxplanck_closed.obj",
+               "screwdriver": "screwdriver.ply", "demosthenes": "demosthenes_bust.obj", "bunny": "bunny_zipper.ply"}
+WIDE = {f"{m}_{int(100 * r)}_s{seed}": (lambda m=m, f=f, r=r, seed=seed:
+                                         bo.cut_case(f"{m}_{int(100 * r)}_s{seed}", bo.SHARED / f, r, seed=seed))
+        for m, f in WIDE_MESHES.items() for r in (0.05, 0.10) for seed in (0, 1)}
 
 
 # ---------------------------------------------------------------------------- distances
@@ -169,6 +184,57 @@ def fill_patch(case: "bo.Case", UV, area_scale: float, weighting: str, method: s
             "move": float(move.max()) if move.size else 0.0}
 
 
+def pipeline_patch(case: "bo.Case", UV, area_scale: float, overrides=()) -> dict:
+    """Fill the case's hole as the pipeline does: :func:`dde.fill.fill_holes_in_chart` with
+    the pipeline's fill options (``pipeline.yaml`` composed with ``overrides``, as
+    ``stages.dde.fill_options`` makes them), ``area_scale`` replaced: steps 3-5, step 6
+    and, when on, the inner fairness of §2.4, each minimization on the pipeline's
+    convergence test.  Same keys as :func:`fill_patch` (``opt`` the last minimization;
+    ``V0`` the initial guess on the final triangulation).  Raises when the hole is not
+    filled by DDE (a last resort would not be a refinement of anything)."""
+    import dataclasses
+
+    from dde.fill import HoleFill, fill_holes_in_chart
+    from dde.metrics import triangle_min_angles
+    from stages.api import compose_config
+    from stages.dde import fill_options
+
+    cfg = compose_config([f"optimize.dof={bo.RUN['dof']}"] + list(overrides))
+    opts = dataclasses.replace(fill_options(cfg), area_scale=float(area_scale))
+    _, res = fill_holes_in_chart(case.V, case.F, [case.loop], UV=UV, options=opts,
+                                 vertex_ids=case.vertex_ids, existing_edges=case.existing_edges)
+    hf = res[0]
+    if not isinstance(hf, HoleFill) or hf.optimizer is None or hf.parameterization in LAST_RESORT_KINDS:
+        raise RuntimeError(f"{case.name}: the pipeline's fill at area_scale {area_scale:g} did not fill the hole "
+                           f"by DDE: {getattr(hf, 'reason', None) or getattr(hf, 'fallback', None)}")
+    V = np.vstack([case.V, hf.points])
+    V0 = np.vstack([case.V, hf.initial_points])
+    used = np.unique(hf.faces)
+    m = np.full(V.shape[0], -1, dtype=np.int64)
+    m[used] = np.arange(used.size)
+    F = m[hf.faces]
+    last = hf.refinements[-1] if hf.refinements else None
+    opt = hf.optimizer if last is None else _Summary(last)
+    move = np.linalg.norm(hf.points - hf.initial_points, axis=1)
+    return {"V": V[used], "V0": V0[used], "F": F, "free": int(hf.points.shape[0]), "opt": opt,
+            "steps": ["steps 3-5"] + [r["step"] for r in hf.refinements],
+            "min_angle_deg": float(triangle_min_angles(V[used], F).min()),
+            "move": float(move.max()) if move.size else 0.0}
+
+
+LAST_RESORT_KINDS = ("dihedral_patch", "centroid_fan")
+
+
+class _Summary:
+    """The fields of an ``OptimizeResult`` this bench reads, from a refinement's summary dict."""
+
+    def __init__(self, d: dict):
+        self.iterations, self.converged = int(d["iterations"]), bool(d["converged"])
+        self.stop_reason = d["stop_reason"]
+        self.gradient_initial, self.gradient_final = d["gradient_initial"], d["gradient_final"]
+        self.energy_initial, self.energy_final = d["energy_initial"], d["energy_final"]
+
+
 def removed_surface(case: "bo.Case"):
     """The faces cut out of the scan (a cut case), scaled like the chart."""
     r = case.removed
@@ -182,7 +248,7 @@ def removed_surface(case: "bo.Case"):
     return case.scale * V, F[inside]
 
 
-def bench_case(case: "bo.Case", scales, samples: int) -> dict:
+def bench_case(case: "bo.Case", scales, samples: int, pipeline_only: bool = False) -> dict:
     from dde.parameterize import lscm
 
     UV = lscm(case.V, case.F)
@@ -191,9 +257,13 @@ def bench_case(case: "bo.Case", scales, samples: int) -> dict:
     gt = removed_surface(case)
     # the two weightings from the pipeline's initial guess, and the default weighting from the
     # harmonic guess (C0 at the rim: the start the pipeline used before, for comparison)
-    for label, w, guess in [(w, w, None) for w in WEIGHTINGS] + [(HARMONIC_ROW, "consistent", "harmonic")]:
+    rows = [] if pipeline_only else [(w, lambda s, w=w: fill_patch(case, UV, s, w)) for w in WEIGHTINGS]
+    if not pipeline_only:
+        rows.append((HARMONIC_ROW, lambda s: fill_patch(case, UV, s, "consistent", initial_guess="harmonic")))
+    rows += [(label, lambda s, o=o: pipeline_patch(case, UV, s, o)) for label, o in PIPELINE_ROWS.items()]
+    for label, fill in rows:
         t0 = time.perf_counter()
-        a, b = (fill_patch(case, UV, s, w, initial_guess=guess) for s in scales)
+        a, b = (fill(s) for s in scales)
         h = hausdorff(a["V"], a["F"], b["V"], b["F"], samples=samples)
         h0 = hausdorff(a["V0"], a["F"], b["V0"], b["F"], samples=samples)
         wr = {
@@ -205,6 +275,7 @@ def bench_case(case: "bo.Case", scales, samples: int) -> dict:
                         "energy_initial": x["opt"].energy_initial, "energy_final": x["opt"].energy_final}
                        for x in (a, b)],
             "min_angle_deg": [x["min_angle_deg"] for x in (a, b)],
+            "steps": a.get("steps", ["steps 3-5 (optimizer only)"]),
             "hausdorff_pct": 100 * h["hausdorff"] / case.diag,
             "one_sided_pct": [100 * h["a_to_b"] / case.diag, 100 * h["b_to_a"] / case.diag],
             "mean_pct": 100 * h["mean"] / case.diag,
@@ -236,7 +307,7 @@ def markdown(recs, meta) -> str:
             nw = " / ".join(f"{n['iterations']}{'' if n['converged'] else '*'}" for n in x["newton"])
             gt = " / ".join(f"{v:.3f} %" for v in x["to_removed_surface_pct"]) if "to_removed_surface_pct" in x else "n/a"
             lines.append(f"| {r['case']} | {w} | {x['new_vertices'][0]:,} / {x['new_vertices'][1]:,} | {nw} | "
-                         f"**{x['hausdorff_pct']:.3f} %** | {x['mean_pct']:.3f} % | {x['guess_hausdorff_pct']:.3f} % | "
+                         f"**{x['hausdorff_pct']:.4f} %** | {x['mean_pct']:.3f} % | {x['guess_hausdorff_pct']:.3f} % | "
                          f"{max(x['max_move_pct']):.2f} % | {gt} | "
                          + " / ".join(f"{v:.2g}°" for v in x["min_angle_deg"])
                          + f" | {'yes' if x['meets_target'] else '**no**'} |")
@@ -248,9 +319,15 @@ def markdown(recs, meta) -> str:
     lines += ["", "## Notes", "",
               "- Charts are scaled to a bounding-box diagonal of 100 (see `bench_optimizers.NORMALIZED_DIAG`: "
               "Triangle does not parse `a8.26e-05`, so unscaled small target areas are not refined at all).",
-              "- The optimizer is called directly on the fill's local system, so a fill whose triangles "
-              "degenerate is measured instead of refused (the current `dde.fill` rejects min angles "
+              "- Rows `paper`, `consistent` and `consistent, harmonic start`: steps 3-5 only, the optimizer "
+              "called directly on the fill's local system (Newton to relative gradient 1e-8), so a fill whose "
+              "triangles degenerate is measured instead of refused (the current `dde.fill` rejects min angles "
               "below `min_new_angle_deg`).",
+              "- Rows `pipeline: ...`: the pipeline's whole fill (`dde.fill.fill_holes_in_chart` with the options "
+              "of `pipeline.yaml`, only `area_scale` changed): steps 3-5, step 6 (skinny-triangle removal, then "
+              "one re-minimization) and, in the `+ §2.4` row, inner fairness (the new triangulation smoothed in "
+              "parameter space, the vertices slid along the surface to it, MES minimized again), every "
+              "minimization on the pipeline's convergence test; the Newton columns are the last minimization's.",
               "- \"fill to removed surface\": Hausdorff distance to the faces that were cut out (cut holes "
               "only); it is the error against the scan, for scale.",
               "", "## Recommendation", "", meta["recommendation"], ""]
@@ -258,6 +335,30 @@ def markdown(recs, meta) -> str:
 
 
 def recommend(recs) -> str:
+    text = _recommend_weighting(recs)
+    rows = [lb for lb in PIPELINE_ROWS if all(lb in r["weightings"] for r in recs)]
+    named = [r for r in recs if r["case"] in CASES]
+    if rows and named:
+        worst = {lb: max(r["weightings"][lb]["hausdorff_pct"] for r in named) for lb in rows}
+        per = "; ".join(f"`{lb}` worst {worst[lb]:.4f} % ("
+                        + ", ".join(f"{r['case']} {r['weightings'][lb]['hausdorff_pct']:.4f} %" for r in named) + ")"
+                        for lb in rows)
+        met = [lb for lb in rows if worst[lb] < TARGET_PERCENT]
+        text += (f"\n\nThe pipeline's whole fill on these holes: {per}.  "
+                 + (f"Within the {TARGET_PERCENT:g} % bound on every one: " + ", ".join(f"`{lb}`" for lb in met) + "."
+                    if met else f"No pipeline row is within the {TARGET_PERCENT:g} % bound on every one."))
+    if rows and len(recs) > len(named):
+        per = "; ".join(f"`{lb}` within the bound on {sum(r['weightings'][lb]['meets_target'] for r in recs)} "
+                        f"of {len(recs)}, median {np.median([r['weightings'][lb]['hausdorff_pct'] for r in recs]):.3f} %, "
+                        f"worst {max(r['weightings'][lb]['hausdorff_pct'] for r in recs):.3f} % "
+                        f"({max(recs, key=lambda r: r['weightings'][lb]['hausdorff_pct'])['case']})"
+                        for lb in rows)
+        text += f"\n\nWith the {len(recs) - len(named)} holes of `--wide` ({len(recs)} in all): {per}."
+    return text
+
+
+def _recommend_weighting(recs) -> str:
+    recs = [r for r in recs if all(w in r["weightings"] for w in WEIGHTINGS)]
     worst = {w: max(r["weightings"][w]["hausdorff_pct"] for r in recs) for w in WEIGHTINGS}
     ok = [w for w in WEIGHTINGS if worst[w] < TARGET_PERCENT]
     txt = ", ".join(f"`{w}` worst {worst[w]:.3f} %" for w in WEIGHTINGS)
@@ -288,6 +389,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--wide", action="store_true",
+                    help=f"also the pipeline rows on {len(WIDE)} more cut holes (5 %% and 10 %%, two seeds, every shared mesh)")
     ap.add_argument("--scales", nargs=2, type=float, default=[1.0, 0.25], metavar=("COARSE", "FINE"),
                     help="the two FillOptions.area_scale values (default 1 0.25)")
     ap.add_argument("--samples", type=int, default=8, help="barycentric subdivisions per triangle edge (default 8)")
@@ -311,6 +414,10 @@ def main(argv=None) -> int:
         case = CASES[name]()
         print(f"[{name}] {case.how}", flush=True)
         recs.append(bench_case(case, args.scales, args.samples))
+    for name, make in (WIDE.items() if args.wide else ()):
+        case = make()
+        print(f"[{name}] {case.how}", flush=True)
+        recs.append(bench_case(case, args.scales, args.samples, pipeline_only=True))
     meta = {"command": "python scripts/bench_mesh_independence.py " + " ".join(argv if argv is not None else sys.argv[1:]),
             "platform": platform.platform(), "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
             "scales": args.scales, "samples": args.samples, "target_percent": TARGET_PERCENT,
