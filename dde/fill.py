@@ -63,7 +63,7 @@ class FillOptions(OptimizerSettings):
     skinny_score: str = "area"         # "area": A_3D / target area; "ratio": the paper's A_3D / A_uv
     skinny_round_iterations: int = 0   # SQP iterations after each round (a count; 0: the paper's "re-optimize afterwards" only)
     initial_guess: str = "biharmonic"  # start of step 5's minimization: "biharmonic" (thin plate in UV, leaves the rim tangentially) or "harmonic"
-    inner_fairness: bool = False       # §2.4: smooth the hole's triangulation in UV, re-minimize
+    inner_fairness: bool = False       # §2.4: smooth the hole's triangulation in UV, re-minimize (the pipeline's default is on: configs/fill/default.yaml)
     inner_fairness_iterations: int = 50  # damped umbrella iterations (a count)
     method: str = "sqp"                # the dataclass default; the pipeline passes optimize.method
     backend: str = "superlu"           # the dataclass default; the pipeline passes optimize.backend

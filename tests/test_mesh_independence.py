@@ -14,9 +14,10 @@ measured (see benchmarks/mesh_independence.md):
   the harmonic guess, which did not converge under further refinement: 0.265 % between
   the next two levels, against 0.070 % from the biharmonic guess).
 
-So ``weighting: consistent`` and ``initial_guess: biharmonic`` are the defaults, the bound
-holds on bunny_zipper, and on the demosthenes cut it is an expected failure at the
-issue's two levels with a regression guard, and met between the next two.
+So ``weighting: consistent`` and ``initial_guess: biharmonic`` are the defaults.  Steps
+3-5 alone meet the bound on bunny_zipper, not on the demosthenes cut (met between the next
+two levels).  The pipeline's whole fill, with step 6 and the inner fairness of §2.4 (on
+by default), meets it on both: 0.051 % and 0.0996 % (:func:`test_the_pipelines_fill_meets_the_bound`).
 """
 from __future__ import annotations
 
@@ -92,10 +93,39 @@ def test_the_biharmonic_start_is_less_mesh_dependent_than_the_harmonic_one(bunny
         assert demosthenes["consistent"][lv]["move"] < 0.4 * demosthenes["harmonic start"][lv]["move"]
 
 
-@pytest.mark.xfail(reason="issue 3 item 6: on the demosthenes cut the two levels differ by 0.128 % "
-                          "(consistent) of the diagonal, above the 0.1 % bound", strict=False)
-def test_demosthenes_cut_meets_the_bound(demosthenes):
-    assert demosthenes["consistent"]["hausdorff_pct"] < TARGET_PERCENT
+@pytest.fixture(scope="module")
+def pipeline_fills(bunny, demosthenes):
+    """The pipeline's whole fill (steps 3-6, then §2.4 when on) of the two holes at the two
+    levels, §2.4 off and on: Hausdorff in % of the diagonal, with the bench's sampling."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import bench_mesh_independence as mi
+    import bench_optimizers as bo
+    from dde.parameterize import lscm
+
+    cases = {"bunny": bo.natural_hole_case("bunny_zipper", bo.SHARED / "bunny_zipper.ply"),
+             "demosthenes": bo.cut_case("demosthenes_5", bo.SHARED / "demosthenes_bust.obj", 0.05)}
+    out = {}
+    for name, case in cases.items():
+        UV = lscm(case.V, case.F)
+        for on in (False, True):
+            a, b = (mi.pipeline_patch(case, UV, s, (f"fill.inner_fairness={str(on).lower()}",)) for s in (1.0, 0.25))
+            assert b["free"] > 3 * a["free"]
+            h = mi.hausdorff(a["V"], a["F"], b["V"], b["F"], samples=8)
+            out[name, on] = 100 * h["hausdorff"] / case.diag
+    return out
+
+
+def test_the_pipelines_fill_meets_the_bound(pipeline_fills):
+    """Issue 3 item 6 with the pipeline's defaults, inner fairness (§2.4) on: measured
+    bunny_zipper 0.051 %, demosthenes 5 % cut 0.0996 % (0.063 % and 0.128 % without §2.4,
+    whose smoothed triangulations are more regular: step 5's minimum on a Delaunay
+    refinement depends on where Triangle put its points)."""
+    from stages.api import compose_config
+
+    assert compose_config().fill.inner_fairness is True  # the pipeline's default
+    for name in ("bunny", "demosthenes"):
+        assert pipeline_fills[name, True] < TARGET_PERCENT, pipeline_fills
+        assert pipeline_fills[name, True] < pipeline_fills[name, False], pipeline_fills
 
 
 def test_demosthenes_fills_converge_under_refinement():

@@ -134,7 +134,9 @@ def test_other_real_scans_end_with_a_valid_mesh(name, tmp_path):
 
 def test_step6_raises_the_minimum_angle_without_moving_the_surface(tmp_path):
     """Paper step 6 on the real holes of bunny_zipper: the new triangles' minimum angle
-    goes up (measured 5.7° -> 6.6°) and the surface stays where it was."""
+    goes up (measured 5.7° -> 6.6°) and the surface stays where it was.  Inner fairness
+    (§2.4, which runs after step 6 and smooths the same triangles) is off in both runs,
+    so that the change is step 6's; the next test is §2.4's."""
     import sys
 
     from conftest import ROOT
@@ -145,7 +147,7 @@ def test_step6_raises_the_minimum_angle_without_moving_the_surface(tmp_path):
     path = shared("bunny_zipper.ply")
     out = {}
     for r in (0, 4):
-        rep = run(path, tmp_path / str(r), [f"fill.skinny_max_rounds={r}"])
+        rep = run(path, tmp_path / str(r), [f"fill.skinny_max_rounds={r}", "fill.inner_fairness=false"])
         V, F, _, _ = read_mesh(rep["output"]["path"])
         m0 = rep["cleanup"]["faces"]
         out[r] = (V, F[m0:], triangle_min_angles(V, F[m0:]), rep["input"]["bbox_diagonal"])
@@ -154,6 +156,37 @@ def test_step6_raises_the_minimum_angle_without_moving_the_surface(tmp_path):
     assert a1.min() > a0.min() and np.percentile(a1, 5) >= np.percentile(a0, 5)
     h = hausdorff(V0, F0, V1, F1, samples=4)
     assert h["hausdorff"] < 2e-3 * diag  # measured 0.11 %: the level of the mesh dependence
+
+
+def test_inner_fairness_raises_the_angles_without_moving_the_surface(tmp_path):
+    """§2.4 in the pipeline (on by default), on the real holes of bunny_zipper: the new
+    triangles' angles go up and the surface stays where it was, within the level of the
+    mesh dependence (the shape is re-minimized on the smoothed triangulation)."""
+    import sys
+
+    from conftest import ROOT
+    from dde.metrics import triangle_min_angles
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from bench_mesh_independence import hausdorff
+
+    path = shared("bunny_zipper.ply")
+    out = {}
+    for on in (False, True):
+        rep = run(path, tmp_path / str(on), [f"fill.inner_fairness={str(on).lower()}"])
+        assert sum(h["filled"] for h in rep["holes"]) == 5
+        V, F, _, _ = read_mesh(rep["output"]["path"])
+        m0 = rep["cleanup"]["faces"]
+        out[on] = (V, F[m0:], triangle_min_angles(V, F[m0:]), rep["input"]["bbox_diagonal"])
+    (V0, F0, a0, diag), (V1, F1, a1, _) = out[False], out[True]
+    assert F1.shape == F0.shape  # the same triangulation, smoothed
+    # the distribution of the minimum angles: measured p1 19.5° -> 26.5°, p5 27.6° -> 33.3°,
+    # median 43.6° -> 48.1°; the smallest, 6.6° -> 6.2°, is a triangle on the outline, whose
+    # old vertices are locked in parameter space
+    for q, gain in ((1, 3.0), (5, 3.0), (50, 2.0)):
+        assert np.percentile(a1, q) > np.percentile(a0, q) + gain, q
+    assert a1.min() > a0.min() - 1.0
+    h = hausdorff(V0, F0, V1, F1, samples=4)
+    assert h["hausdorff"] < 2e-3 * diag
 
 
 def test_virtual_scan_holes_are_filled_or_refused_as_folds(tmp_path):
