@@ -61,13 +61,46 @@ CASES = {
     "demosthenes_5": lambda: bo.cut_case("demosthenes_5", bo.SHARED / "demosthenes_bust.obj", 0.05),
     "demosthenes_10": lambda: bo.cut_case("demosthenes_10", bo.SHARED / "demosthenes_bust.obj", 0.10),
 }
-# --wide: more real holes, geodesic discs of 5 % and 10 % of the diagonal at two seeds of
-# the accuracy bench's farthest-point sampling on every shared mesh (the pipeline rows only)
+# --wide: more real holes, geodesic discs of 5 % and 10 % of the diagonal on every shared mesh,
+# at the 2nd and 3rd seeds of a farthest-point sampling (Dijkstra) from the border, or from
+# vertex 0 on a closed mesh (the 1st is the default seed of bench_optimizers.cut_case, that of
+# the named demosthenes cases); the pipeline rows only
 WIDE_MESHES = {"face_scan": "face_scan.off", "kitten": "kitten_genus1.off", "maxplanck": "maxplanck_closed.obj",
                "screwdriver": "screwdriver.ply", "demosthenes": "demosthenes_bust.obj", "bunny": "bunny_zipper.ply"}
-WIDE = {f"{m}_{int(100 * r)}_s{seed}": (lambda m=m, f=f, r=r, seed=seed:
-                                         bo.cut_case(f"{m}_{int(100 * r)}_s{seed}", bo.SHARED / f, r, seed=seed))
-        for m, f in WIDE_MESHES.items() for r in (0.05, 0.10) for seed in (0, 1)}
+WIDE_RADII = (0.05, 0.10)
+
+
+def far_seeds(path: Path, k: int) -> list[int]:
+    """``k`` vertices of the cleaned mesh (``cut_case``'s numbering) by farthest-point
+    sampling on the Dijkstra distance, from the border (vertex 0 on a closed mesh)."""
+    from scipy.sparse.csgraph import dijkstra
+
+    from dde.topology import boundary_loops
+    from stages import cleanup, load
+
+    cfg = bo._compose([f"input={path}", "charts=per_hole"])
+    st = cleanup.run(load.run(None, cfg.get("load"), path=str(path)), cfg.cleanup)
+    G = bo._edge_graph(st.V, st.F)
+    loops = boundary_loops(st.F, st.V.shape[0])
+    border = np.unique(np.concatenate([L.vertices for L in loops])) if loops else np.array([0])
+    d = dijkstra(G, indices=border, min_only=True)
+    d[~np.isfinite(d)] = -1.0
+    seeds = []
+    for _ in range(k):
+        seeds.append(int(np.argmax(d)))
+        d = np.minimum(d, dijkstra(G, indices=[seeds[-1]]))
+    return seeds
+
+
+def wide_cases():
+    """``(name, make)`` pairs of the --wide holes; ``make()`` raises ``ValueError`` when the
+    cut is not a disc with one simple loop (the case is then reported as skipped)."""
+    for m, f in WIDE_MESHES.items():
+        seeds = far_seeds(bo.SHARED / f, 3)[1:]
+        for r in WIDE_RADII:
+            for i, seed in enumerate(seeds, start=1):
+                name = f"{m}_{int(round(100 * r))}_s{i}"
+                yield name, (lambda name=name, f=f, r=r, seed=seed: bo.cut_case(name, bo.SHARED / f, r, seed=seed))
 
 
 # ---------------------------------------------------------------------------- distances
@@ -316,6 +349,8 @@ def markdown(recs, meta) -> str:
               "optimizer changes; the mesh dependence should be small next to it).", "", "Cases:", ""]
     for r in recs:
         lines.append(f"- **{r['case']}** (`{r['source']}`): {r['how']}.")
+    for sk in meta.get("skipped", []):
+        lines.append(f"- skipped, {sk}")
     lines += ["", "## Notes", "",
               "- Charts are scaled to a bounding-box diagonal of 100 (see `bench_optimizers.NORMALIZED_DIAG`: "
               "Triangle does not parse `a8.26e-05`, so unscaled small target areas are not refined at all).",
@@ -390,7 +425,7 @@ def main(argv=None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--wide", action="store_true",
-                    help=f"also the pipeline rows on {len(WIDE)} more cut holes (5 %% and 10 %%, two seeds, every shared mesh)")
+                    help="also the pipeline rows on 24 more cut holes (5 %% and 10 %%, two seeds, every shared mesh)")
     ap.add_argument("--scales", nargs=2, type=float, default=[1.0, 0.25], metavar=("COARSE", "FINE"),
                     help="the two FillOptions.area_scale values (default 1 0.25)")
     ap.add_argument("--samples", type=int, default=8, help="barycentric subdivisions per triangle edge (default 8)")
@@ -414,14 +449,26 @@ def main(argv=None) -> int:
         case = CASES[name]()
         print(f"[{name}] {case.how}", flush=True)
         recs.append(bench_case(case, args.scales, args.samples))
-    for name, make in (WIDE.items() if args.wide else ()):
-        case = make()
+    from dde.errors import DDEError
+
+    skipped = []
+    for name, make in (wide_cases() if args.wide else ()):
+        try:
+            case = make()
+        except ValueError as exc:  # not a disc with one simple loop at this seed
+            skipped.append(f"{name}: {exc}")
+            print(f"[{name}] skipped: {exc}", flush=True)
+            continue
         print(f"[{name}] {case.how}", flush=True)
-        recs.append(bench_case(case, args.scales, args.samples, pipeline_only=True))
+        try:
+            recs.append(bench_case(case, args.scales, args.samples, pipeline_only=True))
+        except (DDEError, RuntimeError) as exc:  # the chart's LSCM flips, or a level is not a DDE fill
+            skipped.append(f"{name} ({case.how}): {type(exc).__name__}: {exc}")
+            print(f"[{name}] skipped: {exc}", flush=True)
     meta = {"command": "python scripts/bench_mesh_independence.py " + " ".join(argv if argv is not None else sys.argv[1:]),
             "platform": platform.platform(), "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
             "scales": args.scales, "samples": args.samples, "target_percent": TARGET_PERCENT,
-            "recommendation": recommend(recs)}
+            "recommendation": recommend(recs), "skipped": skipped}
     md = markdown(recs, meta)
     print()
     print(md)
