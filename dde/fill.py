@@ -97,6 +97,7 @@ class HoleFill:
     refinements: list = field(default_factory=list)  # re-minimizations after steps 6 and §2.4
     fallback: str = ""              # set when the configured optimizer failed and SQP filled it
     fold_note: str = ""             # set when folds were accepted because the outline forces them
+    fairness_note: str = ""         # set when a guard refused §2.4's smoothed fill and step 6's was kept (why)
 
     @property
     def energy_final(self) -> float:
@@ -911,49 +912,66 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
             r1 = minimize_mes(np.vstack([V[vids], X_pts]), UVl, np.vstack([Fl_old, Fn]), free, **min_kw)
             X_pts = r1.X[nl:]
             refinements.append({"step": "skinny_removal", **r1.summary()})
-    if opt.inner_fairness and X_pts.size:
-        # §2.4 inner fairness: smooth the triangulation in parameter space, re-minimize
-        UVl, Fn, free = system(pts_uv, faces_poly)
+
+    def finish(pts_uv, faces_poly, X_pts, fold_note):
+        """The guards on the final triangulation and points, then the fill (raises when a
+        guard refuses it)."""
+        if pts_uv is tri.points and faces_poly is tri.faces:  # steps 6 and §2.4 changed nothing:
+            guess = guess0                                    # the fill is the first minimum, guarded above
+            UVl, Fn = system(pts_uv, faces_poly)[:2]
+        else:
+            UVl, Fn = system(pts_uv, faces_poly)[:2]
+            # the start (and the attributes) on the final triangulation: the first one's,
+            # interpolated at the final points, instead of a second solve (on a hole of 34k new
+            # vertices the biharmonic solve takes about a second)
+            guess = np.vstack([guess0[:nl], interpolate_points(pts_uv, np.vstack([P, tri.points]),
+                                                               np.vstack([guess0[poly_local], guess0[nl:]]), tri.faces)])
+        newF = np.concatenate([loop, n + np.arange(pts_uv.shape[0])])[faces_poly]  # the new faces in chart ids
+        if guess is not guess0:
+            fold_note = _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt, cache)
+        X_init = guess[nl:, :3]
+        att_new = guess[nl:, 3:] if attributes is not None else None
+        ang = triangle_min_angles(np.vstack([V[vids], X_pts]), Fn)
+        if ang.size and not np.min(ang) >= opt.min_new_angle_deg:
+            raise TriangulationError(f"the minimized surface has degenerate triangles (min angle "
+                                     f"{np.min(ang):.2g}° < min_new_angle_deg={opt.min_new_angle_deg})")
+        if opt.reject_crossings and not fold_note:
+            # the last guard: the fill must not pass through the surface (a thin part of the
+            # scan next to the hole, a leg of the model near a cut); not an optimizer failure,
+            # so the next parameterization is tried, not SQP on the same one.  A fill with
+            # accepted forced folds (fold_note) was just tested, final points and faces, by
+            # _fold_guard
+            crossing = surface_crossings(V, F, X_pts, newF, None if cache is None else cache.get("obstacles"))
+            if crossing:
+                raise TriangulationError(f"the minimized surface crosses the surface ({crossing} pairs of triangles)")
+        return HoleFill(hole=h, points=X_pts, uv=pts_uv, faces=newF, attributes=att_new,
+                        optimizer=res, initial_points=X_init, target_area=target,
+                        local_vertices=vids, local_faces=np.vstack([Fl_old, Fn]), local_uv=UVl,
+                        parameterization=kind, skinny=skinny, refinements=refinements, fold_note=fold_note)
+
+    if not (opt.inner_fairness and X_pts.size):
+        return finish(pts_uv, faces_poly, X_pts, fold_note)
+    # §2.4 inner fairness: smooth the triangulation in parameter space, re-minimize.  It
+    # refines a fill that stands without it: when a guard refuses the smoothed fill (or its
+    # minimization fails), the fill of step 6 is kept, with the reason
+    UVl, Fn, free = system(pts_uv, faces_poly)
+    try:
         UVs = smooth_parameterization(UVl, Fn, free, iterations=opt.inner_fairness_iterations)
         # "the vertices slide along the surface": each new vertex starts at the point of
         # the minimized surface (the map UVl -> X over the new faces) at its smoothed
         # parameter position, so the re-minimization starts from the same shape; kept at
         # its old 3D position, it would be tied to a parameterization that no longer
         # matches it, and along the normals (dof="normal") it could not slide there
-        X_pts = interpolate_points(UVs[nl:], UVl, np.vstack([V[vids], X_pts]), Fn)
-        r2 = minimize_mes(np.vstack([V[vids], X_pts]), UVs, np.vstack([Fl_old, Fn]), free, **min_kw)
-        pts_uv, X_pts = UVs[nl:], r2.X[nl:]
+        Xs = interpolate_points(UVs[nl:], UVl, np.vstack([V[vids], X_pts]), Fn)
+        r2 = minimize_mes(np.vstack([V[vids], Xs]), UVs, np.vstack([Fl_old, Fn]), free, **min_kw)
         refinements.append({"step": "inner_fairness", **r2.summary()})
-    if pts_uv is tri.points and faces_poly is tri.faces:  # steps 6 and §2.4 changed nothing:
-        guess = guess0                                    # the fill is the first minimum, guarded above
-    else:
-        UVl, Fn, free = system(pts_uv, faces_poly)
-        # the start (and the attributes) on the final triangulation: the first one's,
-        # interpolated at the final points, instead of a second solve (on a hole of 34k new
-        # vertices the biharmonic solve takes about a second)
-        guess = np.vstack([guess0[:nl], interpolate_points(pts_uv, np.vstack([P, tri.points]),
-                                                           np.vstack([guess0[poly_local], guess0[nl:]]), tri.faces)])
-        newF = np.concatenate([loop, n + np.arange(pts_uv.shape[0])])[faces_poly]  # the new faces in chart ids
-        fold_note = _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt, cache)
-    X_init = guess[nl:, :3]
-    att_new = guess[nl:, 3:] if attributes is not None else None
-    ang = triangle_min_angles(np.vstack([V[vids], X_pts]), Fn)
-    if ang.size and not np.min(ang) >= opt.min_new_angle_deg:
-        raise TriangulationError(f"the minimized surface has degenerate triangles (min angle "
-                                 f"{np.min(ang):.2g}° < min_new_angle_deg={opt.min_new_angle_deg})")
-    if opt.reject_crossings and not fold_note:
-        # the last guard: the fill must not pass through the surface (a thin part of the
-        # scan next to the hole, a leg of the model near a cut); not an optimizer failure,
-        # so the next parameterization is tried, not SQP on the same one.  A fill with
-        # accepted forced folds (fold_note) was just tested, final points and faces, by
-        # _fold_guard
-        crossing = surface_crossings(V, F, X_pts, newF, None if cache is None else cache.get("obstacles"))
-        if crossing:
-            raise TriangulationError(f"the minimized surface crosses the surface ({crossing} pairs of triangles)")
-    return HoleFill(hole=h, points=X_pts, uv=pts_uv, faces=newF, attributes=att_new,
-                    optimizer=res, initial_points=X_init, target_area=target,
-                    local_vertices=vids, local_faces=np.vstack([Fl_old, Fn]), local_uv=UVl,
-                    parameterization=kind, skinny=skinny, refinements=refinements, fold_note=fold_note)
+        return finish(UVs[nl:], faces_poly, r2.X[nl:], fold_note)
+    except (TriangulationError, OptimizationError, ParameterizationError) as exc:
+        if refinements and refinements[-1]["step"] == "inner_fairness":
+            refinements.pop()
+        out = finish(pts_uv, faces_poly, X_pts, fold_note)
+        out.fairness_note = f"inner fairness not kept: {exc}"
+        return out
 
 
 def _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt: FillOptions,

@@ -70,7 +70,7 @@ def hole_reports(state: MeshState) -> list:
                         "optimizer": f.optimizer.summary(), "skinny_removal": f.skinny,
                         "refinements": f.refinements, "energy_final": f.energy_final,
                         "texture": L.texture, "fallback": f.fallback or None,
-                        "fold_note": f.fold_note or None})
+                        "fold_note": f.fold_note or None, "fairness_note": f.fairness_note or None})
         else:
             rec["reason"] = L.reason or "not filled"
         out.append(rec)
