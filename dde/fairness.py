@@ -12,6 +12,10 @@ Weights are uniform (umbrella operator over the 2D triangulation): cotangent or
 mean-value weights reproduce linear functions, so a planar triangulation is already
 their fixed point and smoothing with them would not move anything.
 
+Slivers: a move is also held back where it would take a face's smallest angle below the
+smaller of its angle before the move and ``min_angle_floor_deg`` (20°), a "smart" Laplacian
+smoothing: faces above the floor may lose degrees down to it, the others never get worse.
+
 Flips: the locked border (a hole outline) need not be convex, so even the converged
 harmonic (Tutte) map can fold.  Every step is therefore checked: a free vertex whose
 move would make one of its faces flipped or degenerate (signed area below
@@ -42,19 +46,36 @@ def umbrella_adjacency(F: np.ndarray, n: int) -> sp.csr_matrix:
     return A
 
 
-def _safe_move(UV, fidx, d, F, faces_of, step, thr, max_halvings):
+def uv_min_angles(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """The smallest angle (degrees) of every face of ``F`` in the plane of ``UV``."""
+    q = UV[F]
+    e = q[:, [1, 2, 0]] - q  # edge p -> p+1
+    ln = np.linalg.norm(e, axis=2)
+    # the angle at corner p, between the edges p -> p+1 and p -> p-1
+    a, b = e, -e[:, [2, 0, 1]]
+    la, lb = ln, ln[:, [2, 0, 1]]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = np.einsum("fpc,fpc->fp", a, b) / (la * lb)
+    ang = np.degrees(np.arccos(np.clip(np.nan_to_num(c, nan=1.0), -1.0, 1.0)))
+    return ang.min(axis=1)
+
+
+def _safe_move(UV, fidx, d, F, faces_of, step, thr, max_halvings, angle_floor):
     """Move ``UV[fidx]`` by ``t * d`` with per-vertex ``t`` (start ``step``), halving
-    ``t`` at the free vertices of faces that would flip; returns the new UV and ``t``."""
+    ``t`` at the free vertices of faces that would flip, or whose smallest angle would
+    fall below ``min(its angle before the move, angle_floor)`` (degrees); returns the new
+    UV and ``t``."""
     n = UV.shape[0]
     t = np.full(fidx.size, float(step))
     pos = np.full(n, -1, dtype=np.int64)
     pos[fidx] = np.arange(fidx.size)
     Ff = F[faces_of]
+    keep_angle = np.minimum(uv_min_angles(UV, Ff), angle_floor) - 1e-9
     h = 0
     while True:  # backtracking passes: halve, then hold (t = 0) after max_halvings
         cand = UV.copy()
         cand[fidx] += t[:, None] * d
-        bad = signed_areas(cand, Ff) <= thr
+        bad = (signed_areas(cand, Ff) <= thr) | (uv_min_angles(cand, Ff) < keep_angle)
         if not bad.any():
             return cand, t
         pv = pos[Ff[bad]].reshape(-1)
@@ -68,7 +89,7 @@ def _safe_move(UV, fidx, d, F, faces_of, step, thr, max_halvings):
 def smooth_parameterization(UV: np.ndarray, F: np.ndarray, free: np.ndarray, *,
                             iterations: int | None = 50, step: float = 0.5,
                             weights: str = "uniform", max_halvings: int = 8,
-                            tol: float = 1e-9) -> np.ndarray:
+                            tol: float = 1e-9, min_angle_floor_deg: float = 20.0) -> np.ndarray:
     """Laplacian smoothing of the free vertices' parameter-space positions (§2.4, step 2).
 
     Parameters
@@ -87,6 +108,11 @@ def smooth_parameterization(UV: np.ndarray, F: np.ndarray, free: np.ndarray, *,
     weights : ``"uniform"`` (see the module docstring).
     max_halvings : step halvings per vertex and iteration before a vertex is held.
     tol : stop when no free vertex moved more than ``tol ×`` the bounding-box diagonal.
+    min_angle_floor_deg : the quality guard (degrees): a move is held back (as a flip is)
+        where it would take a face's smallest angle below ``min(its angle before the
+        move, min_angle_floor_deg)``, so smoothing never makes a face that has fewer
+        degrees than the floor worse (the umbrella step can push the one new vertex of a
+        small non-convex hole onto an edge: a 0.01° triangle; ``0`` turns the guard off).
 
     Returns
     -------
@@ -127,13 +153,13 @@ def smooth_parameterization(UV: np.ndarray, F: np.ndarray, free: np.ndarray, *,
             d = target - UV[fidx]
             if np.max(np.abs(d)) <= tol * scale:
                 break
-            UV, t = _safe_move(UV, fidx, d, F, faces_of, 1.0, thr, max_halvings)
+            UV, t = _safe_move(UV, fidx, d, F, faces_of, 1.0, thr, max_halvings, min_angle_floor_deg)
             if not np.any(t > 0):
                 break
         return UV
     for _ in range(int(iterations)):  # smoothing iterations
         d = np.asarray(W @ UV) - UV[fidx]
-        UV, t = _safe_move(UV, fidx, d, F, faces_of, step, thr, max_halvings)
+        UV, t = _safe_move(UV, fidx, d, F, faces_of, step, thr, max_halvings, min_angle_floor_deg)
         if np.max(np.abs(t[:, None] * d)) <= tol * scale:
             break
     return UV

@@ -108,3 +108,53 @@ def test_fill_with_inner_fairness_along_the_normals(warp):
     a1 = triangle_min_angles(X1, Fn)
     # measured: min 15.9° -> 18.9°, p5 30.2° -> 36.6° (warp 0); 15.8° -> 17.4°, 29.4° -> 35.4°
     assert a1.min() > a0.min() and np.percentile(a1, 5) > np.percentile(a0, 5) + 3
+
+
+def test_smoothing_never_makes_a_sliver():
+    """A dart (reflex vertex D) with one free vertex X: the umbrella average of X's
+    neighbours lies just above D, so plain smoothing would make A-D-X a 1.3° sliver
+    without flipping anything.  The quality guard holds X back where a face's smallest
+    angle would fall below min(its angle before, 20°)."""
+    from dde.fairness import uv_min_angles
+
+    UV = np.array([[-1.0, 0.0], [0.0, 0.3], [1.0, 0.0], [0.0, 1.0], [0.0, 0.6]])  # A D C B X
+    F = np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]])
+    free = np.array([False, False, False, False, True])
+    a0 = uv_min_angles(UV, F)
+    plain = smooth_parameterization(UV, F, free, iterations=50, min_angle_floor_deg=0.0)
+    assert np.allclose(plain[4], [0.0, 0.325], atol=1e-3)  # the umbrella average
+    assert uv_min_angles(plain, F).min() < 2.0  # a 1.3° sliver, not caught by the flip guard
+    guarded = smooth_parameterization(UV, F, free, iterations=50)
+    a1 = uv_min_angles(guarded, F)
+    assert np.all(a1 >= np.minimum(a0, 20.0) - 1e-9)
+    # from X = (0, 0.6) every step toward the average narrows A-D-X (14.3°, under the
+    # floor): X is held
+    assert np.array_equal(guarded, UV)
+    # a convex outline (D moved out to (0, -0.3)): X moves to the average, angles go up
+    UV2 = UV.copy()
+    UV2[1] = [0.0, -0.3]
+    g2 = smooth_parameterization(UV2, F, free, iterations=50)
+    assert np.allclose(g2[4], [0.0, 0.175], atol=1e-3)
+    assert uv_min_angles(g2, F).min() > uv_min_angles(UV2, F).min()
+    # the angles agree with the 3D helper on the plane
+    assert np.allclose(a0, triangle_min_angles(np.c_[UV, np.zeros(len(UV))], F))
+
+
+def test_a_refused_smoothed_fill_keeps_the_fill_of_step_6(monkeypatch):
+    """§2.4 refines a fill that stands without it: when its smoothed fill fails (here the
+    smoothing itself raises), the hole keeps the fill it had, with the reason, instead
+    of failing the attempt and falling to the next parameterization."""
+    import dde.fill as fill_mod
+    from dde.errors import ParameterizationError
+
+    base = dict(dof="normal", weighting="consistent", area_scale=0.5)
+    off = filled_hole(0.0, FillOptions(**base)).fill
+
+    def refuse(*args, **kwargs):
+        raise ParameterizationError("smoothing refused (test)")
+    monkeypatch.setattr(fill_mod, "smooth_parameterization", refuse)
+    on = filled_hole(0.0, FillOptions(**base, inner_fairness=True)).fill
+    assert on.parameterization == off.parameterization
+    assert np.array_equal(on.points, off.points) and np.array_equal(on.faces, off.faces)
+    assert "smoothing refused (test)" in on.fairness_note and not off.fairness_note
+    assert [r["step"] for r in on.refinements] == [r["step"] for r in off.refinements]
