@@ -46,18 +46,22 @@ def umbrella_adjacency(F: np.ndarray, n: int) -> sp.csr_matrix:
     return A
 
 
+def _min_angle_sines(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """The sine of the smallest angle of every face in the plane of ``UV``: the angle
+    opposite the shortest edge, ``sin = 2|A| / (l_mid l_max)`` (it is at most 60°, where
+    the sine is increasing, so sines compare as the angles do)."""
+    q = UV[F]
+    e0, e1, e2 = q[:, 1] - q[:, 0], q[:, 2] - q[:, 1], q[:, 0] - q[:, 2]
+    l2 = np.stack([np.einsum("fc,fc->f", e, e) for e in (e0, e1, e2)], axis=1)
+    l2.sort(axis=1)
+    cross = np.abs(e0[:, 0] * e2[:, 1] - e0[:, 1] * e2[:, 0])  # 2|A|
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.nan_to_num(cross / np.sqrt(l2[:, 1] * l2[:, 2]), nan=0.0)
+
+
 def uv_min_angles(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
     """The smallest angle (degrees) of every face of ``F`` in the plane of ``UV``."""
-    q = UV[F]
-    e = q[:, [1, 2, 0]] - q  # edge p -> p+1
-    ln = np.linalg.norm(e, axis=2)
-    # the angle at corner p, between the edges p -> p+1 and p -> p-1
-    a, b = e, -e[:, [2, 0, 1]]
-    la, lb = ln, ln[:, [2, 0, 1]]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        c = np.einsum("fpc,fpc->fp", a, b) / (la * lb)
-    ang = np.degrees(np.arccos(np.clip(np.nan_to_num(c, nan=1.0), -1.0, 1.0)))
-    return ang.min(axis=1)
+    return np.degrees(np.arcsin(np.clip(_min_angle_sines(UV, F), 0.0, 1.0)))
 
 
 def _safe_move(UV, fidx, d, F, faces_of, step, thr, max_halvings, angle_floor):
@@ -70,12 +74,12 @@ def _safe_move(UV, fidx, d, F, faces_of, step, thr, max_halvings, angle_floor):
     pos = np.full(n, -1, dtype=np.int64)
     pos[fidx] = np.arange(fidx.size)
     Ff = F[faces_of]
-    keep_angle = np.minimum(uv_min_angles(UV, Ff), angle_floor) - 1e-9
+    keep = np.minimum(_min_angle_sines(UV, Ff), np.sin(np.radians(min(angle_floor, 60.0)))) * (1 - 1e-12)
     h = 0
     while True:  # backtracking passes: halve, then hold (t = 0) after max_halvings
         cand = UV.copy()
         cand[fidx] += t[:, None] * d
-        bad = (signed_areas(cand, Ff) <= thr) | (uv_min_angles(cand, Ff) < keep_angle)
+        bad = (signed_areas(cand, Ff) <= thr) | (_min_angle_sines(cand, Ff) < keep)
         if not bad.any():
             return cand, t
         pv = pos[Ff[bad]].reshape(-1)
