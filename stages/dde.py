@@ -94,7 +94,8 @@ def fill_options(cfg) -> FillOptions:
         max_fold_deg=None if f.get("max_fold_deg", 120.0) is None else float(f.get("max_fold_deg", 120.0)),
         skinny_score=str(f.skinny_score), skinny_round_iterations=int(f.skinny_round_iterations),
         inner_fairness=bool(f.inner_fairness), initial_guess=str(f.get("initial_guess", "biharmonic")),
-        inner_fairness_iterations=int(f.inner_fairness_iterations),
+        inner_fairness_iterations=(None if f.inner_fairness_iterations is None
+                                   else int(f.inner_fairness_iterations)),
         accept_forced_folds=bool(f.get("accept_forced_folds", True)),
         max_dihedral_loop=int(f.get("max_dihedral_loop", 300)), last_resort=str(f.get("last_resort", "dihedral_patch")),
         last_resort_min_angle_deg=float(f.get("last_resort_min_angle_deg", 0.05)),

@@ -26,3 +26,12 @@ def test_the_fill_options_carry_the_initial_guess_and_refuse_an_unknown_one():
     assert fill_options(compose(["input=a.ply", "fill.initial_guess=harmonic"])).initial_guess == "harmonic"
     with pytest.raises(ConfigError, match="fill.initial_guess must be one of"):
         fill_options(compose(["input=a.ply", "fill.initial_guess=cubic"]))
+
+
+def test_the_fill_options_carry_inner_fairness():
+    from stages.dde import fill_options
+
+    o = fill_options(compose(["input=a.ply"]))
+    assert o.inner_fairness is True and o.inner_fairness_iterations == 50
+    o = fill_options(compose(["input=a.ply", "fill.inner_fairness_iterations=null"]))
+    assert o.inner_fairness_iterations is None  # the harmonic limit (dde.fairness.smooth_parameterization)

@@ -17,5 +17,5 @@ skinny_max_rounds: 4       # paper step 6: rounds of inserting vertices where ne
 skinny_score: area         # area: A_3D / target area (decreases under refinement) | ratio: the paper's literal A_3D / A_uv
 skinny_round_iterations: 0 # SQP iterations after each step-6 round (a count; 0: only the paper's "re-optimize afterwards", one full minimization of the final mesh; 5 is 30 % slower and no more accurate)
 inner_fairness: true       # paper §2.4: smooth the hole's triangulation in parameter space, slide the new vertices along the surface to it, re-minimize MES (chosen by measurement: RMS to the ground truth x0.963 on the 96 cut holes, x0.966 on 79 of meshes outside ../shared (benchmarks/inner_fairness, benchmarks/external/inner_fairness); small fills take up to 2x the time; mesh independence 0.128 -> 0.0996 % on the bust's 5 % cut: benchmarks/mesh_independence.md) | false: skip it
-inner_fairness_iterations: 50  # damped umbrella-smoothing iterations in parameter space (a count)
+inner_fairness_iterations: 50  # damped umbrella-smoothing iterations in parameter space (a count; null: move straight toward their limit, the uniform harmonic map, with the same guards)
 time_budget_s: null         # resource guard: holes not started within this many seconds of the dde stage are reported, not attempted (null: none)
