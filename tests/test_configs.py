@@ -32,6 +32,7 @@ def test_the_fill_options_carry_inner_fairness():
     from stages.dde import fill_options
 
     o = fill_options(compose(["input=a.ply"]))
-    assert o.inner_fairness is True and o.inner_fairness_iterations == 50
-    o = fill_options(compose(["input=a.ply", "fill.inner_fairness_iterations=null"]))
-    assert o.inner_fairness_iterations is None  # the harmonic limit (dde.fairness.smooth_parameterization)
+    # the default: the harmonic limit of the smoothing (dde.fairness.smooth_parameterization)
+    assert o.inner_fairness is True and o.inner_fairness_iterations is None
+    o = fill_options(compose(["input=a.ply", "fill.inner_fairness_iterations=50"]))
+    assert o.inner_fairness_iterations == 50
