@@ -17,7 +17,7 @@ measured (see benchmarks/mesh_independence.md):
 So ``weighting: consistent`` and ``initial_guess: biharmonic`` are the defaults.  Steps
 3-5 alone meet the bound on bunny_zipper, not on the demosthenes cut (met between the next
 two levels).  The pipeline's whole fill, with step 6 and the inner fairness of §2.4 (on
-by default), meets it on both: 0.051 % and 0.0996 % (:func:`test_the_pipelines_fill_meets_the_bound`).
+by default), meets it on both: 0.051 % and 0.0987 % (:func:`test_the_pipelines_fill_meets_the_bound`).
 """
 from __future__ import annotations
 
@@ -117,7 +117,7 @@ def pipeline_fills(bunny, demosthenes):
 
 def test_the_pipelines_fill_meets_the_bound(pipeline_fills):
     """Issue 3 item 6 with the pipeline's defaults, inner fairness (§2.4) on: measured
-    bunny_zipper 0.051 %, demosthenes 5 % cut 0.0996 % (0.063 % and 0.128 % without §2.4,
+    bunny_zipper 0.051 %, demosthenes 5 % cut 0.0987 % (0.063 % and 0.128 % without §2.4,
     whose smoothed triangulations are more regular: step 5's minimum on a Delaunay
     refinement depends on where Triangle put its points)."""
     from stages.api import compose_config
