@@ -58,4 +58,8 @@ def test_fill_invariants(surface, method):
     for h in rep["holes"]:
         if h["filled"]:
             tr = np.asarray(h["optimizer"]["energy_trace"])
-            assert np.all(np.isfinite(tr)) and np.all(np.diff(tr) <= 1e-12 * max(abs(tr[0]), 1.0))
+            if h["parameterization"] in ("dihedral_patch", "centroid_fan"):
+                assert tr.size == 0  # a last resort: closed without DDE, nothing optimized
+                continue
+            assert tr.size and np.all(np.isfinite(tr))
+            assert np.all(np.diff(tr) <= 1e-12 * max(abs(tr[0]), 1.0))
