@@ -179,9 +179,9 @@ def test_inner_fairness_raises_the_angles_without_moving_the_surface(tmp_path):
         out[on] = (V, F[m0:], triangle_min_angles(V, F[m0:]), rep["input"]["bbox_diagonal"])
     (V0, F0, a0, diag), (V1, F1, a1, _) = out[False], out[True]
     assert F1.shape == F0.shape  # the same triangulation, smoothed
-    # the distribution of the minimum angles: measured p1 19.5° -> 26.5°, p5 27.6° -> 33.3°,
-    # median 43.6° -> 48.1°; the smallest, 6.6° -> 6.2°, is a triangle on the outline, whose
-    # old vertices are locked in parameter space
+    # the distribution of the minimum angles: measured p1 19.5° -> 26.5°, p5 27.6° -> 33.5°,
+    # median 43.6° -> 48.0°; the smallest, 6.6° either way, is a triangle on the outline,
+    # whose old vertices are locked in parameter space
     for q, gain in ((1, 3.0), (5, 3.0), (50, 2.0)):
         assert np.percentile(a1, q) > np.percentile(a0, q) + gain, q
     assert a1.min() > a0.min() - 1.0
