@@ -913,21 +913,19 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
             X_pts = r1.X[nl:]
             refinements.append({"step": "skinny_removal", **r1.summary()})
 
-    def finish(pts_uv, faces_poly, X_pts, fold_note):
-        """The guards on the final triangulation and points, then the fill (raises when a
-        guard refuses it)."""
+    def finish(pts_uv, faces_poly, X_pts, fold_note, refinements):
+        """The guards on the final triangulation and points, then the fill with its
+        ``refinements`` (raises when a guard refuses it)."""
+        UVl, Fn = system(pts_uv, faces_poly)[:2]
+        newF = np.concatenate([loop, n + np.arange(pts_uv.shape[0])])[faces_poly]  # the new faces in chart ids
         if pts_uv is tri.points and faces_poly is tri.faces:  # steps 6 and §2.4 changed nothing:
             guess = guess0                                    # the fill is the first minimum, guarded above
-            UVl, Fn = system(pts_uv, faces_poly)[:2]
         else:
-            UVl, Fn = system(pts_uv, faces_poly)[:2]
             # the start (and the attributes) on the final triangulation: the first one's,
             # interpolated at the final points, instead of a second solve (on a hole of 34k new
             # vertices the biharmonic solve takes about a second)
             guess = np.vstack([guess0[:nl], interpolate_points(pts_uv, np.vstack([P, tri.points]),
                                                                np.vstack([guess0[poly_local], guess0[nl:]]), tri.faces)])
-        newF = np.concatenate([loop, n + np.arange(pts_uv.shape[0])])[faces_poly]  # the new faces in chart ids
-        if guess is not guess0:
             fold_note = _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt, cache)
         X_init = guess[nl:, :3]
         att_new = guess[nl:, 3:] if attributes is not None else None
@@ -950,7 +948,7 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
                         parameterization=kind, skinny=skinny, refinements=refinements, fold_note=fold_note)
 
     if not (opt.inner_fairness and X_pts.size):
-        return finish(pts_uv, faces_poly, X_pts, fold_note)
+        return finish(pts_uv, faces_poly, X_pts, fold_note, refinements)
     # §2.4 inner fairness: smooth the triangulation in parameter space, re-minimize.  It
     # refines a fill that stands without it: when a guard refuses the smoothed fill (or its
     # minimization fails), the fill of step 6 is kept, with the reason
@@ -964,12 +962,10 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
         # matches it, and along the normals (dof="normal") it could not slide there
         Xs = interpolate_points(UVs[nl:], UVl, np.vstack([V[vids], X_pts]), Fn)
         r2 = minimize_mes(np.vstack([V[vids], Xs]), UVs, np.vstack([Fl_old, Fn]), free, **min_kw)
-        refinements.append({"step": "inner_fairness", **r2.summary()})
-        return finish(UVs[nl:], faces_poly, r2.X[nl:], fold_note)
+        return finish(UVs[nl:], faces_poly, r2.X[nl:], fold_note,
+                      refinements + [{"step": "inner_fairness", **r2.summary()}])
     except (TriangulationError, OptimizationError, ParameterizationError) as exc:
-        if refinements and refinements[-1]["step"] == "inner_fairness":
-            refinements.pop()
-        out = finish(pts_uv, faces_poly, X_pts, fold_note)
+        out = finish(pts_uv, faces_poly, X_pts, fold_note, refinements)
         out.fairness_note = f"inner fairness not kept: {exc}"
         return out
 
