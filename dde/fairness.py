@@ -59,11 +59,6 @@ def _min_angle_sines(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
         return np.nan_to_num(cross / np.sqrt(l2[:, 1] * l2[:, 2]), nan=0.0)
 
 
-def uv_min_angles(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """The smallest angle (degrees) of every face of ``F`` in the plane of ``UV``."""
-    return np.degrees(np.arcsin(np.clip(_min_angle_sines(UV, F), 0.0, 1.0)))
-
-
 def _safe_move(UV, fidx, d, F, faces_of, step, thr, max_halvings, angle_floor):
     """Move ``UV[fidx]`` by ``t * d`` with per-vertex ``t`` (start ``step``), halving
     ``t`` at the free vertices of faces that would flip, or whose smallest angle would

@@ -115,7 +115,10 @@ def test_smoothing_never_makes_a_sliver():
     neighbours lies just above D, so plain smoothing would make A-D-X a 1.3° sliver
     without flipping anything.  The quality guard holds X back where a face's smallest
     angle would fall below min(its angle before, 20°)."""
-    from dde.fairness import uv_min_angles
+    from dde.fairness import _min_angle_sines
+
+    def uv_min_angles(UV, F):  # the 3D helper on the plane
+        return triangle_min_angles(np.c_[UV, np.zeros(len(UV))], F)
 
     UV = np.array([[-1.0, 0.0], [0.0, 0.3], [1.0, 0.0], [0.0, 1.0], [0.0, 0.6]])  # A D C B X
     F = np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]])
@@ -136,8 +139,9 @@ def test_smoothing_never_makes_a_sliver():
     g2 = smooth_parameterization(UV2, F, free, iterations=50)
     assert np.allclose(g2[4], [0.0, 0.175], atol=1e-3)
     assert uv_min_angles(g2, F).min() > uv_min_angles(UV2, F).min()
-    # the angles agree with the 3D helper on the plane
-    assert np.allclose(a0, triangle_min_angles(np.c_[UV, np.zeros(len(UV))], F))
+    # the guard's measure, the sine of the smallest angle, agrees with the angles
+    for X in (UV, plain, guarded, UV2, g2):
+        assert np.allclose(np.sin(np.radians(uv_min_angles(X, F))), _min_angle_sines(X, F))
 
 
 def test_a_refused_smoothed_fill_keeps_the_fill_of_step_6(monkeypatch):
