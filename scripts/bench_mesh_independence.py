@@ -195,7 +195,6 @@ def fill_patch(case: "bo.Case", UV, area_scale: float, weighting: str, method: s
     Returns the new triangles as a mesh ``(V, F)``, the initial guess ``V0`` on the same
     faces, the optimizer's result and the smallest angle of the new triangles.
     """
-    from dde.metrics import triangle_min_angles
     from dde.optimize import Convergence, minimize_mes
 
     sysm = bo.local_system(case, UV, area_scale=area_scale, weighting=weighting, initial_guess=initial_guess)
@@ -203,18 +202,27 @@ def fill_patch(case: "bo.Case", UV, area_scale: float, weighting: str, method: s
                        max_iterations=bo.CAPS[method])
     res = minimize_mes(sysm.X0, sysm.UV, sysm.F, sysm.free, method=method, weighting=weighting,
                        convergence=conv, dof=bo.RUN["dof"], backend=bo.RUN["backend"])
-    hf = sysm.fill
     nl = int((~sysm.free).sum())
-    V = np.vstack([case.V, res.X[nl:]])
-    V0 = np.vstack([case.V, sysm.X0[nl:]])
-    used = np.unique(hf.faces)
+    return _patch(case, sysm.fill.faces, res.X[nl:], sysm.X0[nl:], res)
+
+
+def _patch(case: "bo.Case", faces: np.ndarray, X: np.ndarray, X0: np.ndarray, opt, **extra) -> dict:
+    """The new triangles ``faces`` (chart ids, new vertices after the chart's) as a mesh
+    of their own, with the new vertices at ``X`` (``V``) and at their initial guess ``X0``
+    (``V0``), ``opt`` the minimization reported, the smallest angle and the optimizer's
+    largest move."""
+    from dde.metrics import triangle_min_angles
+
+    V = np.vstack([case.V, X])
+    V0 = np.vstack([case.V, X0])
+    used = np.unique(faces)
     m = np.full(V.shape[0], -1, dtype=np.int64)
     m[used] = np.arange(used.size)
-    F = m[hf.faces]
-    move = np.linalg.norm(res.X[nl:] - sysm.X0[nl:], axis=1)
-    return {"V": V[used], "V0": V0[used], "F": F, "free": int(sysm.free.sum()), "opt": res,
+    F = m[faces]
+    move = np.linalg.norm(X - X0, axis=1)
+    return {"V": V[used], "V0": V0[used], "F": F, "free": int(X.shape[0]), "opt": opt,
             "min_angle_deg": float(triangle_min_angles(V[used], F).min()),
-            "move": float(move.max()) if move.size else 0.0}
+            "move": float(move.max()) if move.size else 0.0, **extra}
 
 
 def pipeline_patch(case: "bo.Case", UV, area_scale: float, overrides=()) -> dict:
@@ -228,7 +236,6 @@ def pipeline_patch(case: "bo.Case", UV, area_scale: float, overrides=()) -> dict
     import dataclasses
 
     from dde.fill import HoleFill, fill_holes_in_chart
-    from dde.metrics import triangle_min_angles
     from stages.api import compose_config
     from stages.dde import fill_options
 
@@ -240,19 +247,9 @@ def pipeline_patch(case: "bo.Case", UV, area_scale: float, overrides=()) -> dict
     if not isinstance(hf, HoleFill) or hf.optimizer is None or hf.parameterization in LAST_RESORT_KINDS:
         raise RuntimeError(f"{case.name}: the pipeline's fill at area_scale {area_scale:g} did not fill the hole "
                            f"by DDE: {getattr(hf, 'reason', None) or getattr(hf, 'fallback', None)}")
-    V = np.vstack([case.V, hf.points])
-    V0 = np.vstack([case.V, hf.initial_points])
-    used = np.unique(hf.faces)
-    m = np.full(V.shape[0], -1, dtype=np.int64)
-    m[used] = np.arange(used.size)
-    F = m[hf.faces]
-    last = hf.refinements[-1] if hf.refinements else None
-    opt = hf.optimizer if last is None else _Summary(last)
-    move = np.linalg.norm(hf.points - hf.initial_points, axis=1)
-    return {"V": V[used], "V0": V0[used], "F": F, "free": int(hf.points.shape[0]), "opt": opt,
-            "steps": ["steps 3-5"] + [r["step"] for r in hf.refinements],
-            "min_angle_deg": float(triangle_min_angles(V[used], F).min()),
-            "move": float(move.max()) if move.size else 0.0}
+    opt = _Summary(hf.refinements[-1]) if hf.refinements else hf.optimizer
+    return _patch(case, hf.faces, hf.points, hf.initial_points, opt,
+                  steps=["steps 3-5"] + [r["step"] for r in hf.refinements])
 
 
 LAST_RESORT_KINDS = ("dihedral_patch", "centroid_fan")
