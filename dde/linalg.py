@@ -456,3 +456,87 @@ def factorize_spd(A: sp.spmatrix, *, backend: str = "superlu", max_memory_gb: fl
             stats["memory_estimate_mb"] = max(stats.get("memory_estimate_mb", 0.0), 16e-6 * n * (band + 1))
         return factorize_banded(A, order, max_memory_gb=max_memory_gb, single_precision=single_precision)
     return factorize(A, backend=backend, max_memory_gb=max_memory_gb, stats=stats)
+
+
+class PatternCholesky:
+    """Cholesky factorizations of symmetric positive-definite matrices that share one
+    sparsity pattern: the systems of one minimization (Newton's Hessians, SQP's
+    ``2Q_ff``), a new matrix at every iteration on the same free vertices.
+
+    What depends only on the pattern is done once, here: the reverse Cuthill-McKee
+    ordering (:func:`rcm_band`), the band, and the position of every lower-triangle
+    entry in LAPACK's band layout.  When the band is cheap (``n·(b+1)² <=
+    max_banded_flops``, :data:`BANDED_MAX_FLOPS`), :meth:`factorize` is then one scatter
+    and ``dpbtrf`` (one BLAS thread); otherwise it is :func:`factorize` with ``backend``.
+    Measured on the Newton Hessians of ``scripts/bench_optimizers.py`` along the
+    normals (best of 100; ``scripts/bench_solvers.py --pattern``): 129 unknowns
+    (band 36) 42 µs against cholespy's 221 µs; 1,683 (band 97) 1.3 against 8.4 ms;
+    3,765 (band 104) 4.0 against 24.6 ms.  A solve costs about as much as cholespy's.
+
+    Parameters
+    ----------
+    indptr, indices : the pattern as canonical CSR arrays (sorted, no duplicates) of a
+        symmetric ``n x n`` matrix, both triangles stored.
+    backend : the backend of :func:`factorize` for a pattern whose band is too wide.
+    """
+
+    def __init__(self, indptr: np.ndarray, indices: np.ndarray, n: int, *, backend: str = "superlu",
+                 max_banded_flops: float = BANDED_MAX_FLOPS):
+        self.n, self.backend = int(n), backend
+        self.indptr, self.indices = indptr, indices
+        P = sp.csr_matrix((np.ones(indices.size), indices, indptr), shape=(self.n, self.n))
+        self.perm, self.band = rcm_band(P)
+        self.banded = float(self.n) * (self.band + 1) ** 2 <= max_banded_flops
+        if self.banded:
+            inv = np.empty(self.n, dtype=np.int64)
+            inv[self.perm] = np.arange(self.n)
+            r = inv[np.repeat(np.arange(self.n), np.diff(indptr))]
+            c = inv[indices]
+            self.low = np.flatnonzero(r >= c)  # the lower triangle after the permutation
+            self.pos = (r[self.low] - c[self.low]) * self.n + c[self.low]  # ab[r - c, c]
+
+    def memory_bytes(self) -> float:
+        """The band route's memory: the band and its factor (16 bytes per band entry)."""
+        return 16.0 * self.n * (self.band + 1)
+
+    def factorize(self, A: sp.csr_matrix, *, max_memory_gb: float | None = None,
+                  stats: dict | None = None) -> Solve:
+        """``solve(b)`` for ``A``, a matrix of this pattern (its ``data`` in the pattern's
+        CSR order).  Raises as :func:`factorize` does: :class:`OptimizationError` when
+        ``A`` is not positive definite (or has non-finite entries), :class:`ResourceError`
+        above ``max_memory_gb``."""
+        if not self.banded:
+            return factorize(A, backend=self.backend, max_memory_gb=max_memory_gb, stats=stats)
+        need = self.memory_bytes()
+        if max_memory_gb is not None and need > float(max_memory_gb) * 1e9:
+            raise ResourceError(f"the banded Cholesky factorization of a {self.n}x{self.n} system "
+                                f"(bandwidth {self.band}) would need {need / 1e9:.3g} GB, "
+                                f"above optimize.max_memory_gb={max_memory_gb}")
+        if stats is not None:
+            stats["memory_estimate_mb"] = max(stats.get("memory_estimate_mb", 0.0), need / 1e6)
+        data = A.data
+        if data.shape != self.indices.shape:
+            raise ValueError(f"a matrix with {data.size} entries for a pattern of {self.indices.size}")
+        if not np.isfinite(data).all():
+            raise OptimizationError("banded Cholesky factorization failed: the matrix has non-finite entries")
+        n, perm = self.n, self.perm
+        ab = np.zeros((self.band + 1) * n)
+        ab[self.pos] = data[self.low]
+        with _one_blas_thread():
+            cb, info = lapack.dpbtrf(ab.reshape(self.band + 1, n), lower=1, overwrite_ab=1)
+        if info != 0:
+            raise OptimizationError(f"banded Cholesky factorization failed (dpbtrf info {info}: "
+                                    f"{'not positive definite' if info > 0 else 'bad argument'})")
+
+        def solve(b: np.ndarray) -> np.ndarray:
+            b = np.asarray(b, dtype=np.float64)
+            if b.ndim not in (1, 2) or b.shape[0] != n:
+                raise ValueError(f"right-hand side of shape {b.shape} for a {n}×{n} matrix")
+            y, info = lapack.dpbtrs(cb, b[perm], lower=1)  # triangular solves: too small to thread
+            if info != 0:
+                raise OptimizationError(f"banded Cholesky solve failed (dpbtrs info {info})")
+            x = np.empty(y.shape)
+            x[perm] = y
+            return _checked(x)
+
+        return solve

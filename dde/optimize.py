@@ -97,7 +97,7 @@ import scipy.sparse as sp
 from .energy import AttachedEnergy, MESEnergy, as_mask
 from .errors import OptimizationError
 from .geometry import vertex_normals
-from .linalg import factorize, factorize_spd
+from .linalg import PatternCholesky, factorize, factorize_spd
 
 METHODS = ("sqp", "newton", "bfgs")
 DOFS = ("xyz", "normal")
@@ -317,7 +317,7 @@ def _sqp(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
         # the k x k matrix 2Q_ff (one for x, y and z: three right-hand sides), or along d
         # the model x^T (I3 ⊗ 2Q) x with x = d t, that is t^T (2Q ∘ d dᵀ) t
         M = sqp_matrix(None if (it == 0 and first_norms == "one") else X)
-        x = lin.solve(M, -g if d is not None else -g.reshape(-1, 3), tol)
+        x = lin.solve(M, -g if d is not None else -g.reshape(-1, 3), tol, sqp_matrix.pattern)
         if x is None:
             raise OptimizationError("the SQP matrix 2Q_ff could not be factorized")
         if float(x.reshape(-1) @ g) >= 0:  # cannot happen with an SPD model; round-off guard
@@ -421,6 +421,15 @@ class _FreeHessian:
     def __call__(self, blocks: np.ndarray, psd: bool = False, shift=None) -> sp.csr_matrix:
         return self.matrix(self.data(blocks, psd), shift)
 
+    def cholesky(self, backend: str) -> PatternCholesky:
+        """The :class:`~dde.linalg.PatternCholesky` of this pattern (its ordering and band
+        layout computed on first use and kept): the factorizations of its matrices."""
+        f = self.__dict__.get("_cholesky")
+        if f is None or f.backend != backend:
+            f = PatternCholesky(self.indptr, self.indices, self.n, backend=backend)
+            self.__dict__["_cholesky"] = f
+        return f
+
 
 class _FreeVariables:
     """The free variables of one minimization and what depends only on them and on the
@@ -516,11 +525,16 @@ class _ReusedFactorization:
         self.backend, self.stats, self.enabled, self.max_cg = backend, stats, enabled, max_cg
         self.ref, self.ref_n = None, 0
 
-    def factorize(self, A, keep: bool = True):
-        """A fresh factorization (counted), or ``None`` when it fails."""
+    def factorize(self, A, keep: bool = True, pattern: "_FreeHessian | None" = None):
+        """A fresh factorization (counted), or ``None`` when it fails.  ``pattern``: the
+        :class:`_FreeHessian` that made ``A``, whose :meth:`~_FreeHessian.cholesky`
+        factorizes it (banded, on an ordering computed once per pattern)."""
+        mem = self.stats.get("max_memory_gb")
         try:
-            solve = factorize(A, backend=self.backend, max_memory_gb=self.stats.get("max_memory_gb"),
-                              stats=self.stats)
+            if pattern is None:
+                solve = factorize(A, backend=self.backend, max_memory_gb=mem, stats=self.stats)
+            else:
+                solve = pattern.cholesky(self.backend).factorize(A, max_memory_gb=mem, stats=self.stats)
         except OptimizationError:  # singular or not SPD: the caller falls back
             return None
         self.stats["factorizations"] += 1
@@ -541,9 +555,9 @@ class _ReusedFactorization:
             return lambda r, f=self.ref: f(r.reshape(-1, 3)).reshape(-1)
         return None
 
-    def solve(self, A, b: np.ndarray, tol: float):
+    def solve(self, A, b: np.ndarray, tol: float, pattern: "_FreeHessian | None" = None):
         """``x`` with ``|b - A x| <= tol |b|`` (or exactly, by a factorization), or
-        ``None`` when ``A`` cannot be factorized."""
+        ``None`` when ``A`` cannot be factorized (``pattern``: see :meth:`factorize`)."""
         pre = self._preconditioner(A.shape[0]) if self.enabled else None
         if pre is not None:
             cols = [b] if b.ndim == 1 else list(b.T)  # several right-hand sides: one by one
@@ -556,7 +570,7 @@ class _ReusedFactorization:
                 outs.append(out[0])
             else:
                 return outs[0] if b.ndim == 1 else np.stack(outs, axis=1)
-        solve = self.factorize(A)
+        solve = self.factorize(A, pattern=pattern)
         return None if solve is None else solve(b)
 
 
@@ -589,7 +603,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
         return step.reshape(-1, 3) if d is None else step[:, None] * d
 
     def direct(hd, shift, g):
-        solve = lin.factorize(assemble.matrix(hd, shift), keep=False)
+        solve = lin.factorize(assemble.matrix(hd, shift), keep=False, pattern=assemble)
         return None if solve is None else -solve(g)
 
     def exact_step(hd, shift, g):
@@ -600,7 +614,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
         if gref["g0"] is None:
             gref["g0"] = gn
         eta = max(min(1e-2, gn / gref["g0"]), 1e-14)
-        x = lin.solve(assemble.matrix(hd, shift), -g, eta)
+        x = lin.solve(assemble.matrix(hd, shift), -g, eta, assemble)
         return x
 
     def candidates(X, g, it):
@@ -673,7 +687,12 @@ class _SQPMatrix:
             r = en.alpha / na[:, None] - en.beta / nb[:, None]
         B = r[:, :, None] * r[:, None, :] * self.W
         # the attachment term (extra) is quadratic: its model is exact
-        return self.fv.pattern(reduced=True)(B, shift=self.extra)
+        return self.pattern(B, shift=self.extra)
+
+    @property
+    def pattern(self) -> _FreeHessian:
+        """The k x k pattern of the matrices of :meth:`__call__`."""
+        return self.fv.pattern(reduced=True)
 
     def once(self, X: np.ndarray) -> sp.csr_matrix:
         """The matrix at ``X`` as ``R̃ᵀ R̃``, without the pattern of :meth:`__call__` (whose

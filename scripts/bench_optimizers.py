@@ -412,7 +412,15 @@ def floors(sysm: LocalSystem, weighting: str, repeat: int) -> dict:
         H = project(hessian_ff(_psd_project(en.edge_hessian_blocks(sysm.X0))))
         H = sp.csc_matrix(H + 1e-12 * scale * sp.identity(H.shape[0], format="csc"))
     t_h, _ = best_time(lambda: factorize(H, backend=RUN["backend"]), repeat)
-    return {"floor_sqp": t_q, "floor_newton": t_h, "sqp_nnz": int(Qff.nnz), "newton_nnz": int(H.nnz),
+    # for information: the same matrix by the methods' own route, PatternCholesky (a band
+    # after reverse Cuthill-McKee, the ordering computed once per minimization)
+    from dde.linalg import PatternCholesky
+    Hc = sp.csr_matrix(H)
+    Hc.sort_indices()
+    pc = PatternCholesky(Hc.indptr, Hc.indices, Hc.shape[0], backend=RUN["backend"])
+    t_hp, _ = best_time(lambda: pc.factorize(Hc), repeat)
+    return {"floor_sqp": t_q, "floor_newton": t_h, "newton_pattern_factorization": t_hp,
+            "newton_pattern_route": f"banded, band {pc.band}" if pc.banded else RUN["backend"], "sqp_nnz": int(Qff.nnz), "newton_nnz": int(H.nnz),
             "sqp_n": int(Qff.shape[0]), "newton_n": int(H.shape[0]), "newton_indefinite": indefinite}
 
 
@@ -506,6 +514,8 @@ def table(recs: list[dict]) -> str:
         [_fmt_t(r["floor_newton"]) + (" (PSD-projected: H indefinite at the guess)" if r.get("newton_indefinite")
                                        else "") for r in recs])
     row("(1 factorization of 2Q_ff, k x k)", [_fmt_t(r["floor_sqp"]) for r in recs])
+    row("(1 factorization of H_ff by the methods' route, PatternCholesky)",
+        [f"{_fmt_t(r['newton_pattern_factorization'])} ({r['newton_pattern_route']})" for r in recs])
     for m in METHODS:
         row(f"{m} / floor", [f"{r['methods'][m]['ratio_floor_newton']:.1f}x" for r in recs])
     for v in VARIANTS:
@@ -579,7 +589,11 @@ def _markdown_table(recs: list[dict], tg: list[dict], meta: dict) -> str:
               "writes Triangle's area switch as `a{max_area:.17g}`, and Triangle reads no exponent, so a "
               "target area below 1e-4 (e.g. `a8.26e-05`) is read as 8.26 and the hole is not refined. "
               "Unscaled, bunny_zipper's largest hole gets 37 new vertices instead of 242.",
-              "- The floor is one factorization at the initial guess, with the same backend as the methods.",
+              "- The floor is one sparse factorization at the initial guess by the methods' backend, as the "
+              "issue defines it.  Inside a minimization the methods factorize with `dde.linalg.PatternCholesky`: "
+              "the systems of one minimization share a pattern, so its reverse Cuthill-McKee ordering and band "
+              "layout are computed once and every factorization is a banded LAPACK `dpbtrf` (the backend when the "
+              "band is too wide); one such factorization is the row *by the methods' route*, cheaper than the floor.",
               "- `not conv.`: the method stopped above relative gradient 1e-8: at its cap "
               "(`max_iterations`), or on a step that lowered F not at all (`no_descent`).",
               "- Factorize once, solve many: Newton and SQP solve each system after the first by conjugate "

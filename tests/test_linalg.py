@@ -240,3 +240,49 @@ def test_banded_route_takes_an_empty_system():
     reverse Cuthill-McKee alone fails on it)."""
     assert linalg.rcm_band(sp.csr_matrix((0, 0)))[1] == 0
     assert linalg.factorize_spd(sp.csr_matrix((0, 0)), single_precision=True)(np.zeros(0)).shape == (0,)
+
+
+def test_pattern_cholesky_factorizes_every_matrix_of_its_pattern():
+    """PatternCholesky: one ordering for the pattern, then each matrix of that pattern
+    solved as SuperLU solves it (banded, and through the backend when the band is
+    refused); indefinite, non-finite and mis-sized matrices, and the memory guard, raise
+    the typed errors of factorize."""
+    A = _mesh_matrix()
+    A.sort_indices()
+    rng = np.random.default_rng(9)
+    b1, b3 = rng.standard_normal(A.shape[0]), rng.standard_normal((A.shape[0], 3))
+    # a second matrix of the same pattern: other values, still SPD (diagonally dominant)
+    A2 = A.copy()
+    A2.data = A.data * rng.uniform(0.5, 1.5, A.nnz)
+    A2 = ((A2 + A2.T) * 0.5).tocsr()
+    A2.sort_indices()
+    rows = np.repeat(np.arange(A2.shape[0]), np.diff(A2.indptr))
+    A2.data[rows == A2.indices] += np.abs(A2).sum(axis=1).A1
+    assert np.array_equal(A2.indices, A.indices) and np.array_equal(A2.indptr, A.indptr)
+    banded = linalg.PatternCholesky(A.indptr, A.indices, A.shape[0])
+    wide = linalg.PatternCholesky(A.indptr, A.indices, A.shape[0], max_banded_flops=0.0)
+    assert banded.banded and not wide.banded
+    for M in (A, A2):
+        ref = factorize(M, backend="superlu")
+        for pc in (banded, wide):
+            solve = pc.factorize(M)
+            b0 = b3.copy()
+            x1, x3 = solve(b1), solve(b3)
+            assert np.array_equal(b3, b0)
+            assert _rel_residual(M, x1, b1) < 1e-10 and _rel_residual(M, x3, b3) < 1e-10
+            np.testing.assert_allclose(x3, ref(b3), rtol=1e-8, atol=1e-10 * np.abs(x3).max())
+    bad = A.copy()
+    bad.data = bad.data.copy()
+    bad.data[rows == bad.indices] -= 2.0 * np.abs(A).sum(axis=1).A1  # the diagonal negative
+    with pytest.raises(OptimizationError, match="not positive definite"):
+        banded.factorize(bad)
+    bad.data[0] = np.nan
+    with pytest.raises(OptimizationError, match="non-finite"):
+        banded.factorize(bad)
+    with pytest.raises(ValueError, match="entries"):
+        banded.factorize(sp.identity(A.shape[0], format="csr"))
+    with pytest.raises(ResourceError):
+        banded.factorize(A, max_memory_gb=1e-9)
+    stats: dict = {}
+    banded.factorize(A, stats=stats)
+    assert stats["memory_estimate_mb"] == pytest.approx(banded.memory_bytes() / 1e6)
