@@ -290,8 +290,18 @@ class MESEnergy:
         ``fidx`` and kept."""
         m = self.__dict__.get("_free_cache")
         if m is None or m[0] is not self.stencils or not np.array_equal(m[1], fidx):
-            M, _, _ = self._maps()
-            Mf = M[:, fidx].tocsr()
+            # the rows of M restricted to the free stencil vertices, as CSR arrays
+            # directly (scipy's column slicing M[:, fidx] costs 3-4 times as much)
+            E, k = self.stencils.shape[0], fidx.size
+            fmap = np.full(self.n_vertices, -1, dtype=np.int64)
+            fmap[fidx] = np.arange(k)
+            fi = np.tile(fmap[self.stencils].reshape(-1), 2)  # rows alpha_e, then beta_e
+            at = np.flatnonzero(fi >= 0)
+            idx = np.int32 if max(8 * E, k) < np.iinfo(np.int32).max else np.int64
+            indptr = np.zeros(2 * E + 1, dtype=idx)
+            np.cumsum(np.count_nonzero((fi >= 0).reshape(2 * E, 4), axis=1), out=indptr[1:])
+            data = np.concatenate([self.alpha.reshape(-1), self.beta.reshape(-1)])[at]
+            Mf = sp.csr_matrix((data, fi[at].astype(idx), indptr), shape=(2 * E, k))
             m = (self.stencils, np.array(fidx, copy=True), Mf, Mf.T)
             self.__dict__["_free_cache"] = m
         return m[2], m[3]

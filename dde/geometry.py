@@ -23,9 +23,10 @@ def face_areas(X: np.ndarray, F: np.ndarray) -> np.ndarray:
 def vertex_normals(X: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals ``(n, 3)`` (zero where undefined)."""
     fn = face_normals(X, F)
-    N = np.zeros_like(X, dtype=np.float64)
-    for c in range(3):  # three coordinates
-        N[:, c] = np.bincount(F.reshape(-1), weights=np.repeat(fn[:, c], 3), minlength=X.shape[0])
+    # every face's normal added to its three corners' rows: one bincount over (corner, coordinate)
+    idx = (3 * np.asarray(F).reshape(-1, 1) + np.arange(3)).reshape(-1)
+    N = np.bincount(idx, weights=np.repeat(fn, 3, axis=0).reshape(-1),
+                    minlength=3 * X.shape[0]).reshape(-1, 3)
     nrm = np.linalg.norm(N, axis=1, keepdims=True)
     return np.divide(N, nrm, out=np.zeros_like(N), where=nrm > 0)
 
