@@ -466,8 +466,9 @@ class PatternCholesky:
     What depends only on the pattern is done once, here: the reverse Cuthill-McKee
     ordering (:func:`rcm_band`), the band, and the position of every lower-triangle
     entry in LAPACK's band layout.  When the band is cheap (``n·(b+1)² <=
-    max_banded_flops``, :data:`BANDED_MAX_FLOPS`), :meth:`factorize` is then one scatter
-    and ``dpbtrf`` (one BLAS thread); otherwise it is :func:`factorize` with ``backend``.
+    max_banded_flops``, :data:`BANDED_MAX_FLOPS`) and ``backend`` is a Cholesky one (the
+    band route is one too: SPD only), :meth:`factorize` is then one scatter and ``dpbtrf``
+    (one BLAS thread); otherwise it is :func:`factorize` with ``backend``.
     Measured on the Newton Hessians of ``scripts/bench_optimizers.py`` along the
     normals (best of 100; ``scripts/bench_solvers.py --pattern``): 129 unknowns
     (band 36) 42 µs against cholespy's 221 µs; 1,683 (band 97) 1.3 against 8.4 ms;
@@ -486,7 +487,10 @@ class PatternCholesky:
         self.indptr, self.indices = indptr, indices
         P = sp.csr_matrix((np.ones(indices.size), indices, indptr), shape=(self.n, self.n))
         self.perm, self.band = rcm_band(P)
-        self.banded = float(self.n) * (self.band + 1) ** 2 <= max_banded_flops
+        # a Cholesky backend's semantics (SPD only); SuperLU, an LU that also takes the
+        # indefinite systems, is kept as it is
+        self.banded = (resolve_backend(backend) != "superlu"
+                       and float(self.n) * (self.band + 1) ** 2 <= max_banded_flops)
         if self.banded:
             inv = np.empty(self.n, dtype=np.int64)
             inv[self.perm] = np.arange(self.n)
@@ -494,6 +498,11 @@ class PatternCholesky:
             c = inv[indices]
             self.low = np.flatnonzero(r >= c)  # the lower triangle after the permutation
             self.pos = (r[self.low] - c[self.low]) * self.n + c[self.low]  # ab[r - c, c]
+
+    def factor_flops(self) -> float:
+        """The cost of one :meth:`factorize` in flops, about ``n·(b+1)²`` for the band
+        route (infinite for the backend's: not estimated, a sparse factorization)."""
+        return float(self.n) * (self.band + 1) ** 2 if self.banded else float("inf")
 
     def memory_bytes(self) -> float:
         """The band route's memory: the band and its factor (16 bytes per band entry)."""

@@ -512,6 +512,15 @@ def _pcg(H: sp.csr_matrix, shift: float, b: np.ndarray, precond, tol: float, max
     return None
 
 
+# below this many flops (dde.linalg.PatternCholesky.factor_flops) a factorization costs
+# less than the CG iterations it saves, whose cost on small systems is mostly per-call
+# overhead: every system is then factorized.  Newton from the harmonic guess along the
+# normals, median of 30, factorizing every system against reusing (time ratio):
+# 2.2e4 flops (54 unknowns) 0.95, 1.8e5 (129) 0.86, 4.9e5 (230) 1.01, 6.4e5 (345) 1.01,
+# 1.3e6 (341) 1.05, 2.1e6 (516) 1.07
+REUSE_MIN_FACTOR_FLOPS = 5e5
+
+
 class _ReusedFactorization:
     """Solves a sequence of SPD-like systems ``A_k x = b`` whose matrices change slowly
     (Newton's exact Hessians, SQP's ``2Q``): by conjugate gradients preconditioned
@@ -558,7 +567,9 @@ class _ReusedFactorization:
     def solve(self, A, b: np.ndarray, tol: float, pattern: "_FreeHessian | None" = None):
         """``x`` with ``|b - A x| <= tol |b|`` (or exactly, by a factorization), or
         ``None`` when ``A`` cannot be factorized (``pattern``: see :meth:`factorize`)."""
-        pre = self._preconditioner(A.shape[0]) if self.enabled else None
+        reuse = self.enabled and (pattern is None
+                                  or pattern.cholesky(self.backend).factor_flops() > REUSE_MIN_FACTOR_FLOPS)
+        pre = self._preconditioner(A.shape[0]) if reuse else None
         if pre is not None:
             cols = [b] if b.ndim == 1 else list(b.T)  # several right-hand sides: one by one
             outs = []
@@ -917,7 +928,9 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
         converge within 20 iterations: the matrices are unchanged and the steps are the
         same to the solve tolerance (Newton: the forcing term ``min(1e-2, |g|/|g_0|)``;
         SQP: 1e-4), but most iterations cost a few triangular solves instead of a
-        factorization.  ``False`` factorizes every system.
+        factorization.  Systems whose banded factorization is cheap (below
+        :data:`REUSE_MIN_FACTOR_FLOPS`, a few hundred unknowns) are factorized every time
+        anyway, which measured faster there.  ``False`` factorizes every system.
     warm_start_sqp_iterations : for Newton and BFGS, first run up to this many SQP
         iterations (a count).  F is not convex: from the initial guess of a large hole,
         Newton and BFGS can fall into a basin with collapsed triangles that SQP's

@@ -259,8 +259,9 @@ def test_pattern_cholesky_factorizes_every_matrix_of_its_pattern():
     rows = np.repeat(np.arange(A2.shape[0]), np.diff(A2.indptr))
     A2.data[rows == A2.indices] += np.abs(A2).sum(axis=1).A1
     assert np.array_equal(A2.indices, A.indices) and np.array_equal(A2.indptr, A.indptr)
-    banded = linalg.PatternCholesky(A.indptr, A.indices, A.shape[0])
-    wide = linalg.PatternCholesky(A.indptr, A.indices, A.shape[0], max_banded_flops=0.0)
+    banded = linalg.PatternCholesky(A.indptr, A.indices, A.shape[0], backend="cholespy")
+    assert not linalg.PatternCholesky(A.indptr, A.indices, A.shape[0], backend="superlu").banded
+    wide = linalg.PatternCholesky(A.indptr, A.indices, A.shape[0], backend="cholespy", max_banded_flops=0.0)
     assert banded.banded and not wide.banded
     for M in (A, A2):
         ref = factorize(M, backend="superlu")

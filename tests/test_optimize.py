@@ -369,6 +369,33 @@ def test_reused_factorization_takes_the_same_steps(case, method):
     assert a.iterations <= b.iterations + 1
 
 
+def test_small_banded_systems_are_factorized_every_time(case, monkeypatch):
+    """With a Cholesky backend the systems of a minimization are factorized banded
+    (PatternCholesky); below REUSE_MIN_FACTOR_FLOPS a factorization is cheaper than the
+    CG iterations it would save, so every system is factorized even with
+    reuse_factorization on.  Above it (threshold 0 here) CG takes over again.  All three
+    reach SuperLU's minimum."""
+    import dde.optimize as opt
+
+    V, _, fills, diag = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    conv = Convergence(rel_decrease=0.0, rel_gradient=1e-9, max_iterations=200)
+    kw = dict(method="newton", convergence=conv, dof="normal")
+    ref = minimize_mes(X0, UV, F, free, backend="superlu", **kw)
+    fidx = np.flatnonzero(free)
+    en = MESEnergy.build(UV, F, free=free)
+    pc = opt._FreeVariables(en, fidx, np.ones((fidx.size, 3))).pattern(True).cholesky("cholespy")
+    assert pc.banded and pc.factor_flops() < opt.REUSE_MIN_FACTOR_FLOPS  # the case is small
+    small = minimize_mes(X0, UV, F, free, backend="cholespy", **kw)
+    assert small.converged and small.cg_iterations == 0 and small.factorizations >= small.iterations
+    monkeypatch.setattr(opt, "REUSE_MIN_FACTOR_FLOPS", 0.0)
+    reused = minimize_mes(X0, UV, F, free, backend="cholespy", **kw)
+    assert reused.converged and reused.cg_iterations > 0 and reused.factorizations < small.factorizations
+    for r in (small, reused):
+        assert r.energy_final == pytest.approx(ref.energy_final, rel=1e-10)
+        assert np.abs(r.X - ref.X).max() <= 1e-8 * diag
+
+
 def test_preconditioned_lbfgs_needs_far_fewer_iterations_than_scipys(case):
     V, _, fills, diag = case
     X0, UV, F, free = _local_system(V, fills["newton"])
