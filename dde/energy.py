@@ -299,7 +299,7 @@ class MESEnergy:
             at = np.flatnonzero(fi >= 0)
             idx = np.int32 if max(8 * E, k) < np.iinfo(np.int32).max else np.int64
             indptr = np.zeros(2 * E + 1, dtype=idx)
-            np.cumsum(np.count_nonzero((fi >= 0).reshape(2 * E, 4), axis=1), out=indptr[1:])
+            np.cumsum(np.bincount(at // 4, minlength=2 * E), out=indptr[1:])  # entries per row
             data = np.concatenate([self.alpha.reshape(-1), self.beta.reshape(-1)])[at]
             Mf = sp.csr_matrix((data, fi[at].astype(idx), indptr), shape=(2 * E, k))
             m = (self.stencils, np.array(fidx, copy=True), Mf, Mf.T)
@@ -371,16 +371,31 @@ class MESEnergy:
 
     def reduced_setup(self, D: np.ndarray, gram: np.ndarray | None = None) -> dict:
         """The parts of :meth:`reduced_hessian_blocks` that depend only on the
-        directions ``D`` (``(E, 4, 3)``): ``D`` and ``G3`` (``(E, 3, 16)``), the Gram
-        matrices ``A_p·A_q / 2``, ``B_p·B_q / 2`` and ``A_p·B_q`` (``A_p = α_p D_p``,
-        ``B_p = β_p D_p``; each ``(E, 4, 4)``, flattened), halved where symmetric since the
-        blocks are formed as ``Y + Yᵀ``.  ``gram``: ``D_p·D_q`` when the caller has it
-        already."""
-        G = np.matmul(D, np.swapaxes(D, 1, 2)) if gram is None else gram
-        al, be = self.alpha, self.beta
-        G3 = np.stack([0.5 * al[:, :, None] * al[:, None, :] * G, 0.5 * be[:, :, None] * be[:, None, :] * G,
-                       al[:, :, None] * be[:, None, :] * G], axis=1)
-        return {"D": D, "G3": G3.reshape(-1, 3, 16)}
+        directions ``D`` (``(E, 4, 3)``), edge index last so that every operation of the
+        blocks runs over ``E`` contiguous values: ``D`` as ``(3, 4, E)``, ``α`` and ``β``
+        as ``(4, E)``, and the Gram matrices ``A_p·A_q / 2``, ``B_p·B_q / 2`` and
+        ``A_p·B_q`` (``A_p = α_p D_p``, ``B_p = β_p D_p``), each ``(4, 4, E)``, halved
+        where symmetric since the blocks are formed as ``Y + Yᵀ``.  ``gram``: ``D_p·D_q``
+        (``(E, 4, 4)``) when the caller has it already."""
+        Dt = np.ascontiguousarray(D.transpose(2, 1, 0))  # (3, 4, E)
+        if gram is None:  # D_p·D_q, (4, 4, E)
+            Gt = Dt[0][:, None] * Dt[0][None]
+            Gt += Dt[1][:, None] * Dt[1][None]
+            Gt += Dt[2][:, None] * Dt[2][None]
+        else:
+            Gt = np.ascontiguousarray(gram.transpose(1, 2, 0))
+        al = np.ascontiguousarray(self.alpha.T)
+        be = np.ascontiguousarray(self.beta.T)
+        gaa = al[:, None] * al[None]
+        gaa *= Gt
+        gaa *= 0.5
+        gbb = be[:, None] * be[None]
+        gbb *= Gt
+        gbb *= 0.5
+        gab = al[:, None] * be[None]
+        gab *= Gt
+        return {"D": Dt, "al": al, "be": be,
+                "gaa": gaa, "gbb": gbb, "gab": gab}
 
     def reduced_hessian_blocks(self, X: np.ndarray, D: np.ndarray,
                                setup: dict | None = None) -> np.ndarray:
@@ -399,35 +414,46 @@ class MESEnergy:
         and ``R = ω (Raa + Rab + Rabᵀ + Rbb)``.  Every term is an outer product of two of
         the vectors ``A·â``, ``A·b̂``, ``B·â``, ``B·b̂`` over the stencil, or a Gram matrix
         ``A_p·A_q`` etc. (precomputed once by :meth:`reduced_setup`), so ``R = Y + Yᵀ``
-        with ``Y`` one ``(4, 2) x (2, 4)`` product per edge plus one contraction of the
-        Gram matrices; ``ω`` is folded into the coefficients.
+        with ``Y = p0 m0ᵀ + p3 m3ᵀ`` plus the Gram terms; ``ω`` is folded into the
+        coefficients.  Computed edge index last (``(4, E)``, ``(4, 4, E)``: contiguous
+        runs over the edges, 2-3 times faster than per-edge small matrices on the
+        systems of a hole fill), returned as an ``(E, 4, 4)`` view.
         """
         S = self.reduced_setup(D) if setup is None else setup
-        _, nab, uab = self._stacked(X)
+        _, nab, u = self._stacked_t(X)  # (2E,), (3, 2E)
         E = self.stencils.shape[0]
-        na, nb, ah, bh = nab[:E], nab[E:], uab[:E], uab[E:]
-        c = np.einsum("ec,ec->e", ah, bh)
-        u = np.einsum("epc,ec->ep", S["D"], ah)
-        v = np.einsum("epc,ec->ep", S["D"], bh)
-        al, be = self.alpha, self.beta
-        p0, p1, p2, p3 = al * u, al * v, be * u, be * v  # A·â, A·b̂, B·â, B·b̂, each (E, 4)
-        w = self.weight
-        ka, kb, kab = 2.0 * w / na**2, 2.0 * w / nb**2, -2.0 * w / (na * nb)
-        # the outer products of the formulas, R = Σ C_ij p_i p_jᵀ, gathered as
-        # sym(p0 m0ᵀ + p3 m3ᵀ): the coefficients of p0 and of p3 (sym(Y) = Y + Yᵀ)
-        cc = c[:, None]
-        m0 = ka[:, None] * (p1 - 1.5 * cc * p0) + kab[:, None] * (cc * p3 - p2)
-        m3 = kb[:, None] * (p2 - 1.5 * cc * p3) - kab[:, None] * p1
-        L, Rt = np.empty((E, 4, 2)), np.empty((E, 2, 4))  # [p0 p3] and [m0; m3]
-        L[:, :, 0], L[:, :, 1], Rt[:, 0], Rt[:, 1] = p0, p3, m0, m3
-        Y = np.matmul(L, Rt)  # (E, 4, 4)
+        na, nb, ah, bh = nab[:E], nab[E:], u[:, :E], u[:, E:]
+        c = _dot3(ah, bh)
+        Dt = S["D"]  # (3, 4, E)
+        ua = Dt[0] * ah[0]
+        ua += Dt[1] * ah[1]
+        ua += Dt[2] * ah[2]
+        ub = Dt[0] * bh[0]
+        ub += Dt[1] * bh[1]
+        ub += Dt[2] * bh[2]
+        al, be = S["al"], S["be"]
+        p0, p1, p2, p3 = al * ua, al * ub, be * ua, be * ub  # A·â, A·b̂, B·â, B·b̂, each (4, E)
+        w2 = 2.0 * self.weight
+        ka, kb, kab = w2 / (na * na), w2 / (nb * nb), -w2 / (na * nb)
+        # the outer products of the formulas gathered as sym(p0 m0ᵀ + p3 m3ᵀ)
+        c15 = 1.5 * c
+        m0 = p1 - c15 * p0
+        m0 *= ka
+        t = c * p3
+        t -= p2
+        t *= kab
+        m0 += t
+        m3 = p2 - c15 * p3
+        m3 *= kb
+        m3 -= kab * p1
+        Y = p0[:, None] * m0[None]
+        Y += p3[:, None] * m3[None]
         # and the Gram terms c ka (A_p·A_q) + c kb (B_p·B_q) + kab (A_p·B_q + B_p·A_q)
-        coef = np.empty((E, 3))
-        np.multiply(c, ka, out=coef[:, 0])
-        np.multiply(c, kb, out=coef[:, 1])
-        coef[:, 2] = kab
-        Y += np.einsum("ek,ekm->em", coef, S["G3"]).reshape(Y.shape)
-        return Y + np.swapaxes(Y, 1, 2)
+        Y += (c * ka) * S["gaa"]
+        Y += (c * kb) * S["gbb"]
+        Y += kab * S["gab"]
+        R = Y + Y.transpose(1, 0, 2)
+        return R.transpose(2, 0, 1)
 
     def hessian(self, X: np.ndarray, blocks: np.ndarray | None = None) -> sp.csr_matrix:
         """Exact sparse Hessian, ``(3n, 3n)``, variables ordered ``3*v + c``."""

@@ -485,17 +485,22 @@ class PatternCholesky:
                  max_banded_flops: float = BANDED_MAX_FLOPS):
         self.n, self.backend = int(n), backend
         self.indptr, self.indices = indptr, indices
-        P = sp.csr_matrix((np.ones(indices.size), indices, indptr), shape=(self.n, self.n))
-        self.perm, self.band = rcm_band(P)
+        # rcm_band, sharing the permuted indices with the band layout below
+        if indices.size:
+            P = sp.csr_matrix((np.ones(indices.size), indices, indptr), shape=(self.n, self.n))
+            self.perm = reverse_cuthill_mckee(P, symmetric_mode=True)
+        else:  # scipy's RCM fails on a matrix without entries
+            self.perm = np.arange(self.n)
+        inv = np.empty(self.n, dtype=np.int64)
+        inv[self.perm] = np.arange(self.n)
+        r = inv[np.repeat(np.arange(self.n), np.diff(indptr))]
+        c = inv[indices]
+        self.band = int((r - c).max()) if indices.size else 0  # symmetric: the lower half's
         # a Cholesky backend's semantics (SPD only); SuperLU, an LU that also takes the
         # indefinite systems, is kept as it is
         self.banded = (resolve_backend(backend) != "superlu"
                        and float(self.n) * (self.band + 1) ** 2 <= max_banded_flops)
         if self.banded:
-            inv = np.empty(self.n, dtype=np.int64)
-            inv[self.perm] = np.arange(self.n)
-            r = inv[np.repeat(np.arange(self.n), np.diff(indptr))]
-            c = inv[indices]
             self.low = np.flatnonzero(r >= c)  # the lower triangle after the permutation
             self.pos = (r[self.low] - c[self.low]) * self.n + c[self.low]  # ab[r - c, c]
 

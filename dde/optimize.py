@@ -595,7 +595,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
     fv = _FreeVariables(energy, fidx, d) if fv is None else fv
     if d is not None:  # the direction of every stencil vertex, zero for a fixed one
         Dst = fv.D
-        setup = energy.reduced_setup(Dst, gram=fv.gram)
+        setup = energy.reduced_setup(Dst)  # its own Gram matrices, in its layout
     assemble = fv.pattern(reduced=d is not None)
     extra = energy.attachment_diagonal(fidx, d)
     # mu: LM damping of the projected model, relative to mean|diag H|;
