@@ -42,7 +42,11 @@ model's as in the paper, and the LSCM times are not comparable with the paper's.
 Every chart is scaled to a bounding-box diagonal of 100 (see ``NORMALIZED_DIAG``).
 
 Timings are the best of ``--repeat`` runs, measured in the same process; compare the
-ratios, the machine is noisy.  Writes ``benchmarks/optimizers.md`` and ``.json``.
+ratios, the machine is noisy.  The floor is also timed once before every run of a method
+(interleaved), and its best over all these samples is the floor: the methods' best and
+the floor's come from the same time window.  (A floor timed right after a method's run
+is often slower, with cold caches; its best over many samples is the strict
+denominator, so run-by-run ratios are not used.)  Writes ``benchmarks/optimizers.md`` and ``.json``.
 """
 from __future__ import annotations
 
@@ -411,7 +415,8 @@ def floors(sysm: LocalSystem, weighting: str, repeat: int) -> dict:
         indefinite = True
         H = project(hessian_ff(_psd_project(en.edge_hessian_blocks(sysm.X0))))
         H = sp.csc_matrix(H + 1e-12 * scale * sp.identity(H.shape[0], format="csc"))
-    t_h, _ = best_time(lambda: factorize(H, backend=RUN["backend"]), repeat)
+    floor_fn = lambda: factorize(H, backend=RUN["backend"])  # noqa: E731
+    t_h, _ = best_time(floor_fn, repeat)
     # for information: the same matrix by the methods' own route, PatternCholesky (a band
     # after reverse Cuthill-McKee, the ordering computed once per minimization)
     from dde.linalg import PatternCholesky
@@ -421,10 +426,16 @@ def floors(sysm: LocalSystem, weighting: str, repeat: int) -> dict:
     t_hp, _ = best_time(lambda: pc.factorize(Hc), repeat)
     return {"floor_sqp": t_q, "floor_newton": t_h, "newton_pattern_factorization": t_hp,
             "newton_pattern_route": f"banded, band {pc.band}" if pc.banded else RUN["backend"], "sqp_nnz": int(Qff.nnz), "newton_nnz": int(H.nnz),
-            "sqp_n": int(Qff.shape[0]), "newton_n": int(H.shape[0]), "newton_indefinite": indefinite}
+            "sqp_n": int(Qff.shape[0]), "newton_n": int(H.shape[0]), "newton_indefinite": indefinite,
+            "_floor_fn": floor_fn}
 
 
-def run_methods(sysm: LocalSystem, weighting: str, repeat: int, methods=METHODS + tuple(VARIANTS)) -> dict:
+def run_methods(sysm: LocalSystem, weighting: str, repeat: int, methods=METHODS + tuple(VARIANTS),
+                floor_fn=None) -> dict:
+    """Each method ``repeat`` times (best kept).  ``floor_fn``: the floor's factorization,
+    timed once before every run of a method (``floor_paired``), so that the floor's best
+    and the methods' come from the same time window, not from two moments of a noisy
+    machine."""
     from dde.optimize import Convergence, minimize_mes
 
     out = {}
@@ -432,8 +443,10 @@ def run_methods(sysm: LocalSystem, weighting: str, repeat: int, methods=METHODS 
         m, extra = VARIANTS.get(name, (name, {}))
         extra = {"warm_start_sqp_iterations": pipeline_warm_start(m), **extra}
         conv = Convergence(rel_decrease=REL_DECREASE, rel_gradient=REL_GRADIENT, max_iterations=CAPS[m])
-        runs = []
+        runs, paired = [], []
         for _ in range(repeat):  # a run longer than LONG_RUN seconds is not repeated
+            if floor_fn is not None:
+                paired.append(best_time(floor_fn, 1)[0])
             runs.append(minimize_mes(sysm.X0, sysm.UV, sysm.F, sysm.free, method=m, weighting=weighting,
                                      convergence=conv, dof=RUN["dof"], backend=RUN["backend"], **extra))
             if runs[-1].seconds > LONG_RUN:
@@ -445,7 +458,7 @@ def run_methods(sysm: LocalSystem, weighting: str, repeat: int, methods=METHODS 
                      "energy_final": r.energy_final, "factorizations": r.factorizations,
                      "cg_iterations": r.cg_iterations,
                      "rel_gradient": r.gradient_final / r.gradient_initial if r.gradient_initial else 0.0,
-                     "step_kinds": sorted(set(r.step_kinds)), "X": r.X}
+                     "step_kinds": sorted(set(r.step_kinds)), "X": r.X, "floor_paired": paired}
     return out
 
 
@@ -460,7 +473,11 @@ def bench_case(case: Case, repeat: int, weighting: str = "paper") -> dict:
     sysm = local_system(case, UV, weighting=weighting)
     k = int(sysm.free.sum())
     fl = floors(sysm, weighting, repeat)
-    res = run_methods(sysm, weighting, repeat)
+    res = run_methods(sysm, weighting, repeat, floor_fn=fl.pop("_floor_fn"))
+    # the floor: the best of its own repeats and of its samples between the methods' runs
+    samples = [t for m in res for t in res[m]["floor_paired"]]
+    fl["floor_newton_own"] = fl["floor_newton"]
+    fl["floor_newton"] = min([fl["floor_newton"]] + samples)
     Xs = {m: res[m].pop("X") for m in res}
     agree = {f"{a}_vs_{b}": float(np.abs(Xs[a] - Xs[b]).max() / case.diag)
              for a, b in (("newton", "bfgs"), ("newton", "sqp"))}
@@ -565,14 +582,15 @@ def _markdown_table(recs: list[dict], tg: list[dict], meta: dict) -> str:
              "The bracket after the iteration count is the relative gradient reached.  "
              "Each method runs with its pipeline config (`configs/optimize/<method>.yaml`): warm start "
              + ", ".join(f"{m} {pipeline_warm_start(m)}" for m in METHODS) +
-             " SQP iterations, counted in the method's iterations and time (Newton's first systems are "
-             "then solved by CG preconditioned with the SQP factorization).", "",
+             " SQP iterations, counted in the method's iterations and time.", "",
              "The floor is the time of one `dde.linalg.factorize` (backend " + f"`{meta.get('backend', RUN['backend'])}`"
              + ") of the Newton Hessian of the free variables at the initial guess: " +
              ("one displacement along the normal per free vertex (k x k, `dof=normal`, the pipeline's default)"
               if meta.get("dof", RUN["dof"]) == "normal" else "the 3k free coordinates (`dof=xyz`)") +
              "; `2Q_ff` (the SQP matrix, k x k) is shown for information.  Method times are "
-             "`OptimizeResult.seconds` (energy build included).", "",
+             "`OptimizeResult.seconds` (energy build included).  The floor is timed in its own repeats and "
+             "once before every run of a method (interleaved, so that both bests come from the same time "
+             "window), and is the best of all of these.", "",
              table(recs), "", "Cases:", ""]
     for r in recs:
         lines.append(f"- **{r['case']}** (`{r['source']}`): {r['how']}; local system "
