@@ -132,6 +132,10 @@ def _superlu_symmetric(A):
 
 
 VARIANT = "superlu-symmetric"  # extra row: scipy's splu with symmetric ordering, no pivoting
+# extra row: dde.linalg.PatternCholesky, the optimizers' route for the systems of one
+# minimization: its ordering and band layout made once (untimed, its set-up time kept
+# apart), then one banded factorization per matrix
+PATTERN = "pattern-banded"
 
 
 def bench_matrix(A: sp.csr_matrix, repeats: int, rng: np.random.Generator) -> dict:
@@ -147,6 +151,12 @@ def bench_matrix(A: sp.csr_matrix, repeats: int, rng: np.random.Generator) -> di
             err = linalg._import(name)
             rows[name] = {"status": "not installed", "reason": f"{type(err).__name__}: {err}"}
     factorizers[VARIANT] = _superlu_symmetric
+    Ac = sp.csr_matrix(A, copy=True)
+    Ac.sum_duplicates()  # canonical: sorted, no duplicates
+    t0 = time.perf_counter()
+    pc = linalg.PatternCholesky(Ac.indptr, Ac.indices, Ac.shape[0], backend="cholespy")
+    pattern_setup = time.perf_counter() - t0
+    factorizers[PATTERN] = lambda M, pc=pc, Ac=Ac: pc.factorize(Ac)
     solutions = {}
     for name, fac in factorizers.items():
         if name in rows:
@@ -182,7 +192,10 @@ def bench_matrix(A: sp.csr_matrix, repeats: int, rng: np.random.Generator) -> di
             r["speedup_factorize_vs_superlu"] = base["factorize_s"] / r["factorize_s"]
             r["speedup_total_vs_superlu"] = ((base["factorize_s"] + base["solve3_s"])
                                              / (r["factorize_s"] + r["solve3_s"]))
-    order = BACKENDS + [VARIANT]
+    if rows.get(PATTERN, {}).get("status") == "ok":
+        rows[PATTERN]["setup_s"] = pattern_setup
+        rows[PATTERN]["route"] = f"banded, bandwidth {pc.band}" if pc.banded else "cholespy (band too wide)"
+    order = BACKENDS + [VARIANT, PATTERN]
     return {k: rows[k] for k in order if k in rows}
 
 
@@ -241,7 +254,14 @@ def markdown(results: dict) -> str:
                 out.append(f"  - {name}: {r['status']}: {r['reason']}")
     out += ["", f"`{VARIANT}` is not a backend of `dde.linalg.factorize`: scipy's `splu` with "
             "`permc_spec='MMD_AT_PLUS_A'`, `diag_pivot_thresh=0`, `SymmetricMode=True` "
-            "(symmetric ordering, no pivoting), for reference.", "", f"`backend='auto'` resolves to `{env['auto']}` here "
+            "(symmetric ordering, no pivoting), for reference.", "",
+            f"`{PATTERN}` is `dde.linalg.PatternCholesky`, what Newton and SQP factorize with (a Cholesky "
+            "backend given): the systems of one minimization share a sparsity pattern, so its reverse "
+            "Cuthill-McKee ordering and band layout are made once per minimization (set-up, untimed above: "
+            + "; ".join(f"{k} {1e3 * m['backends'][PATTERN]['setup_s']:.3g} ms, {m['backends'][PATTERN]['route']}"
+                        for k, m in results["matrices"].items() if m["backends"].get(PATTERN, {}).get("status") == "ok")
+            + ") and every factorization is LAPACK's banded `dpbtrf` (the backend's when the band is too wide).", "",
+            f"`backend='auto'` resolves to `{env['auto']}` here "
             f"(order {', '.join(env['auto_order'])}).", ""]
     return "\n".join(out)
 
