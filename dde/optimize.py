@@ -44,7 +44,12 @@ only when they do not converge in 20 iterations or meet negative curvature.  The
 matrix is still the exact Hessian; the Newton system is solved to the forcing term
 ``min(1e-2, |g|/|g_0|)``, which keeps the convergence quadratic (inexact Newton,
 Nocedal and Wright §7.1).  On the initial guess of a hole fill, one or two
-factorizations serve all iterations.
+factorizations serve all iterations.  Every factorization of a minimization goes
+through one :class:`dde.linalg.PatternCholesky` per sparsity pattern (with a Cholesky
+backend: a band on a reverse Cuthill-McKee ordering computed once, 5-7 times cheaper
+than a sparse factorization on these systems), and below
+:data:`REUSE_MIN_FACTOR_FLOPS` a factorization costs less than the CG iterations it
+would save, so small systems are factorized every time.
 
 ``method="bfgs"`` is L-BFGS (memory 10; Nocedal and Wright, Alg. 7.4) preconditioned
 by the SQP matrix ``2Q_ff`` at the initial guess, factorized once, on the same line
@@ -74,7 +79,8 @@ step lowers F any more (round-off near the minimum), the method stops with
 initial value.
 
 Resource guard: before every sparse factorization, its memory is estimated from the
-matrix's size and number of entries (:func:`dde.linalg.factor_memory_estimate`); above
+matrix's size and number of entries (:func:`dde.linalg.factor_memory_estimate`; for the
+band route, the band and its factor, exactly); above
 ``max_memory_gb`` a :class:`~dde.errors.ResourceError` is raised instead of factorizing
 (it is not an :class:`~dde.errors.OptimizationError`, so no fallback step retries it).
 The largest estimate of a minimization is ``memory_estimate_mb`` in its result.
