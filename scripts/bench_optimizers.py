@@ -372,9 +372,11 @@ def best_time(fn, repeat: int):
     return best, out
 
 
-def floors(sysm: LocalSystem, weighting: str, repeat: int) -> dict:
+def floors(sysm: LocalSystem, weighting: str, repeat: int, with_fn: bool = False) -> dict:
     """Best time of one factorization of 2 Q_ff and of the Newton Hessian H_ff (3k x 3k, or
-    k x k along the normals with dof=normal), with the pipeline's backend."""
+    k x k along the normals with dof=normal), with the pipeline's backend; ``with_fn``:
+    also the floor's factorization as a callable (``"floor_fn"``, not serializable), for
+    timing it between the methods' runs."""
     import scipy.sparse as sp
     from dde.energy import MESEnergy
     from dde.errors import OptimizationError
@@ -427,7 +429,7 @@ def floors(sysm: LocalSystem, weighting: str, repeat: int) -> dict:
     return {"floor_sqp": t_q, "floor_newton": t_h, "newton_pattern_factorization": t_hp,
             "newton_pattern_route": f"banded, band {pc.band}" if pc.banded else RUN["backend"], "sqp_nnz": int(Qff.nnz), "newton_nnz": int(H.nnz),
             "sqp_n": int(Qff.shape[0]), "newton_n": int(H.shape[0]), "newton_indefinite": indefinite,
-            "_floor_fn": floor_fn}
+            **({"floor_fn": floor_fn} if with_fn else {})}
 
 
 def run_methods(sysm: LocalSystem, weighting: str, repeat: int, methods=METHODS + tuple(VARIANTS),
@@ -472,8 +474,8 @@ def bench_case(case: Case, repeat: int, weighting: str = "paper") -> dict:
     t_lscm, UV = best_time(lambda: lscm(case.V, case.F), repeat)
     sysm = local_system(case, UV, weighting=weighting)
     k = int(sysm.free.sum())
-    fl = floors(sysm, weighting, repeat)
-    res = run_methods(sysm, weighting, repeat, floor_fn=fl.pop("_floor_fn"))
+    fl = floors(sysm, weighting, repeat, with_fn=True)
+    res = run_methods(sysm, weighting, repeat, floor_fn=fl.pop("floor_fn"))
     # the floor: the best of its own repeats and of its samples between the methods' runs
     samples = [t for m in res for t in res[m]["floor_paired"]]
     fl["floor_newton_own"] = fl["floor_newton"]
