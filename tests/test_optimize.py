@@ -396,6 +396,21 @@ def test_small_banded_systems_are_factorized_every_time(case, monkeypatch):
         assert np.abs(r.X - ref.X).max() <= 1e-8 * diag
 
 
+def test_banded_route_with_free_3d_positions_reaches_superlus_minimum(case):
+    """dof="xyz": Newton's systems are 3k x 3k (3x3 blocks), its SQP warm start's k x k
+    for x, y and z at once; both through PatternCholesky with cholespy, Newton reaches
+    the minimum it reaches with SuperLU's LU."""
+    V, _, fills, diag = case
+    X0, UV, F, free = _local_system(V, fills["newton"])
+    conv = Convergence(rel_decrease=0.0, rel_gradient=1e-9, max_iterations=200)
+    kw = dict(method="newton", convergence=conv, dof="xyz", warm_start_sqp_iterations=2)
+    ref = minimize_mes(X0, UV, F, free, backend="superlu", **kw)
+    got = minimize_mes(X0, UV, F, free, backend="cholespy", **kw)
+    assert ref.converged and got.converged
+    assert got.energy_final == pytest.approx(ref.energy_final, rel=1e-9)
+    assert np.abs(got.X - ref.X).max() <= 1e-6 * diag
+
+
 def test_preconditioned_lbfgs_needs_far_fewer_iterations_than_scipys(case):
     V, _, fills, diag = case
     X0, UV, F, free = _local_system(V, fills["newton"])
