@@ -331,21 +331,26 @@ def hole_series(args, cache: Path) -> dict:
     cfg = compose(["input=unused"] + list(args.hole_overrides))
     rows = []
     print(f"[hole size] {how}; mean edge {h:.4g}", flush=True)
+    cuts = {}
     for re_ in args.hole_radii_edges:  # one iteration per radius
         try:
-            V2, F2, info = cut_holes(V, F, np.array([center]), re_ * h)
+            cuts[re_] = cut_holes(V, F, np.array([center]), re_ * h)
         except ValueError as exc:
             print(f"  radius {re_:g} edges: {exc}", flush=True)
-            continue
-        best = None
-        for _ in range(args.hole_repeat):  # best of --hole-repeat
+    # best of --hole-repeat, the repeats in rounds over all the radii: the machine's speed
+    # drifts over minutes, and consecutive repeats of one size would put each size's best
+    # at another moment of that drift, which bends the fitted exponent
+    bests: dict = {}
+    for _ in range(args.hole_repeat):
+        for re_, (V2, F2, _info) in cuts.items():  # one iteration per radius
+            if re_ in bests and bests[re_][1]["dde"] > 20:
+                continue  # a run over 20 s is not repeated
             state, rep = repair_arrays(V2, F2, cfg, name=f"hole_r{re_:g}")
             st = {s["name"]: s["seconds"] for s in rep["stages"]}
-            if best is None or st["dde"] < best[1]["dde"]:
-                best = (state, st, rep)
-            if st["dde"] > 20:
-                break
-        state, st, rep = best
+            if re_ not in bests or st["dde"] < bests[re_][1]["dde"]:
+                bests[re_] = (state, st, rep)
+    for re_, (V2, F2, info) in cuts.items():  # one iteration per radius
+        state, st, rep = bests[re_]
         if not state.fills:
             why = [L.reason for L in state.loops]
             print(f"  radius {re_:g} edges: not filled: {why}", flush=True)
