@@ -205,7 +205,20 @@ def resource_report(cfg: DictConfig, report: dict) -> dict:
 
 
 def peak_rss_mb() -> float:
-    """The process's peak resident memory so far, in MB (a high-water mark)."""
+    """The process's peak resident memory so far, in MB (MiB; a high-water mark).
+
+    On Linux, ``VmHWM`` of ``/proc/self/status``: the high-water mark of this program's
+    own address space.  ``getrusage``'s ``ru_maxrss`` is used elsewhere, and on Linux it
+    also keeps the peak of the address space before ``exec``, so a pipeline started by a
+    large process (a benchmark holding a 300k-vertex mesh) reported its parent's memory
+    (measured: 1.8 GB for a run whose own peak was 0.8 GB)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024.0  # kB
+    except OSError:
+        pass
     import resource
     kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return float(kb) / 1024.0 if sys.platform != "darwin" else float(kb) / 2**20
