@@ -12,8 +12,10 @@
    sampling, with ONE multi-source Dijkstra (``scipy.sparse.csgraph.dijkstra`` with
    ``indices``, ``min_only=True`` and ``limit``); every hole is checked to be a single
    simple loop.  The full pipeline then runs as a subprocess
-   (``dde-pipeline input=... output_dir=...``); its peak memory is the child's max RSS
-   (``os.wait4``), its per-stage seconds come from ``report.json``.  The growth exponent
+   (``dde-pipeline input=... output_dir=...``); its peak memory is the child's own
+   high-water mark (``peak_rss_mb`` of its ``report.json``: ``VmHWM``; ``os.wait4``'s max
+   RSS also counts this process's memory at the fork), its per-stage seconds come from
+   ``report.json``.  The growth exponent
    is the log-log least-squares slope of time against the vertex count.
 2. **Hole size.**  One geodesic disc of growing radius is cut into a subdivided scan
    (``--hole-mesh-size`` vertices) and the in-memory stages run
@@ -262,7 +264,7 @@ def holed_mesh(base: Path, n_target: int, holes: int, radius_edges: float, cache
 
 # ---------------------------------------------------------------------------- series 1
 def run_child(mesh: Path, out_dir: Path, overrides=()) -> dict:
-    """``dde-pipeline`` as a subprocess; its report, wall time and max RSS (os.wait4)."""
+    """``dde-pipeline`` as a subprocess; its report, wall time and peak memory."""
     exe = ROOT / ".venv" / "bin" / "dde-pipeline"
     cmd = [str(exe) if exe.exists() else "dde-pipeline", f"input={mesh}", f"output_dir={out_dir}", *overrides]
     t0 = time.perf_counter()
@@ -276,8 +278,13 @@ def run_child(mesh: Path, out_dir: Path, overrides=()) -> dict:
     rep = json.loads(rep_p.read_text()) if rep_p.exists() else {}
     if p.returncode != 0:
         print(err.decode()[-2000:], file=sys.stderr)
-    return {"returncode": p.returncode, "wall_seconds": wall, "max_rss_bytes": ru.ru_maxrss * 1024,
-            "report": rep, "stdout": out.decode()[-500:]}
+    # the child's own peak (its report's peak_rss_mb, VmHWM of its address space): the rusage
+    # of wait4 keeps the peak before exec too, which is this process's resident memory at
+    # the fork (a parent holding the hole series' meshes made a 0.8 GB run read 1.8 GB)
+    own = rep.get("peak_rss_mb")
+    return {"returncode": p.returncode, "wall_seconds": wall,
+            "max_rss_bytes": float(own) * 2**20 if own else ru.ru_maxrss * 1024,
+            "max_rss_wait4_bytes": ru.ru_maxrss * 1024, "report": rep, "stdout": out.decode()[-500:]}
 
 
 def fit_exponent(n, t) -> float | None:
@@ -456,7 +463,7 @@ def markdown(res: dict) -> str:
         L += ["## 1. Mesh size (full `dde-pipeline` run in a subprocess)", "",
               f"Base scan `{meta['base']}`; {meta['holes']} geodesic discs of radius "
               f"{meta['hole_radius_edges']:g} mean edge lengths, centres by farthest-point sampling.  "
-              "Seconds from report.json (best of the runs), peak memory = the child's max RSS.", "",
+              "Seconds from report.json (best of the runs), peak memory = the child's own high-water mark (VmHWM, its report's `peak_rss_mb`).", "",
               "| vertices | faces | holes filled | new vertices | " + " | ".join(STAGES)
               + " | total s | process s | peak RSS GB |",
               "|" + "---|" * (len(STAGES) + 7)]
@@ -507,7 +514,7 @@ def markdown(res: dict) -> str:
         pr = [r for r in hs["rows"] if r.get("process")]
         if pr:
             L += ["", "End to end on the same holed meshes (`dde-pipeline` in a subprocess, the overrides of the "
-                  "series): seconds from report.json, peak memory = the child's max RSS.  \"per hole\": "
+                  "series): seconds from report.json, peak memory = the child's own high-water mark (VmHWM, its report's `peak_rss_mb`).  \"per hole\": "
                   "dde (less the face index) + merge, the stages that work on the hole; load, cleanup, holes "
                   "and most of metrics (curvature, distances over every face) are costs of the mesh.  A "
                   "child's dde stage also pays the process's first calls (imports, first factorization), "
