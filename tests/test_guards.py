@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -97,7 +98,9 @@ def test_a_smoothing_solve_above_the_memory_limit_is_one_error_line_naming_the_f
     p = _cli(f"input={BUNNY}", f"output_dir={run}", "report_html=false", "smooth=region",
              "optimize.max_memory_gb=1e-9", cwd=tmp_path)
     line = _error_line(p)
-    assert BUNNY.name in line and "GB (estimate)" in line
+    # the sparse route's estimate ("... GB (estimate), above ...") or the band route's exact
+    # need ("... would need ... GB, above ..."), on one line with the file and the option
+    assert BUNNY.name in line and re.search(r"[0-9.e+-]+ GB( \(estimate\))?, above optimize\.max_memory_gb=1e-09", line)
     rep = json.loads((run / "report.json").read_text())
     assert rep["status"] == "failed" and rep["error"]["type"] == "ResourceError"
     assert not list(run.glob("*_dde.*"))
