@@ -464,13 +464,13 @@ class PatternCholesky:
     ``2Q_ff``), a new matrix at every iteration on the same free vertices.
 
     What depends only on the pattern is done once, here: the reverse Cuthill-McKee
-    ordering (:func:`rcm_band`), the band, and the position of every lower-triangle
+    ordering (as :func:`rcm_band`), the band, and the position of every lower-triangle
     entry in LAPACK's band layout.  When the band is cheap (``n·(b+1)² <=
     max_banded_flops``, :data:`BANDED_MAX_FLOPS`) and ``backend`` is a Cholesky one (the
     band route is one too: SPD only), :meth:`factorize` is then one scatter and ``dpbtrf``
     (one BLAS thread); otherwise it is :func:`factorize` with ``backend``.
     Measured on the Newton Hessians of ``scripts/bench_optimizers.py`` along the
-    normals (best of 100; ``scripts/bench_solvers.py --pattern``): 129 unknowns
+    normals (best of 100; and the ``pattern-banded`` rows of ``scripts/bench_solvers.py``): 129 unknowns
     (band 36) 42 µs against cholespy's 221 µs; 1,683 (band 97) 1.3 against 8.4 ms;
     3,765 (band 104) 4.0 against 24.6 ms.  A solve costs about as much as cholespy's.
 

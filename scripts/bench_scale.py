@@ -280,7 +280,7 @@ def run_child(mesh: Path, out_dir: Path, overrides=()) -> dict:
         print(err.decode()[-2000:], file=sys.stderr)
     # the child's own peak (its report's peak_rss_mb, VmHWM of its address space): the rusage
     # of wait4 keeps the peak before exec too, which is this process's resident memory at
-    # the fork (a parent holding the hole series' meshes made a 0.8 GB run read 1.8 GB)
+    # the fork (a parent holding the hole series' meshes made a 0.6 GB run read 1.8 GB)
     own = rep.get("peak_rss_mb")
     return {"returncode": p.returncode, "wall_seconds": wall,
             "max_rss_bytes": float(own) * 2**20 if own else ru.ru_maxrss * 1024,

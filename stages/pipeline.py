@@ -211,7 +211,7 @@ def peak_rss_mb() -> float:
     own address space.  ``getrusage``'s ``ru_maxrss`` is used elsewhere, and on Linux it
     also keeps the peak of the address space before ``exec``, so a pipeline started by a
     large process (a benchmark holding a 300k-vertex mesh) reported its parent's memory
-    (measured: 1.8 GB for a run whose own peak was 0.8 GB)."""
+    (measured: 1.8 GB for a run whose own peak was 0.6 GB)."""
     try:
         with open("/proc/self/status") as fh:
             for line in fh:
