@@ -396,10 +396,7 @@ def factorize_banded(A: sp.spmatrix, order: tuple[np.ndarray, int] | None = None
     _check_square(A)
     n = A.shape[0]
     perm, band = rcm_band(A) if order is None else order
-    need = 16.0 * n * (band + 1)
-    if max_memory_gb is not None and need > float(max_memory_gb) * 1e9:
-        raise ResourceError(f"the banded Cholesky factorization of a {n}x{n} system (bandwidth {band}) "
-                            f"would need {need / 1e9:.3g} GB, above optimize.max_memory_gb={max_memory_gb}")
+    _check_band_memory(n, band, max_memory_gb)
     inv = np.empty(n, dtype=np.int64)
     inv[perm] = np.arange(n)
     C = sp.coo_matrix(A)
@@ -408,6 +405,31 @@ def factorize_banded(A: sp.spmatrix, order: tuple[np.ndarray, int] | None = None
     r, c = r[low], c[low]
     # ab[i - j, j] = A[i, j] for i >= j (duplicates summed, as a sparse matrix does)
     ab = np.bincount((r - c) * n + c, weights=C.data[low], minlength=(band + 1) * n).reshape(band + 1, n)
+    return _band_cholesky(ab, perm, single_precision=single_precision, thread_solves=True)
+
+
+def band_memory_bytes(n: int, band: int) -> float:
+    """The memory of a banded factorization of ``n`` unknowns with half-bandwidth ``band``:
+    the band and its factor, 16 bytes per band entry."""
+    return 16.0 * n * (band + 1)
+
+
+def _check_band_memory(n: int, band: int, max_memory_gb: float | None) -> None:
+    """Raise :class:`ResourceError` when :func:`band_memory_bytes` is above ``max_memory_gb``."""
+    need = band_memory_bytes(n, band)
+    if max_memory_gb is not None and need > float(max_memory_gb) * 1e9:
+        raise ResourceError(f"the banded Cholesky factorization of a {n}x{n} system (bandwidth {band}) "
+                            f"would need {need / 1e9:.3g} GB, above optimize.max_memory_gb={max_memory_gb}")
+
+
+def _band_cholesky(ab: np.ndarray, perm: np.ndarray, *, single_precision: bool = False,
+                   thread_solves: bool = False) -> Solve:
+    """Factorize the lower band ``ab`` (LAPACK's ``(b+1, n)`` layout of a matrix permuted
+    by ``perm``; overwritten) by ``dpbtrf`` on one BLAS thread, or ``spbtrf`` with
+    ``single_precision`` (``dpbtrf`` again when that fails), and return ``solve(b)`` in
+    the original order.  ``thread_solves``: the solves on one BLAS thread too.  Raises
+    :class:`OptimizationError` when the band is not positive definite."""
+    n = ab.shape[1]
     info = 1
     if single_precision:
         with _one_blas_thread():
@@ -419,12 +441,13 @@ def factorize_banded(A: sp.spmatrix, order: tuple[np.ndarray, int] | None = None
     if info != 0:
         raise OptimizationError(f"banded Cholesky factorization failed (dpbtrf info {info}: "
                                 f"{'not positive definite' if info > 0 else 'bad argument'})")
+    guard = _one_blas_thread if thread_solves else contextlib.nullcontext
 
     def solve(b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, dtype=np.float64)
         if b.ndim not in (1, 2) or b.shape[0] != n:
             raise ValueError(f"right-hand side of shape {b.shape} for a {n}×{n} matrix")
-        with _one_blas_thread():
+        with guard():
             if single_precision:
                 y, info = lapack.spbtrs(cb, b[perm].astype(np.float32), lower=1)
             else:
@@ -453,7 +476,7 @@ def factorize_spd(A: sp.spmatrix, *, backend: str = "superlu", max_memory_gb: fl
     n, band = A.shape[0], order[1]
     if float(n) * (band + 1) ** 2 <= max_banded_flops:
         if stats is not None:
-            stats["memory_estimate_mb"] = max(stats.get("memory_estimate_mb", 0.0), 16e-6 * n * (band + 1))
+            stats["memory_estimate_mb"] = max(stats.get("memory_estimate_mb", 0.0), band_memory_bytes(n, band) / 1e6)
         return factorize_banded(A, order, max_memory_gb=max_memory_gb, single_precision=single_precision)
     return factorize(A, backend=backend, max_memory_gb=max_memory_gb, stats=stats)
 
@@ -510,8 +533,8 @@ class PatternCholesky:
         return float(self.n) * (self.band + 1) ** 2 if self.banded else float("inf")
 
     def memory_bytes(self) -> float:
-        """The band route's memory: the band and its factor (16 bytes per band entry)."""
-        return 16.0 * self.n * (self.band + 1)
+        """The band route's memory (:func:`band_memory_bytes`)."""
+        return band_memory_bytes(self.n, self.band)
 
     def factorize(self, A: sp.csr_matrix, *, max_memory_gb: float | None = None,
                   stats: dict | None = None) -> Solve:
@@ -521,36 +544,15 @@ class PatternCholesky:
         above ``max_memory_gb``."""
         if not self.banded:
             return factorize(A, backend=self.backend, max_memory_gb=max_memory_gb, stats=stats)
-        need = self.memory_bytes()
-        if max_memory_gb is not None and need > float(max_memory_gb) * 1e9:
-            raise ResourceError(f"the banded Cholesky factorization of a {self.n}x{self.n} system "
-                                f"(bandwidth {self.band}) would need {need / 1e9:.3g} GB, "
-                                f"above optimize.max_memory_gb={max_memory_gb}")
+        _check_band_memory(self.n, self.band, max_memory_gb)
         if stats is not None:
-            stats["memory_estimate_mb"] = max(stats.get("memory_estimate_mb", 0.0), need / 1e6)
+            stats["memory_estimate_mb"] = max(stats.get("memory_estimate_mb", 0.0), self.memory_bytes() / 1e6)
         data = A.data
         if data.shape != self.indices.shape:
             raise ValueError(f"a matrix with {data.size} entries for a pattern of {self.indices.size}")
         if not np.isfinite(data).all():
             raise OptimizationError("banded Cholesky factorization failed: the matrix has non-finite entries")
-        n, perm = self.n, self.perm
-        ab = np.zeros((self.band + 1) * n)
+        ab = np.zeros((self.band + 1) * self.n)
         ab[self.pos] = data[self.low]
-        with _one_blas_thread():
-            cb, info = lapack.dpbtrf(ab.reshape(self.band + 1, n), lower=1, overwrite_ab=1)
-        if info != 0:
-            raise OptimizationError(f"banded Cholesky factorization failed (dpbtrf info {info}: "
-                                    f"{'not positive definite' if info > 0 else 'bad argument'})")
-
-        def solve(b: np.ndarray) -> np.ndarray:
-            b = np.asarray(b, dtype=np.float64)
-            if b.ndim not in (1, 2) or b.shape[0] != n:
-                raise ValueError(f"right-hand side of shape {b.shape} for a {n}×{n} matrix")
-            y, info = lapack.dpbtrs(cb, b[perm], lower=1)  # triangular solves: too small to thread
-            if info != 0:
-                raise OptimizationError(f"banded Cholesky solve failed (dpbtrs info {info})")
-            x = np.empty(y.shape)
-            x[perm] = y
-            return _checked(x)
-
-        return solve
+        # the solves unguarded: triangular solves, too small to thread, at every iteration
+        return _band_cholesky(ab.reshape(self.band + 1, self.n), self.perm)
