@@ -22,7 +22,7 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import DDEError, OptimizationError, ParameterizationError, ResourceError, TriangulationError
+from .errors import DDEError, OptimizationError, ParameterizationError, ResourceError, TopologyError, TriangulationError
 from .laplacian import biharmonic_interpolation, harmonic_interpolation
 from .fairness import smooth_parameterization
 from .geometry import PlacedTriangles, face_areas, face_normals, new_face_intersections
@@ -347,6 +347,15 @@ def _triangulate_hole(P, loop, ids, keys, target, opt: FillOptions, interior=Non
     if any(p.size < 3 for p in parts):
         raise TriangulationError("the hole's loop contains a slit (two boundary edges between the "
                                  "same two vertices)")
+    if len(parts) > 1:
+        # every lobe of a loop pinched at a vertex must turn the way the whole outline does
+        # (clockwise); Triangle's faces are counter-clockwise, so a lobe turning the other way
+        # would be filled inside out, its faces on the side of the old faces along it
+        # (measured: an 8-edge hole of pymeshfix's StanfordBunny.ply, a 3-edge lobe)
+        turned = [p for p in parts if polygon_signed_area(P[p]) > 0]
+        if turned:
+            raise TriangulationError(f"the hole's loop passes through a vertex twice and {len(turned)} of its "
+                                     f"{len(parts)} lobes turn the other way in parameter space (inside out)")
     extra = [np.zeros((0, 2)) for _ in parts]
     if interior is not None:
         extra[0] = np.asarray(interior, dtype=np.float64)
@@ -472,7 +481,12 @@ def _solve_in(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *, 
     system, non-finite positions, a folded result: :class:`OptimizationError`), once more
     with SQP's SPD model instead of Newton / BFGS."""
     try:
-        return _fill_in_uv(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind=kind, region=region, cache=cache)
+        try:
+            return _fill_in_uv(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind=kind, region=region,
+                               cache=cache)
+        except TopologyError as exc:  # the new faces and the old ones around them are no surface
+            raise TriangulationError(f"the fill in this parameterization does not join the surface "
+                                     f"consistently: {exc.message}") from None
     except OptimizationError as exc:
         if opt.method == "sqp":
             raise

@@ -116,3 +116,58 @@ def test_refinement_does_not_depend_on_units(scale):
     P = scale * np.c_[np.cos(th), np.sin(th)]
     t = triangulate_polygon(P, 0.01 * scale**2)
     assert 100 < t.points.shape[0] < 400
+
+
+def test_a_pinched_loop_with_a_lobe_turned_inside_out_is_refused_by_the_triangulation():
+    """A loop through one vertex twice is triangulated lobe by lobe; a lobe that turns the
+    other way than the whole outline would be filled inside out (Triangle's faces are
+    counter-clockwise), its new faces on the side of the old ones."""
+    from dde.fill import _triangulate_hole
+
+    # a figure-eight at vertex 0 (ids): a large clockwise lobe and a small one that is
+    # counter-clockwise; the whole outline is still clockwise
+    big = np.array([[0.0, 0.0], [0.0, 2.0], [2.0, 2.0], [2.0, 0.0]])       # clockwise
+    small = np.array([[0.0, 0.0], [-0.5, -0.2], [-0.2, -0.5]])[1:]           # then back to 0
+    P = np.vstack([big, [[0.0, 0.0]], small])
+    loop = np.arange(P.shape[0])
+    ids = np.array([0, 1, 2, 3, 0, 4, 5])
+    from dde.triangulate import polygon_signed_area
+    assert polygon_signed_area(P) < 0 and polygon_signed_area(P[[4, 5, 6]]) > 0
+    with pytest.raises(TriangulationError, match="lobes turn the other way"):
+        _triangulate_hole(P, loop, ids, np.zeros(0, dtype=np.int64), 0.1, FillOptions())
+    # both lobes clockwise: triangulated, every new face counter-clockwise in UV
+    P2 = np.vstack([big, [[0.0, 0.0]], small[::-1]])
+    tri = _triangulate_hole(P2, loop, ids, np.zeros(0, dtype=np.int64), 0.1, FillOptions())
+    Q = np.vstack([P2, tri.points])
+    d1, d2 = Q[tri.faces[:, 1]] - Q[tri.faces[:, 0]], Q[tri.faces[:, 2]] - Q[tri.faces[:, 0]]
+    assert np.all(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0] > 0)
+
+
+def test_an_inconsistent_local_system_fails_its_attempt_so_the_next_parameterization_is_tried(monkeypatch):
+    """A TopologyError from the local system of one attempt (new faces that duplicate a
+    directed edge of the old ones) is that parameterization's failure: the hole goes on to
+    the fallbacks instead of the whole attempt chain ending there."""
+    import dde.fill as fill
+    from dde.errors import TopologyError
+
+    UV, F = _holed_disc()
+    V = np.c_[UV, np.zeros(len(UV))]
+    hole = boundary_loops(F, len(V))[1].vertices
+    real = fill._fill_in_uv
+    kinds = []
+
+    def first_fails(*a, **k):
+        kinds.append(k["kind"])
+        if len(kinds) == 1:
+            raise TopologyError("a directed edge is used by two faces (inconsistent orientation or non-manifold edge)")
+        return real(*a, **k)
+
+    monkeypatch.setattr(fill, "_fill_in_uv", first_fails)
+    _, (r,) = fill_holes_in_chart(V, F, [hole], options=FillOptions(projection_fallback=True))
+    assert isinstance(r, HoleFill) and kinds[0] == "lscm" and len(kinds) == 2
+    assert r.parameterization == kinds[1] != "lscm"
+    # without fallbacks the hole fails with a TriangulationError that says why
+    kinds.clear()
+    _, (r,) = fill_holes_in_chart(V, F, [hole], options=FillOptions(projection_fallback=False))
+    assert not isinstance(r, HoleFill)
+    assert "TriangulationError" in r.reason and "directed edge" in r.reason

@@ -53,6 +53,26 @@ def test_input_file_is_not_modified(demo_scan, tmp_path):
     assert not list(tmp_path.glob(".*.ply"))  # no temporary file left behind
 
 
+def test_a_hole_pinched_into_an_inside_out_lobe_is_filled_watertight(tmp_path):
+    """data/bunny_pinched_hole.ply, a piece of pymeshfix's StanfordBunny.ply: after cleanup
+    (non-manifold faces removed) its 8-edge hole passes through one vertex twice, and in the
+    chart's LSCM its 3-edge lobe turns the other way.  It used to fail the hole outright (a
+    TopologyError from the inside-out lobe's faces); the lobe is now refused in that
+    parameterization and the next one fills it."""
+    from conftest import DATA
+
+    inp = DATA / "bunny_pinched_hole.ply"
+    rep = run(inp, tmp_path)
+    (hole,) = [h for h in rep["holes"]]
+    assert hole["boundary_edges"] == 8 and hole["filled"] is True, hole.get("reason")
+    assert hole["parameterization"] != "lscm"
+    out = rep["output"]
+    assert out["boundary_loops"] == 1 and out["edge_manifold"] is True  # the crop's own border stays open
+    assert rep["metrics"]["self_intersections"]["self_intersections"] == 0
+    old, new = _check_old_vertices_kept(inp, out["path"])
+    assert np.array_equal(new[: len(old)], old)
+
+
 def test_global_chart_strategy_on_scan_with_border(tmp_path):
     rep = run(shared("scan_patch_many_holes.ply"), tmp_path, ["charts=global"])
     assert rep["status"] == "ok"
