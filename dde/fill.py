@@ -616,21 +616,29 @@ def last_resorts(V, F, h, loop, attributes, opt: FillOptions, ids, keys, why: st
     except (TriangulationError, ResourceError) as exc:
         why += f"; the min-dihedral patch as the fill: {exc.message}"
     try:
-        return centroid_fan_fill(V, F, h, loop, attributes, opt, why, leads[1], obstacles=obstacles)
+        return centroid_fan_fill(V, F, h, loop, attributes, opt, why, leads[1], obstacles=obstacles, ids=ids, keys=keys)
     except TriangulationError as exc:
         raise TriangulationError(f"{why}; a fan around the outline's centroid: {exc.message}") from None
 
 
 def _closed_without_dde(V, F, h, loop, points, T, attributes, opt: FillOptions, kind: str, stop_reason: str,
-                        fallback, obstacles: Obstacles | None = None) -> HoleFill:
+                        fallback, obstacles: Obstacles | None = None, ids=None, keys=None) -> HoleFill:
     """A hole closed by the faces ``T`` over ``[loop positions, new points]`` with nothing
     optimized (the last resorts: :func:`dihedral_patch_fill`, :func:`centroid_fan_fill`).
     Refused with :class:`TriangulationError` when a triangle is degenerate
     (``last_resort_min_angle_deg``) or the faces cross the chart's surface or the
     ``obstacles`` (:func:`surface_crossings`, whatever ``reject_crossings`` says).  ``fallback(min_angle)`` gives the
     report's text; the new points get the mean of the outline's attributes, and the
-    parameterization reported is the projection onto the outline's best-fit plane."""
+    parameterization reported is the projection onto the outline's best-fit plane.  With
+    ``ids`` and ``keys`` (as for :func:`fill_holes_in_chart`) it is also refused when an
+    edge would not be manifold once merged (:func:`_bad_edges`: a chord that is an edge
+    already, or one edge made twice through the copies of a pinched vertex)."""
     n, k = V.shape[0], points.shape[0]
+    if ids is not None and keys is not None:
+        from .triangulate import PolygonTriangulation
+        bad = _bad_edges(PolygonTriangulation(points=np.zeros((k, 2)), faces=T), loop, ids, keys)
+        if bad.shape[0]:
+            raise TriangulationError(f"it would make {bad.shape[0]} edges that are not manifold once merged")
     faces = np.concatenate([loop, n + np.arange(k)])[T]
     X = np.vstack([V, points])
     # the last resorts' own angle guard, below min_new_angle_deg: a sliver of a hole (three
@@ -656,7 +664,7 @@ def _closed_without_dde(V, F, h, loop, points, T, attributes, opt: FillOptions, 
 
 
 def centroid_fan_fill(V, F, h, loop, attributes, opt: FillOptions, why: str, lead: str,
-                      obstacles: Obstacles | None = None) -> HoleFill:
+                      obstacles: Obstacles | None = None, ids=None, keys=None) -> HoleFill:
     """The last resort after :func:`dihedral_patch_fill`: the hole closed by a fan of
     triangles around one new vertex at the centroid of its outline, with nothing
     optimized (``parameterization="centroid_fan"``, ``fallback`` says why).  For the
@@ -664,14 +672,21 @@ def centroid_fan_fill(V, F, h, loop, attributes, opt: FillOptions, why: str, lea
     4-edge pocket whose two diagonals are edges already, left by the cleanup of
     non-manifold edges) or crosses the surface, and every DDE fill degenerated: every new
     edge then ends at the new vertex, so none duplicates an existing one.  Refused, and
-    the hole left open, as :func:`_closed_without_dde` says; ``lead``: the report's opening words."""
+    the hole left open, as :func:`_closed_without_dde` says; ``lead``: the report's opening words.
+    A loop through a vertex twice (``ids``) gets one fan per simple lobe
+    (:func:`split_at_repeated_vertices`): one fan would join the new vertex to the pinched
+    vertex twice, an edge of four faces."""
     k = loop.size
-    T = np.stack([np.roll(np.arange(k), -1), np.arange(k), np.full(k, k)], axis=1)  # the outline's edges reversed
+    parts = [np.arange(k)] if ids is None else split_at_repeated_vertices(np.asarray(ids)[loop])
+    # each lobe's outline edges reversed, around its own new vertex
+    T = np.vstack([np.stack([np.roll(p, -1), p, np.full(p.size, k + i)], axis=1) for i, p in enumerate(parts)])
+    points = np.vstack([V[loop[p]].mean(axis=0, keepdims=True) for p in parts])
     return _closed_without_dde(
-        V, F, h, loop, V[loop].mean(axis=0, keepdims=True), T, attributes, opt, "centroid_fan", "nothing optimized",
+        V, F, h, loop, points, T, attributes, opt, "centroid_fan", "nothing optimized",
         lambda ang: f"{lead} ({why}); closed by a fan of {k} triangles "
-                    f"around one new vertex at the outline's centroid, nothing optimized (min angle {ang:.1f}°)",
-        obstacles)
+                    f"around {'one new vertex at the outline' if len(parts) == 1 else f'{len(parts)} new vertices at the lobes'}'s "
+                    f"centroid, nothing optimized (min angle {ang:.1f}°)",
+        obstacles, ids, keys)
 
 
 def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, why: str, lead: str,
@@ -690,7 +705,7 @@ def dihedral_patch_fill(V, F, h, loop, attributes, opt: FillOptions, ids, keys, 
         V, F, h, loop, np.zeros((0, 3)), T, attributes, opt, "dihedral_patch", "no new vertex",
         lambda ang: f"{lead} ({why}); closed by the min-dihedral triangulation of the outline, "
                     f"no new vertex (largest angle between adjacent new normals {_largest_fold_deg(V[loop], T, 0):.0f}°)",
-        obstacles)
+        obstacles, ids, keys)
 
 
 def _outline_triangulation(V, F, loop, opt: FillOptions, ids=None, keys=None) -> tuple[np.ndarray, np.ndarray]:
@@ -717,8 +732,14 @@ def _outline_triangulation(V, F, loop, opt: FillOptions, ids=None, keys=None) ->
     if keys is not None and np.size(keys):
         ck = (ga * (1 << 31) + gb).reshape(-1)
         ban |= (keys[np.minimum(np.searchsorted(keys, ck), keys.size - 1)] == ck).reshape(ban.shape)
-    T = min_dihedral_triangulation(V[loop], face_normals(V, F[rim_faces]), max_loop=opt.max_dihedral_loop,
-                                   forbidden=ban)
+    N = face_normals(V, F[rim_faces])
+    # a loop through a vertex twice: each simple lobe on its own (a position's outline edge
+    # starts there in its lobe too), so that no two chords are one edge through the copies
+    parts = split_at_repeated_vertices(g)
+    if any(p.size < 3 for p in parts):
+        raise TriangulationError("the hole's loop contains a slit (two boundary edges between the same two vertices)")
+    T = np.vstack([p[min_dihedral_triangulation(V[loop[p]], N[p], max_loop=opt.max_dihedral_loop,
+                                                forbidden=ban[np.ix_(p, p)])] for p in parts])
     return T, rim_faces
 
 

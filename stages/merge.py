@@ -11,7 +11,7 @@ import numpy as np
 
 from dde.errors import TopologyError
 from dde.geometry import vertex_normals
-from dde.topology import edge_face_counts, twins
+from dde.topology import edge_face_counts, halfedges, twins, unique_edges
 from .state import MeshState
 
 
@@ -28,6 +28,31 @@ def check_new_faces(n_vertices: int, F: np.ndarray, m0: int, what: str, path) ->
         raise TopologyError(f"{what} produced {ec['non_manifold_edges']} non-manifold and "
                             f"{ec['misoriented_edges']} misoriented edges", str(path))
     return sub
+
+
+def _fills_on_bad_edges(n_vertices: int, F: np.ndarray, m0: int, owner: np.ndarray) -> set:
+    """The fills to drop so that the faces ``F[m0:]`` (fill ``owner[t]`` made face
+    ``m0 + t``) leave every edge near them manifold and consistently oriented: on each edge
+    with three or more faces, or two in the same direction, the fill of its new faces if
+    one fill made them, else every fill there but the first (the earlier fills stay)."""
+    touched = np.zeros(n_vertices, dtype=bool)
+    touched[F[m0:].reshape(-1)] = True
+    sub = np.nonzero(touched[F].any(axis=1))[0]
+    E, counts, he_edge = unique_edges(F[sub])
+    src, _ = halfedges(F[sub])
+    order = np.argsort(he_edge, kind="stable")
+    starts = np.r_[0, np.cumsum(counts)[:-1]]
+    mis = (counts == 2) & (src[order[starts]] == src[order[np.minimum(starts + 1, order.size - 1)]])
+    bad_edge = (counts > 2) | mis
+    if not bad_edge.any():
+        return set()
+    face = sub[np.arange(he_edge.size) // 3]  # the face of every half-edge of the subset
+    drop: set = set()
+    for e in np.nonzero(bad_edge)[0]:  # one iteration per bad edge: rare, a few
+        fs = face[he_edge == e]
+        own = sorted({int(owner[f - m0]) for f in fs if f >= m0})
+        drop.update(own if len(own) == 1 else own[1:])
+    return drop
 
 
 def new_face_texture(state: MeshState, chart, faces: np.ndarray, tex_new: np.ndarray | None,
@@ -66,6 +91,23 @@ def new_face_texture(state: MeshState, chart, faces: np.ndarray, tex_new: np.nda
 
 def run(state: MeshState, cfg) -> MeshState:
     n0, m0 = state.V.shape[0], state.F.shape[0]
+    # a fill that would leave a non-manifold or misoriented edge is dropped, its hole left
+    # open with the reason, instead of failing the mesh (the dde stage's guards should
+    # have refused it: this is the last line of defence)
+    while state.fills:  # one iteration per round of dropped fills (usually none)
+        base, Fs, own = n0, [state.F], []
+        for i, (chart, hid, fill) in enumerate(state.fills):  # one iteration per filled hole
+            Fs.append(np.concatenate([chart.vertices, base + np.arange(fill.points.shape[0])])[fill.faces])
+            own.append(np.full(fill.faces.shape[0], i))
+            base += fill.points.shape[0]
+        drop = _fills_on_bad_edges(base, np.vstack(Fs).astype(np.int64), m0, np.concatenate(own))
+        if not drop:
+            break
+        for i in drop:
+            hid = state.fills[i][1]
+            state.loops[hid].reason = (f"its fill ({state.fills[i][2].parameterization}) would make an edge "
+                                       f"that is not manifold or not consistently oriented: dropped at merge")
+        state.fills = [f for i, f in enumerate(state.fills) if i not in drop]
     Vs, Fs, Cs = [state.V], [state.F], []
     base, mbase = n0, m0
     groups = []

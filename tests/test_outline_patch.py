@@ -170,3 +170,32 @@ def test_folds_away_from_given_vertices_are_counted_apart():
     assert folded_edges(X, F, 1) >= 1
     assert folded_edges(X, F, 1, exclude_vertices=[1]) == 0
     assert folded_edges(X, F, 1, exclude_vertices=[0]) == folded_edges(X, F, 1)
+
+
+def test_last_resorts_close_a_loop_through_a_vertex_twice_lobe_by_lobe():
+    """Two square holes of a grid that touch at one vertex: one boundary loop through that
+    vertex twice.  The min-dihedral patch and the centroid fan each close it lobe by lobe;
+    made over the whole loop, two of their edges at the pinched vertex would each have
+    four faces."""
+    from conftest import grid
+    from dde.fill import FillOptions, centroid_fan_fill, dihedral_patch_fill, edge_keys
+    from dde.topology import boundary_loops, is_edge_manifold
+
+    UV, F = grid(7, 7)
+    cells = {(2, 2), (3, 3)}  # diagonal neighbours: they share the grid vertex (3, 3)
+    i, j = np.meshgrid(np.arange(6), np.arange(6), indexing="ij")
+    cell = np.r_[np.c_[i.ravel(), j.ravel()], np.c_[i.ravel(), j.ravel()]]
+    F = F[[tuple(c) not in cells for c in cell]]
+    V = np.c_[UV, 0.05 * np.sin(UV[:, 0]) * np.cos(UV[:, 1])]
+    loops = boundary_loops(F, len(V))
+    (hole,) = [L.vertices for L in loops if L.vertices.size == 8]
+    assert np.unique(hole).size == 7  # through vertex 3 * 7 + 3 twice
+    ids, keys = np.arange(len(V)), edge_keys(F)
+    opt = FillOptions()
+    for close in (lambda: dihedral_patch_fill(V, F, 0, hole, None, opt, ids, keys, "test", "test"),
+                  lambda: centroid_fan_fill(V, F, 0, hole, None, opt, "test", "test", ids=ids, keys=keys)):
+        r = close()
+        assert r.faces.shape[0] == (4 if r.parameterization == "dihedral_patch" else 8)
+        Fm = np.vstack([F, r.faces])
+        assert is_edge_manifold(Fm)
+        assert [L.vertices.size for L in boundary_loops(Fm, len(V) + r.points.shape[0])] == [24]  # the grid's border

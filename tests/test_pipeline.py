@@ -272,3 +272,30 @@ def test_vertex_faces_is_built_once_per_face_array():
     VF2 = st.vertex_faces()
     assert VF2 is not VF and VF2.shape == (len(UV), len(F) - 2)
     assert (VF2 != vertex_face_incidence(st.F, len(UV))).nnz == 0
+
+
+def test_merge_drops_a_fill_that_would_break_the_manifold_and_keeps_the_others(demo_scan):
+    """The last line of defence: a fill whose faces would make a non-manifold edge (here one
+    of the demo's five fills with every face doubled) is dropped at merge, its hole left
+    open with the reason; the other holes stay filled and the mesh edge-manifold."""
+    import dataclasses
+
+    from conftest import compose
+    from stages import merge
+    from stages.io import read_mesh as rm
+    from stages.pipeline import STAGES
+    from stages.state import MeshState
+
+    V, F, _, _ = rm(demo_scan)
+    cfg = compose([f"input={demo_scan}"])
+    state = MeshState(path=demo_scan, V=V, F=F)
+    for s in ["cleanup", "blend", "holes", "charts", "dde"]:
+        state = STAGES[s](state, cfg, {"input": str(demo_scan), "out_dir": None})
+    assert len(state.fills) == 5
+    chart, hid, fill = state.fills[2]
+    state.fills[2] = (chart, hid, dataclasses.replace(fill, faces=np.vstack([fill.faces, fill.faces])))
+    state = merge.run(state, None)
+    assert is_edge_manifold(state.F)
+    assert [L.filled for L in state.loops if L.kind == "hole"].count(True) == 4
+    assert not state.loops[hid].filled and "dropped at merge" in state.loops[hid].reason
+    assert len(boundary_loops(state.F, len(state.V))) == 1  # that hole alone
