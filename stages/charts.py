@@ -79,7 +79,8 @@ def global_charts(state: MeshState, comp: int, hole_ids: list[int], next_id: int
         failures[outer] = "outer boundary of the global chart (use charts=auto or charts=per_hole)"
         hole_ids = [h for h in hole_ids if h != outer]
     got, reason = extract_chart(state, np.flatnonzero(state.face_component == comp), hole_ids, lc)
-    if got is None:
+    if got is None:  # charts=global on a component that is no disc with holes: say what works
+        reason += " (charts=global needs a disc with holes: use charts=auto or charts=per_hole)"
         return [], {**failures, **{h: reason for h in hole_ids}}
     faces, vertices, Fl, hl, loops = got
     return [Chart(id=next_id, strategy="global", faces=faces, vertices=vertices, F=Fl,
