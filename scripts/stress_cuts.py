@@ -57,17 +57,6 @@ def damaged(V: np.ndarray, F: np.ndarray, trial: int, max_radius_rel: float):
     return V[used], remap[Fk], nb
 
 
-def compose(overrides):
-    from hydra import compose as hcompose, initialize_config_dir
-
-    from stages.cli import CONFIG_DIR, register_resolvers
-
-    register_resolvers()
-    with initialize_config_dir(config_dir=str(ROOT), version_base="1.3"):
-        return hcompose("pipeline", overrides=[f"hydra.searchpath=[file://{CONFIG_DIR}]", "input=stress"]
-                        + list(overrides))
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--meshes", nargs="+", default=DEFAULT_MESHES,
@@ -80,10 +69,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     import accuracy_cases as ac
+    from bench_accuracy import _config  # the CLI's composition, as the other benchmarks use it
     from dde.topology import boundary_loops, is_edge_manifold
     from stages.pipeline import repair_arrays
 
-    cfg = compose(args.override)
+    cfg = _config(tuple(args.override))
     records, reasons = [], collections.Counter()
     for name in args.meshes:  # one iteration per mesh
         V, F = ac.load_mesh(name)[:2]
