@@ -94,14 +94,8 @@ def edge_face_counts(F: np.ndarray, edges: tuple | None = None) -> dict:
     ``edges``: the :func:`unique_edges` of ``F`` when the caller already has them.
     """
     E, counts, he_edge = unique_edges(F) if edges is None else edges
-    src, _ = halfedges(F)
-    # an edge with 2 faces is well oriented iff its two half-edges start at different vertices
     two = counts == 2
-    order = np.argsort(he_edge, kind="stable")
-    starts = np.r_[0, np.cumsum(counts)[:-1]]
-    first_src = src[order[starts]]
-    second_src = src[order[np.minimum(starts + 1, order.size - 1)]]
-    mis = two & (first_src == second_src)
+    mis = misoriented_edges(F, (E, counts, he_edge))
     return {
         "edges": int(E.shape[0]),
         "boundary_edges": int(np.sum(counts == 1)),
@@ -109,6 +103,19 @@ def edge_face_counts(F: np.ndarray, edges: tuple | None = None) -> dict:
         "non_manifold_edges": int(np.sum(counts > 2)),
         "misoriented_edges": int(np.sum(mis)),
     }
+
+
+def misoriented_edges(F: np.ndarray, edges: tuple | None = None) -> np.ndarray:
+    """Per edge of :func:`unique_edges` (``edges``, when the caller has them): True where
+    the edge has two faces that traverse it in the same direction."""
+    E, counts, he_edge = unique_edges(F) if edges is None else edges
+    src, _ = halfedges(F)
+    # an edge with 2 faces is well oriented iff its two half-edges start at different vertices
+    order = np.argsort(he_edge, kind="stable")
+    starts = np.r_[0, np.cumsum(counts)[:-1]]
+    first_src = src[order[starts]]
+    second_src = src[order[np.minimum(starts + 1, order.size - 1)]]
+    return (counts == 2) & (first_src == second_src)
 
 
 def is_edge_manifold(F: np.ndarray) -> bool:

@@ -11,7 +11,7 @@ import numpy as np
 
 from dde.errors import TopologyError
 from dde.geometry import vertex_normals
-from dde.topology import edge_face_counts, halfedges, twins, unique_edges
+from dde.topology import edge_face_counts, misoriented_edges, twins, unique_edges
 from .state import MeshState
 
 
@@ -20,9 +20,7 @@ def check_new_faces(n_vertices: int, F: np.ndarray, m0: int, what: str, path) ->
     ``what`` produced it, and the file) when an edge near them is non-manifold or
     misoriented.  Only the faces at their vertices are checked (the rest did not change);
     returns their indices."""
-    touched = np.zeros(n_vertices, dtype=bool)
-    touched[F[m0:].reshape(-1)] = True
-    sub = np.nonzero(touched[F].any(axis=1))[0]
+    sub = _faces_at_new_vertices(n_vertices, F, m0)
     ec = edge_face_counts(F[sub])
     if ec["non_manifold_edges"] or ec["misoriented_edges"]:
         raise TopologyError(f"{what} produced {ec['non_manifold_edges']} non-manifold and "
@@ -30,29 +28,33 @@ def check_new_faces(n_vertices: int, F: np.ndarray, m0: int, what: str, path) ->
     return sub
 
 
-def _fills_on_bad_edges(n_vertices: int, F: np.ndarray, m0: int, owner: np.ndarray) -> set:
+def _faces_at_new_vertices(n_vertices: int, F: np.ndarray, m0: int) -> np.ndarray:
+    """The indices of the faces of ``F`` that touch a vertex of a new face ``F[m0:]``:
+    they hold every face of every edge of a new face, so edge counts there are exact."""
+    touched = np.zeros(n_vertices, dtype=bool)
+    touched[F[m0:].reshape(-1)] = True
+    return np.nonzero(touched[F].any(axis=1))[0]
+
+
+def _fills_on_bad_edges(n_vertices: int, F: np.ndarray, m0: int, owner: np.ndarray) -> tuple[set, np.ndarray]:
     """The fills to drop so that the faces ``F[m0:]`` (fill ``owner[t]`` made face
     ``m0 + t``) leave every edge near them manifold and consistently oriented: on each edge
     with three or more faces, or two in the same direction, the fill of its new faces if
-    one fill made them, else every fill there but the first (the earlier fills stay)."""
-    touched = np.zeros(n_vertices, dtype=bool)
-    touched[F[m0:].reshape(-1)] = True
-    sub = np.nonzero(touched[F].any(axis=1))[0]
-    E, counts, he_edge = unique_edges(F[sub])
-    src, _ = halfedges(F[sub])
-    order = np.argsort(he_edge, kind="stable")
-    starts = np.r_[0, np.cumsum(counts)[:-1]]
-    mis = (counts == 2) & (src[order[starts]] == src[order[np.minimum(starts + 1, order.size - 1)]])
-    bad_edge = (counts > 2) | mis
+    one fill made them, else every fill there but the first (the earlier fills stay).
+    Also returns :func:`_faces_at_new_vertices`, the faces checked."""
+    sub = _faces_at_new_vertices(n_vertices, F, m0)
+    edges = unique_edges(F[sub])
+    _, counts, he_edge = edges
+    bad_edge = (counts > 2) | misoriented_edges(F[sub], edges)
     if not bad_edge.any():
-        return set()
+        return set(), sub
     face = sub[np.arange(he_edge.size) // 3]  # the face of every half-edge of the subset
     drop: set = set()
     for e in np.nonzero(bad_edge)[0]:  # one iteration per bad edge: rare, a few
         fs = face[he_edge == e]
         own = sorted({int(owner[f - m0]) for f in fs if f >= m0})
         drop.update(own if len(own) == 1 else own[1:])
-    return drop
+    return drop, sub
 
 
 def new_face_texture(state: MeshState, chart, faces: np.ndarray, tex_new: np.ndarray | None,
@@ -94,13 +96,16 @@ def run(state: MeshState, cfg) -> MeshState:
     # a fill that would leave a non-manifold or misoriented edge is dropped, its hole left
     # open with the reason, instead of failing the mesh (the dde stage's guards should
     # have refused it: this is the last line of defence)
+    # (F: the merged faces, new ones in the order of the fills; sub: the faces checked there)
+    F, sub = None, None
     while state.fills:  # one iteration per round of dropped fills (usually none)
         base, Fs, own = n0, [state.F], []
         for i, (chart, hid, fill) in enumerate(state.fills):  # one iteration per filled hole
             Fs.append(np.concatenate([chart.vertices, base + np.arange(fill.points.shape[0])])[fill.faces])
             own.append(np.full(fill.faces.shape[0], i))
             base += fill.points.shape[0]
-        drop = _fills_on_bad_edges(base, np.vstack(Fs).astype(np.int64), m0, np.concatenate(own))
+        F = np.vstack(Fs).astype(np.int64)
+        drop, sub = _fills_on_bad_edges(base, F, m0, np.concatenate(own))
         if not drop:
             break
         for i in drop:
@@ -108,22 +113,19 @@ def run(state: MeshState, cfg) -> MeshState:
             state.loops[hid].reason = (f"its fill ({state.fills[i][2].parameterization}) would make an edge "
                                        f"that is not manifold or not consistently oriented: dropped at merge")
         state.fills = [f for i, f in enumerate(state.fills) if i not in drop]
-    Vs, Fs, Cs = [state.V], [state.F], []
-    base, mbase = n0, m0
+    if not state.fills:
+        F = np.asarray(state.F, dtype=np.int64)
+    Vs, Cs = [state.V], []
+    mbase = m0
     groups = []
     for chart, hid, fill in state.fills:  # one iteration per filled hole
-        k = fill.points.shape[0]
-        gmap = np.concatenate([chart.vertices, base + np.arange(k)])
-        Fs.append(gmap[fill.faces])
         groups.append(mbase + np.arange(fill.faces.shape[0]))
         mbase += fill.faces.shape[0]
         Vs.append(fill.points)
         if state.colors is not None:
             Cs.append(np.clip(fill.attributes[:, :3], 0.0, 1.0) if fill.attributes is not None
-                      else np.full((k, 3), 0.5))
-        base += k
+                      else np.full((fill.points.shape[0], 3), 0.5))
     V = np.vstack(Vs)
-    F = np.vstack(Fs).astype(np.int64)
     if state.texture is not None and state.fills:
         uvs, mats = [], []
         for chart, hid, fill in state.fills:  # one iteration per filled hole
@@ -144,16 +146,15 @@ def run(state: MeshState, cfg) -> MeshState:
             if state.fills else np.zeros(0, np.int64)
         N[rim] = Nv[rim]
         state.normals = N
-    # Checks, local to the fills: every face that touches a vertex of a new face holds all
-    # the faces of every edge of a new face, so the counts there are exact, and edges
-    # elsewhere did not change (the input was checked by the cleanup stage).
+    # Checks, local to the fills (sub, from the loop above: every edge of a new face is
+    # manifold and consistently oriented there; edges elsewhere did not change, the input
+    # was checked by the cleanup stage): every filled hole is closed.
     before = state.new_faces if state.new_faces is not None and state.new_faces.size == m0 else \
         np.zeros(m0, dtype=bool)  # faces that an earlier stage (blend) added stay new
     if not state.fills:
         state.n_old_vertices, state.V, state.F = n0, V, F
         state.new_faces = before.copy()
         return state
-    sub = check_new_faces(V.shape[0], F, m0, "merge", state.path)
     tw = twins(F[sub], V.shape[0])
     pos = np.full(F.shape[0], -1, dtype=np.int64)
     pos[sub] = np.arange(sub.size)
