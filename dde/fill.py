@@ -337,16 +337,22 @@ def split_at_repeated_vertices(g: np.ndarray) -> list[np.ndarray]:
     return out
 
 
+def _simple_lobes(g: np.ndarray) -> list[np.ndarray]:
+    """:func:`split_at_repeated_vertices` of a hole's loop (``g``: the mesh vertex of each
+    position), refused with :class:`TriangulationError` when a lobe has fewer than three
+    positions: a slit, which no triangle closes."""
+    parts = split_at_repeated_vertices(g)
+    if any(p.size < 3 for p in parts):
+        raise TriangulationError("the hole's loop contains a slit (two boundary edges between the "
+                                 "same two vertices)")
+    return parts
+
+
 def _triangulate_hole(P, loop, ids, keys, target, opt: FillOptions, interior=None):
     """Triangulate a hole outline (splitting it first at repeated vertices), splitting
     chords that would duplicate existing edges.  Faces index hole positions, then the
     new points; ``interior`` points (single-part holes only) come first among them."""
-    from .triangulate import PolygonTriangulation
-
-    parts = split_at_repeated_vertices(ids[loop])
-    if any(p.size < 3 for p in parts):
-        raise TriangulationError("the hole's loop contains a slit (two boundary edges between the "
-                                 "same two vertices)")
+    parts = _simple_lobes(ids[loop])
     if len(parts) > 1:
         # every lobe of a loop pinched at a vertex must turn the way the whole outline does
         # (clockwise); Triangle's faces are counter-clockwise, so a lobe turning the other way
@@ -481,12 +487,10 @@ def _solve_in(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *, 
     system, non-finite positions, a folded result: :class:`OptimizationError`), once more
     with SQP's SPD model instead of Newton / BFGS."""
     try:
-        try:
-            return _fill_in_uv(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind=kind, region=region,
-                               cache=cache)
-        except TopologyError as exc:  # the new faces and the old ones around them are no surface
-            raise TriangulationError(f"the fill in this parameterization does not join the surface "
-                                     f"consistently: {exc.message}") from None
+        return _fill_in_uv(V, F, UV, A, h, loop, attributes, opt, ids, keys, kind=kind, region=region, cache=cache)
+    except TopologyError as exc:  # the new faces and the old ones around them are no surface
+        raise TriangulationError(f"the fill in this parameterization does not join the surface "
+                                 f"consistently: {exc.message}") from None
     except OptimizationError as exc:
         if opt.method == "sqp":
             raise
@@ -635,7 +639,6 @@ def _closed_without_dde(V, F, h, loop, points, T, attributes, opt: FillOptions, 
     already, or one edge made twice through the copies of a pinched vertex)."""
     n, k = V.shape[0], points.shape[0]
     if ids is not None and keys is not None:
-        from .triangulate import PolygonTriangulation
         bad = _bad_edges(PolygonTriangulation(points=np.zeros((k, 2)), faces=T), loop, ids, keys)
         if bad.shape[0]:
             raise TriangulationError(f"it would make {bad.shape[0]} edges that are not manifold once merged")
@@ -735,9 +738,7 @@ def _outline_triangulation(V, F, loop, opt: FillOptions, ids=None, keys=None) ->
     N = face_normals(V, F[rim_faces])
     # a loop through a vertex twice: each simple lobe on its own (a position's outline edge
     # starts there in its lobe too), so that no two chords are one edge through the copies
-    parts = split_at_repeated_vertices(g)
-    if any(p.size < 3 for p in parts):
-        raise TriangulationError("the hole's loop contains a slit (two boundary edges between the same two vertices)")
+    parts = _simple_lobes(g)
     T = np.vstack([p[min_dihedral_triangulation(V[loop[p]], N[p], max_loop=opt.max_dihedral_loop,
                                                 forbidden=ban[np.ix_(p, p)])] for p in parts])
     return T, rim_faces
