@@ -363,14 +363,27 @@ def rcm_band(A: sp.spmatrix) -> tuple[np.ndarray, int]:
     ``reverse_cuthill_mckee``) and the half-bandwidth ``b`` of ``A[perm][:, perm]``
     (``|i - j| <= b`` for every stored entry)."""
     A = sp.csr_matrix(A)
-    if A.nnz == 0:  # scipy's RCM fails on a matrix without entries (an empty system)
-        return np.arange(A.shape[0]), 0
-    perm = reverse_cuthill_mckee(A, symmetric_mode=True)
-    inv = np.empty(A.shape[0], dtype=np.int64)
-    inv[perm] = np.arange(A.shape[0])
-    rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
-    band = int(np.abs(inv[rows] - inv[A.indices]).max()) if A.nnz else 0
-    return perm, band
+    perm, r, c = _rcm_positions(A.indptr, A.indices, A.shape[0])
+    return perm, int(np.abs(r - c).max()) if r.size else 0
+
+
+def _rcm_positions(indptr: np.ndarray, indices: np.ndarray, n: int):
+    """Scipy's reverse Cuthill-McKee ordering ``perm`` of the symmetric ``n x n`` pattern
+    ``(indptr, indices)`` (CSR), and the row and column of every stored entry after the
+    permutation."""
+    if indices.size == 0:  # scipy's RCM fails on a matrix without entries (an empty system)
+        return np.arange(n), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    P = sp.csr_matrix((np.ones(indices.size), indices, indptr), shape=(n, n))
+    perm = reverse_cuthill_mckee(P, symmetric_mode=True)
+    inv = np.empty(n, dtype=np.int64)
+    inv[perm] = np.arange(n)
+    return perm, inv[np.repeat(np.arange(n), np.diff(indptr))], inv[indices]
+
+
+def band_flops(n: int, band: int) -> float:
+    """About the flops of a banded Cholesky factorization of ``n`` unknowns with
+    half-bandwidth ``band``: ``n·(b+1)²``."""
+    return float(n) * (band + 1) ** 2
 
 
 def factorize_banded(A: sp.spmatrix, order: tuple[np.ndarray, int] | None = None, *,
@@ -474,7 +487,7 @@ def factorize_spd(A: sp.spmatrix, *, backend: str = "superlu", max_memory_gb: fl
     _check_square(A)
     order = rcm_band(A)
     n, band = A.shape[0], order[1]
-    if float(n) * (band + 1) ** 2 <= max_banded_flops:
+    if band_flops(n, band) <= max_banded_flops:
         if stats is not None:
             stats["memory_estimate_mb"] = max(stats.get("memory_estimate_mb", 0.0), band_memory_bytes(n, band) / 1e6)
         return factorize_banded(A, order, max_memory_gb=max_memory_gb, single_precision=single_precision)
@@ -486,7 +499,8 @@ class PatternCholesky:
     sparsity pattern: the systems of one minimization (Newton's Hessians, SQP's
     ``2Q_ff``), a new matrix at every iteration on the same free vertices.
 
-    What depends only on the pattern is done once, here: the reverse Cuthill-McKee
+    What depends only on the pattern is done once, here (with a Cholesky backend; with
+    SuperLU nothing, :meth:`factorize` is then :func:`factorize`): the reverse Cuthill-McKee
     ordering (as :func:`rcm_band`), the band, and the position of every lower-triangle
     entry in LAPACK's band layout.  When the band is cheap (``n·(b+1)² <=
     max_banded_flops``, :data:`BANDED_MAX_FLOPS`) and ``backend`` is a Cholesky one (the
@@ -508,21 +522,16 @@ class PatternCholesky:
                  max_banded_flops: float = BANDED_MAX_FLOPS):
         self.n, self.backend = int(n), backend
         self.indptr, self.indices = indptr, indices
-        # rcm_band, sharing the permuted indices with the band layout below
-        if indices.size:
-            P = sp.csr_matrix((np.ones(indices.size), indices, indptr), shape=(self.n, self.n))
-            self.perm = reverse_cuthill_mckee(P, symmetric_mode=True)
-        else:  # scipy's RCM fails on a matrix without entries
-            self.perm = np.arange(self.n)
-        inv = np.empty(self.n, dtype=np.int64)
-        inv[self.perm] = np.arange(self.n)
-        r = inv[np.repeat(np.arange(self.n), np.diff(indptr))]
-        c = inv[indices]
-        self.band = int((r - c).max()) if indices.size else 0  # symmetric: the lower half's
+        self.banded = False
         # a Cholesky backend's semantics (SPD only); SuperLU, an LU that also takes the
-        # indefinite systems, is kept as it is
-        self.banded = (resolve_backend(backend) != "superlu"
-                       and float(self.n) * (self.band + 1) ** 2 <= max_banded_flops)
+        # indefinite systems, is kept as it is, so it needs no ordering here
+        if resolve_backend(backend) == "superlu":
+            self.perm, self.band = None, None
+            return
+        # as rcm_band, with the permuted positions kept for the band layout below
+        self.perm, r, c = _rcm_positions(indptr, indices, self.n)
+        self.band = int((r - c).max()) if r.size else 0  # symmetric: the lower half's
+        self.banded = band_flops(self.n, self.band) <= max_banded_flops
         if self.banded:
             self.low = np.flatnonzero(r >= c)  # the lower triangle after the permutation
             self.pos = (r[self.low] - c[self.low]) * self.n + c[self.low]  # ab[r - c, c]
@@ -530,7 +539,7 @@ class PatternCholesky:
     def factor_flops(self) -> float:
         """The cost of one :meth:`factorize` in flops, about ``n·(b+1)²`` for the band
         route (infinite for the backend's: not estimated, a sparse factorization)."""
-        return float(self.n) * (self.band + 1) ** 2 if self.banded else float("inf")
+        return band_flops(self.n, self.band) if self.banded else float("inf")
 
     def memory_bytes(self) -> float:
         """The band route's memory (:func:`band_memory_bytes`)."""
