@@ -111,9 +111,42 @@ class Case:
 _MESH_CACHE: dict = {}
 
 
+# what the pipeline's cleanup stage changed in a mesh given by path that was not an
+# oriented edge-manifold as read (mesh label -> the stage's counts), for the reports
+CLEANED: dict = {}
+
+
+def _cleanup(V, F, p):
+    """``(V, F)`` after the pipeline's own cleanup stage (``stages.cleanup``, default
+    config: duplicates, degenerate faces, non-manifold edges, orientation), and its
+    counts: what DDE itself would do to the scan before filling it."""
+    from stages import cleanup
+    from stages.api import compose_config
+    from stages.state import MeshState
+
+    st = MeshState(path=Path(p), V=V, F=F)
+    st = cleanup.run(st, compose_config(["input=" + str(p)]).cleanup)
+    V2, F2, _ = bo._compact(np.asarray(st.V, np.float64), np.asarray(st.F, np.int64))
+    return V2, F2, dict(st.report.get("cleanup", {}))
+
+
+def _split_pinched(V, F):
+    """``(V, F, count)`` with every fan of a pinched vertex on its own vertex
+    (:func:`dde.topology.split_pinched_vertices`): the peers' half-edge structures
+    (CGAL's ``Polyhedron_3``, MeshLib) refuse a vertex with two fans."""
+    from dde.topology import split_pinched_vertices
+
+    F2, origin = split_pinched_vertices(F, V.shape[0])
+    return V[origin], F2, int(np.unique(origin[V.shape[0]:]).size)
+
+
 def load_mesh(name: str):
     """``(V, F)`` of a mesh of :data:`MESHES` (or a path), unreferenced vertices dropped;
-    must be edge-manifold and oriented (they are, see MANIFEST.md)."""
+    must be edge-manifold and oriented (the shared ones are, see MANIFEST.md).  A mesh
+    given by path that is not (a raw scan: pymeshfix's StanfordBunny has 132
+    non-manifold edges) is first put through the pipeline's cleanup stage, recorded in
+    :data:`CLEANED`, and its pinched vertices are split (one vertex per fan);
+    :class:`ValueError` names the file when it still is not."""
     from dde.topology import edge_face_counts
     from stages.io import read_mesh
 
@@ -123,6 +156,16 @@ def load_mesh(name: str):
     V, F, _, _ = read_mesh(p)
     V, F, _ = bo._compact(V, F)
     ec = edge_face_counts(F)
+    if name not in MESHES:
+        before = ec
+        if ec["non_manifold_edges"] or ec["misoriented_edges"]:
+            V, F, counts = _cleanup(V, F, p)
+            CLEANED[mesh_label(name)] = {"before": before, "cleanup": counts}
+            ec = edge_face_counts(F)
+        if not (ec["non_manifold_edges"] or ec["misoriented_edges"]):
+            V, F, pinched = _split_pinched(V, F)
+            if pinched:
+                CLEANED.setdefault(mesh_label(name), {"before": before, "cleanup": {}})["pinched_split"] = pinched
     if ec["non_manifold_edges"] or ec["misoriented_edges"]:
         raise ValueError(f"{p}: not an oriented edge-manifold mesh ({ec})")
     _MESH_CACHE[name] = (V, F)

@@ -323,6 +323,14 @@ def markdown(summary, tg, methods, meta):
              "Distances in ‰ of the bounding-box diagonal, medians over the cases of each row where the "
              "method returned a result (`ok`); `valid`: closed at the holes, edge-manifold, oriented, no old "
              "vertex moved. GT→fill: from the removed ground-truth surface to the new faces; fill→GT: back.", ""]
+    for label, c in (meta.get("cleaned") or {}).items():
+        b, cl = c["before"], c["cleanup"]
+        lines += [f"`{label}` was not an oriented edge-manifold as read ({b['non_manifold_edges']} non-manifold, "
+                  f"{b['misoriented_edges']} misoriented edges): its cases are cut from the output of the "
+                  f"pipeline's cleanup stage ({cl.get('vertices', '?')} vertices, {cl.get('faces', '?')} faces; "
+                  f"{cl.get('faces_removed', '?')} faces removed), what DDE itself fills, and so are the peers'"
+                  + (f"; its {c['pinched_split']} pinched vertices were split, one vertex per fan, since "
+                     "the peers' half-edge meshes refuse them" if c.get("pinched_split") else "") + ".", ""]
     lines += ["## Median RMS distance, ground truth → fill (‰)", "",
               "| mesh | kind | radius | " + " | ".join(methods) + " |",
               "|---|---|---|" + "---|" * len(methods)]
@@ -450,7 +458,7 @@ def main(argv=None) -> int:
     meta = {"command": "python scripts/bench_accuracy.py " + " ".join(sys.argv[1:] if argv is None else argv),
             "platform": platform.platform(), "cpus": __import__("os").cpu_count(),
             "date": time.strftime("%Y-%m-%d %H:%M"), "versions": vers,
-            "load_average_1min": [load0, __import__("os").getloadavg()[0]]}
+            "load_average_1min": [load0, __import__("os").getloadavg()[0]], "cleaned": ac.CLEANED}
     md_text = markdown(summ, tg, methods, meta) + "\n".join(fragments_markdown(frag_rows))
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)

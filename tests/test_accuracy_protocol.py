@@ -265,3 +265,35 @@ def test_bench_optimizers_scan_column_from_a_closed_mesh():
     case = bo.scan_case("pymeshlab:bone.ply")
     assert case.name == "bone" and case.removed and np.unique(case.loop).size == case.loop.size >= 3
     assert case.diag == pytest.approx(bo.NORMALIZED_DIAG)
+
+
+def test_a_raw_scan_given_by_path_is_cleaned_by_the_pipeline_before_it_is_cut(tmp_path):
+    """A mesh outside ``../shared/data`` need not be an oriented edge-manifold (pymeshfix's
+    StanfordBunny has 132 non-manifold edges): the protocol cuts its cases from what the
+    pipeline's cleanup stage makes of it, with every pinched vertex split for the peers,
+    records that, and leaves the file as it was."""
+    from stages.io import write_mesh
+
+    UV, F = grid(12, 12)
+    V = np.c_[UV, 0.05 * np.sin(UV[:, 0]) * np.cos(UV[:, 1])]
+    # a third face on an interior edge (non-manifold), a face duplicated with the other
+    # orientation, and a second sheet that touches the grid at its last corner only
+    # (a pinched vertex)
+    e, n = F[40], UV.shape[0]
+    UV2, F2 = grid(8, 8)
+    V = np.vstack([V, [[5.5, 5.5, 2.0]], np.c_[UV2 + 11.0, np.zeros(len(UV2))][1:]])
+    F2 = np.where(F2 == 0, n - 1, F2 + n)  # its corner 0 is the grid's corner n - 1
+    F = np.vstack([F, [[e[0], e[1], n]], F[7][::-1][None], F2])
+    p = tmp_path / "raw_scan.ply"
+    write_mesh(p, V, F)
+    before = p.read_bytes()
+    assert edge_face_counts(F)["non_manifold_edges"] > 0
+    ac._MESH_CACHE.pop(str(p), None)
+    V2, F2 = ac.load_mesh(str(p))
+    ec = edge_face_counts(F2)
+    assert ec["non_manifold_edges"] == 0 and ec["misoriented_edges"] == 0
+    assert count_pinched_vertices(F2, V2.shape[0]) == 0
+    rec = ac.CLEANED["raw_scan"]
+    assert rec["before"]["non_manifold_edges"] > 0 and rec["cleanup"]["faces_removed"] > 0
+    assert rec["pinched_split"] == 1
+    assert p.read_bytes() == before
