@@ -93,9 +93,15 @@ def triangle_pairs_intersect(X: np.ndarray, T1: np.ndarray, T2: np.ndarray) -> n
 
 def _boxes(X: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(lo, hi)``, the bounding boxes ``(m, 3)`` of the faces ``F`` (elementwise minima of
-    the three corners: a reduction over an axis of length 3 costs several times more)."""
-    a, b, c = X[F[:, 0]], X[F[:, 1]], X[F[:, 2]]
-    return np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+    the three corners: a reduction over an axis of length 3 costs several times more).
+    The corners are gathered with ``np.take``, not ``X[F[:, 0]]``: on 69k faces (the
+    bunny_zipper scan) the boxes took 12 ms by fancy indexing, 5-6 ms so."""
+    a, b, c = (np.take(X, F[:, i], axis=0) for i in range(3))
+    lo = np.minimum(a, b)
+    np.minimum(lo, c, out=lo)
+    np.maximum(a, b, out=a)
+    np.maximum(a, c, out=a)
+    return lo, a
 
 
 def grid_cells(lo, hi, origin, h):
