@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dde.topology import boundary_loops, face_components, ring_faces
+from dde.topology import boundary_loops, face_components, ring_faces, twins, unique_edges
 from .state import Loop, MeshState
 
 
@@ -47,8 +47,9 @@ def loop_alignment(V: np.ndarray, F: np.ndarray, loop: np.ndarray, rings: int = 
 def classify(state: MeshState, cfg) -> list[Loop]:
     V, F = state.V, state.F
     n = V.shape[0]
-    raw = boundary_loops(F, n)
-    ncomp, lab = face_components(F, n)
+    edges = unique_edges(F)  # one grouping of the half-edges for the loops and the components
+    raw = boundary_loops(F, n, twins(F, n, edges))
+    ncomp, lab = face_components(F, n, edges)
     state.face_component = lab  # the charts stage uses the same labels
     q = V[F]
     area = 0.5 * np.linalg.norm(np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), axis=1)

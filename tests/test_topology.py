@@ -143,3 +143,37 @@ def test_ring_face_ids_match_iterated_incidence_products(demo_scan, rings):
     assert np.array_equal(ring_faces(F, n, seeds, rings), fmask)
     if rings:
         assert 0 < ids.size < F.shape[0]
+
+
+def test_large_meshes_group_their_edges_by_counting_sorts_with_the_same_results(monkeypatch):
+    """Above ``SPARSE_EDGES_MIN_HALFEDGES`` the edges are grouped through scipy.sparse and
+    paired by scatters (no argsort): unique_edges, twins, misoriented_edges and
+    orient_faces must give exactly what the sort-based path gives, errors included."""
+    import dde.topology as T
+
+    UV, F = grid(110, 110)  # 23,762 faces: 71,286 half-edges, the sparse path
+    n = UV.shape[0]
+    assert 3 * F.shape[0] >= T.SPARSE_EDGES_MIN_HALFEDGES
+    rng = np.random.default_rng(3)
+    G = F.copy()
+    flip = rng.random(F.shape[0]) < 0.3
+    G[flip] = G[flip][:, [0, 2, 1]]
+    nm = np.vstack([F, [[F[10, 0], F[10, 1], n - 1]]])  # a third face on an edge
+
+    def results():
+        out = [T.unique_edges(F), T.unique_edges(G), T.twins(F, n), T.misoriented_edges(G), T.orient_faces(G, n),
+               T.topology_summary(F, n), T.edge_face_counts(nm)]
+        for bad in (G, nm):
+            with pytest.raises(TopologyError):
+                T.twins(bad, n)
+        return out
+
+    fast = results()
+    monkeypatch.setattr(T, "SPARSE_EDGES_MIN_HALFEDGES", 10**12)
+    slow = results()
+    flat = lambda r: [x for item in r for x in (item if isinstance(item, tuple) else (item,))]
+    for a, b in zip(flat(fast), flat(slow)):
+        if isinstance(a, np.ndarray):
+            assert a.dtype == b.dtype and np.array_equal(a, b)
+        else:
+            assert a == b
