@@ -41,7 +41,7 @@ def next_halfedge(h: np.ndarray) -> np.ndarray:
 
 # from this many half-edges on, unique_edges and twins group the half-edges by counting
 # sorts in scipy.sparse instead of numpy's comparison sorts (measured crossover: about
-# 3,000 faces; 5x faster at 2M faces, 4x slower at 300)
+# 3,000 faces; at 2M faces unique_edges 5x and twins 3x faster, at 338 faces 3x slower)
 SPARSE_EDGES_MIN_HALFEDGES = 20_000
 
 
@@ -57,10 +57,10 @@ def twins(F: np.ndarray, n_vertices: int | None = None, edges: tuple | None = No
     :func:`unique_edges` (no sort) and paired within each group (:func:`_edge_halves`),
     on a small one (below :data:`SPARSE_EDGES_MIN_HALFEDGES`) sorted by edge key, twins
     then neighbours; both give the same twins.  ``edges``: the :func:`unique_edges` of
-    ``F`` when the caller has them (then paired from them, whatever the size).  A directed half-edge occurs twice
-    exactly when an undirected edge has three or more half-edges, or two that start at
-    the same vertex.  ``n_vertices`` is accepted for compatibility; the result does not
-    depend on it.
+    ``F`` when the caller has them (then paired from them, whatever the size).  A
+    directed half-edge occurs twice exactly when an undirected edge has three or more
+    half-edges, or two that start at the same vertex.  ``n_vertices`` only sizes the
+    sort keys of the small path; the result does not depend on it.
     """
     src, dst = halfedges(F)
     if src.size == 0:
