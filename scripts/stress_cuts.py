@@ -50,11 +50,10 @@ def damaged(V: np.ndarray, F: np.ndarray, trial: int, max_radius_rel: float):
     inside = np.zeros(len(V), dtype=bool)
     for c, r in zip(cen, rad):  # one iteration per ball (a few dozen)
         inside |= np.einsum("ij,ij->i", V - c, V - c) < r * r
-    Fk = F[~inside[F].any(axis=1)]
-    used = np.unique(Fk)
-    remap = np.full(len(V), -1, dtype=np.int64)
-    remap[used] = np.arange(used.size)
-    return V[used], remap[Fk], nb
+    from bench_optimizers import _compact  # drops the unreferenced vertices, renumbers in order
+
+    Vk, Fk, _ = _compact(V, F[~inside[F].any(axis=1)])
+    return Vk, Fk, nb
 
 
 def main(argv=None) -> int:
