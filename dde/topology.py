@@ -458,6 +458,36 @@ def ring_face_ids(F: np.ndarray, n_vertices: int, seeds: np.ndarray, rings: int,
     return faces
 
 
+def edge_connected_part(F: np.ndarray, faces: np.ndarray, seed_faces: np.ndarray) -> np.ndarray:
+    """The faces of ``faces`` (sorted unique ids) that are edge-connected to a face of
+    ``seed_faces`` through faces of ``faces``, sorted.
+
+    A face ring taken by vertices (:func:`ring_face_ids`) also holds the faces of every
+    other sheet that touches a ring vertex at a pinched vertex (ball-pivoting and
+    other raw reconstructions have hundreds of them); those sheets meet the hole's own
+    faces at a vertex only, never across an edge, and this drops them.  When the ring
+    is one edge-connected piece it is returned unchanged.  ``F[faces]`` must be an
+    oriented edge-manifold (what the cleanup stage leaves)."""
+    faces = np.asarray(faces, dtype=np.int64)
+    if faces.size == 0:
+        return faces
+    used, inv = np.unique(np.asarray(F)[faces].reshape(-1), return_inverse=True)
+    Fi = inv.reshape(-1, 3).astype(np.int64)
+    tw = twins(Fi, used.size)
+    m = Fi.shape[0]
+    paired = np.flatnonzero(tw >= 0)
+    g = sp.csr_matrix((np.ones(paired.size), (paired // 3, tw[paired] // 3)), shape=(m, m))
+    ncomp, lab = connected_components(g, directed=False)
+    if ncomp == 1:
+        return faces
+    sf = np.asarray(seed_faces, dtype=np.int64)
+    seeds = np.searchsorted(faces, sf)
+    seeds = seeds[(seeds < m) & (faces[np.minimum(seeds, m - 1)] == sf)]  # the seeds in the ring
+    keep = np.zeros(ncomp, dtype=bool)
+    keep[lab[seeds]] = True
+    return faces[keep[lab]]
+
+
 def ring_faces(F: np.ndarray, n_vertices: int, seeds: np.ndarray, rings: int,
                VF: sp.csr_matrix | None = None) -> np.ndarray:
     """:func:`ring_face_ids` as a boolean ``(m,)`` mask; same mask as iterating

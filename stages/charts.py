@@ -30,7 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from dde.topology import LocalChart, face_components, local_chart, ring_face_ids
+from dde.topology import LocalChart, edge_connected_part, face_components, local_chart, ring_face_ids
 from .state import Chart, MeshState
 
 STRATEGIES = ("auto", "global", "per_hole")
@@ -87,6 +87,20 @@ def global_charts(state: MeshState, comp: int, hole_ids: list[int], next_id: int
                   holes=list(hole_ids), hole_loops=hl, loops=loops)], failures
 
 
+def hole_ring(state: MeshState, hole_id: int, width: int, VF=None) -> np.ndarray:
+    """The sorted face ids of a hole's ring: the faces within ``width`` face rings of its
+    vertices (a count of edges, :func:`~dde.topology.ring_face_ids`) that are
+    edge-connected, through the ring, to the hole's own faces
+    (:func:`~dde.topology.edge_connected_part`).  The faces that touch the ring only at a
+    pinched vertex (another sheet of a raw reconstruction) are left out, so they do not
+    make the ring several pieces or close a handle through that vertex."""
+    L = state.loops[hole_id]
+    ids = ring_face_ids(state.F, state.V.shape[0], L.vertices, width,
+                        state.vertex_faces() if VF is None else VF)
+    ids = ids[state.face_component[ids] == L.component]
+    return edge_connected_part(state.F, ids, np.unique(L.halfedges // 3))
+
+
 def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], next_id: int):
     """Per-hole charts for the given holes, trying the ring widths in order.
 
@@ -98,15 +112,13 @@ def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], ne
     todo = list(hole_ids)
     charts: list[Chart] = []
     reasons: dict = {}
+    grouped: set = set()  # holes that failed in a chart shared with other holes
     for w in widths:  # a handful of widths
         if not todo:
             break
         # each hole's ring as face ids: a dense (holes x faces) float matrix would take
         # 8 bytes x holes x faces (1.6 GB for 100 holes in a 1M-vertex scan)
-        rings = []
-        for h in todo:  # one iteration per hole: index arrays of its ring, no mask over every face
-            ids = ring_face_ids(state.F, n, state.loops[h].vertices, w, VF)
-            rings.append(ids[state.face_component[ids] == state.loops[h].component])
+        rings = [hole_ring(state, h, w, VF) for h in todo]  # one per hole
         rows = np.repeat(np.arange(len(todo)), [r.size for r in rings])
         cols = np.concatenate(rings)
         M = sp.csr_matrix((np.ones(cols.size), (rows, cols)), shape=(len(todo), state.F.shape[0]))
@@ -121,6 +133,8 @@ def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], ne
                 nxt += members
                 for h in members:
                     reasons[h] = f"ring width {w}: {reason}"
+                    if len(members) > 1:
+                        grouped.add(h)
                 continue
             faces, vertices, Fl, hl, loops = got
             charts.append(Chart(id=next_id + len(charts), strategy="per_hole", faces=faces,
@@ -130,6 +144,26 @@ def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], ne
                 reasons.pop(h, None)
                 state.loops[h].unchartable = False
         todo = nxt
+    # a hole left after failing in a group: its own ring alone, which may be a disc where
+    # the union with its neighbours' rings closes a handle (the charts of a group's
+    # members then overlap, as those of the dde stage's retries do: a fill adds faces
+    # inside its own hole only, and later fills are checked against earlier ones)
+    alone = [h for h in todo if h in grouped]
+    for w in widths if alone else []:  # a handful of widths
+        nxt = []
+        for h in alone:  # one iteration per hole left
+            got, reason = extract_chart(state, hole_ring(state, h, w, VF), [h])
+            if got is None:
+                nxt.append(h)
+                continue
+            faces, vertices, Fl, hl, loops = got
+            charts.append(Chart(id=next_id + len(charts), strategy="per_hole", faces=faces,
+                                vertices=vertices, F=Fl, holes=[h], hole_loops=hl, ring_width=w,
+                                loops=loops))
+            reasons.pop(h, None)
+            state.loops[h].unchartable = False
+        alone = nxt
+    todo = [h for h in todo if h not in grouped or h in alone]
     for h in todo:  # the last resorts alone may close them (stages.dde, rim_chart)
         state.loops[h].unchartable = True
     return charts, {h: reasons.get(h, "no valid chart") for h in todo}

@@ -74,18 +74,88 @@ def test_last_resort_none_leaves_it_open_with_the_reason():
 
 def test_decimated_scan_holes_without_a_chart_are_closed(tmp_path):
     """bunny_zipper_res4 (Stanford's own 453-vertex decimation, 70 non-manifold edges):
-    7 of its 13 holes had no chart (every ring around them closes a handle) and stayed
-    open; they are now closed by their outline's min-dihedral patch or a fan, with no
-    crossing.  The 2 left open have charts, and every closure of theirs crosses the scan."""
+    7 of its 13 holes once had no chart and were closed by their outline's min-dihedral
+    patch or a fan.  For 6 of them no ring was one piece: faces of other sheets touch
+    the outline at pinched vertices; with those faces left out of the ring
+    (``stages.charts.hole_ring``) they get per-hole charts and DDE fills.  The one left
+    without a chart is still closed by the last resorts, with no crossing.  The 2 left
+    open have charts, and every closure of theirs crosses the scan."""
     from conftest import run
 
     rep = run(shared("bunny_zipper_res4.ply"), tmp_path)
     rim = [h for h in rep["holes"] if h.get("chart_strategy") == "rim"]
-    assert len(rim) == 7 and all(h["filled"] for h in rim)
+    assert len(rim) == 1 and all(h["filled"] for h in rim)
     assert {h["parameterization"] for h in rim} <= {"dihedral_patch", "centroid_fan"}
     assert sum(h["filled"] for h in rep["holes"]) == 11
+    lscm = [h for h in rep["holes"] if h["filled"] and h["parameterization"] == "lscm"]
+    assert len(lscm) == 7 and sum(h["new_vertices"] for h in lscm) >= 10  # measured 7 holes, 11 new vertices
     for h in rep["holes"]:
         if not h["filled"]:
             assert h["chart"] is None and "cross the surface" in h["reason"]
     assert rep["output"]["edge_manifold"] is True
+    assert rep["metrics"]["self_intersections"]["self_intersections"] == 0
+
+
+def _plane_with_an_arch(N: int = 20, K: int = 12):
+    """A planar N x N grid with a 14-edge hole around (5, 5), and a strip of 2(K-1)+1
+    triangles that leaves the plane at one outline vertex ``p`` (a pinched vertex: the
+    strip meets the plane there at a vertex only), arches over it (up to z = 3) and lands
+    on a border edge of the plane 12 edges away, so the strip and the plane are one
+    edge-connected component.  Returns ``(V, F, loop, p)``."""
+    from conftest import grid
+    from dde.topology import boundary_loops
+
+    UV, F = grid(N, N)
+    V = np.c_[UV, np.zeros(len(UV))]
+    F = F[np.linalg.norm(V[F].mean(axis=1)[:, :2] - [5.0, 5.0], axis=1) > 2.0]
+    (L,) = [h for h in boundary_loops(F, len(V)) if h.vertices.size < 30]
+    p = L.vertices[np.argmax(V[L.vertices, 0] - 1e-3 * V[L.vertices, 1])]  # the outline's +x end
+    a, b = (N - 1) * N + 5, (N - 1) * N + 6  # (19, 5) -> (19, 6): a border half-edge of the plane
+    t = np.arange(1, K + 1) / K
+    x = V[p, 0] + (V[a, 0] - V[p, 0]) * t
+    z = 3.0 * np.sin(np.pi * t)
+    r1 = np.c_[x, V[p, 1] + (V[a, 1] - V[p, 1]) * t, z]
+    r2 = np.c_[x, V[p, 1] + (V[b, 1] - V[p, 1]) * t + 0.5 * np.sin(np.pi * t), z]
+    n = len(V)
+    i1 = np.r_[n + np.arange(K - 1), a]
+    i2 = np.r_[n + K - 1 + np.arange(K - 1), b]
+    k = np.arange(K - 1)
+    S = np.vstack([[p, i2[0], i1[0]], np.c_[i1[k], i2[k + 1], i1[k + 1]], np.c_[i1[k], i2[k], i2[k + 1]]])
+    return np.vstack([V, r1[:-1], r2[:-1]]), np.vstack([F, S]), L, int(p)
+
+
+def test_a_ring_leaves_out_the_faces_that_touch_it_at_a_pinched_vertex_only():
+    """The faces within 3 rings of the outline's vertices include the strip's first faces
+    (they use ``p``) but meet the plane's faces at ``p`` alone: the ring's edge-connected
+    part that holds the hole's faces is exactly the plane's faces of the ring.  A ring
+    that is one piece comes back as it was."""
+    from dde.topology import count_pinched_vertices, edge_connected_part, face_components, ring_face_ids
+
+    V, F, L, p = _plane_with_an_arch()
+    assert count_pinched_vertices(F, len(V)) == 1 and face_components(F, len(V))[0] == 1
+    ring = ring_face_ids(F, len(V), L.vertices, 3)
+    strip = ring >= F.shape[0] - 23  # the 23 strip faces come last
+    assert 0 < strip.sum() < 23
+    got = edge_connected_part(F, ring, np.unique(L.halfedges // 3))
+    assert np.array_equal(got, ring[~strip])
+    assert edge_connected_part(F, got, np.unique(L.halfedges // 3)) is got
+
+
+def test_a_hole_pinched_to_another_sheet_gets_its_chart_and_a_dde_fill():
+    """Oracle: the hole is in a plane, so its DDE fill is planar (the MES energy is zero
+    on an affine image of the parameterization).  Every ring around it used to hold two
+    pieces (the strip's faces at ``p``), so the hole had no chart and only the last
+    resorts closed it (a min-dihedral patch, no new vertex)."""
+    from dde.topology import edge_face_counts
+    from stages.pipeline import repair_arrays
+
+    V, F, L, p = _plane_with_an_arch()
+    st, rep = repair_arrays(V, F, compose(["input=unused"]))
+    (h,) = rep["holes"]
+    assert h["filled"] and h["chart_strategy"] == "per_hole" and h["parameterization"] == "lscm", h
+    assert h["new_vertices"] >= 10  # measured 15
+    new = st.V[st.n_old_vertices:]
+    assert new.shape[0] == h["new_vertices"] and np.abs(new[:, 2]).max() < 1e-9 * 20
+    ec = edge_face_counts(st.F)
+    assert ec["non_manifold_edges"] == 0 and ec["misoriented_edges"] == 0
     assert rep["metrics"]["self_intersections"]["self_intersections"] == 0
