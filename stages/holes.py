@@ -8,11 +8,16 @@ policy, applied in order:
 2. a loop with more than ``max_hole_edges`` edges (a count) is a border;
 3. a loop longer than ``max_hole_perimeter_rel_diag`` (relative to the bounding-box
    diagonal) is a border;
-4. ``tube_end_max_alignment``: a loop is a border when the faces within two rings of it
-   are nearly parallel to the loop's least-squares plane normal, the open end of a tube
-   (the area-weighted mean ``|n_face · n_loop|`` is below the threshold; it is about
-   0.8-1 around the holes of the scans in ``../shared/data`` and 0.07-0.26 at the ends
-   of ``drill_vrip.ply``): DDE would continue the tube instead of closing it;
+4. ``tube_end_max_alignment`` and ``tube_end_max_coherence``: a loop is a border when the
+   faces within two rings of it are nearly parallel to the loop's least-squares plane
+   normal and their normals point all around it, the open end of a tube
+   (:func:`loop_alignment`: the area-weighted mean ``|n_face · n_loop|`` is below the
+   first threshold, and the length of the mean face normal below the second; at the ends
+   of ``drill_vrip.ply`` 0.26 / 0.15 and 0.07 / 0.03, around the holes of the scans in
+   ``../shared/data`` alignments of 0.8-1; a hole in a rough or creased region, such as
+   a 227-edge occlusion hole of pymeshlab's ``rangemaps/face000.ply`` (0.28 / 0.72) or
+   the small holes of a ball-pivoting mesh (0.33-0.39 / 0.4-0.8), is steep to its loop's
+   plane and still faces one way): DDE would continue a tube instead of closing it;
 5. ``longest_loop_is_border``: the longest loop of each open component is its border
    when ``true``; never when ``false``; with ``auto`` only when it is long compared with
    the component's area: ``L² / (4π A) >= border_isoperimetric_min`` (1 for a flat disc
@@ -30,18 +35,22 @@ from dde.topology import boundary_loops, face_components, ring_faces, twins, uni
 from .state import Loop, MeshState
 
 
-def loop_alignment(V: np.ndarray, F: np.ndarray, loop: np.ndarray, rings: int = 2, VF=None) -> float:
-    """Area-weighted mean ``|n_face · n_loop|`` over the faces within ``rings`` of a loop,
-    ``n_loop`` the normal of the loop's least-squares plane: near 1 for a hole in a
-    surface, near 0 at the open end of a tube."""
+def loop_alignment(V: np.ndarray, F: np.ndarray, loop: np.ndarray, rings: int = 2, VF=None) -> tuple[float, float]:
+    """``(alignment, coherence)`` of the faces within ``rings`` of a loop: the area-weighted
+    mean ``|n_face · n_loop|`` (``n_loop`` the normal of the loop's least-squares plane),
+    near 1 for a hole in a surface and near 0 at the open end of a tube; and
+    ``|Σ a_f n_f| / Σ a_f``, the length of the area-weighted mean of the unit face normals,
+    near 0 at a tube end too (the walls' normals point outward all around the loop, and
+    cancel) but not in a rough or creased region around a small hole, where the faces
+    are steep to a least-squares plane of a few outline points yet face one way."""
     P = V[loop]
     _, _, Wt = np.linalg.svd(P - P.mean(axis=0), full_matrices=False)
     q = V[F[ring_faces(F, V.shape[0], loop, rings, VF)]]
     fn = np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0])
     a = np.linalg.norm(fn, axis=1)
     if a.sum() <= 0:
-        return 1.0
-    return float(np.sum(np.abs(fn @ Wt[2])) / a.sum())
+        return 1.0, 1.0
+    return float(np.sum(np.abs(fn @ Wt[2])) / a.sum()), float(np.linalg.norm(fn.sum(axis=0)) / a.sum())
 
 
 def classify(state: MeshState, cfg) -> list[Loop]:
@@ -63,6 +72,8 @@ def classify(state: MeshState, cfg) -> list[Loop]:
     if cfg.fill_all:
         return loops
     tube = float(cfg.get("tube_end_max_alignment", 0.0) or 0.0)
+    coherent = cfg.get("tube_end_max_coherence")
+    coherent = 1.0 if coherent is None else float(coherent)  # 1: the alignment alone decides
     VF = state.vertex_faces() if tube > 0 else None  # built once, not once per loop
     for L in loops:
         if cfg.max_hole_edges is not None and L.edges > cfg.max_hole_edges:
@@ -70,9 +81,10 @@ def classify(state: MeshState, cfg) -> list[Loop]:
         elif cfg.max_hole_perimeter_rel_diag is not None and L.perimeter > cfg.max_hole_perimeter_rel_diag * diag:
             L.kind, L.reason = "border", (f"perimeter {L.perimeter / diag:.3g} × diagonal exceeds "
                                           f"max_hole_perimeter_rel_diag={cfg.max_hole_perimeter_rel_diag}")
-        elif tube > 0 and (al := loop_alignment(V, F, L.vertices, VF=VF)) < tube:
-            L.kind, L.reason = "border", (f"open end of a tube: alignment {al:.2f} of the surrounding "
-                                          f"faces with the loop's normal < tube_end_max_alignment={tube}")
+        elif tube > 0 and (m := loop_alignment(V, F, L.vertices, VF=VF))[0] < tube and m[1] < coherent:
+            L.kind, L.reason = "border", (f"open end of a tube: alignment {m[0]:.2f} of the surrounding "
+                                          f"faces with the loop's normal < tube_end_max_alignment={tube}, "
+                                          f"coherence of their normals {m[1]:.2f} < tube_end_max_coherence={coherent}")
     mode = str(cfg.longest_loop_is_border).lower()
     if mode in ("true", "auto"):
         by_comp: dict = {}

@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import run, shared
+from conftest import compose, run, shared
 from dde.topology import boundary_loops, is_edge_manifold
 from stages.io import read_mesh
 
@@ -299,3 +299,51 @@ def test_merge_drops_a_fill_that_would_break_the_manifold_and_keeps_the_others(d
     assert [L.filled for L in state.loops if L.kind == "hole"].count(True) == 4
     assert not state.loops[hid].filled and "dropped at merge" in state.loops[hid].reason
     assert len(boundary_loops(state.F, len(state.V))) == 1  # that hole alone
+
+
+def _loops_after_cleanup(path):
+    from stages import cleanup, holes as holes_stage, load
+
+    cfg = compose(["input=x"])
+    return holes_stage.run(cleanup.run(load.run(None, None, path=path), cfg.cleanup), cfg.holes).loops
+
+
+def test_open_ends_of_a_tube_are_borders_and_the_holes_in_its_wall_are_not():
+    """An open cylinder (48 x 24 quads, radius 1, height 4) with a 4-face hole in its wall:
+    at both ends the faces are parallel to the loop's normal (alignment 0) and their
+    normals point all around it (coherence 0); around the wall's hole the faces face one
+    way."""
+    from stages.pipeline import repair_arrays
+
+    n, m = 48, 25
+    th, zz = np.meshgrid(2 * np.pi * np.arange(n) / n, np.linspace(0.0, 4.0, m), indexing="ij")
+    V = np.c_[np.cos(th.ravel()), np.sin(th.ravel()), zz.ravel()]
+    i, j = np.meshgrid(np.arange(n), np.arange(m - 1), indexing="ij")
+    a, b = (i * m + j).ravel(), (((i + 1) % n) * m + j).ravel()
+    F = np.r_[np.c_[a, b, b + 1], np.c_[a, b + 1, a + 1]]
+    hole = np.isin(np.arange(F.shape[0]) % (n * (m - 1)), [12 * (m - 1) + 11, 12 * (m - 1) + 12])
+    st, rep = repair_arrays(V, F[~hole], compose(["input=x"]))
+    ends = [L for L in rep["loops"] if L["edges"] == n]
+    assert len(ends) == 2 and all(L["kind"] == "border" and "open end of a tube" in L["reason"] for L in ends)
+    (h,) = rep["holes"]
+    assert h["boundary_edges"] == 6 and h["filled"]
+
+
+def test_a_steep_hole_that_faces_one_way_is_filled_not_taken_for_a_tube_end():
+    """Real scans.  drill_vrip's two open ends stay borders (alignment 0.26 and 0.07,
+    coherence 0.15 and 0.03).  A 227-edge occlusion hole in the face of pymeshlab's
+    rangemaps/face000.ply (alignment 0.28: the cheek and nose are steep to its loop's
+    plane, coherence 0.72) and a 3-edge hole of bunny_zipper_res2 (0.39, 0.65) were
+    taken for tube ends by the alignment alone and left open."""
+    import pymeshlab
+    from pathlib import Path
+
+    drill = _loops_after_cleanup(shared("drill_vrip.ply"))
+    ends = [L for L in drill if L.edges in (28, 22)]
+    assert len(ends) == 2 and all(L.kind == "border" and "coherence" in L.reason for L in ends)
+    assert not any("tube" in L.reason for L in _loops_after_cleanup(shared("bunny_zipper_res2.ply")))
+    p = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "rangemaps" / "face000.ply"
+    if not p.exists():
+        pytest.skip(f"{p} is not in this pymeshlab wheel")
+    face = [L for L in _loops_after_cleanup(p) if L.edges == 227]
+    assert len(face) == 1 and face[0].kind == "hole"
