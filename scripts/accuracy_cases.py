@@ -10,7 +10,8 @@ Two kinds of :class:`Case`, both with an exact ground truth:
     A geodesic disc removed from a real mesh: every face with a vertex closer than
     ``radius_rel`` × the bbox diagonal to the seed (Dijkstra distance along the edges,
     the removal rule of ``bench_optimizers.cut_geodesic_disc``) plus the kept islands
-    it would enclose.  Meshes (:data:`MESHES`): the closed ``maxplanck_closed.obj``,
+    it would enclose, when they are small (:data:`MAX_ISLAND_FRACTION` of its faces; a
+    disc that goes round a limb and cuts off its end is rejected).  Meshes (:data:`MESHES`): the closed ``maxplanck_closed.obj``,
     ``screwdriver.ply``, ``kitten_genus1.off`` and, away from their own holes and
     borders, ``bunny_zipper.ply``, ``face_scan.off`` and ``demosthenes_bust.obj``.
     Radii 2 %, 5 % and 10 % of the diagonal, ``k`` seeds (default 3) per mesh and
@@ -67,6 +68,9 @@ RADII = (0.02, 0.05, 0.10)
 K_SEEDS = 3
 MARGIN_REL = 0.02
 PLANAR_DEG = 1.0
+# kept islands that a cut encloses are removed with it up to this fraction of its faces;
+# a cut that separates more (it goes round a limb) is rejected
+MAX_ISLAND_FRACTION = 0.1
 
 # short name -> file in ../shared/data and the region a seed's disc must stay away from
 MESHES = {
@@ -258,7 +262,13 @@ def _check_cut(V, F, removed, facts: MeshFacts):
     nck, labk = face_components(F[keep & piece], n)
     if nck > 1:
         idx = np.nonzero(keep & piece)[0]
-        keep[idx[labk != np.argmax(np.bincount(labk))]] = False
+        island = labk != np.argmax(np.bincount(labk))
+        if island.sum() > MAX_ISLAND_FRACTION * removed.sum():
+            # the disc goes round a thin part (a limb, a tail): what it cuts off would be
+            # ground truth that no filler can recover from the hole's outline
+            raise ValueError(f"cut off: the disc separates {int(island.sum())} faces from the mesh "
+                             f"(more than {MAX_ISLAND_FRACTION:g} x its own {int(removed.sum())})")
+        keep[idx[island]] = False
     removed = ~keep
     # the patch: one component, chi = 1, one boundary loop, no pinched vertex
     P = F[removed]

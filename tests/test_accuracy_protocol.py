@@ -70,6 +70,23 @@ def test_planar_cut_is_rejected_and_recorded():
     assert rej[-1]["seed_vertex"] is None  # "only 0 of 1 seeds found"
 
 
+def test_a_cut_that_goes_round_a_limb_is_rejected():
+    """A geodesic disc of radius 0.4 on a closed tube of radius 0.1 (circumference 0.63)
+    is a band round it, and the tube's end beyond the band (298 faces) is cut off: as
+    ground truth it would be a part of the mesh that no filler can recover from the
+    hole's outline (measured on a Poisson surface of pymeshlab's chameleon.pts: cuts at
+    its legs gave every method 130-138 per mille).  Small islands are still removed
+    with the disc (see the sphere and the real meshes)."""
+    import open3d as o3d
+
+    m = o3d.geometry.TriangleMesh.create_cylinder(radius=0.1, height=2.0, resolution=24, split=40)
+    V, F = np.asarray(m.vertices, np.float64), np.asarray(m.triangles, np.int64)
+    on_side = np.abs(np.hypot(V[:, 0], V[:, 1]) - 0.1) < 1e-9
+    seed = int(np.argmin(np.where(on_side, np.abs(V[:, 2] + 0.4) + 10 * np.abs(V[:, 1]), np.inf)))
+    with pytest.raises(ValueError, match="cut off: the disc separates 298 faces"):
+        ac.cut_disc(V, F, seed, 0.4)
+
+
 def test_cut_real_mesh_away_from_its_border():
     shared("face_scan.off")
     cases = ac.make_cases(["face_scan"], [0.05], 2)
