@@ -588,6 +588,9 @@ def capped_lscm(V: np.ndarray, F: np.ndarray, loop: np.ndarray, *, cap_border: b
         v = L.vertices
         caps.append(np.stack([np.roll(v, -1), v, np.full(v.size, n + len(centres))], 1))
         centres.append(V[v].mean(axis=0))
+    if cap_border and not others:  # capping the chart's only loop would close it
+        raise ParameterizationError("the loop is the chart's only boundary: capped, the chart is closed "
+                                    "and has no LSCM")
     Vc = np.vstack([V] + ([np.asarray(centres)] if centres else []))
     Fc = np.vstack([F] + caps) if caps else F
     pin_loop = np.asarray(loop) if not cap_border else max(others, key=len)

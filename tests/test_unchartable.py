@@ -159,3 +159,24 @@ def test_a_hole_pinched_to_another_sheet_gets_its_chart_and_a_dde_fill():
     ec = edge_face_counts(st.F)
     assert ec["non_manifold_edges"] == 0 and ec["misoriented_edges"] == 0
     assert rep["metrics"]["self_intersections"]["self_intersections"] == 0
+
+
+def test_a_hole_that_is_its_charts_only_boundary_goes_on_to_the_next_parameterization():
+    """A coarse sphere (26 vertices) with one face removed and 6-ring charts: the chart is
+    the whole sphere but the hole, so the hole is its only boundary.  Capping that loop
+    for the capped LSCM closed the chart, and an empty list of other loops raised a bare
+    ValueError out of the dde stage (seen on a density-trimmed Poisson surface of
+    pymeshlab's chameleon.pts with holes.fill_all=true); it is now a refusal like the
+    others, and the next parameterization fills the hole."""
+    import open3d as o3d
+    from dde.topology import boundary_loops
+    from stages.pipeline import repair_arrays
+
+    m = o3d.geometry.TriangleMesh.create_sphere(radius=1.0, resolution=4)
+    V, F = np.asarray(m.vertices, np.float64), np.asarray(m.triangles, np.int64)
+    st, rep = repair_arrays(V, F[1:], compose(["input=unused", "charts.ring_width_edges=6",
+                                               "charts.min_ring_width_edges=6"]))
+    (h,) = rep["holes"]
+    assert h["filled"] and h["chart_strategy"] == "per_hole", h
+    assert h["parameterization"] not in ("lscm", "lscm_capped")
+    assert boundary_loops(st.F, st.V.shape[0]) == []  # closed again
