@@ -69,8 +69,6 @@ def main(argv=None) -> int:
 
     import accuracy_cases as ac
     from bench_accuracy import _config  # the CLI's composition, as the other benchmarks use it
-    from dde.topology import boundary_loops, is_edge_manifold
-    from stages.pipeline import repair_arrays
 
     cfg = _config(tuple(args.override))
     records, reasons = [], collections.Counter()
@@ -78,37 +76,55 @@ def main(argv=None) -> int:
         V, F = ac.load_mesh(name)[:2]
         for t in range(args.trials):  # one iteration per damaged copy
             Vd, Fd, nb = damaged(np.asarray(V, float), np.asarray(F, np.int64), t, args.max_radius_rel)
-            rec = {"mesh": name, "trial": t, "balls": nb, "vertices": int(len(Vd)), "faces": int(len(Fd))}
-            t0 = time.perf_counter()
-            try:
-                st, rep = repair_arrays(Vd, Fd, cfg, name=f"{name}#{t}")
-            except Exception as exc:  # the failure this script looks for: recorded, the run goes on
-                rec.update(ok=False, error=f"{type(exc).__name__}: {exc}")
-                print(f"{name} #{t}: FAILED {rec['error'][:300]}")
-                records.append(rec)
-                continue
-            holes = rep["holes"]
-            kinds = collections.Counter(L.kind for L in st.loops)
-            si = rep["metrics"]["self_intersections"]["self_intersections"]
-            manifold = bool(is_edge_manifold(st.F))
-            rec.update(ok=manifold and si == 0, seconds=time.perf_counter() - t0, borders=kinds.get("border", 0),
-                       holes=len(holes), filled=sum(bool(h["filled"]) for h in holes), edge_manifold=manifold,
-                       self_intersections=si, output_boundary_loops=len(boundary_loops(st.F, len(st.V))),
-                       open=[{"edges": h["boundary_edges"], "reason": h.get("reason", "")} for h in holes
-                             if not h["filled"]])
-            for o in rec["open"]:
-                reasons[o["reason"].split("; ")[-1][:120]] += 1
-            print(f"{name} #{t}: {nb} balls, {rec['filled']}/{rec['holes']} holes filled, {rec['borders']} borders, "
-                  f"edge-manifold {manifold}, self-intersections {si}, {rec['seconds']:.1f} s")
+            rec = run_trial(Vd, Fd, cfg, f"{name}#{t}", {"mesh": name, "trial": t, "balls": nb}, reasons)
             records.append(rec)
+    return report(records, reasons, args.out)
+
+
+def run_trial(V: np.ndarray, F: np.ndarray, cfg, name: str, rec: dict, reasons: collections.Counter) -> dict:
+    """One run of the in-memory pipeline on ``(V, F)``, as a record: ``ok`` when it raised
+    nothing and its output is edge-manifold without self-intersections; the holes left
+    open with their reasons (counted in ``reasons`` by their last clause).  Printed as a
+    line; an exception is recorded, not raised."""
+    from dde.topology import boundary_loops, is_edge_manifold
+    from stages.pipeline import repair_arrays
+
+    rec = {**rec, "vertices": int(len(V)), "faces": int(len(F))}
+    t0 = time.perf_counter()
+    try:
+        st, rep = repair_arrays(V, F, cfg, name=name)
+    except Exception as exc:  # the failure these scripts look for: recorded, the run goes on
+        rec.update(ok=False, error=f"{type(exc).__name__}: {exc}")
+        print(f"{name}: FAILED {rec['error'][:300]}")
+        return rec
+    holes = rep["holes"]
+    kinds = collections.Counter(L.kind for L in st.loops)
+    si = rep["metrics"]["self_intersections"]["self_intersections"]
+    manifold = bool(is_edge_manifold(st.F))
+    rec.update(ok=manifold and si == 0, seconds=time.perf_counter() - t0, borders=kinds.get("border", 0),
+               holes=len(holes), filled=sum(bool(h["filled"]) for h in holes), edge_manifold=manifold,
+               self_intersections=si, output_boundary_loops=len(boundary_loops(st.F, len(st.V))),
+               open=[{"edges": h["boundary_edges"], "reason": h.get("reason", "")} for h in holes
+                     if not h["filled"]])
+    for o in rec["open"]:
+        reasons[o["reason"].split("; ")[-1][:120]] += 1
+    extra = f"{rec['balls']} balls, " if "balls" in rec else ""
+    print(f"{name}: {extra}{rec['filled']}/{rec['holes']} holes filled, {rec['borders']} borders, "
+          f"edge-manifold {manifold}, self-intersections {si}, {rec['seconds']:.1f} s")
+    return rec
+
+
+def report(records: list, reasons: collections.Counter, out: str | None) -> int:
+    """Print the totals and the commonest reasons, write ``out`` (JSON); exit status 1 when
+    a record failed."""
     bad = [r for r in records if not r["ok"]]
     n_holes = sum(r.get("holes", 0) for r in records)
     n_filled = sum(r.get("filled", 0) for r in records)
     print(f"\n{len(records) - len(bad)} of {len(records)} trials passed; {n_filled} of {n_holes} holes filled")
     for why, c in reasons.most_common(8):
         print(f"  open x{c}: ... {why}")
-    if args.out:
-        Path(args.out).write_text(json.dumps({"argv": sys.argv[1:], "records": records}, indent=1, default=str))
+    if out:
+        Path(out).write_text(json.dumps({"argv": sys.argv[1:], "records": records}, indent=1, default=str))
     return 1 if bad else 0
 
 
