@@ -802,7 +802,10 @@ def patch_lscm(V, F, UV, loop, ids, keys, opt: FillOptions, patch: np.ndarray | 
     X = np.vstack([V[vids], np.zeros((k, 3))])
     if k:
         X = harmonic_interpolation(np.vstack([UV[vids], tri.points]), Fn, X, free)
-    UVl = lscm(X, np.vstack([local[F[ring]], Fn]))  # checks every face, the patch's too
+    try:
+        UVl = lscm(X, np.vstack([local[F[ring]], Fn]))  # checks every face, the patch's too
+    except TopologyError as exc:  # a patch edge twice with the ring's (through a pinched vertex's copies)
+        raise TriangulationError(f"the first patch does not join the hole's ring as a surface: {exc.message}") from None
     out = np.full((n, 2), np.nan)
     out[vids] = UVl[:nl]
     return out, ring

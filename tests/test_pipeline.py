@@ -351,28 +351,47 @@ def test_a_steep_hole_that_faces_one_way_is_filled_not_taken_for_a_tube_end():
 
 def test_a_ball_pivoting_reconstruction_of_a_real_point_scan_is_repaired():
     """pymeshlab's chameleon.pts (4,594 scanned points with normals) meshed by Open3D's ball
-    pivoting at 1.5, 3 and 6 mean point spacings, as Open3D's tutorial does: 41 loops,
-    pinched vertices and self-intersections, a raw mesh as users make them.  Measured 37
+    pivoting at 1.5, 3 and 6 mean point spacings, as Open3D's tutorial does: 41 loops and
+    20 pinched vertices, a raw mesh as users make them.  Measured 37
     of its 38 holes filled (33 of 34 when tube ends were told by alignment alone), an
     edge-manifold output without self-intersections."""
-    import open3d as o3d
-    import pymeshlab
-    from pathlib import Path
-    from stages.pipeline import repair_arrays
+    import sys
 
-    p = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "chameleon.pts"
-    if not p.exists():
-        pytest.skip(f"{p} is not in this pymeshlab wheel")
-    ms = pymeshlab.MeshSet()
-    ms.load_new_mesh(str(p))
-    m = ms.current_mesh()
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(m.vertex_matrix()))
-    pc.normals = o3d.utility.Vector3dVector(m.vertex_normal_matrix())
-    d = float(np.mean(pc.compute_nearest_neighbor_distance()))
-    mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(
-        pc, o3d.utility.DoubleVector([1.5 * d, 3 * d, 6 * d]))
+    from conftest import ROOT
+    from stages.pipeline import repair_arrays
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import stress_reconstructions as sr  # the meshes of scripts/stress_reconstructions.py
+
+    if not (sr._samples() / "chameleon.pts").exists():
+        pytest.skip("chameleon.pts is not in this pymeshlab wheel")
+    mesh = sr.ball_pivoting(sr.point_scan(), (1.5, 3, 6))
     st, rep = repair_arrays(np.asarray(mesh.vertices), np.asarray(mesh.triangles), compose(["input=x"]))
     met = rep["metrics"]
     assert met["holes_to_fill"] >= 36 and met["holes_filled"] >= met["holes_to_fill"] - 1, met
+    assert met["topology"]["edge_manifold"] is True
+    assert met["self_intersections"]["self_intersections"] == 0
+
+
+def test_a_first_patch_that_does_not_join_its_ring_goes_on_to_the_next_fallback():
+    """Open3D's ball pivoting of pymeshlab's chameleon.pts at 3 point spacings, every loop a
+    hole: for a 7-edge hole the first patch of the Tutte fallback made an edge twice with
+    its ring (through a pinched vertex's copies); the TopologyError of that ring's LSCM
+    ended the hole's whole fallback chain and left it open.  It is now a refusal of that
+    parameterization like the others, and all 32 holes are filled."""
+    import sys
+
+    from conftest import ROOT
+    from stages.pipeline import repair_arrays
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import stress_reconstructions as sr
+
+    if not (sr._samples() / "chameleon.pts").exists():
+        pytest.skip("chameleon.pts is not in this pymeshlab wheel")
+    mesh = sr.ball_pivoting(sr.point_scan(), (3,))
+    st, rep = repair_arrays(np.asarray(mesh.vertices), np.asarray(mesh.triangles),
+                            compose(["input=x", "holes.fill_all=true"]))
+    assert not any("TopologyError" in (h.get("reason") or "") for h in rep["holes"])
+    met = rep["metrics"]
+    assert met["holes_filled"] == met["holes_to_fill"] == 32, met
     assert met["topology"]["edge_manifold"] is True
     assert met["self_intersections"]["self_intersections"] == 0
