@@ -340,7 +340,11 @@ def _free_dofs(fidx: np.ndarray) -> np.ndarray:
 
 def _psd_project(blocks: np.ndarray) -> np.ndarray:
     """Clamp the negative eigenvalues of every symmetric ``(12, 12)`` block to 0."""
-    w, U = np.linalg.eigh(blocks)
+    try:
+        w, U = np.linalg.eigh(blocks)
+    except np.linalg.LinAlgError:  # a non-finite block: a degenerate triangle went through
+        raise OptimizationError("the per-edge Hessian blocks cannot be projected (eigenvalues did not "
+                                "converge: non-finite entries)") from None
     return np.einsum("eij,ej,ekj->eik", U, np.maximum(w, 0.0), U)
 
 
@@ -954,7 +958,8 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     Raises
     ------
     OptimizationError
-        when a solve fails or the result is not finite.
+        when a solve fails or the result is not finite, or when a parameter-space
+        triangle next to a free vertex has zero area (no Jacobian, Eq. 5).
     ResourceError
         when a factorization's memory estimate is above ``max_memory_gb``.
     """
@@ -967,6 +972,10 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     n = X.shape[0]
     free = as_mask(free, n)
     energy = MESEnergy.build(UV, F, weighting=weighting, free=free) if energy is None else energy
+    bad = ~(np.isfinite(energy.alpha).all(axis=1) & np.isfinite(energy.beta).all(axis=1) & np.isfinite(energy.weight))
+    if bad.any():  # a zero-area parameter-space triangle next to a free vertex: no Jacobian (Eq. 5)
+        raise OptimizationError(f"{int(bad.sum())} edges around the free vertices have a degenerate "
+                                "parameter-space triangle (zero area): the energy is not defined there")
     if attachment is not None:
         energy = AttachedEnergy.attach(energy, attachment[0], attachment[1])
     if dof not in DOFS:

@@ -271,6 +271,22 @@ def test_stationary_start_stops_at_once(method):
     assert np.array_equal(r.X, X0)
 
 
+@pytest.mark.parametrize("method", METHODS)
+def test_a_zero_area_parameter_triangle_at_a_free_vertex_is_an_optimization_error(method):
+    """The §2.3 coefficients divide by the parameter-space area (Eq. 5): with a triangle of
+    zero area next to the free vertex they are not finite.  Newton's PSD projection then
+    raised numpy's LinAlgError ("eigenvalues did not converge") out of the dde stage, on a
+    noisy ball-pivoting mesh of pymeshlab's chameleon.pts with fill.initial_guess=harmonic;
+    it is now an OptimizationError, which the fill's fallbacks catch."""
+    from dde.errors import OptimizationError
+
+    UV = np.array([[0.0, 0], [1, 0], [0, 1], [1, 1], [0.5, 0.0]])  # the centre on the edge 0-1
+    F = np.array([[0, 1, 4], [1, 3, 4], [3, 2, 4], [2, 0, 4]])
+    X0 = np.c_[UV, np.array([0, 0, 0, 0, 0.3])]
+    with pytest.raises(OptimizationError, match="degenerate parameter-space triangle"):
+        minimize_mes(X0, UV, F, [4], method=method)
+
+
 def test_unknown_method_is_refused():
     with pytest.raises(ValueError, match="method must be one of"):
         minimize_mes(np.zeros((3, 3)), np.zeros((3, 2)), np.array([[0, 1, 2]]), [0],
