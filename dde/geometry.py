@@ -192,17 +192,25 @@ def new_face_intersections(X: np.ndarray, F_old: np.ndarray, F_new: np.ndarray) 
     ``F_new`` and those of ``F_old``, and among ``F_new``; candidates by bounding-box
     overlap (:func:`_overlapping_pairs`), pairs that share an edge or lie on one side of
     a plane (:func:`_separated`) dropped, the exact test vectorized over the rest."""
+    return int(crossing_pairs(X, F_old, F_new)[0].size)
+
+
+def crossing_pairs(X: np.ndarray, F_old: np.ndarray, F_new: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The crossing pairs of :func:`new_face_intersections`, as ``(a, b)``: ``a`` indexes
+    ``F_new``, ``b`` indexes ``[F_old; F_new]`` (a pair of two new faces once)."""
     F_old = np.asarray(F_old, dtype=np.int64).reshape(-1, 3)
     F_new = np.asarray(F_new, dtype=np.int64).reshape(-1, 3)
+    none = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
     if F_new.size == 0:
-        return 0
+        return none
     lo_n, hi_n = _boxes(X, F_new)
     blo, bhi = lo_n.min(0), hi_n.max(0)
     lo_o, hi_o = _boxes(X, F_old)
     near = np.nonzero(np.all(hi_o >= blo, axis=1) & np.all(lo_o <= bhi, axis=1))[0]
     cand = np.vstack([F_old[near], F_new])
+    cand_id = np.r_[near, F_old.shape[0] + np.arange(F_new.shape[0])]  # row of [F_old; F_new]
     lo_c, hi_c = np.vstack([lo_o[near], lo_n]), np.vstack([hi_o[near], hi_n])
-    total = 0
+    out_a, out_b = [none[0]], [none[1]]
     step = 250_000  # new faces per chunk: the pair arrays of a chunk hold about 30 pairs per face
     for s0 in range(0, F_new.shape[0], step):  # chunks of new faces bound the pair arrays' memory
         i = np.arange(s0, min(s0 + step, F_new.shape[0]))
@@ -211,16 +219,17 @@ def new_face_intersections(X: np.ndarray, F_old: np.ndarray, F_new: np.ndarray) 
         keep = (b < near.size) | (b - near.size > a)          # each new-new pair once, never a face with itself
         a, b = a[keep], b[keep]
         T1, T2 = F_new[a], cand[b]
-        shared = ((T1[:, :, None] == T2[:, None, :]).sum(axis=(1, 2)))
-        T1, T2 = T1[shared < 2], T2[shared < 2]               # neighbours across an edge never cross
+        apart = ((T1[:, :, None] == T2[:, None, :]).sum(axis=(1, 2))) < 2  # neighbours across an edge never cross
+        a, b, T1, T2 = a[apart], b[apart], T1[apart], T2[apart]
         if T1.shape[0] == 0:
             continue
-        far = _separated(X, T1, T2)
-        T1, T2 = T1[~far], T2[~far]
+        close = ~_separated(X, T1, T2)
+        a, b, T1, T2 = a[close], b[close], T1[close], T2[close]
         for c0 in range(0, T1.shape[0], 1_000_000):  # the exact test in chunks of a million pairs (none: skipped)
-            total += int(np.count_nonzero(triangle_pairs_intersect(X, T1[c0:c0 + 1_000_000],
-                                                                   T2[c0:c0 + 1_000_000])))
-    return total
+            hit = triangle_pairs_intersect(X, T1[c0:c0 + 1_000_000], T2[c0:c0 + 1_000_000])
+            out_a.append(a[c0:c0 + 1_000_000][hit])
+            out_b.append(cand_id[b[c0:c0 + 1_000_000][hit]])
+    return np.concatenate(out_a), np.concatenate(out_b)
 
 
 class PlacedTriangles:

@@ -50,6 +50,7 @@ class SmoothOptions(OptimizerSettings):
     guard_min_angle_deg: float = 2.0   # a face whose smallest angle falls below this (and below half its input's) ...
     guard_factor: float = 10.0         # ... gets its vertices' attachment multiplied by this ...
     guard_rounds: int = 4              # ... and the patch is solved again, at most this many times (a count)
+    guard_crossings: bool = True       # faces that come to cross another face are guarded the same way
 
 
 @dataclass
@@ -60,8 +61,9 @@ class SmoothResult:
     optimizer: OptimizeResult | None
     energy_before: float          # MES energy (no attachment) of the free region, before / after
     energy_after: float
-    guard_rounds: int = 0         # rounds that stiffened vertices of collapsing faces
+    guard_rounds: int = 0         # rounds that stiffened vertices of collapsing or crossing faces
     collapsed_faces: int = 0      # faces still below the guard angle at the end
+    crossing_pairs: int = 0       # pairs of faces crossing at the end that did not cross in the input
 
 
 # ----------------------------------------------------------------------------- regions
@@ -178,24 +180,47 @@ def smooth_patch(V: np.ndarray, F: np.ndarray, UV: np.ndarray | None, free: np.n
     w = np.array(weights, dtype=np.float64, copy=True)
     ang0 = triangle_min_angles(V, F)
     guard = options.guard_min_angle_deg
-    rounds = 0
-    for rounds in range(options.guard_rounds + 1):  # a few rounds: stiffen where faces collapse
+    moved = free[F].any(axis=1)  # the faces a solve can move, and the others
+    Fm, Fs = F[moved], F[~moved]
+    rounds, crossed, n_crossing = 0, np.zeros(0, dtype=np.int64), 0
+    for rounds in range(options.guard_rounds + 1):  # a few rounds: stiffen where faces collapse or cross
         res = minimize_mes(V, UV, F, free, **minimize_kwargs(options),
                            attachment=(w, V), directions=directions, energy=energy)
-        # the MES energy does not resist a face collapsing (it depends on directions only):
-        # faces that fall below the guard angle get their vertices pulled harder, and again
+        # the MES energy does not resist a face collapsing (it depends on directions only),
+        # nor one sheet of a thin part passing through another: faces that fall below the
+        # guard angle, or come to cross a face they did not cross in the input, get their
+        # vertices pulled harder toward the input (which had neither), and again
         ang = triangle_min_angles(res.X, F)
-        bad = (ang < guard) & (ang < 0.5 * ang0)
-        if guard <= 0 or not bad.any() or rounds == options.guard_rounds or res.stop_reason == "time_budget":
+        bad = (ang < guard) & (ang < 0.5 * ang0) if guard > 0 else np.zeros(F.shape[0], dtype=bool)
+        if options.guard_crossings:
+            crossed, n_crossing = _new_crossings(V, res.X, Fs, Fm)
+        if (not bad.any() and crossed.size == 0) or rounds == options.guard_rounds \
+                or res.stop_reason == "time_budget":
             break  # (a guard round after the time budget would restart from V and stop at once)
-        idx = np.unique(F[bad])
+        idx = np.unique(np.concatenate([F[bad].reshape(-1), np.vstack([Fs, Fm])[crossed].reshape(-1)]))
         w[idx] = np.maximum(w[idx], 1e-12) * options.guard_factor
     en = MESEnergy.build(UV, F, weighting=options.weighting, free=free) if energy is None else energy
     X = res.X
     X[~free] = V[~free]
     return SmoothResult(X=X, free=free, weights=w, optimizer=res,
                         energy_before=en.value(V), energy_after=en.value(X), guard_rounds=rounds,
-                        collapsed_faces=int(np.sum((ang < guard) & (ang < 0.5 * ang0))))
+                        collapsed_faces=int(np.sum((ang < guard) & (ang < 0.5 * ang0))),
+                        crossing_pairs=n_crossing)
+
+
+def _new_crossings(V: np.ndarray, X: np.ndarray, F_fixed: np.ndarray, F_moved: np.ndarray) -> tuple[np.ndarray, int]:
+    """The pairs of faces that cross at ``X`` (:func:`dde.geometry.crossing_pairs` of the
+    moved faces with all faces) and did not at ``V``: the rows of ``[F_fixed; F_moved]``
+    in them, and their number.  The input is tested on those pairs only."""
+    from .geometry import crossing_pairs, triangle_pairs_intersect
+
+    a, b = crossing_pairs(X, F_fixed, F_moved)
+    if a.size == 0:
+        return a, 0
+    i = F_fixed.shape[0] + a
+    Fa = np.vstack([F_fixed, F_moved])
+    new = ~triangle_pairs_intersect(V, Fa[i], Fa[b])
+    return np.unique(np.r_[i[new], b[new]]), int(np.count_nonzero(new))
 
 
 # ----------------------------------------------------------------------------- metrics

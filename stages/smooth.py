@@ -66,6 +66,7 @@ def smooth_options(cfg) -> SmoothOptions:
     return SmoothOptions(
         attachment=float(s.attachment), falloff_rings=int(s.falloff_rings), normal_rings=int(s.normal_rings),
         guard_min_angle_deg=float(s.guard_min_angle_deg), guard_rounds=int(s.guard_rounds),
+        guard_crossings=bool(s.get("guard_crossings", True)),
         # smoothing has its own dof and SQP warm start
         **{**optimizer_options(o), "dof": str(s.dof),
            "warm_start_sqp_iterations": int(s.warm_start_sqp_iterations)})
@@ -253,7 +254,7 @@ def run(state: MeshState, cfg) -> MeshState:
     sweeps = int(s.sweeps) if len(patches) > 1 else 1
     e_before = e_after = 0.0
     dist_in, dist_out = [], []
-    iters, kinds, failed, collapsed, guarded = 0, [], [], 0, 0
+    iters, kinds, failed, collapsed, guarded, crossing = 0, [], [], 0, 0, 0
     sweep = 0
     while sweep < sweeps:  # block Gauss-Seidel over the patches
         pi = 0
@@ -311,6 +312,7 @@ def run(state: MeshState, cfg) -> MeshState:
                 if r.optimizer is not None:
                     iters += r.optimizer.iterations
                 collapsed += r.collapsed_faces
+                crossing += r.crossing_pairs
                 guarded += r.guard_rounds
                 dist_in.append(conformal_distortion(V0[verts], UV, Fl))
                 dist_out.append(conformal_distortion(X[verts], UV, Fl))
@@ -320,7 +322,8 @@ def run(state: MeshState, cfg) -> MeshState:
     rep.update({
         "patches": len(patches), "sweeps": sweeps,
         "parameterization": sorted(set(kinds)), "patch_failures": failed, "optimizer_iterations": iters,
-        "guard_rounds": guarded, "collapsed_faces": collapsed, "time_budget_used_up": out_of_time,
+        "guard_rounds": guarded, "collapsed_faces": collapsed, "crossing_pairs": crossing,
+        "time_budget_used_up": out_of_time,
         "conformal_distortion_input": summarize(cat(dist_in)),
         "conformal_distortion_output": summarize(cat(dist_out)),
         "mes_energy": {"before": e_before, "after": e_after},
@@ -425,6 +428,7 @@ def _run_joint(state: MeshState, s, opts, V0, free, w, D, info, t0) -> MeshState
                     "optimizer_iterations": r.optimizer.iterations if r.optimizer else 0,
                     "optimizer": r.optimizer.summary() if r.optimizer else None,
                     "guard_rounds": r.guard_rounds, "collapsed_faces": r.collapsed_faces,
+                    "crossing_pairs": r.crossing_pairs,
                     "conformal_distortion_input": summarize(d_in[np.isfinite(d_in)]),
                     "conformal_distortion_output": summarize(d_out[np.isfinite(d_out)]),
                     "mes_energy": {"before": r.energy_before, "after": r.energy_after}})

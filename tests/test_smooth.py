@@ -282,3 +282,35 @@ def test_textured_bunny_keeps_its_uvs_and_stretches_less_than_taubin(tmp_path):
     s_taubin = np.nanmean(texture_stretch(Vn, T, None, F[zone[F].any(1)], corner_uv=uv[zone[F].any(1)]))
     assert s_dde < s_taubin
     assert abs(signed_volume(X, F) / signed_volume(Vn, F) - 1) < 0.01
+
+
+def test_smoothing_does_not_push_a_sheet_through_another():
+    """Oracle: the input has no crossing pair of faces, so neither may the output.  A plane
+    with a spike (its centre vertex 0.8 below) and a small fixed vertical sheet standing in
+    the spike's hollow, clear of the surface: smoothing lifts the centre to the plane,
+    through the sheet (3 crossing pairs without the guard).  With ``guard_crossings`` the
+    vertices of the faces that come to cross are pulled back toward the input, round
+    after round, until none does.  (On ball-pivoting meshes of pymeshlab's chameleon.pts
+    with noise, ``smooth=region`` made 21-22 crossing pairs; with the guard, none.)"""
+    from conftest import grid
+    from dde.geometry import crossing_pairs
+    from dde.smooth import SmoothOptions, smooth_patch
+
+    UV, F = grid(21, 21, 0.1, 0.1)
+    UV = UV - 1.0
+    centre = int(np.argmin((UV ** 2).sum(1)))
+    V = np.c_[UV, np.zeros(len(UV))]
+    V[centre, 2] = -0.8
+    S, Fs = grid(2, 2, 1.0, 1.0)  # the sheet: x in [-0.01, 0.01], z in [-0.3, 0.05], fixed
+    Vs = np.c_[-0.01 + 0.02 * S[:, 0], np.zeros(4), -0.3 + 0.35 * S[:, 1]]
+    X0, F0 = np.vstack([V, Vs]), np.vstack([F, Fs + len(V)])
+    UV0 = np.vstack([UV, S + 5.0])
+    free = np.r_[~(np.abs(UV) > 0.95).any(1), np.zeros(4, dtype=bool)]
+    w = np.where(free, 0.1, 0.0)
+    assert crossing_pairs(X0, F0[:0], F0)[0].size == 0
+    off = smooth_patch(X0, F0, UV0, free, w, SmoothOptions(attachment=0.0, guard_crossings=False))
+    assert crossing_pairs(off.X, F0[:0], F0)[0].size == 3 and off.X[centre, 2] > -0.01
+    on = smooth_patch(X0, F0, UV0, free, w, SmoothOptions(attachment=0.0))
+    assert crossing_pairs(on.X, F0[:0], F0)[0].size == 0 and on.crossing_pairs == 0
+    assert on.guard_rounds >= 1
+    assert np.array_equal(on.X[~free], X0[~free])

@@ -19,6 +19,7 @@ normal_rings: 2              # rings over which those normals are averaged (a co
 warm_start_sqp_iterations: 10  # SQP iterations before Newton/BFGS (a count): from a noisy start Newton's Hessian is indefinite
 guard_min_angle_deg: 2.0     # a face whose smallest angle falls below this (degrees, and below half its input's) stiffens its vertices ...
 guard_rounds: 4              # ... and its patch is solved again, at most this many times (a count)
+guard_crossings: true        # a face that comes to cross another (one sheet of a thin part through another) is guarded the same way
 parameterization: auto       # auto: the input's texture coordinates when the patch has them without a seam, else LSCM | lscm | texture | unfold: each edge on the isometric unfolding of its two input triangles, no atlas (patching=joint only)
 reparameterize: 1            # lscm: recompute LSCM on the smoothed patch and smooth again from the input, this many times (a count)
 support_rings: 2             # fixed rings around the free vertices in each patch (a count)
