@@ -26,7 +26,12 @@ fails.
 
 Found with it (and fixed, with regression tests): a chart whose only boundary is the hole
 made the capped LSCM fallback raise a bare ValueError out of the dde stage (a trimmed
-Poisson surface, ``holes.fill_all=true``).
+Poisson surface, ``holes.fill_all=true``); a first patch that made an edge twice with its
+ring ended a hole's fallback chain with a TopologyError (``bpa_3``, ``holes.fill_all=true``);
+a zero-area parameter-space triangle made numpy's eigh fail in Newton (``bpa_noise0.2``,
+``--override fill.initial_guess=harmonic``); and ``--override smooth=region`` pushed sheets
+of thin parts through each other (5-22 crossing pairs on four of the meshes; none since
+``smooth.guard_crossings``).
 """
 from __future__ import annotations
 
