@@ -69,7 +69,8 @@ def _pairs_by_cells(V: np.ndarray, F: np.ndarray, idx: np.ndarray, lo: np.ndarra
 
 def self_intersections(V: np.ndarray, F: np.ndarray, new_mask: np.ndarray, groups=None, *,
                        cell_faces: int = CELL_FACES) -> dict:
-    """Intersecting triangle pairs that involve a new face (Open3D's exact test).
+    """Intersecting triangle pairs that involve a new face (Open3D's exact test), each
+    pair once.
 
     Each group of new faces (one filled hole; default: all of them) is tested against
     the faces whose bounding boxes overlap the group's, so a fill that pokes through a
@@ -87,19 +88,17 @@ def self_intersections(V: np.ndarray, F: np.ndarray, new_mask: np.ndarray, group
     groups = [new_idx] if groups is None else groups
     index = TriangleIndex(V, F, expected_queries=len(groups))  # the faces near a fill, by box
     lo, hi = index.boxes()
-    pairs_all, hit_faces = 0, set()
+    found = [np.zeros((0, 2), dtype=np.int64)]
     for g in groups:  # one iteration per filled hole
         near = np.zeros(F.shape[0], dtype=bool)
         near[index.faces_in_box(lo[g].min(0), hi[g].max(0))] = True
         near[g] = True
         glob = _pairs_by_cells(V, F, np.nonzero(near)[0], lo, hi, cell_faces)
-        if glob.size == 0:
-            continue
-        mine = np.isin(glob, g)
-        keep = mine.any(axis=1)
-        pairs_all += int(keep.sum())
-        hit_faces.update(np.unique(glob[mine]).tolist())
-    return {"self_intersections": pairs_all, "self_intersecting_new_faces": len(hit_faces)}
+        if glob.size:
+            found.append(glob[np.isin(glob, g).any(axis=1)])
+    pairs = np.unique(np.concatenate(found), axis=0)  # a pair of faces of two groups once
+    hit = np.unique(pairs[new_mask[pairs]]) if pairs.size else pairs
+    return {"self_intersections": int(pairs.shape[0]), "self_intersecting_new_faces": int(hit.size)}
 
 
 def fill_distortions(state: MeshState) -> list[tuple[np.ndarray, int]]:
@@ -128,10 +127,17 @@ def run(state: MeshState, cfg) -> MeshState:
     e1 = sum(f.energy_final for _, _, f in state.fills)
     topo = topology_summary(state.F, state.V.shape[0]).as_dict()
     si = None
-    if state.new_faces is not None and (cfg is None or cfg.get("self_intersections", True)):
-        # the new faces of each fill and each border extension (set by merge, extrapolate)
-        groups = [g for g in state.new_face_groups if g.size] or None
-        si = self_intersections(state.V, state.F, state.new_faces, groups)
+    moved = state.moved_faces if (state.moved_faces is not None
+                                  and state.moved_faces.shape[0] == state.F.shape[0]) else None
+    if (state.new_faces is not None or moved is not None) and (cfg is None or cfg.get("self_intersections", True)):
+        # the new faces of each fill and each border extension (set by merge, extrapolate),
+        # and the old faces that smoothing moved (set by smooth), each group against the mesh
+        new = state.new_faces if state.new_faces is not None else np.zeros(state.F.shape[0], dtype=bool)
+        groups = [g for g in state.new_face_groups if g.size] or ([np.flatnonzero(new)] if new.any() else [])
+        if moved is not None and (moved & ~new).any():
+            groups.append(np.flatnonzero(moved & ~new))
+            new = new | moved
+        si = self_intersections(state.V, state.F, new, groups or None)
     extra = quality_metrics(state, cfg)
     state.report["metrics"] = {
         "conformal_distortion": summarize(cat(dist_all)),

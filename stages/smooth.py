@@ -457,6 +457,7 @@ def _finish(state: MeshState, rep: dict, V0: np.ndarray, X: np.ndarray, t0: floa
                 "volume_change_rel": _rel(signed_volume(X, F), signed_volume(V0, F)),
                 "area_change_rel": area_change(V0, X, F), "seconds": time.perf_counter() - t0})
     state.V = X
+    state.moved_faces = mf
     if state.normals is not None and moved.any():
         from dde.geometry import vertex_normals
         Nv = vertex_normals(X, F)

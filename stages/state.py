@@ -72,6 +72,7 @@ class MeshState:
     extensions: list = field(default_factory=list)  # (loop id, Chart, BorderExtension), set by extrapolate
     blends: list = field(default_factory=list)  # dde.blend.BlendResult of every blend, set by the blend stage
     face_component: np.ndarray | None = None  # (m,) int, set by the charts stage
+    moved_faces: np.ndarray | None = None  # (m,) bool, set by the smooth stage: faces with a vertex it moved
     outputs: dict = field(default_factory=dict)
     report: dict = field(default_factory=dict)
 
