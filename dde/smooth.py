@@ -159,13 +159,15 @@ def free_and_weights(F: np.ndarray, n: int, core: np.ndarray, fixed: np.ndarray,
 
 def smooth_patch(V: np.ndarray, F: np.ndarray, UV: np.ndarray | None, free: np.ndarray, weights: np.ndarray,
                  options: SmoothOptions = SmoothOptions(), directions: np.ndarray | None = None,
-                 energy=None) -> SmoothResult:
+                 energy=None, obstacles: np.ndarray | None = None) -> SmoothResult:
     """Minimize MES + attachment over the ``free`` vertices of one chart ``(V, F, UV)``.
 
     ``weights (n,)`` are the attachment weights (model units⁻²); ``directions (n, 3)``
     the unit move directions for ``dof="normal"`` (default: :func:`smoothed_normals`).
     ``energy``: a prebuilt MES energy instead of ``UV`` (:func:`dde.atlas.atlas_energy`,
-    for a zone cut into several charts and solved jointly).
+    for a zone cut into several charts and solved jointly).  ``obstacles``: ``(k, 3, 3)``
+    triangles of the mesh around the chart that do not move, which the crossing guard
+    tests the moved faces against too.
     Returns the new positions; the other vertices are bit-identical.
     """
     from .energy import MESEnergy
@@ -182,6 +184,10 @@ def smooth_patch(V: np.ndarray, F: np.ndarray, UV: np.ndarray | None, free: np.n
     guard = options.guard_min_angle_deg
     moved = free[F].any(axis=1)  # the faces a solve can move, and the others
     Fm, Fs = F[moved], F[~moved]
+    n = V.shape[0]
+    P = np.zeros((0, 3)) if obstacles is None else np.asarray(obstacles, dtype=np.float64).reshape(-1, 3)
+    Fs = np.vstack([Fs, n + np.arange(P.shape[0]).reshape(-1, 3)])  # the obstacles as fixed faces
+    Vp = np.vstack([V, P])
     rounds, crossed, n_crossing = 0, np.zeros(0, dtype=np.int64), 0
     for rounds in range(options.guard_rounds + 1):  # a few rounds: stiffen where faces collapse or cross
         res = minimize_mes(V, UV, F, free, **minimize_kwargs(options),
@@ -193,11 +199,12 @@ def smooth_patch(V: np.ndarray, F: np.ndarray, UV: np.ndarray | None, free: np.n
         ang = triangle_min_angles(res.X, F)
         bad = (ang < guard) & (ang < 0.5 * ang0) if guard > 0 else np.zeros(F.shape[0], dtype=bool)
         if options.guard_crossings:
-            crossed, n_crossing = _new_crossings(V, res.X, Fs, Fm)
+            crossed, n_crossing = _new_crossings(Vp, np.vstack([res.X, P]), Fs, Fm)
         if (not bad.any() and crossed.size == 0) or rounds == options.guard_rounds \
                 or res.stop_reason == "time_budget":
             break  # (a guard round after the time budget would restart from V and stop at once)
         idx = np.unique(np.concatenate([F[bad].reshape(-1), np.vstack([Fs, Fm])[crossed].reshape(-1)]))
+        idx = idx[idx < n]  # (an obstacle's corners are not the chart's)
         w[idx] = np.maximum(w[idx], 1e-12) * options.guard_factor
     en = MESEnergy.build(UV, F, weighting=options.weighting, free=free) if energy is None else energy
     X = res.X

@@ -293,7 +293,9 @@ def run(state: MeshState, cfg) -> MeshState:
             try:
                 reps = int(s.reparameterize) if how.startswith("lscm") else 0
                 for rnd in range(1 + reps):  # LSCM refreshed on the smoothed patch
-                    r = smooth_patch(Xl, Fl, UV, pfree, w[verts], opts, directions=D[verts])
+                    r = smooth_patch(Xl, Fl, UV, pfree, w[verts], opts, directions=D[verts],
+                                     obstacles=_obstacles(X, F, core_mask(F.shape[0], faces))
+                                     if opts.guard_crossings else None)
                     out_of_time |= r.optimizer is not None and r.optimizer.stop_reason == "time_budget"
                     if rnd < reps:
                         try:
@@ -365,6 +367,18 @@ def _zone_uv(state: MeshState, faces: np.ndarray, Fz: np.ndarray, Xz: np.ndarray
     return cuv, labels, kinds
 
 
+def _obstacles(X: np.ndarray, F: np.ndarray, inside: np.ndarray) -> np.ndarray:
+    """The triangles ``(k, 3, 3)`` at ``X`` of the faces outside the mask ``inside`` whose
+    boxes overlap the inside faces' box grown by a tenth of its diagonal on every side
+    (what the moved faces of a smoothing can reach), for the crossing guard."""
+    q = X[F]
+    lo, hi = q.min(axis=1), q.max(axis=1)
+    blo, bhi = lo[inside].min(axis=0), hi[inside].max(axis=0)
+    pad = 0.1 * float(np.linalg.norm(bhi - blo))
+    near = ~inside & np.all(hi >= blo - pad, axis=1) & np.all(lo <= bhi + pad, axis=1)
+    return q[near]
+
+
 def _run_joint(state: MeshState, s, opts, V0, free, w, D, info, t0) -> MeshState:
     """Smooth the whole zone in one solve: the zone (faces touching a free vertex plus
     ``support_rings`` fixed rings) is cut by the automatic atlas, and the MES energy is
@@ -402,7 +416,8 @@ def _run_joint(state: MeshState, s, opts, V0, free, w, D, info, t0) -> MeshState
         Xp = Xz  # the positions the parameterization (and the seams' unfolding) comes from
         for rnd in range(1 + reps):  # the parameterization refreshed on the smoothed zone
             en, nseam = atlas_energy(Xp, Fz, labels, cuv, weighting=opts.weighting, free=fz)
-            r = smooth_patch(Xz, Fz, None, fz, w[used], opts, directions=D[used], energy=en)
+            r = smooth_patch(Xz, Fz, None, fz, w[used], opts, directions=D[used], energy=en,
+                             obstacles=_obstacles(V0, F, zone) if opts.guard_crossings else None)
             if r.optimizer is not None and r.optimizer.stop_reason == "time_budget":
                 rep["time_budget_used_up"] = True
                 break  # the budget is used up: keep this round's result

@@ -314,3 +314,35 @@ def test_smoothing_does_not_push_a_sheet_through_another():
     assert crossing_pairs(on.X, F0[:0], F0)[0].size == 0 and on.crossing_pairs == 0
     assert on.guard_rounds >= 1
     assert np.array_equal(on.X[~free], X0[~free])
+
+
+def test_the_stage_guards_and_reports_crossings_with_faces_outside_the_zone(tmp_path):
+    """The same spike, in the pipeline: the zone is the plane's inside vertices
+    (``region=indices``), so the sheet (a separate piece of 18 faces) is no face of the
+    zone; the guard tests the moved faces against the mesh's faces around the zone too.
+    The report's ``self_intersections`` counts the pairs that involve a face smoothing
+    moved (before, only the new faces of fills and extensions): 9 without the guard, 0
+    with it."""
+    import json
+
+    from conftest import grid
+    from stages.pipeline import repair_arrays
+
+    UV, F = grid(21, 21, 0.1, 0.1)
+    UV = UV - 1.0
+    centre = int(np.argmin((UV ** 2).sum(1)))
+    V = np.c_[UV, np.zeros(len(UV))]
+    V[centre, 2] = -0.8
+    S, Fs = grid(4, 4, 1 / 3, 1 / 3)
+    Vs = np.c_[-0.01 + 0.02 * S[:, 0], np.zeros(16), -0.3 + 0.35 * S[:, 1]]
+    ids = tmp_path / "zone.json"
+    ids.write_text(json.dumps(np.flatnonzero(~(np.abs(UV) > 0.95).any(1)).tolist()))
+    got = {}
+    for guard in ("false", "true"):
+        st, rep = repair_arrays(np.vstack([V, Vs]), np.vstack([F, Fs + len(V)]),
+                                compose(["input=x", "smooth=region", "smooth.region=indices",
+                                         f"smooth.indices_file={ids}", "smooth.attachment=0.001",
+                                         f"smooth.guard_crossings={guard}"]))
+        got[guard] = (rep["metrics"]["self_intersections"]["self_intersections"], rep["smoothing"], st.V[centre, 2])
+    assert got["false"][0] == 9 and got["false"][2] > -0.05  # the centre came up through the sheet
+    assert got["true"][0] == 0 and got["true"][1]["crossing_pairs"] == 0 and got["true"][1]["guard_rounds"] >= 1
