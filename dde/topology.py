@@ -466,20 +466,15 @@ def edge_connected_part(F: np.ndarray, faces: np.ndarray, seed_faces: np.ndarray
     other sheet that touches a ring vertex at a pinched vertex (ball-pivoting and
     other raw reconstructions have hundreds of them); those sheets meet the hole's own
     faces at a vertex only, never across an edge, and this drops them.  When the ring
-    is one edge-connected piece it is returned unchanged.  ``F[faces]`` must be an
-    oriented edge-manifold (what the cleanup stage leaves)."""
+    is one edge-connected piece it is returned unchanged (:func:`face_components` of the
+    ring's faces)."""
     faces = np.asarray(faces, dtype=np.int64)
     if faces.size == 0:
         return faces
-    used, inv = np.unique(np.asarray(F)[faces].reshape(-1), return_inverse=True)
-    Fi = inv.reshape(-1, 3).astype(np.int64)
-    tw = twins(Fi, used.size)
-    m = Fi.shape[0]
-    paired = np.flatnonzero(tw >= 0)
-    g = sp.csr_matrix((np.ones(paired.size), (paired // 3, tw[paired] // 3)), shape=(m, m))
-    ncomp, lab = connected_components(g, directed=False)
+    ncomp, lab = face_components(np.asarray(F)[faces])
     if ncomp == 1:
         return faces
+    m = faces.size
     sf = np.asarray(seed_faces, dtype=np.int64)
     seeds = np.searchsorted(faces, sf)
     seeds = seeds[(seeds < m) & (faces[np.minimum(seeds, m - 1)] == sf)]  # the seeds in the ring
