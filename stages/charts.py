@@ -107,12 +107,20 @@ def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], ne
     Returns ``(charts, failures)`` with ``failures`` mapping hole id to a reason; the
     loops of the failures are marked ``unchartable`` (those of the charts are not).
     """
-    n = state.V.shape[0]
     VF = state.vertex_faces()
     todo = list(hole_ids)
     charts: list[Chart] = []
     reasons: dict = {}
     grouped: set = set()  # holes that failed in a chart shared with other holes
+
+    def take(got, members, w):  # a chart of extract_chart for these holes, at ring width w
+        faces, vertices, Fl, hl, loops = got
+        charts.append(Chart(id=next_id + len(charts), strategy="per_hole", faces=faces, vertices=vertices,
+                            F=Fl, holes=list(members), hole_loops=hl, ring_width=w, loops=loops))
+        for h in members:
+            reasons.pop(h, None)
+            state.loops[h].unchartable = False
+
     for w in widths:  # a handful of widths
         if not todo:
             break
@@ -136,13 +144,7 @@ def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], ne
                     if len(members) > 1:
                         grouped.add(h)
                 continue
-            faces, vertices, Fl, hl, loops = got
-            charts.append(Chart(id=next_id + len(charts), strategy="per_hole", faces=faces,
-                                vertices=vertices, F=Fl, holes=members, hole_loops=hl, ring_width=w,
-                                loops=loops))
-            for h in members:
-                reasons.pop(h, None)
-                state.loops[h].unchartable = False
+            take(got, members, w)
         todo = nxt
     # a hole left after failing in a group: its own ring alone, which may be a disc where
     # the union with its neighbours' rings closes a handle (the charts of a group's
@@ -152,16 +154,11 @@ def per_hole_charts(state: MeshState, hole_ids: list[int], widths: list[int], ne
     for w in widths if alone else []:  # a handful of widths
         nxt = []
         for h in alone:  # one iteration per hole left
-            got, reason = extract_chart(state, hole_ring(state, h, w, VF), [h])
+            got, _ = extract_chart(state, hole_ring(state, h, w, VF), [h])
             if got is None:
                 nxt.append(h)
-                continue
-            faces, vertices, Fl, hl, loops = got
-            charts.append(Chart(id=next_id + len(charts), strategy="per_hole", faces=faces,
-                                vertices=vertices, F=Fl, holes=[h], hole_loops=hl, ring_width=w,
-                                loops=loops))
-            reasons.pop(h, None)
-            state.loops[h].unchartable = False
+            else:
+                take(got, [h], w)
         alone = nxt
     todo = [h for h in todo if h not in grouped or h in alone]
     for h in todo:  # the last resorts alone may close them (stages.dde, rim_chart)
