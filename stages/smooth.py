@@ -292,10 +292,9 @@ def run(state: MeshState, cfg) -> MeshState:
                 continue
             try:
                 reps = int(s.reparameterize) if how.startswith("lscm") else 0
+                obst = _obstacles(X, F, core_mask(F.shape[0], faces)) if opts.guard_crossings else None
                 for rnd in range(1 + reps):  # LSCM refreshed on the smoothed patch
-                    r = smooth_patch(Xl, Fl, UV, pfree, w[verts], opts, directions=D[verts],
-                                     obstacles=_obstacles(X, F, core_mask(F.shape[0], faces))
-                                     if opts.guard_crossings else None)
+                    r = smooth_patch(Xl, Fl, UV, pfree, w[verts], opts, directions=D[verts], obstacles=obst)
                     out_of_time |= r.optimizer is not None and r.optimizer.stop_reason == "time_budget"
                     if rnd < reps:
                         try:
@@ -371,12 +370,13 @@ def _obstacles(X: np.ndarray, F: np.ndarray, inside: np.ndarray) -> np.ndarray:
     """The triangles ``(k, 3, 3)`` at ``X`` of the faces outside the mask ``inside`` whose
     boxes overlap the inside faces' box grown by a tenth of its diagonal on every side
     (what the moved faces of a smoothing can reach), for the crossing guard."""
-    q = X[F]
-    lo, hi = q.min(axis=1), q.max(axis=1)
+    from dde.geometry import _boxes
+
+    lo, hi = _boxes(X, F)
     blo, bhi = lo[inside].min(axis=0), hi[inside].max(axis=0)
     pad = 0.1 * float(np.linalg.norm(bhi - blo))
     near = ~inside & np.all(hi >= blo - pad, axis=1) & np.all(lo <= bhi + pad, axis=1)
-    return q[near]
+    return X[F[near]]
 
 
 def _run_joint(state: MeshState, s, opts, V0, free, w, D, info, t0) -> MeshState:
@@ -414,10 +414,10 @@ def _run_joint(state: MeshState, s, opts, V0, free, w, D, info, t0) -> MeshState
         cuv_input = cuv.copy()  # the input's parameterization: the metrics are against it
         reps = int(s.reparameterize) if "texture" not in kinds else 0
         Xp = Xz  # the positions the parameterization (and the seams' unfolding) comes from
+        obst = _obstacles(V0, F, zone) if opts.guard_crossings else None  # the fixed faces around the zone
         for rnd in range(1 + reps):  # the parameterization refreshed on the smoothed zone
             en, nseam = atlas_energy(Xp, Fz, labels, cuv, weighting=opts.weighting, free=fz)
-            r = smooth_patch(Xz, Fz, None, fz, w[used], opts, directions=D[used], energy=en,
-                             obstacles=_obstacles(V0, F, zone) if opts.guard_crossings else None)
+            r = smooth_patch(Xz, Fz, None, fz, w[used], opts, directions=D[used], energy=en, obstacles=obst)
             if r.optimizer is not None and r.optimizer.stop_reason == "time_budget":
                 rep["time_budget_used_up"] = True
                 break  # the budget is used up: keep this round's result
