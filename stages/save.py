@@ -19,8 +19,9 @@ from .state import MeshState
 
 
 def run(state: MeshState, cfg, *, out_dir: Path) -> MeshState:
-    name = f"{state.path.stem}{cfg.suffix}.{cfg.format}"
-    if "/" in str(cfg.suffix) or "\\" in str(cfg.suffix) or "/" in str(cfg.format) or "\\" in str(cfg.format):
+    fmt = "off" if cfg.format is False else str(cfg.format)  # YAML 1.1 reads `save.format=off` as false
+    name = f"{state.path.stem}{cfg.suffix}.{fmt}"
+    if "/" in str(cfg.suffix) or "\\" in str(cfg.suffix) or "/" in fmt or "\\" in fmt:
         raise OutputError(f"save.suffix and save.format must not hold a path separator (got "
                           f"{cfg.suffix!r}, {cfg.format!r}): outputs stay in the run directory", str(out_dir))
     dest = Path(out_dir) / name
@@ -29,7 +30,7 @@ def run(state: MeshState, cfg, *, out_dir: Path) -> MeshState:
     if dest.resolve() == state.path.resolve() or (dest.exists() and dest.samefile(state.path)):
         raise OutputError("refusing to overwrite the input file", str(dest))
     tex_note = None
-    if state.texture is not None and cfg.format == "obj" and cfg.get("write_texture", True):
+    if state.texture is not None and fmt == "obj" and cfg.get("write_texture", True):
         from .texture import write_textured_obj
         files = write_textured_obj(dest, state.V, state.F, state.texture,
                                    state.normals if cfg.write_normals else None)
@@ -39,7 +40,7 @@ def run(state: MeshState, cfg, *, out_dir: Path) -> MeshState:
                    state.normals if cfg.write_normals else None, ascii=bool(cfg.ascii))
         if state.texture is not None:
             tex_note = {"written": False,
-                        "note": f"the input is textured; {cfg.format.upper()} output drops the texture "
+                        "note": f"the input is textured; {fmt.upper()} output drops the texture "
                                 "coordinates: save=obj writes them with the MTL and the images"}
     state.outputs["mesh"] = dest
     state.report["output"] = {

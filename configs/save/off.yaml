@@ -1,5 +1,5 @@
 # Output mesh (stages/save.py): <input stem><suffix>.<format> in the run directory
-format: off
+format: "off"         # quoted: YAML 1.1 reads a bare off as false
 suffix: _dde
 ascii: false
 write_colors: true
