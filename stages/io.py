@@ -108,6 +108,8 @@ def read_mesh_textured(path: str | os.PathLike):
     else:
         V = np.asarray(mesh.vertices, dtype=np.float64)
         F = np.asarray(mesh.triangles, dtype=np.int64)
+        if ext in (".obj", ".off", ".stl") and V.shape[0] and F.shape[0] and np.isfinite(V).all():
+            V = exact_positions(p, V, F)
     if V.shape[0] == 0:
         raise EmptyMeshError("no vertices could be read (empty or unreadable file)", str(p))
     if F.shape[0] == 0:
@@ -125,6 +127,74 @@ def read_mesh_textured(path: str | os.PathLike):
     normals = np.asarray(mesh.vertex_normals, dtype=np.float64) if mesh.has_vertex_normals() else None
     from .texture import read_texture
     return V, F, colors, normals, read_texture(p, mesh)
+
+
+def _float32_consistent(A: np.ndarray, B: np.ndarray) -> bool:
+    """``A`` (float64 parsed from the text) rounds to ``B`` (what Open3D read, float32)."""
+    tol = 2.0 * np.finfo(np.float32).eps * np.maximum(np.abs(A), np.finfo(np.float32).tiny)
+    return A.shape == B.shape and bool(np.all(np.abs(A - B) <= tol))
+
+
+def _by_corners(V: np.ndarray, F: np.ndarray, Wc: np.ndarray) -> np.ndarray:
+    """``V`` with each vertex set to the float64 position ``Wc (m, 3, 3)`` of its corners,
+    or unchanged unless every corner of a vertex agrees and rounds to its float32 value."""
+    out = V.copy()
+    out[F] = Wc
+    return out if np.array_equal(out[F], Wc) and _float32_consistent(out, V) else V
+
+
+def exact_positions(p: Path, V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """The vertex positions of an OBJ, OFF or ASCII STL file in float64.
+
+    Open3D parses OBJ and OFF coordinates as float32 (7 significant digits), which
+    quantizes a georeferenced scan (coordinates near 4e6, a common photogrammetry export)
+    by up to 0.25 units.  The ``v`` lines (OBJ) or the vertex block (OFF) are read again
+    here in float64 and replace Open3D's ``V`` wherever they are the same vertices:
+    OFF and OBJ without texture keep the file's vertex order; a textured OBJ's vertices
+    are Open3D's copies per (position, UV) pair, matched to the file's through the
+    faces' corners; an ASCII STL's are its ``vertex`` lines in order (binary STL is
+    float32 by its format).  Each position must round to Open3D's value, otherwise ``V`` is
+    returned unchanged (a file this parser does not follow).
+    """
+    try:
+        lines = p.read_bytes().splitlines()
+        if p.suffix.lower() == ".stl":  # ASCII STL: one `vertex` line per corner, face by face
+            if not lines or not lines[0].lstrip().startswith(b"solid"):
+                return V
+            vl = [ln for ln in (t.strip() for t in lines) if ln.startswith(b"vertex")]
+            if len(vl) != 3 * F.shape[0]:
+                return V
+            W = np.loadtxt(vl, usecols=(1, 2, 3), dtype=np.float64, ndmin=2)
+            return _by_corners(V, F, W.reshape(-1, 3, 3))
+        if p.suffix.lower() == ".off":
+            body = [t for t in (ln.split(b"#", 1)[0].strip() for ln in lines) if t]
+            head = body[0].split()
+            i = 1
+            if head[0].upper().endswith(b"OFF"):
+                head = head[1:] or body[1].split()
+                i = 1 if len(body[0].split()) > 1 else 2
+            n = int(head[0])
+            if n != V.shape[0]:
+                return V
+            W = np.loadtxt(body[i:i + n], usecols=(0, 1, 2), dtype=np.float64, ndmin=2)
+            return W if _float32_consistent(W, V) else V
+        vl = [ln for ln in lines if ln[:2] in (b"v ", b"v\t")]
+        W = np.loadtxt(vl, usecols=(1, 2, 3), dtype=np.float64, ndmin=2)
+        if W.shape == V.shape and _float32_consistent(W, V):
+            return W
+        fl = [ln for ln in lines if ln[:2] in (b"f ", b"f\t")]
+        if len(fl) != F.shape[0]:  # polygons: left to Open3D's values
+            return V
+        k = 1  # tokens per corner once the slashes are spaces: 1, 1/2 -> 2, 1//3 and 1/2/3 -> 3
+        if b"/" in fl[0]:
+            fl = b"\n".join(fl).replace(b"//", b" 0 ").replace(b"/", b" ").splitlines()
+            k = len(fl[0].split()[1:]) // 3
+        corner = np.loadtxt(fl, usecols=(1, 1 + k, 1 + 2 * k), dtype=np.int64, ndmin=2)
+        if corner.min() < 1 or corner.max() > W.shape[0]:  # relative (negative) indices
+            return V
+        return _by_corners(V, F, W[corner - 1])
+    except (OSError, ValueError, IndexError):
+        return V
 
 
 def read_obj_polygons(p: Path):
@@ -219,15 +289,33 @@ def copy_file(src: str | os.PathLike, dest: str | os.PathLike) -> Path:
 
 
 def write_mesh(dest: str | os.PathLike, V, F, colors=None, normals=None, *, ascii: bool = False) -> Path:
-    """Write a mesh atomically with Open3D; the format follows the extension."""
+    """Write a mesh atomically; the format follows the extension.
+
+    Binary PLY is written by Open3D (float64 coordinates).  OBJ, OFF, STL and ASCII PLY
+    are written by :mod:`stages.writers`, which keeps every float64 coordinate (binary
+    STL: float32, by the format); Open3D prints those with 6-10 significant digits.
+    """
     dest = Path(dest)
     fmt = dest.suffix.lower().lstrip(".")
     if fmt not in WRITE_FORMATS:
         raise OutputError(f"unsupported output format {fmt!r}; one of {WRITE_FORMATS}", str(dest))
+    if fmt != "ply" or ascii:
+        from . import writers
+        if fmt == "obj":
+            data = writers.obj_bytes(V, F, colors, normals)
+        elif fmt == "off":
+            data = writers.off_bytes(V, F, colors)
+        elif fmt == "stl":
+            data = writers.stl_bytes(V, F, ascii=ascii)
+        else:
+            data = writers.ply_ascii_bytes(V, F, colors, normals)
+        with atomic_path(dest) as tmp:
+            tmp.write_bytes(data)
+        return dest
     o3d = _o3d()
     mesh = to_o3d(V, F, colors, normals)
     with atomic_path(dest) as tmp:
-        ok = o3d.io.write_triangle_mesh(str(tmp), mesh, write_ascii=ascii, compressed=False,
+        ok = o3d.io.write_triangle_mesh(str(tmp), mesh, write_ascii=False, compressed=False,
                                         write_vertex_normals=normals is not None,
                                         write_vertex_colors=colors is not None,
                                         write_triangle_uvs=False, print_progress=False)

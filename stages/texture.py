@@ -30,6 +30,7 @@ import numpy as np
 
 from dde.errors import OutputError
 from .io import copy_file, write_text
+from .writers import XYZ, rows
 
 
 @dataclass
@@ -198,15 +199,17 @@ def write_textured_obj(dest: Path, V: np.ndarray, F: np.ndarray, tex: Texture,
     uinv = uinv.reshape(-1, 3) + 1
     Fv = F + 1
     parts = [f"# dde-pipeline output: {V.shape[0]} vertices, {F.shape[0]} faces", f"mtllib {mtl_name}"]
-    parts.append("\n".join("v %.17g %.17g %.17g" % tuple(p) for p in V))
+    parts.append(rows("v " + XYZ, V))
     if normals is not None:
-        parts.append("\n".join("vn %.9g %.9g %.9g" % tuple(p) for p in normals))
-    parts.append("\n".join("vt %.17g %.17g" % tuple(p) for p in uq))
-    fmt = "f {0}/{3}/{0} {1}/{4}/{1} {2}/{5}/{2}" if normals is not None else "f {0}/{3} {1}/{4} {2}/{5}"
-    rows = np.c_[Fv, uinv]
+        parts.append(rows("vn %.9g %.9g %.9g", normals))
+    parts.append(rows("vt %.17g %.17g", uq))
+    if normals is not None:  # f v/vt/vn, the normal numbered as its vertex
+        fmt, corners = "f %d/%d/%d %d/%d/%d %d/%d/%d", np.stack([Fv, uinv, Fv], axis=2).reshape(-1, 9)
+    else:
+        fmt, corners = "f %d/%d %d/%d %d/%d", np.stack([Fv, uinv], axis=2).reshape(-1, 6)
     for mid in np.unique(tex.material):  # one group per material (a few)
         if 0 <= mid < len(tex.materials):
             parts.append(f"usemtl {tex.materials[int(mid)].name}")
-        parts.append("\n".join(fmt.format(*r) for r in rows[tex.material == mid].tolist()))
+        parts.append(rows(fmt, corners[tex.material == mid]))
     write_text(dest, "\n".join(parts) + "\n")
     return written

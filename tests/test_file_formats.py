@@ -1,0 +1,99 @@
+"""Mesh files keep every coordinate: a georeferenced scan survives reading and writing.
+
+Open3D reads OBJ and OFF coordinates as float32 and writes OBJ, OFF and ASCII PLY with
+6-10 significant digits; near 4e6 (UTM northings in metres) that moved vertices by up
+to 150 units on a round trip, and its STL writer refused every mesh.  The oracle is
+exact equality of the float64 coordinates (binary STL: float32 rounding, its format).
+"""
+import numpy as np
+import pytest
+
+from conftest import DATA, compose
+from stages.io import read_mesh, read_mesh_textured, write_mesh
+from stages.pipeline import repair_arrays
+
+OFFSET = np.array([512345.0, 4123456.0, 312.0])  # a UTM easting / northing / height, metres
+
+
+@pytest.fixture(scope="module")
+def geo():
+    V, F = read_mesh(DATA / "bunny_5k_holes.ply")[:2]
+    rng = np.random.default_rng(0)
+    V = V + OFFSET + rng.random(V.shape) * 1e-3  # digits below float32's resolution at 4e6
+    C = np.rint(rng.random(V.shape) * 255) / 255
+    N = rng.standard_normal(V.shape)
+    return V, F, C, N / np.linalg.norm(N, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("fmt", ["ply", "obj", "off"])
+@pytest.mark.parametrize("ascii", [False, True])
+@pytest.mark.parametrize("extra", ["none", "colors", "normals"])
+def test_round_trip_keeps_float64_coordinates(tmp_path, geo, fmt, ascii, extra):
+    V, F, C, N = geo
+    p = write_mesh(tmp_path / f"m.{fmt}", V, F, colors=C if extra == "colors" else None,
+                   normals=N if extra == "normals" else None, ascii=ascii)
+    R, RF, RC, RN = read_mesh(p)
+    assert RF.shape == F.shape
+    assert np.array_equal(R[RF], V[F])  # Open3D may renumber the vertices of an OBJ; the corners are the oracle
+    if extra == "colors":
+        assert np.abs(RC[RF] - C[F]).max() < 1e-6
+    if extra == "normals" and fmt != "off":
+        assert np.abs(RN[RF] - N[F]).max() < 1e-6
+
+
+@pytest.mark.parametrize("ascii", [False, True])
+def test_stl_is_written_with_face_normals(tmp_path, geo, ascii):
+    V, F = geo[:2]
+    p = write_mesh(tmp_path / "m.stl", V, F, ascii=ascii)
+    R, RF = read_mesh(p)[:2]
+    assert RF.shape == F.shape
+    want = V[F] if ascii else V[F].astype(np.float32).astype(np.float64)  # binary: float32 by the format
+    assert np.array_equal(R[RF], want)
+    if not ascii:
+        rec = np.frombuffer(p.read_bytes()[84:], dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)),
+                                                                 ("a", "<u2")]))
+        n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+        assert np.abs(rec["n"] - n / np.linalg.norm(n, axis=1, keepdims=True)).max() < 1e-6
+
+
+def test_a_third_party_textured_obj_is_read_in_float64(tmp_path):
+    """Open3D copies a textured OBJ's vertices per (position, UV) pair; the float64 values
+    are matched to the copies through the faces' corners."""
+    lines = ["v 512345.123456 4123456.654321 312.000001", "v 512346.25 4123456.5 312.5",
+             "v 512345.5 4123457.75 312.25", "v 512346.875 4123457.125 313.0625",
+             "vt 0 0", "vt 1 0", "vt 0 1", "vt 1 1", "vt 0.5 0.5",
+             "f 1/1 2/2 3/3", "f 3/5 2/2 4/4"]  # vertex 3 has two UVs: Open3D makes two copies
+    (tmp_path / "t.obj").write_text("\n".join(lines) + "\n")
+    V, F = read_mesh_textured(tmp_path / "t.obj")[:2]
+    want = np.array([[512345.123456, 4123456.654321, 312.000001], [512346.25, 4123456.5, 312.5],
+                     [512345.5, 4123457.75, 312.25], [512346.875, 4123457.125, 313.0625]])
+    assert np.array_equal(V[F], want[[[0, 1, 2], [2, 1, 3]]])
+
+
+def test_save_stl_and_obj_through_the_pipeline(tmp_path):
+    from conftest import ROOT
+    import subprocess, sys
+    for fmt in ("stl", "obj", "off"):
+        out = tmp_path / fmt
+        p = subprocess.run([sys.executable, "-m", "stages.cli", f"input={DATA / 'bunny_5k_holes.ply'}",
+                            f"save={fmt}", f"output_dir={out}", "report_html=false"],
+                           cwd=ROOT, capture_output=True, text=True, timeout=300)
+        assert p.returncode == 0, p.stderr
+        R, RF = read_mesh(out / f"bunny_5k_holes_dde.{fmt}")[:2]
+        assert RF.shape[0] > 4999  # the holes' new faces are there
+
+
+def test_a_georeferenced_scan_is_repaired_as_the_same_scan_at_the_origin(tmp_path, geo):
+    """Translation equivariance to the digits: the repair of the scan at (512345, 4123456)
+    is the repair at the origin, moved there; written to OBJ and read back, unchanged."""
+    V, F = geo[:2]
+    base, _ = repair_arrays(V - OFFSET, F, compose(["input=geo"]))
+    moved, rep = repair_arrays(V, F, compose(["input=geo"]))
+    assert rep["metrics"]["holes_filled"] == 5
+    W = np.asarray(moved.V)
+    assert np.asarray(base.V).shape == W.shape
+    diag = np.linalg.norm(np.ptp(W, axis=0))
+    assert np.abs(W - OFFSET - np.asarray(base.V)).max() < 1e-7 * diag
+    p = write_mesh(tmp_path / "geo.obj", W, moved.F)
+    R, RF = read_mesh(p)[:2]
+    assert np.array_equal(R[RF], W[np.asarray(moved.F)])
