@@ -103,13 +103,14 @@ def read_mesh_textured(path: str | os.PathLike):
         poly = read_obj_polygons(p)  # Open3D reads no polygon with more than 3 corners
     if poly is None and reader_error and ("error" in reader_error.lower() or "fail" in reader_error.lower()):
         raise InputError(f"cannot parse the file ({reader_error[:300]})", str(p))
+    src = None  # Open3D's vertex of each vertex, when the file's own numbering replaces Open3D's
     if poly is not None:
         V, F = poly
     else:
         V = np.asarray(mesh.vertices, dtype=np.float64)
         F = np.asarray(mesh.triangles, dtype=np.int64)
         if ext in (".obj", ".off", ".stl") and V.shape[0] and F.shape[0] and np.isfinite(V).all():
-            V = exact_positions(p, V, F)
+            V, F, src = exact_positions(p, V, F)
     if V.shape[0] == 0:
         raise EmptyMeshError("no vertices could be read (empty or unreadable file)", str(p))
     if F.shape[0] == 0:
@@ -125,6 +126,9 @@ def read_mesh_textured(path: str | os.PathLike):
         return V, F, None, None, None
     colors = np.asarray(mesh.vertex_colors, dtype=np.float64) if mesh.has_vertex_colors() else None
     normals = np.asarray(mesh.vertex_normals, dtype=np.float64) if mesh.has_vertex_normals() else None
+    if src is not None:
+        colors = colors[src] if colors is not None and len(colors) == len(mesh.vertices) else None
+        normals = normals[src] if normals is not None and len(normals) == len(mesh.vertices) else None
     from .texture import read_texture
     return V, F, colors, normals, read_texture(p, mesh)
 
@@ -135,37 +139,54 @@ def _float32_consistent(A: np.ndarray, B: np.ndarray) -> bool:
     return A.shape == B.shape and bool(np.all(np.abs(A - B) <= tol))
 
 
-def _by_corners(V: np.ndarray, F: np.ndarray, Wc: np.ndarray) -> np.ndarray:
-    """``V`` with each vertex set to the float64 position ``Wc (m, 3, 3)`` of its corners,
-    or unchanged unless every corner of a vertex agrees and rounds to its float32 value."""
+def _by_corners(V: np.ndarray, F: np.ndarray, Wc: np.ndarray, file_F: np.ndarray, n_file: int):
+    """``(V, F, src)`` from the float64 corner positions ``Wc (m, 3, 3)`` of Open3D's faces
+    ``F``, whose vertices in the file are ``file_F``.
+
+    When every Open3D vertex has one position among its corners, Open3D's numbering is
+    kept with the float64 values (``src`` ``None``).  When Open3D merged file vertices
+    that are distinct in float64 (it merges equal float32 positions: a fine scan at map
+    coordinates collapses), the file's own vertices and faces are returned, with ``src``
+    the Open3D vertex of each (for its colour and normal).  ``V`` unchanged, and
+    ``src`` ``None``, unless every corner rounds to Open3D's float32 value."""
+    if not _float32_consistent(Wc, V[F]):
+        return V, F, None
     out = V.copy()
     out[F] = Wc
-    return out if np.array_equal(out[F], Wc) and _float32_consistent(out, V) else V
+    if np.array_equal(out[F], Wc):
+        return out, F, None
+    W = np.zeros((n_file, 3))
+    W[file_F] = Wc
+    src = np.zeros(n_file, dtype=np.int64)
+    src[file_F] = F
+    return W, file_F.copy(), src
 
 
-def exact_positions(p: Path, V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """The vertex positions of an OBJ, OFF or ASCII STL file in float64.
+def exact_positions(p: Path, V: np.ndarray, F: np.ndarray):
+    """``(V, F, src)``: the vertex positions of an OBJ, OFF or ASCII STL file in float64.
 
     Open3D parses OBJ and OFF coordinates as float32 (7 significant digits), which
     quantizes a georeferenced scan (coordinates near 4e6, a common photogrammetry export)
-    by up to 0.25 units.  The ``v`` lines (OBJ) or the vertex block (OFF) are read again
-    here in float64 and replace Open3D's ``V`` wherever they are the same vertices:
-    OFF and OBJ without texture keep the file's vertex order; a textured OBJ's vertices
-    are Open3D's copies per (position, UV) pair, matched to the file's through the
-    faces' corners; an ASCII STL's are its ``vertex`` lines in order (binary STL is
-    float32 by its format).  Each position must round to Open3D's value, otherwise ``V`` is
-    returned unchanged (a file this parser does not follow).
+    by up to 0.25 units, and its OBJ and STL readers merge vertices whose float32
+    positions are equal.  The ``v`` lines (OBJ), the vertex block (OFF) or the ``vertex``
+    lines (ASCII STL) are read again here in float64 and matched to Open3D's vertices:
+    OFF keeps the file's vertex order; OBJ and STL through the faces' corners
+    (:func:`_by_corners`, which returns the file's own numbering, and ``src``, where
+    Open3D merged distinct vertices).  Binary STL is float32 by its format.  Every
+    position must round to Open3D's value; otherwise, or for a file this parser does not
+    follow (polygons, relative indices), Open3D's ``(V, F)`` is returned unchanged.
     """
+    keep = (V, F, None)
     try:
         lines = p.read_bytes().splitlines()
         if p.suffix.lower() == ".stl":  # ASCII STL: one `vertex` line per corner, face by face
             if not lines or not lines[0].lstrip().startswith(b"solid"):
-                return V
+                return keep
             vl = [ln for ln in (t.strip() for t in lines) if ln.startswith(b"vertex")]
             if len(vl) != 3 * F.shape[0]:
-                return V
+                return keep
             W = np.loadtxt(vl, usecols=(1, 2, 3), dtype=np.float64, ndmin=2)
-            return _by_corners(V, F, W.reshape(-1, 3, 3))
+            return _by_corners(V, F, W.reshape(-1, 3, 3), np.arange(W.shape[0]).reshape(-1, 3), W.shape[0])
         if p.suffix.lower() == ".off":
             body = [t for t in (ln.split(b"#", 1)[0].strip() for ln in lines) if t]
             head = body[0].split()
@@ -175,26 +196,24 @@ def exact_positions(p: Path, V: np.ndarray, F: np.ndarray) -> np.ndarray:
                 i = 1 if len(body[0].split()) > 1 else 2
             n = int(head[0])
             if n != V.shape[0]:
-                return V
+                return keep
             W = np.loadtxt(body[i:i + n], usecols=(0, 1, 2), dtype=np.float64, ndmin=2)
-            return W if _float32_consistent(W, V) else V
+            return (W, F, None) if _float32_consistent(W, V) else keep
         vl = [ln for ln in lines if ln[:2] in (b"v ", b"v\t")]
         W = np.loadtxt(vl, usecols=(1, 2, 3), dtype=np.float64, ndmin=2)
-        if W.shape == V.shape and _float32_consistent(W, V):
-            return W
         fl = [ln for ln in lines if ln[:2] in (b"f ", b"f\t")]
         if len(fl) != F.shape[0]:  # polygons: left to Open3D's values
-            return V
+            return keep
         k = 1  # tokens per corner once the slashes are spaces: 1, 1/2 -> 2, 1//3 and 1/2/3 -> 3
         if b"/" in fl[0]:
             fl = b"\n".join(fl).replace(b"//", b" 0 ").replace(b"/", b" ").splitlines()
             k = len(fl[0].split()[1:]) // 3
         corner = np.loadtxt(fl, usecols=(1, 1 + k, 1 + 2 * k), dtype=np.int64, ndmin=2)
         if corner.min() < 1 or corner.max() > W.shape[0]:  # relative (negative) indices
-            return V
-        return _by_corners(V, F, W[corner - 1])
+            return keep
+        return _by_corners(V, F, W[corner - 1], corner - 1, W.shape[0])
     except (OSError, ValueError, IndexError):
-        return V
+        return keep
 
 
 def read_obj_polygons(p: Path):

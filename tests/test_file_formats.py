@@ -25,15 +25,24 @@ def geo():
     return V, F, C, N / np.linalg.norm(N, axis=1, keepdims=True)
 
 
+@pytest.fixture(scope="module")
+def fine_geo(geo):
+    """The scan 25 cm across at map coordinates: its vertices are 5 mm apart, below
+    float32's 0.25-0.5 m steps there, so Open3D's float32 readers merge most of them."""
+    V, F, C, N = geo
+    return (V - OFFSET) * 1e-3 + OFFSET, F, C, N
+
+
 @pytest.mark.parametrize("fmt", ["ply", "obj", "off"])
 @pytest.mark.parametrize("ascii", [False, True])
 @pytest.mark.parametrize("extra", ["none", "colors", "normals"])
-def test_round_trip_keeps_float64_coordinates(tmp_path, geo, fmt, ascii, extra):
-    V, F, C, N = geo
+@pytest.mark.parametrize("which", ["geo", "fine_geo"])
+def test_round_trip_keeps_float64_coordinates(tmp_path, request, which, fmt, ascii, extra):
+    V, F, C, N = request.getfixturevalue(which)
     p = write_mesh(tmp_path / f"m.{fmt}", V, F, colors=C if extra == "colors" else None,
                    normals=N if extra == "normals" else None, ascii=ascii)
     R, RF, RC, RN = read_mesh(p)
-    assert RF.shape == F.shape
+    assert RF.shape == F.shape and R.shape[0] >= V.shape[0]  # no vertex merged away
     assert np.array_equal(R[RF], V[F])  # Open3D may renumber the vertices of an OBJ; the corners are the oracle
     if extra == "colors":
         assert np.abs(RC[RF] - C[F]).max() < 1e-6
@@ -70,6 +79,12 @@ def test_a_third_party_textured_obj_is_read_in_float64(tmp_path):
     assert np.array_equal(V[F], want[[[0, 1, 2], [2, 1, 3]]])
 
 
+def test_a_fine_ascii_stl_at_map_coordinates_keeps_its_vertices(tmp_path, fine_geo):
+    V, F = fine_geo[:2]
+    R, RF = read_mesh(write_mesh(tmp_path / "m.stl", V, F, ascii=True))[:2]
+    assert np.array_equal(R[RF], V[F])
+
+
 def test_save_stl_and_obj_through_the_pipeline(tmp_path):
     from conftest import ROOT
     import subprocess, sys
@@ -97,3 +112,18 @@ def test_a_georeferenced_scan_is_repaired_as_the_same_scan_at_the_origin(tmp_pat
     p = write_mesh(tmp_path / "geo.obj", W, moved.F)
     R, RF = read_mesh(p)[:2]
     assert np.array_equal(R[RF], W[np.asarray(moved.F)])
+
+
+def test_a_fine_scan_at_map_coordinates_read_from_obj_is_repaired_as_at_the_origin(tmp_path, fine_geo):
+    """Read by Open3D alone, this OBJ came back with 2,356 of its 2,533 vertices (the
+    others merged: equal float32 positions), all moved by up to 0.25 m; its OFF with
+    177 vertices on top of others, which cleanup then merges."""
+    V, F = fine_geo[:2]
+    p = write_mesh(tmp_path / "fine.obj", V, F)
+    R, RF = read_mesh(p)[:2]
+    base, _ = repair_arrays(V - OFFSET, F, compose(["input=geo"]))
+    st, rep = repair_arrays(R, RF, compose(["input=geo"]))
+    assert rep["metrics"]["holes_filled"] == 5
+    diag = np.linalg.norm(np.ptp(R, axis=0))
+    assert np.asarray(st.V).shape == np.asarray(base.V).shape
+    assert np.abs(np.asarray(st.V) - OFFSET - np.asarray(base.V)).max() < 1e-6 * diag
