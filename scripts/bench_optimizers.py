@@ -229,20 +229,24 @@ def chart_case(name: str, state, hid: int, cfg, how: str, area_scale: float = 1.
                 existing_edges=edge_keys(state.F), scale=scale)
 
 
-def natural_hole_case(name: str, path: Path, area_scale: float = 1.0) -> Case:
-    """The largest natural hole of a scan, via the pipeline's stages
-    load -> cleanup -> holes -> charts (charts=per_hole)."""
+def natural_hole_case(name: str, path: Path, area_scale: float = 1.0, rank: int = 0) -> Case:
+    """The largest natural hole of a scan (``rank`` 1: the second largest, ...), via the
+    pipeline's stages load -> cleanup -> holes -> charts (charts=per_hole)."""
     from stages import cleanup, holes, load
 
     cfg = _compose([f"input={path}", "charts=per_hole"])
     st = load.run(None, cfg.get("load"), path=str(path))
     st = cleanup.run(st, cfg.cleanup)
     st = holes.run(st, cfg.holes)
-    hid = max((L for L in st.loops if L.kind == "hole"), key=lambda L: L.edges).id
+    ranked = sorted((L for L in st.loops if L.kind == "hole"), key=lambda L: (-L.edges, L.id))
+    if rank >= len(ranked):
+        raise ValueError(f"{path}: no hole of rank {rank + 1} ({len(ranked)} holes)")
+    hid = ranked[rank].id
     for L in st.loops:  # only this hole is filled; the others stay boundaries of the chart
         if L.id != hid:
             L.kind = "border"
-    return chart_case(name, st, hid, cfg, f"largest natural hole ({st.loops[hid].edges} edges)", area_scale)
+    what = "largest natural hole" if rank == 0 else f"natural hole #{rank + 1} by size"
+    return chart_case(name, st, hid, cfg, f"{what} ({st.loops[hid].edges} edges)", area_scale)
 
 
 def cut_case(name: str, path: Path, radius_rel: float, area_scale: float = 1.0,
@@ -281,28 +285,43 @@ def cut_case(name: str, path: Path, radius_rel: float, area_scale: float = 1.0,
     return chart_case(name, st, hid, cfg, how, area_scale, removed=info)
 
 
-def scan_case(path: Path, cut_radius_rel: float = 0.05) -> Case:
-    """A column for any scan (``--scan``): its largest natural hole, or, when the
-    pipeline finds none (a closed mesh, or one with open borders only), a geodesic disc
-    of ``cut_radius_rel`` × the bounding-box diagonal cut around the vertex farthest from
-    every border.  :class:`ValueError` naming the file when neither works."""
+class FillFailed(RuntimeError):
+    """The case's hole could not be filled by DDE (its reason in the message)."""
+
+
+SCAN_MAX_HOLES = 5  # natural holes a --scan column tries, largest first
+
+
+def scan_candidates(path, cut_radius_rel: float = 0.05):
+    """The columns a scan (``--scan``) can give, as makers to try in turn until one
+    fills: its natural holes, largest first (up to :data:`SCAN_MAX_HOLES`), then (a
+    closed mesh, one with open borders only, or one whose holes DDE leaves open) geodesic
+    discs of ``cut_radius_rel`` × the bounding-box diagonal cut around the vertex
+    farthest from every border, then around a few other vertices."""
     from stages import cleanup, holes, load
 
     path = resolve_mesh_path(path)
     cfg = _compose([f"input={path}", "charts=per_hole"])
     st = holes.run(cleanup.run(load.run(None, cfg.get("load"), path=str(path)), cfg.cleanup), cfg.holes)
     name = path.stem
-    if any(L.kind == "hole" for L in st.loops):
-        return natural_hole_case(name, path)
-    # the default seed, then a few others spread over the vertex ids, until a cut is one simple loop
+    n_holes = sum(L.kind == "hole" for L in st.loops)
     seeds = [None] + np.linspace(0, st.V.shape[0] - 1, 9).astype(int).tolist()
-    for seed in seeds:
+    return ([lambda r=r: natural_hole_case(name, path, rank=r) for r in range(min(n_holes, SCAN_MAX_HOLES))]
+            + [lambda s=s: cut_case(name, path, cut_radius_rel, seed=s) for s in seeds])
+
+
+def scan_case(path, cut_radius_rel: float = 0.05) -> Case:
+    """The first column of :func:`scan_candidates` that can be built (its hole is not
+    filled here: :func:`main` goes on to the next when the fill fails).
+    :class:`ValueError` naming the file when none can."""
+    makers = scan_candidates(path, cut_radius_rel)
+    for make in makers:
         try:
-            return cut_case(name, path, cut_radius_rel, seed=seed)
+            return make()
         except ValueError as exc:
             why = exc
-    raise ValueError(f"{path}: no hole, and no {100 * cut_radius_rel:g} % disc cut at {len(seeds)} seeds "
-                     f"is a simple loop ({why})")
+    raise ValueError(f"{resolve_mesh_path(path)}: no natural hole, and no {100 * cut_radius_rel:g} % disc cut "
+                     f"at {len(makers)} seeds is a simple loop ({why})")
 
 
 CASES = {
@@ -355,7 +374,7 @@ def local_system(case: Case, UV: np.ndarray, *, area_scale: float | None = None,
     dt = time.perf_counter() - t0
     hf = res[0]
     if not isinstance(hf, HoleFill):
-        raise RuntimeError(f"{case.name}: the fill failed: {hf.reason}")
+        raise FillFailed(f"{case.name}: the fill failed: {hf.reason}")
     nl = hf.local_vertices.size
     X0 = np.vstack([case.V[hf.local_vertices], hf.initial_points])
     free = np.zeros(X0.shape[0], dtype=bool)
@@ -679,19 +698,32 @@ def main(argv=None) -> int:
         return 2
     import open3d  # noqa: F401  (import cost is not a stage cost)
     recs = []
-    makers = [CASES[name] for name in args.cases]
-    makers += [lambda p=p: scan_case(p, args.cut_radius) for p in args.scan]
+    from dde.errors import DDEError
+
+    columns = [(name, [CASES[name]]) for name in args.cases]
+    columns += [(str(p), lambda p=p: scan_candidates(p, args.cut_radius)) for p in args.scan]
     skipped = []
-    for make in makers:  # one iteration per case
+    for label, makers in columns:  # one iteration per column
+        whys = []
         try:
-            case = make()
-        except ValueError as exc:  # a --scan without a usable hole: reported, the others still run
-            print(f"skipped: {exc}", file=sys.stderr, flush=True)
-            skipped.append(str(exc))
-            continue
-        name = case.name
-        print(f"[{name}] {case.how}", flush=True)
-        recs.append(bench_case(case, args.repeat, args.weighting))
+            makers = makers() if callable(makers) else makers
+        except DDEError as exc:  # the scan cannot be read or cleaned
+            makers, whys = [], [str(exc)]
+        for make in makers:  # a --scan column: its candidates in turn, until one fills
+            try:
+                case = make()
+                print(f"[{case.name}] {case.how}", flush=True)
+                recs.append(bench_case(case, args.repeat, args.weighting))
+                break
+            except (ValueError, FillFailed) as exc:
+                if label in CASES:
+                    raise
+                whys.append(str(exc))
+                print(f"  not this one: {exc}"[:400], file=sys.stderr, flush=True)
+        else:  # a --scan without a usable hole: reported, the others still run
+            msg = f"{label}: no hole or cut disc of it could be filled ({len(whys)} tried; last: {whys[-1] if whys else '-'})"
+            print(f"skipped: {msg}"[:800], file=sys.stderr, flush=True)
+            skipped.append(msg)
     if not recs:
         print("no case to run", file=sys.stderr)
         return 1

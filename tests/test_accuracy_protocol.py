@@ -314,3 +314,22 @@ def test_a_raw_scan_given_by_path_is_cleaned_by_the_pipeline_before_it_is_cut(tm
     assert rec["before"]["non_manifold_edges"] > 0 and rec["cleanup"]["faces_removed"] > 0
     assert rec["pinched_split"] == 1
     assert p.read_bytes() == before
+
+
+def test_bench_optimizers_scan_column_goes_on_to_the_next_hole_when_a_fill_fails(tmp_path, monkeypatch):
+    """A ``--scan`` column whose largest hole DDE leaves open (a range image's occlusion
+    shadow, say) is measured on its next hole; it used to end the run with a traceback."""
+    import json
+    import bench_optimizers as bo
+
+    real = bo.bench_case
+
+    def failing_largest(case, *a, **k):
+        if case.how.startswith("largest natural hole"):
+            raise bo.FillFailed(f"{case.name}: the fill failed: (simulated)")
+        return real(case, *a, **k)
+
+    monkeypatch.setattr(bo, "bench_case", failing_largest)
+    assert bo.main(["--scan", str(DATA / "bunny_5k_holes.ply"), "--repeat", "1", "--out", str(tmp_path)]) == 0
+    (col,) = json.loads((tmp_path / "optimizers.json").read_text())["cases"]
+    assert col["how"].startswith("natural hole #2 by size")
