@@ -9,11 +9,15 @@
 distances, in ‰ of the case's bbox diagonal (``*_permille``)
     ``gt_to_fill_rms/max``: the ground-truth patch sampled densely (barycentric grid of
     ``samples`` subdivisions per edge, every sample weighted by its triangle's area /
-    samples per triangle), distance to the NEW faces of the fill
-    (``bench_mesh_independence.distances_to_mesh``, point-to-triangle, an upper bound so
-    conservative); ``fill_to_gt_rms/max``: the new faces sampled the same way, distance
-    to the complete ground-truth mesh (Open3D's exact closest-point query: the complete
-    mesh is large).  ``hausdorff`` is the larger of the two maxima.
+    samples per triangle), distance to the NEW faces of the fill; ``fill_to_gt_rms/max``:
+    the new faces sampled the same way, distance to the complete ground-truth mesh.  Both
+    are Open3D's exact closest-point query (a BVH, :func:`_closest_on`).  Until
+    2026-12-21 the first was ``bench_mesh_independence.distances_to_mesh`` (exact
+    distance to the triangles of the 8 nearest samples, an upper bound): the same RMS to
+    1e-5 ‰ on 24 peer fills of the shared meshes, but 10-80 s per case once the ground
+    truth has a million samples (a 10 % disc of a 340k-vertex scan), and for a flat fill
+    far from it (MeshLab's) more than 25 minutes.  ``hausdorff`` is the larger of the two
+    maxima.
 ``normal_deviation_mean_deg`` / ``_max_deg``
     angle between the new face's normal and the ground-truth face normal at the closest
     point of every fill sample (pulled 20 % towards its triangle's centroid so that the
@@ -59,7 +63,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from bench_mesh_independence import distances_to_mesh, sample_triangles  # noqa: E402
+from bench_mesh_independence import sample_triangles  # noqa: E402
 
 SAMPLES = 6
 
@@ -233,7 +237,7 @@ def measure(case, V_out, F_out, n_old=None, new_face_mask=None, seconds=None, *,
         rec.update({"min_angle_deg": float(ang.min()), "min_angle_p5_deg": float(np.percentile(ang, 5)),
                     "new_area_rel_gt": float(_areas(V_out, Fn).sum() / max(_areas(case.gt_V, case.gt_F).sum(), 1e-300))})
         Pg, _, wg = _weighted_samples(case.gt_V, case.gt_F, samples)
-        dg = distances_to_mesh(Pg, V_out, Fn, samples=samples)
+        dg, _ = _closest_on(V_out, Fn)(Pg)
         Pf, tf, wf = _weighted_samples(V_out, Fn, samples)
         closest = _closest_on(case.full_V, case.full_F)
         df, _ = closest(Pf)

@@ -176,7 +176,7 @@ def bench_fragments(cases):
         rows.append(rec)
         # the gap left open: distance from the removed strips to the fragments themselves
         Pg, _, wg = am._weighted_samples(c.gt_V, c.gt_F, am.SAMPLES)
-        dg = am.distances_to_mesh(Pg, c.V_holed, c.F_holed, samples=am.SAMPLES)
+        dg, _ = am._closest_on(c.V_holed, c.F_holed)(Pg)
         pm = 1000.0 / c.diag
         rows.append({"case": c.name, "mesh": c.mesh, "kind": c.kind, "gap_rel": c.radius_rel,
                      "fragments": c.info.get("fragments"), "method": OPEN_GAP,
