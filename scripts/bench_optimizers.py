@@ -184,12 +184,16 @@ def cut_geodesic_disc(V, F, radius_rel: float, *, seed: int | None = None):
     if nc != 1:
         raise ValueError(f"removed region has {nc} components")
     keep = ~gone
-    # islands of kept faces enclosed by the cut would make extra loops: drop them too
+    # islands of kept faces enclosed by the cut would make extra loops: drop them too (in
+    # each piece of the scan, all but its largest kept part; the scan's other pieces stay)
     nck, labk = face_components(F[keep], V.shape[0])
     if nck > 1:
-        big = np.argmax(np.bincount(labk))
         idx = np.nonzero(keep)[0]
-        keep[idx[labk != big]] = False
+        piece = np.zeros(nck, dtype=np.int64)
+        piece[labk] = face_components(F, V.shape[0])[1][idx]
+        order = np.argsort(-np.bincount(labk, minlength=nck), kind="stable")
+        winners = order[np.unique(piece[order], return_index=True)[1]]
+        keep[idx[~np.isin(labk, winners)]] = False
     V2, F2, used = _compact(V, F[keep])
     before = {tuple(np.sort(L.vertices)) for L in boundary_loops(F, V.shape[0])}
     loops = boundary_loops(F2, V2.shape[0])

@@ -333,3 +333,21 @@ def test_bench_optimizers_scan_column_goes_on_to_the_next_hole_when_a_fill_fails
     assert bo.main(["--scan", str(DATA / "bunny_5k_holes.ply"), "--repeat", "1", "--out", str(tmp_path)]) == 0
     (col,) = json.loads((tmp_path / "optimizers.json").read_text())["cases"]
     assert col["how"].startswith("natural hole #2 by size")
+
+
+def test_bench_optimizers_cut_keeps_the_scans_other_pieces():
+    """``cut_geodesic_disc`` drops the kept islands the cut encloses, not the scan's other
+    pieces: a range image in several pieces had every cut rejected ("the cut made 1 new
+    loops (3 in all)") because all pieces but the largest were dropped with the islands."""
+    import bench_optimizers as bo
+    from dde.topology import boundary_loops
+
+    UV, F = grid(21, 21)
+    V = np.c_[UV, 0.02 * (UV ** 2).sum(1)]
+    UV2, F2 = grid(5, 5)
+    V2 = np.c_[UV2 + 40.0, np.zeros(len(UV2))]  # a second sheet, far away
+    VV, FF = np.vstack([V, V2]), np.vstack([F, F2 + len(V)])
+    seed = 10 * 21 + 10  # the centre of the big grid
+    Vc, Fc, loop, info = bo.cut_geodesic_disc(VV, FF, 0.05, seed=seed)
+    assert len(boundary_loops(Fc, Vc.shape[0])) == 3  # two outer borders and the hole
+    assert np.isin(np.arange(len(V), len(VV)), info["kept_vertex_ids"]).all()  # the sheet is kept
