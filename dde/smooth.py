@@ -115,8 +115,13 @@ def smoothed_normals(V: np.ndarray, F: np.ndarray, rings: int) -> np.ndarray:
 def noise_residuals(V: np.ndarray, F: np.ndarray, rings: int = 2) -> np.ndarray:
     """Distance ``(n,)`` of every vertex to the least-squares plane of its ``rings``-ring
     neighbourhood (the vertex excluded), a local noise estimate; vectorized with
-    sparse sums of first and second moments and one batched 3x3 eigen-decomposition."""
+    sparse sums of first and second moments and one batched 3x3 eigen-decomposition.
+    The moments are taken about the bounding-box centre: about the origin, the
+    covariance ``E[xx^T] - mu mu^T`` cancels catastrophically far from it (at map
+    coordinates, 4e6, its error is 1e-3 while a 25 cm scan's is 1e-6)."""
     n = V.shape[0]
+    V = np.asarray(V, dtype=np.float64)
+    V = V - 0.5 * (V.min(axis=0) + V.max(axis=0)) if n else V
     A = adjacency(F, n)
     R = A.copy()
     for _ in range(max(int(rings), 1) - 1):  # the k-ring as a boolean matrix power

@@ -127,3 +127,21 @@ def test_a_fine_scan_at_map_coordinates_read_from_obj_is_repaired_as_at_the_orig
     diag = np.linalg.norm(np.ptp(R, axis=0))
     assert np.asarray(st.V).shape == np.asarray(base.V).shape
     assert np.abs(np.asarray(st.V) - OFFSET - np.asarray(base.V)).max() < 1e-6 * diag
+
+
+def test_noise_estimate_and_distance_metrics_are_the_same_at_map_coordinates(fine_geo):
+    """Two computations that cancelled far from the origin: the noise residuals of
+    ``smooth.region=noise`` (raw second moments: the zone it chose moved the smoothed
+    scan by 0.12 % of its diagonal) and the report's ``distance_to_input`` (a float32
+    ray-casting scene: every distance came out 0)."""
+    from dde.smooth import noise_residuals
+
+    V, F = fine_geo[:2]
+    r0, r1 = noise_residuals(V - OFFSET, F), noise_residuals(V, F)
+    assert np.abs(r1 - r0).max() < 1e-6 * r0.max()
+    _, rep0 = repair_arrays(V - OFFSET, F, compose(["input=geo"]))
+    _, rep1 = repair_arrays(V, F, compose(["input=geo"]))
+    d0, d1 = rep0["metrics"]["distance_to_input"], rep1["metrics"]["distance_to_input"]
+    assert d0["hausdorff"] > 0
+    for k in ("hausdorff", "rms"):
+        assert d1[k] == pytest.approx(d0[k], rel=1e-4)
