@@ -170,8 +170,12 @@ def distances_to_input(V0: np.ndarray, F0: np.ndarray, V1: np.ndarray, F1: np.nd
     """Hausdorff and RMS distances between the cleaned input and the output (Open3D's
     RaycastingScene: the vertices of each against the other surface), model units.
     Vertices shared by both (same index and position, used by both) count as 0 and are
-    not cast."""
+    not cast.  The scene is float32: coordinates are taken relative to the input's
+    bounding-box centre first (at map coordinates, 4e6 m, float32 steps are 0.25 m, and
+    every distance of a scan 25 cm across came out 0)."""
     import open3d as o3d
+
+    c = 0.5 * (V0.min(axis=0) + V0.max(axis=0)) if V0.size else np.zeros(3)
 
     def dist(P, V, F, same):
         """Distances of the points ``P`` to the surface ``(V, F)``; 0 where ``same`` (the
@@ -180,8 +184,8 @@ def distances_to_input(V0: np.ndarray, F0: np.ndarray, V1: np.ndarray, F1: np.nd
         q = np.nonzero(~same)[0]
         if q.size:
             sc = o3d.t.geometry.RaycastingScene()
-            sc.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(F.astype(np.uint32)))
-            d[q] = sc.compute_distance(o3d.core.Tensor(P[q].astype(np.float32))).numpy()
+            sc.add_triangles(o3d.core.Tensor((V - c).astype(np.float32)), o3d.core.Tensor(F.astype(np.uint32)))
+            d[q] = sc.compute_distance(o3d.core.Tensor((P[q] - c).astype(np.float32))).numpy()
         return d
 
     # a vertex at the same index and position in both meshes, used by faces of both,
