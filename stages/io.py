@@ -143,7 +143,8 @@ def _float32_enough(W: np.ndarray, V: np.ndarray) -> bool:
     diagonal), read as before, so that its fills and the committed benchmarks do not move.  They are
     that sensitive: with the float64 values of ``demosthenes_bust.obj`` (3.5e-8 of the
     diagonal away) the mesh-independence measure of the pipeline's fill of a disc cut in it
-    (``tests/test_mesh_independence.py``) moves from 0.088 % to 0.17 % of the diagonal.  Far from the origin (map coordinates) float32 is not enough."""
+    (``tests/test_mesh_independence.py``) moves from 0.088 % to 0.17 % of the diagonal.
+    Far from the origin (map coordinates) float32 is not enough."""
     diag = float(np.linalg.norm(np.ptp(W, axis=0))) if W.size else 0.0
     return W.shape == V.shape and float(np.abs(W - V).max(initial=0.0)) <= FLOAT32_KEEP_REL * diag
 
