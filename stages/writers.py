@@ -82,19 +82,15 @@ def ply_ascii_bytes(V, F, colors=None, normals=None) -> bytes:
     return ("\n".join(p for p in parts if p) + "\n").encode()
 
 
-def face_normals(V, F) -> np.ndarray:
-    """Unit normals of the faces (zero for a degenerate face)."""
-    V, F = np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64)
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    ln = np.linalg.norm(n, axis=1, keepdims=True)
-    return np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
-
-
 def stl_bytes(V, F, *, ascii: bool = False) -> bytes:
     """STL with the faces' unit normals.  Binary (the default) is float32 by the format's
     specification; ASCII keeps float64 (``%.17g``)."""
+    from dde.geometry import face_normals
+
     V, F = np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64)
     N = face_normals(V, F)
+    ln = np.linalg.norm(N, axis=1, keepdims=True)
+    N = np.divide(N, ln, out=np.zeros_like(N), where=ln > 0)  # unit (zero for a degenerate face)
     if ascii:
         table = np.concatenate([N, V[F].reshape(-1, 9)], axis=1)
         fmt = ("facet normal %.9g %.9g %.9g\n outer loop\n"
