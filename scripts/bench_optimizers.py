@@ -214,6 +214,10 @@ def _compose(overrides):
     return compose(overrides)
 
 
+class FillFailed(RuntimeError):
+    """The case's hole could not be filled by DDE (its reason in the message)."""
+
+
 def chart_case(name: str, state, hid: int, cfg, how: str, area_scale: float = 1.0,
                removed: dict | None = None) -> Case:
     """The per-hole chart of loop ``hid`` of ``state`` (stages.charts, charts=per_hole)."""
@@ -223,7 +227,7 @@ def chart_case(name: str, state, hid: int, cfg, how: str, area_scale: float = 1.
     state = charts.run(state, cfg.charts)
     chart = next((c for c in state.charts if hid in c.holes), None)
     if chart is None:
-        raise RuntimeError(f"{name}: no per-hole chart for hole {hid}: {state.loops[hid].reason}")
+        raise FillFailed(f"{name}: no per-hole chart for hole {hid}: {state.loops[hid].reason}")
     loop = chart.hole_loops[chart.holes.index(hid)]
     scale = NORMALIZED_DIAG / state.diag
     return Case(name=name, source=state.path.name,
@@ -289,10 +293,6 @@ def cut_case(name: str, path: Path, radius_rel: float, area_scale: float = 1.0,
     return chart_case(name, st, hid, cfg, how, area_scale, removed=info)
 
 
-class FillFailed(RuntimeError):
-    """The case's hole could not be filled by DDE (its reason in the message)."""
-
-
 SCAN_MAX_HOLES = 5  # natural holes a --scan column tries, largest first
 
 
@@ -324,8 +324,8 @@ def scan_case(path, cut_radius_rel: float = 0.05) -> Case:
             return make()
         except ValueError as exc:
             why = exc
-    raise ValueError(f"{resolve_mesh_path(path)}: no natural hole, and no {100 * cut_radius_rel:g} % disc cut "
-                     f"at {len(makers)} seeds is a simple loop ({why})")
+    raise ValueError(f"{resolve_mesh_path(path)}: none of its {len(makers)} candidate columns (natural holes, "
+                     f"{100 * cut_radius_rel:g} % discs cut at seeds) can be built ({why})")
 
 
 CASES = {
