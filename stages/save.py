@@ -19,7 +19,7 @@ from .state import MeshState
 
 
 def run(state: MeshState, cfg, *, out_dir: Path) -> MeshState:
-    fmt = "off" if cfg.format is False else str(cfg.format)  # YAML 1.1 reads `save.format=off` as false
+    fmt = "off" if cfg.format is False else str(cfg.format)  # a config file with a bare `format: off` (YAML 1.1: false)
     name = f"{state.path.stem}{cfg.suffix}.{fmt}"
     if "/" in str(cfg.suffix) or "\\" in str(cfg.suffix) or "/" in fmt or "\\" in fmt:
         raise OutputError(f"save.suffix and save.format must not hold a path separator (got "
