@@ -149,6 +149,19 @@ def _float32_enough(W: np.ndarray, V: np.ndarray) -> bool:
     return W.shape == V.shape and float(np.abs(W - V).max(initial=0.0)) <= FLOAT32_KEEP_REL * diag
 
 
+def _float32_surely_enough(V: np.ndarray) -> bool:
+    """:func:`_float32_enough` holds for every file whose float64 values are
+    :func:`_float32_consistent` with Open3D's ``V``, whatever they are: those values lie
+    within ``a = 2 eps32 max|V|`` (to first order) of ``V``, which moves the diagonal by
+    at most ``2 sqrt(3) a``.  Then the file need not be read again."""
+    if not V.size:
+        return False
+    eps = float(np.finfo(np.float32).eps)
+    a = 2.0 * eps * float(np.abs(V).max()) * (1.0 + 4.0 * eps)
+    diag = float(np.linalg.norm(np.ptp(V, axis=0)))
+    return a <= FLOAT32_KEEP_REL * (diag - 2.0 * np.sqrt(3.0) * a) * (1.0 - 1e-9)
+
+
 def _float32_consistent(A: np.ndarray, B: np.ndarray) -> bool:
     """``A`` (float64 parsed from the text) rounds to ``B`` (what Open3D read, float32)."""
     tol = 2.0 * np.finfo(np.float32).eps * np.maximum(np.abs(A), np.finfo(np.float32).tiny)
@@ -196,6 +209,8 @@ def exact_positions(p: Path, V: np.ndarray, F: np.ndarray):
     """
     keep = (V, F, None)
     try:
+        if p.suffix.lower() == ".off" and _float32_surely_enough(V):  # OFF keeps the file's vertices: no merge
+            return keep
         lines = p.read_bytes().splitlines()
         if p.suffix.lower() == ".stl":  # ASCII STL: one `vertex` line per corner, face by face
             if not lines or not lines[0].lstrip().startswith(b"solid"):
