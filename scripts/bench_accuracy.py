@@ -389,7 +389,7 @@ def markdown(summary, tg, methods, meta):
     lines += [f"| {t['target']} | {t['measured']} | {'yes' if t['met'] else '**no**'} |" for t in tg]
     lines += ["", "## Versions", "", "| package | version |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in meta["versions"].items()]
-    lines += ["", "## Peer settings", ""] + [f"- `{k}`: {v}" for k, v in peers.PEERS.items()]
+    lines += ["", "## Peer settings", ""] + [f"- `{k}`: {v}" for k, v in peers.PEERS.items() if k in methods]
     return "\n".join(lines) + "\n"
 
 
@@ -415,20 +415,28 @@ def main(argv=None) -> int:
         methods = list(d["summary"][0]["methods"]) if d["summary"] else []
         summ = summarize(d["rows"], methods)  # recomputed: the medians follow this script's rules
         tg = targets(summ, d["rows"], methods)
-        (Path(a.out) / "accuracy.md").write_text(markdown(summ, tg, methods, d["meta"]))
-        print(markdown(summ, tg, methods, d["meta"]))
+        text = markdown(summ, tg, methods, d["meta"]) + "\n".join(fragments_markdown(d.get("fragment_rows", [])))
+        (Path(a.out) / "accuracy.md").write_text(text)
+        print(text)
         return 0
-    if not ac.bo.SHARED.exists():
-        print(f"{ac.bo.SHARED} is not available", file=sys.stderr)
+    names = a.meshes if a.meshes is not None else None
+    # the blend cases: the default meshes' in the full run (and with --fragments-only),
+    # none when --meshes names the user's own (as for the virtual scans)
+    frag_names = (tuple(a.fragments) if a.fragments is not None
+                  else ac.FRAGMENT_MESHES if names is None or a.fragments_only else ())
+    shared_names = [n for n in list(names or ac.MESHES) + list(a.virtual or []) + list(frag_names)
+                    if n.split(":", 1)[-1] in ac.MESHES]
+    if shared_names and not ac.bo.SHARED.exists():
+        print(f"{ac.bo.SHARED} is not available, and {', '.join(sorted(set(shared_names)))} "
+              "are meshes of ../shared/data (give your own with --meshes, --virtual scan:<file> "
+              "or --fragments <file>, or set DDE_SHARED_DATA)", file=sys.stderr)
         return 2
     avail = peers.available()
     methods = a.methods or (["dde"] + [p for p, why in avail.items() if why is None])
     for p, why in avail.items():
         if why is not None:
             print(f"peer {p} unavailable: {why}", file=sys.stderr)
-    names = a.meshes if a.meshes is not None else None
-    frag_rows = bench_fragments(ac.fragment_cases(tuple(a.fragments) if a.fragments is not None
-                                                  else ac.FRAGMENT_MESHES))
+    frag_rows = bench_fragments(ac.fragment_cases(frag_names))
     if a.fragments_only:
         out = Path(a.out)
         out.mkdir(parents=True, exist_ok=True)

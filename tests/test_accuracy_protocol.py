@@ -351,3 +351,23 @@ def test_bench_optimizers_cut_keeps_the_scans_other_pieces():
     Vc, Fc, loop, info = bo.cut_geodesic_disc(VV, FF, 0.05, seed=seed)
     assert len(boundary_loops(Fc, Vc.shape[0])) == 3  # two outer borders and the hole
     assert np.isin(np.arange(len(V), len(VV)), info["kept_vertex_ids"]).all()  # the sheet is kept
+
+
+def test_bench_accuracy_on_a_users_own_mesh_needs_no_shared_data(tmp_path, monkeypatch):
+    """``bench_accuracy.py --meshes <file>`` in a clone without ``../shared/data``: it used
+    to stop at once ("… is not available"), and with the data present it added blend
+    cases of ``face_scan`` to the user's report.  Now it measures the file's own cases
+    only, and refuses only when a mesh of ``../shared/data`` is asked for."""
+    import json
+    import bench_accuracy as ba
+
+    monkeypatch.setattr(ac.bo, "SHARED", tmp_path / "no_shared_data")
+    out = tmp_path / "out"
+    assert ba.main(["--meshes", "pymeshlab:bone.ply", "-k", "1", "--radii", "0.05", "--methods", "dde",
+                    "--out", str(out)]) == 0
+    d = json.loads((out / "accuracy.json").read_text())
+    assert {r["mesh"] for r in d["rows"]} == {"bone"} and d["fragment_rows"] == []
+    assert all(r["method"] == "dde" for r in d["rows"]) and d["rows"][0]["valid"]
+    text = (out / "accuracy.md").read_text()
+    assert "## Fragments" not in text and "`cgal_c1`" not in text  # settings of the methods run only
+    assert ba.main(["--meshes", "kitten", "--out", str(out)]) == 2  # a shared mesh: a clear refusal
