@@ -72,8 +72,14 @@ def read_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return read_mesh_textured(path)[:4]
 
 
-def read_mesh_textured(path: str | os.PathLike):
+def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
     """Read a triangle mesh with Open3D, with its texture (:mod:`stages.texture`).
+
+    ``notes``: a dict that receives what the reading changed, for the report: an OBJ with
+    polygons (quads, n-gons; Open3D keeps only its triangles and skips the rest without
+    a word) is read by :func:`read_obj_polygons`, every polygon split into a fan of
+    triangles, positions only: ``{"polygons_triangulated": n, "dropped": [...]}`` (its
+    texture coordinates, normals or colours, when the file had them).
 
     Returns ``(V, F, colors, normals, texture)`` as float64/int64 arrays (colours,
     normals and the :class:`~stages.texture.Texture` ``None`` when absent).  Raises a subclass of :class:`~dde.errors.InputError` naming
@@ -98,19 +104,30 @@ def read_mesh_textured(path: str | os.PathLike):
     except Exception as exc:
         raise InputError(f"cannot read mesh: {exc}", str(p)) from None
     reader_error = " ".join(l.strip() for l in cap.text.splitlines() if l.strip())
-    poly = None
-    if ext == ".obj" and (len(mesh.vertices) == 0 or len(mesh.triangles) == 0):
-        poly = read_obj_polygons(p)  # Open3D reads no polygon with more than 3 corners
+    poly, lines = None, None
+    if ext == ".obj":
+        try:
+            lines = p.read_bytes().splitlines()
+        except OSError as exc:
+            raise InputError(f"cannot read mesh: {exc}", str(p)) from None
+        if len(obj_face_lines(lines)) != len(mesh.triangles):  # Open3D skipped the polygons
+            poly = read_obj_polygons(p, lines)
     if poly is None and reader_error and ("error" in reader_error.lower() or "fail" in reader_error.lower()):
         raise InputError(f"cannot parse the file ({reader_error[:300]})", str(p))
     src = None  # Open3D's vertex of each vertex, when the file's own numbering replaces Open3D's
     if poly is not None:
-        V, F = poly
+        V, F, n_poly = poly
+        if notes is not None:
+            had = {b"vt": "texture coordinates", b"vn": "normals"}
+            dropped = [what for key, what in had.items() if any(ln.split(b" ", 1)[0] == key for ln in lines)]
+            if mesh.has_vertex_colors():
+                dropped.append("vertex colours")
+            notes.update(polygons_triangulated=n_poly, dropped=dropped)
     else:
         V = np.asarray(mesh.vertices, dtype=np.float64)
         F = np.asarray(mesh.triangles, dtype=np.int64)
         if ext in (".obj", ".off", ".stl") and V.shape[0] and F.shape[0] and np.isfinite(V).all():
-            V, F, src = exact_positions(p, V, F)
+            V, F, src = exact_positions(p, V, F, lines=lines)
     if V.shape[0] == 0:
         raise EmptyMeshError("no vertices could be read (empty or unreadable file)", str(p))
     if F.shape[0] == 0:
@@ -191,7 +208,7 @@ def _by_corners(V: np.ndarray, F: np.ndarray, Wc: np.ndarray, file_F: np.ndarray
     return W, file_F.copy(), src
 
 
-def exact_positions(p: Path, V: np.ndarray, F: np.ndarray):
+def exact_positions(p: Path, V: np.ndarray, F: np.ndarray, lines: list | None = None):
     """``(V, F, src)``: the vertex positions of an OBJ, OFF or ASCII STL file in float64.
 
     Open3D parses OBJ and OFF coordinates as float32 (7 significant digits), which
@@ -211,7 +228,7 @@ def exact_positions(p: Path, V: np.ndarray, F: np.ndarray):
     try:
         if p.suffix.lower() == ".off" and _float32_surely_enough(V):  # OFF keeps the file's vertices: no merge
             return keep
-        lines = p.read_bytes().splitlines()
+        lines = p.read_bytes().splitlines() if lines is None else lines
         if p.suffix.lower() == ".stl":  # ASCII STL: one `vertex` line per corner, face by face
             if not lines or not lines[0].lstrip().startswith(b"solid"):
                 return keep
@@ -234,8 +251,8 @@ def exact_positions(p: Path, V: np.ndarray, F: np.ndarray):
             return (W, F, None) if _float32_consistent(W, V) and not _float32_enough(W, V) else keep
         vl = [ln for ln in lines if ln[:2] in (b"v ", b"v\t")]
         W = np.loadtxt(vl, usecols=(1, 2, 3), dtype=np.float64, ndmin=2)
-        fl = [ln for ln in lines if ln[:2] in (b"f ", b"f\t")]
-        if len(fl) != F.shape[0]:  # polygons: left to Open3D's values
+        fl = obj_face_lines(lines)
+        if len(fl) != F.shape[0]:  # faces Open3D did not read as they are: left to its values
             return keep
         k = 1  # tokens per corner once the slashes are spaces: 1, 1/2 -> 2, 1//3 and 1/2/3 -> 3
         if b"/" in fl[0]:
@@ -249,35 +266,50 @@ def exact_positions(p: Path, V: np.ndarray, F: np.ndarray):
         return keep
 
 
-def read_obj_polygons(p: Path):
-    """``(V, F)`` of an OBJ with polygons (quads, n-gons), each split into a fan of
-    triangles; ``None`` when the file has no polygon.  Positions only (no texture): the
-    fallback for what Open3D's reader drops."""
-    Vs, Fs = [], []
+def obj_face_lines(lines: list) -> list:
+    """The face (``f``) lines of an OBJ's lines (bytes)."""
+    return [ln for ln in lines if ln[:2] in (b"f ", b"f\t")]
+
+
+def read_obj_polygons(p: Path, lines: list | None = None):
+    """``(V, F, n_polygons)`` of an OBJ that has polygons (quads, n-gons), each split into a
+    fan of triangles (``n_polygons``: how many had more than 3 corners); ``None`` when
+    the file has no polygon or cannot be parsed here.  Positions only (no texture,
+    colours or normals): what Open3D's reader drops, since it keeps the triangles of such
+    a file and silently skips every other face.  Relative (negative) indices count back
+    from the vertices defined before the face.  ``lines``: the file's lines (bytes)
+    when the caller has them.  Parsed by corner count, one ``np.loadtxt`` per count."""
     try:
-        lines = p.read_text(encoding="utf-8", errors="replace").splitlines()
-    except OSError:
+        lines = p.read_bytes().splitlines() if lines is None else lines
+        is_v = np.array([ln[:2] in (b"v ", b"v\t") for ln in lines], dtype=bool)
+        vl = [ln for ln, v in zip(lines, is_v) if v]
+        if not vl:
+            return None
+        V = np.loadtxt(vl, usecols=(1, 2, 3), dtype=np.float64, ndmin=2)
+        at = [i for i, ln in enumerate(lines) if ln[:2] in (b"f ", b"f\t")]
+        if not at:
+            return None
+        before = np.cumsum(is_v)[at]  # vertices defined before each face (relative indices)
+        # v, v/vt, v//vn, v/vt/vn: the vertex index is the token's part before the first slash
+        toks = [[t.split(b"/", 1)[0] for t in lines[i].split(b"#", 1)[0].split()[1:]] for i in at]
+        n = np.fromiter((len(t) for t in toks), dtype=np.int64, count=len(toks))
+        if n.max() <= 3:
+            return None  # no polygon: Open3D's own reading stands
+        # (a line of fewer than 3 corners is no face: skipped, as Open3D skips it)
+        tri = []
+        order = []
+        for c in np.unique(n[n >= 3]):  # one pass per corner count (3, 4, 5, ...), not per face
+            rows = np.flatnonzero(n == c)
+            idx = np.array([toks[r] for r in rows], dtype=np.int64)
+            idx = np.where(idx > 0, idx - 1, before[rows, None] + idx)
+            j = np.arange(1, c - 1)
+            fan = np.stack([np.repeat(idx[:, :1], c - 2, axis=1), idx[:, j], idx[:, j + 1]], axis=2)
+            tri.append(fan.reshape(-1, 3))
+            order.append(np.repeat(rows, c - 2))
+        F = np.concatenate(tri)[np.argsort(np.concatenate(order), kind="stable")]  # the file's face order
+        return V, F, int(np.count_nonzero(n > 3))
+    except (OSError, ValueError, IndexError):
         return None
-    for ln in lines:  # text parsing, one line at a time
-        t = ln.split()
-        if not t:
-            continue
-        if t[0] == "v" and len(t) >= 4:
-            try:
-                Vs.append([float(t[1]), float(t[2]), float(t[3])])
-            except ValueError:
-                return None
-        elif t[0] == "f" and len(t) >= 4:
-            try:
-                idx = [int(x.split("/")[0]) for x in t[1:]]
-            except ValueError:
-                return None
-            n = len(Vs)
-            idx = [i - 1 if i > 0 else n + i for i in idx]
-            Fs += [[idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1)]
-    if not Vs or not Fs:
-        return None
-    return np.asarray(Vs, dtype=np.float64), np.asarray(Fs, dtype=np.int64)
 
 
 def to_o3d(V, F, colors=None, normals=None):

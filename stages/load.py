@@ -10,7 +10,8 @@ from dde.topology import topology_summary
 
 def run(state: MeshState | None, cfg, *, path: str) -> MeshState:
     p = Path(path)
-    V, F, colors, normals, texture = read_mesh_textured(p)
+    notes: dict = {}
+    V, F, colors, normals, texture = read_mesh_textured(p, notes)
     st = MeshState(path=p, V=V, F=F, colors=colors, normals=normals, texture=texture)
     try:
         topo = topology_summary(F, V.shape[0]).as_dict()
@@ -28,5 +29,10 @@ def run(state: MeshState | None, cfg, *, path: str) -> MeshState:
         "texture_images": [str(x) for m in (texture.materials if texture else []) for x in m.images.values()],
         "topology": topo,
         "bbox_diagonal": st.diag,
+        **({"read": notes} if notes else {}),
     }
+    if notes.get("polygons_triangulated"):
+        st.report.setdefault("warnings", []).append(
+            f"{p.name}: {notes['polygons_triangulated']} polygons (faces of more than 3 corners) split into "
+            "triangles; read as positions only" + (f", without its {', '.join(notes['dropped'])}" if notes["dropped"] else ""))
     return st

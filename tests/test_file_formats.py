@@ -145,3 +145,45 @@ def test_noise_estimate_and_distance_metrics_are_the_same_at_map_coordinates(fin
     assert d0["hausdorff"] > 0
     for k in ("hausdorff", "rms"):
         assert d1[k] == pytest.approx(d0[k], rel=1e-4)
+
+
+def _quad_grid(n: int = 7):
+    """An n x n grid of quads on a bumpy sheet: ``(V, Q)``."""
+    x, y = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float))
+    V = np.c_[x.ravel(), y.ravel(), 0.1 * np.sin(x.ravel()) * np.cos(y.ravel())]
+    a = (np.arange(n - 1)[:, None] * n + np.arange(n - 1)[None]).ravel()
+    return V, np.c_[a, a + 1, a + n + 1, a + n]
+
+
+def test_an_obj_of_triangles_and_quads_keeps_every_face(tmp_path):
+    """Open3D reads the triangles of an OBJ that mixes triangles and polygons (a Blender
+    or retopology export) and skips its quads without a word: 36 of the 72 triangles of
+    this sheet, with holes where the quads were, which the pipeline would then have
+    "filled".  Every polygon is now split into a fan, relative indices and ``v/vt/vn``
+    corners included, and the report says so."""
+    V, Q = _quad_grid()
+    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in V] + ["vt 0 0", "vt 1 0", "vt 1 1", "vt 0 1"]
+    tris = []
+    for i, (a, b, c, d) in enumerate(Q):  # every other quad as two triangles, a pentagon once
+        if i % 2:
+            lines.append(f"f {a + 1}/1 {b + 1}/2 {c + 1}/3 {d + 1}/4")
+        elif i == 4:  # relative indices, counted back from the last vertex
+            lines.append(" ".join(["f"] + [str(v - len(V)) for v in (a, b, c)]))
+            lines.append(" ".join(["f"] + [str(v - len(V)) for v in (a, c, d)]))
+        else:
+            lines += [f"f {a + 1}/1 {b + 1}/2 {c + 1}/3", f"f {a + 1}/1 {c + 1}/3 {d + 1}/4"]
+        tris += [[a, b, c], [a, c, d]]
+    lines.append("f 1 2")  # no face: skipped
+    p = tmp_path / "mixed.obj"
+    p.write_text("\n".join(lines) + "\n")
+    notes: dict = {}
+    V2, F2 = read_mesh_textured(p, notes)[:2]
+    np.testing.assert_array_equal(V2, V)
+    np.testing.assert_array_equal(F2, np.array(tris))
+    assert notes == {"polygons_triangulated": 18, "dropped": ["texture coordinates"]}
+    from stages.pipeline import run_pipeline
+
+    rep = run_pipeline(compose([f"input={p}"]), tmp_path / "out")
+    assert rep["input"]["faces"] == 72 and rep["input"]["read"]["polygons_triangulated"] == 18
+    assert rep["input"]["boundary_loops"] == 1 and rep["output"]["faces"] == 72  # its border only: nothing to fill
+    assert any("18 polygons" in w and "texture coordinates" in w for w in rep["warnings"])
