@@ -418,12 +418,17 @@ def local_chart(F: np.ndarray, faces: np.ndarray) -> LocalChart:
                       euler=int(nv - n_edges + m))
 
 
+def pinched_vertices(F: np.ndarray, n_vertices: int) -> np.ndarray:
+    """The sorted ids of the vertices with more than one fan."""
+    if len(F) == 0:
+        return np.zeros(0, dtype=np.int64)
+    _, fan_vertex = vertex_fans(F, n_vertices)
+    return np.flatnonzero(np.bincount(fan_vertex, minlength=n_vertices) > 1)
+
+
 def count_pinched_vertices(F: np.ndarray, n_vertices: int) -> int:
     """Number of vertices with more than one fan."""
-    if len(F) == 0:
-        return 0
-    _, fan_vertex = vertex_fans(F, n_vertices)
-    return int(np.sum(np.bincount(fan_vertex, minlength=n_vertices) > 1))
+    return int(pinched_vertices(F, n_vertices).size)
 
 
 def vertex_face_incidence(F: np.ndarray, n_vertices: int) -> sp.csr_matrix:

@@ -165,7 +165,7 @@ def cut_geodesic_disc(V, F, radius_rel: float, *, seed: int | None = None):
     its numbering and a dict with the seed, the radius and the removed counts.
     """
     from scipy.sparse.csgraph import dijkstra
-    from dde.topology import boundary_loops, face_components, count_pinched_vertices
+    from dde.topology import boundary_loops, face_components, pinched_vertices
 
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     G = _edge_graph(V, F)
@@ -200,7 +200,9 @@ def cut_geodesic_disc(V, F, radius_rel: float, *, seed: int | None = None):
     new = [L for L in loops if tuple(np.sort(used[L.vertices])) not in before]
     if len(new) != 1 or len(loops) != len(before) + 1:
         raise ValueError(f"the cut made {len(new)} new loops ({len(loops)} in all)")
-    if count_pinched_vertices(F2, V2.shape[0]) or np.unique(new[0].vertices).size != new[0].vertices.size:
+    # a pinched vertex the scan had already (two parts touching at a vertex) is not the cut's
+    made = np.setdiff1d(used[pinched_vertices(F2, V2.shape[0])], pinched_vertices(F, V.shape[0]))
+    if made.size or np.unique(new[0].vertices).size != new[0].vertices.size:
         raise ValueError("the cut made a pinched vertex")
     info = {"seed_vertex": seed, "radius_rel_diag": radius_rel, "removed_faces": int((~keep).sum()),
             "removed_vertices": int(V.shape[0] - V2.shape[0]), "hole_edges": int(new[0].vertices.size),

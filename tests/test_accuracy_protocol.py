@@ -371,3 +371,25 @@ def test_bench_accuracy_on_a_users_own_mesh_needs_no_shared_data(tmp_path, monke
     text = (out / "accuracy.md").read_text()
     assert "## Fragments" not in text and "`cgal_c1`" not in text  # settings of the methods run only
     assert ba.main(["--meshes", "kitten", "--out", str(out)]) == 2  # a shared mesh: a clear refusal
+
+
+def test_bench_optimizers_cut_of_a_scan_that_has_its_own_pinched_vertex():
+    """pymeshlab's cow has one pinched vertex of its own (two parts touching at a
+    vertex): ``cut_geodesic_disc`` rejected every disc of it ("the cut made a pinched
+    vertex"), so ``--scan pymeshlab:cow.obj`` measured nothing.  Only a pinch the cut
+    makes is refused."""
+    import bench_optimizers as bo
+    from dde.topology import pinched_vertices
+
+    UV, F = grid(21, 21)
+    V = np.c_[UV, 0.02 * (UV ** 2).sum(1)]
+    UV2, F2 = grid(5, 5)
+    n = len(V)
+    V2 = np.c_[UV2 + V[n - 1, :2] + 1e-3, np.zeros(len(UV2))][1:]  # shares the grid's last corner
+    F2 = np.where(F2 == 0, n - 1 - n, F2 - 1) + n
+    VV, FF = np.vstack([V, V2]), np.vstack([F, F2])
+    assert pinched_vertices(FF, len(VV)).tolist() == [n - 1]
+    Vc, Fc, loop, info = bo.cut_geodesic_disc(VV, FF, 0.05, seed=10 * 21 + 10)
+    assert info["kept_vertex_ids"][pinched_vertices(Fc, len(Vc))].tolist() == [n - 1]  # still there
+    assert np.unique(loop).size == loop.size
+
