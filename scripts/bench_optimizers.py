@@ -494,10 +494,24 @@ def nearest_paper(k: int) -> str:
 
 
 def bench_case(case: Case, repeat: int, weighting: str = "paper") -> dict:
-    from dde.parameterize import lscm
+    from dde.errors import ParameterizationError
+    from dde.parameterize import check_parameterization, lscm
 
-    t_lscm, UV = best_time(lambda: lscm(case.V, case.F), repeat)
+    def parameterize():  # LSCM and its check, as dde.fill.fill_holes_in_chart runs them
+        U = lscm(case.V, case.F, checked_faces=0)
+        try:
+            check_parameterization(U, case.F)
+        except ParameterizationError as exc:
+            # the pipeline then fills the hole from its fallbacks (capped LSCM around the
+            # hole, planar projection, Tutte embedding), and so does local_system
+            return None, str(exc)
+        return U, ""
+
+    t_lscm, (UV, lscm_note) = best_time(parameterize, repeat)
     sysm = local_system(case, UV, weighting=weighting)
+    if lscm_note:
+        case.how += (f"; the chart's LSCM {lscm_note.split('LSCM ', 1)[-1]}, so the hole's parameterization is "
+                     f"the fill's fallback ({sysm.fill.parameterization})")
     k = int(sysm.free.sum())
     fl = floors(sysm, weighting, repeat, with_fn=True)
     res = run_methods(sysm, weighting, repeat, floor_fn=fl.pop("floor_fn"))

@@ -393,3 +393,15 @@ def test_bench_optimizers_cut_of_a_scan_that_has_its_own_pinched_vertex():
     assert info["kept_vertex_ids"][pinched_vertices(Fc, len(Vc))].tolist() == [n - 1]  # still there
     assert np.unique(loop).size == loop.size
 
+
+def test_bench_optimizers_column_whose_chart_lscm_flips_uses_the_fills_fallback():
+    """The per-hole chart of a disc cut near a tip of pymeshlab's cow wraps round it, and
+    its LSCM flips 7 of its 93 triangles: the column ended with a traceback.  It is now
+    measured as the pipeline fills that hole, from the fill's fallback parameterization,
+    and its description says so."""
+    import bench_optimizers as bo
+
+    case = bo.scan_case("pymeshlab:cow.obj")
+    rec = bo.bench_case(case, 1, "consistent")
+    assert "so the hole's parameterization is the fill's fallback" in rec["how"]
+    assert rec["methods"]["newton"]["converged"] and rec["free_vertices"] >= 1
