@@ -210,7 +210,8 @@ def _start(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, d: np.ndarray | N
 
 def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergence,
              candidates, max_backtracks: int = 12, d: np.ndarray | None = None,
-             g_ref: float | None = None, start: tuple | None = None, end: dict | None = None):
+             g_ref: float | None = None, start: tuple | None = None, end: dict | None = None,
+             feedback: dict | None = None):
     """The loop shared by SQP and Newton: steps, Armijo backtracking, stopping test.
 
     The relative-gradient test compares with ``g_ref`` when given (after an SQP warm
@@ -263,6 +264,8 @@ def _descent(energy: MESEnergy, X: np.ndarray, fidx: np.ndarray, conv: Convergen
                             break
                         t *= 0.5
                 if accepted:
+                    if feedback is not None:
+                        feedback["dE"], feedback["slope"] = dE, slope
                     try:
                         gen.send(t)
                     except StopIteration:
@@ -595,6 +598,13 @@ class _ReusedFactorization:
         return None if solve is None else solve(b)
 
 
+# Newton keeps taking exact-Hessian steps while each one, taken in full, lowers F by at least
+# this fraction of the decrease its quadratic model predicts; on 64 hole systems of real scans
+# (bench_optimizers' columns, cut discs of the shared meshes, pymeshlab's and pymeshfix's
+# scans) the two that needed 8 and 9 iterations need 7 and 8, every other the same
+EXACT_MODEL_AGREEMENT = 0.25
+
+
 def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergence,
             backend: str, max_backtracks: int = 12, regularization: float = 1e-12,
             max_damping_tries: int = 8, d: np.ndarray | None = None,
@@ -619,6 +629,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
     if lin is None:
         lin = _ReusedFactorization(backend, st, enabled=reuse_factorization, max_cg=max_cg)
     gref = {"g0": g_ref}
+    fb: dict = {}
 
     def expand(step):  # a step in the free variables as (k, 3) displacements
         return step.reshape(-1, 3) if d is None else step[:, None] * d
@@ -653,7 +664,13 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
             if step is not None and float(g @ step) < 0:
                 t = yield "exact", expand(step)
                 if t:
-                    state["exact_ok"] = t == 1.0
+                    # the exact Hessian again next time only if its model predicted this
+                    # step: taken in full, and its decrease at least EXACT_MODEL_AGREEMENT
+                    # of the model's, ½ gᵀp for the Newton step p (a trust region's test);
+                    # otherwise the surface is still far from the minimum, where the
+                    # projected model (step 2) goes further
+                    rho = fb["dE"] / (0.5 * fb["slope"]) if t == 1.0 else 0.0
+                    state["exact_ok"] = rho >= EXACT_MODEL_AGREEMENT
                     return
         # 2. per-edge PSD projection with Levenberg-Marquardt damping
         hp = assemble.data(blocks, psd=True)
@@ -671,7 +688,7 @@ def _newton(energy: MESEnergy, X: np.ndarray, free: np.ndarray, conv: Convergenc
             mu *= 10.0
         state["mu"] = mu
 
-    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d, g_ref, start)
+    return _descent(energy, X, fidx, conv, candidates, max_backtracks, d, g_ref, start, feedback=fb)
 
 
 class _SQPMatrix:

@@ -502,3 +502,28 @@ def test_sqp_matrix_by_one_product_is_the_assembled_one(case, attached):
         A, B = sm(X0).toarray(), sm.once(X0).toarray()
         assert A.shape == (fidx.size, fidx.size)
         assert np.abs(A - B).max() <= 1e-12 * np.abs(A).max()
+
+
+def test_newton_leaves_the_exact_hessian_when_its_model_fails_far_from_the_minimum():
+    """A full exact-Hessian step that lowers F by much less than its quadratic model
+    predicts (½ gᵀp) says the iterate is still far from the minimum: the next step is
+    the projected (PSD) one.  On the hole cut into pymeshlab's coloured airplane (a sharp
+    wing) Newton kept the exact steps and took 9 iterations; with the test it takes 8,
+    and the minimum is the same."""
+    import sys
+
+    from conftest import ROOT
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import bench_optimizers as bo
+    from dde.parameterize import lscm
+
+    case = bo.scan_case("pymeshlab:colored_airplane.ply")
+    s = bo.local_system(case, lscm(case.V, case.F), weighting="consistent")
+    conv = Convergence(rel_decrease=0.0, rel_gradient=1e-8, max_iterations=50)
+    r = minimize_mes(s.X0, s.UV, s.F, s.free, method="newton", weighting="consistent", convergence=conv,
+                     dof="normal", backend="cholespy")
+    q = minimize_mes(s.X0, s.UV, s.F, s.free, method="sqp", weighting="consistent", convergence=conv,
+                     dof="normal", backend="cholespy")
+    assert r.converged and r.step_kinds[:2] == ["exact", "projected"] and r.iterations <= 8
+    assert abs(r.energy_final - q.energy_final) <= 1e-6 * q.energy_final
+    assert np.abs(r.X - q.X).max() <= 1e-6 * case.diag
