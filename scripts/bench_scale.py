@@ -110,6 +110,61 @@ def _write(path: Path, V, F):
     os.replace(tmp, path)
 
 
+class BaseUnusable(ValueError):
+    """The base mesh cannot give a series (the message names it and says why)."""
+
+
+def base_problem(base: Path) -> str | None:
+    """Why ``base`` cannot be the scan of this benchmark, or ``None``: its holes are cut
+    into it and counted, so it must be one closed, edge-manifold, oriented surface.  A
+    scan with holes or borders is first closed by the pipeline itself."""
+    from dde.errors import InputError
+    from dde.topology import boundary_loops, edge_face_counts, face_components
+    from stages.io import read_mesh
+
+    try:
+        V, F = read_mesh(base)[:2]
+    except InputError as exc:
+        return str(exc)
+    used = np.unique(F)
+    ec = edge_face_counts(F)
+    loops = len(boundary_loops(F, V.shape[0])) if not ec["non_manifold_edges"] else None
+    pieces = face_components(F, V.shape[0])[0]
+    if ec["non_manifold_edges"] or ec["misoriented_edges"] or loops or pieces != 1:
+        return (f"{base}: the scale benchmark cuts its holes into a closed surface and counts them, but this mesh "
+                f"has {loops if loops is not None else 'some'} boundary loops, {ec['non_manifold_edges']} non-manifold "
+                f"and {ec['misoriented_edges']} misoriented edges, {pieces} pieces ({used.size} vertices).  Close it "
+                f"first with the pipeline, e.g. `dde-pipeline input={base} holes.longest_loop_is_border=false "
+                f"holes.fill_all=true`, and pass its output as --base")
+    return None
+
+
+def _closed_manifold(V, F) -> bool:
+    """One closed, edge-manifold, oriented surface without pinched vertices."""
+    from dde.topology import count_pinched_vertices, edge_face_counts
+
+    ec = edge_face_counts(F)
+    return (F.shape[0] > 0 and not (ec["boundary_edges"] or ec["non_manifold_edges"] or ec["misoriented_edges"])
+            and not count_pinched_vertices(F, V.shape[0]))
+
+
+def _meshlab_decimated(V, F, faces: int):
+    """``(V, F)`` quadric-decimated to ``faces`` by MeshLab, topology preserved, as an
+    Open3D mesh."""
+    import open3d as o3d
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F.astype(np.int32)))
+    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=faces, preservetopology=True, preservenormal=True,
+                                                optimalplacement=True, qualitythr=0.5)
+    out = ms.current_mesh()
+    d = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(out.vertex_matrix()),
+                                  o3d.utility.Vector3iVector(out.face_matrix().astype(np.int32)))
+    d.remove_unreferenced_vertices()
+    return d
+
+
 def subdivided(base: Path, n_target: int, cache: Path) -> tuple[np.ndarray, np.ndarray, str]:
     """``base`` (closed, genus 0) Loop-subdivided to about ``n_target`` vertices; cached as PLY.
 
@@ -118,26 +173,41 @@ def subdivided(base: Path, n_target: int, cache: Path) -> tuple[np.ndarray, np.n
     vertices, ``k`` the fewest levels that need no upsampling of the base, then
     subdivided ``k`` times.  (Decimating the big subdivided mesh instead takes minutes.)"""
     import open3d as o3d
+    from dde.topology import count_pinched_vertices, split_pinched_vertices
     out = cache / f"{base.stem}_{n_target}.ply"
     how_p = out.with_suffix(".how")
     if out.exists() and how_p.exists():
         return (*_arrays(_read(out)), how_p.read_text())
     m = _read(base)
     m.remove_duplicated_vertices()
+    V0, F0 = _arrays(m)
+    split = count_pinched_vertices(F0, V0.shape[0])
+    if split:  # a vertex where two sheets touch (the pipeline keeps them): one vertex per fan
+        F0, origin = split_pinched_vertices(F0, V0.shape[0])
+        V0 = V0[origin]
+        m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V0), o3d.utility.Vector3iVector(F0.astype(np.int32)))
     n0 = len(m.vertices)
     k = 0
     while n_target / 4**k > n0:
         k += 1
-    how = f"{base.name} ({n0:,} vertices)"
+    how = f"{base.name} ({n0:,} vertices{f', {split} pinched vertices split' if split else ''})"
     nb = int(round((n_target + 2 * (4**k - 1)) / 4**k))  # V_k = 4^k (V_0 - 2) + 2
     if nb < n0:
         d = m.simplify_quadric_decimation(target_number_of_triangles=int(2 * nb - 4))
-        d.remove_duplicated_vertices()
+        if not split:  # (a split vertex's copies share a position: they would merge again)
+            d.remove_duplicated_vertices()
         d.remove_unreferenced_vertices()
-        if not (d.is_edge_manifold() and d.is_vertex_manifold() and d.is_watertight()):
-            raise RuntimeError("the decimated base is not a closed manifold")
+        tool = "quadric-decimated"
+        if not _closed_manifold(*_arrays(d)):
+            # Open3D's collapse can pinch or tear a scan's thin parts: MeshLab's
+            # topology-preserving quadric edge collapse (pymeshlab, a core dependency)
+            d = _meshlab_decimated(V0, F0, int(2 * nb - 4))
+            tool = "quadric-decimated by MeshLab (preserving the topology)"
+        if not _closed_manifold(*_arrays(d)):
+            raise BaseUnusable(f"{base}: quadric-decimated to {len(d.vertices):,} vertices it is not a closed "
+                             "manifold any more; try a larger --sizes or another base")
         m = d
-        how += f" quadric-decimated to {len(m.vertices):,}"
+        how += f" {tool} to {len(m.vertices):,}"
     if k:
         m = m.subdivide_loop(number_of_iterations=k)
         how += f", Loop-subdivided {k}x to {len(m.vertices):,} vertices"
@@ -252,7 +322,15 @@ def holed_mesh(base: Path, n_target: int, holes: int, radius_edges: float, cache
     t_fps = time.perf_counter() - t0
     # the radius in local edge lengths, capped so that neighbouring holes stay apart
     radius = np.minimum(radius_edges * local_edge_length(V, F, centers), 0.25 * spacing)
-    V2, F2, info = cut_holes(V, F, centers, radius)
+    for shrink in range(4):  # a few tries at most
+        try:
+            V2, F2, info = cut_holes(V, F, centers, radius * 0.75**shrink)
+            break
+        except ValueError as exc:  # two holes merged (a thin part), or a loop that stays pinched
+            if shrink == 3:
+                raise BaseUnusable(f"{base}: cannot cut {holes} separate simple holes at {n_target:,} vertices "
+                                 f"({exc}), also with the radius shrunk to {0.75**shrink:.2f}x") from None
+    info["radius_shrunk"] = 0.75**shrink
     info["seconds_fps"] = t_fps
     _write(out, V2, F2)
     meta = {"path": str(out), "how": how, "vertices_before_cut": int(V.shape[0]),
@@ -478,6 +556,8 @@ def markdown(res: dict) -> str:
               + "; ".join(f"{r['vertices']:,} v: {r['mesh']['how']}, cut {r['mesh']['holes']} holes in "
                           f"{r['mesh']['seconds_cut']:.2f} s (+{r['mesh']['seconds_fps']:.2f} s FPS), "
                           f"hole loops {r['mesh']['hole_edges_min']}-{r['mesh']['hole_edges_max']} edges"
+                          + (f" (radius shrunk to {r['mesh']['radius_shrunk']:.2f}x: at full size two holes merged)"
+                             if r['mesh'].get('radius_shrunk', 1.0) != 1.0 else "")
                           for r in rows), ""]
     hs = res.get("hole_series")
     if hs and hs["rows"]:
@@ -664,14 +744,46 @@ def main(argv=None) -> int:
         (args.out / "scale.json").write_text(json.dumps(res, indent=2, default=float))
         print(markdown(res))
         return 0
+    from bench_optimizers import resolve_mesh_path
+    args.base = resolve_mesh_path(args.base)  # a path, or pymeshlab:<sample>
     if not args.base.exists():
         print(f"{args.base} is not available", file=sys.stderr)
+        return 2
+    why = base_problem(args.base)
+    if why:
+        print(why, file=sys.stderr)
         return 2
     import open3d  # noqa: F401
     args.cache.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
     load0 = os.getloadavg()[0]  # other processes on the machine inflate every timing: recorded
     res: dict = {}
+    try:
+        res = _run(args, res)
+    except BaseUnusable as exc:  # the base cannot give the series (named in the message)
+        print(exc, file=sys.stderr)
+        return 2
+    try:
+        mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    except (ValueError, OSError):
+        mem = float("nan")
+    res["meta"] = {"command": "python scripts/bench_scale.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+                   "platform": platform.platform(), "cpus": os.cpu_count(), "memory_gb": mem,
+                   "date": time.strftime("%Y-%m-%d %H:%M"), "base": args.base.name, "holes": args.holes,
+                   "hole_radius_edges": args.hole_radius_edges, "seconds_benchmark": time.perf_counter() - t_all,
+                   "load_average_1min": [load0, os.getloadavg()[0]]}
+    md = markdown(res)
+    print()
+    print(md)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "scale.md").write_text(md)
+    (args.out / "scale.json").write_text(json.dumps(res, indent=2, default=float))
+    print("wrote", args.out / "scale.md", "and", args.out / "scale.json")
+    return 0
+
+
+def _run(args, res: dict) -> dict:
+    """The series and targets of :func:`main` into ``res``."""
     with tempfile.TemporaryDirectory(prefix="dde_scale_") as d:
         if args.sizes:
             rows = size_series(args, args.cache, Path(d))
@@ -694,23 +806,7 @@ def main(argv=None) -> int:
         print(f"[profile] {big['mesh']['path']}", flush=True)
         res["profile"] = profile_run(Path(big["mesh"]["path"]))
     res["targets"] = targets(res)
-    try:
-        mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
-    except (ValueError, OSError):
-        mem = float("nan")
-    res["meta"] = {"command": "python scripts/bench_scale.py " + " ".join(argv if argv is not None else sys.argv[1:]),
-                   "platform": platform.platform(), "cpus": os.cpu_count(), "memory_gb": mem,
-                   "date": time.strftime("%Y-%m-%d %H:%M"), "base": args.base.name, "holes": args.holes,
-                   "hole_radius_edges": args.hole_radius_edges, "seconds_benchmark": time.perf_counter() - t_all,
-                   "load_average_1min": [load0, os.getloadavg()[0]]}
-    md = markdown(res)
-    print()
-    print(md)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "scale.md").write_text(md)
-    (args.out / "scale.json").write_text(json.dumps(res, indent=2, default=float))
-    print("wrote", args.out / "scale.md", "and", args.out / "scale.json")
-    return 0
+    return res
 
 
 if __name__ == "__main__":
