@@ -278,7 +278,8 @@ def read_obj_polygons(p: Path, lines: list | None = None):
     colours or normals): what Open3D's reader drops, since it keeps the triangles of such
     a file and silently skips every other face.  Relative (negative) indices count back
     from the vertices defined before the face.  ``lines``: the file's lines (bytes)
-    when the caller has them.  Parsed by corner count, one ``np.loadtxt`` per count."""
+    when the caller has them.  The faces are split into index arrays by corner count,
+    one array per count (3, 4, 5, ...), and fanned together."""
     try:
         lines = p.read_bytes().splitlines() if lines is None else lines
         is_v = np.array([ln[:2] in (b"v ", b"v\t") for ln in lines], dtype=bool)
