@@ -397,6 +397,7 @@ def virtual_cases(names=VIRTUAL, views: int = 3, *, noise_rel: float = 0.0, **sc
 
 # ---------------------------------------------------------------------------- API
 LAST_REJECTIONS: list = []
+SKIPPED_MESHES: dict = {}  # label -> why the mesh gave no case (make_cases)
 
 
 # ---------------------------------------------------------------------------- fragments
@@ -455,13 +456,25 @@ def make_cases(names=None, radii=RADII, k: int = K_SEEDS, *, virtual=None, views
     names = list(names)
     virtual = list(virtual or []) + [n.split(":", 1)[1] for n in names if n.startswith("scan:")]
     names = [n for n in names if not n.startswith("scan:")]
+    from dde.errors import InputError
+
     cases, rej = [], []
+    SKIPPED_MESHES.clear()
     for n in names:  # one mesh at a time
-        c, r = cut_cases(n, radii, k)
+        try:
+            c, r = cut_cases(n, radii, k)
+        except (InputError, ValueError) as exc:  # an unreadable file, or not a surface: the others still run
+            SKIPPED_MESHES[mesh_label(n)] = str(exc)
+            print(f"skipped: {exc}", file=sys.stderr, flush=True)
+            continue
         cases += c
         rej += r
-    if virtual:
-        cases += virtual_cases(virtual, views, noise_rel=noise_rel)
+    for n in virtual:  # one mesh at a time
+        try:
+            cases += virtual_cases([n], views, noise_rel=noise_rel)
+        except (InputError, ValueError) as exc:
+            SKIPPED_MESHES[f"scan:{mesh_label(n)}"] = str(exc)
+            print(f"skipped its virtual scan: {exc}", file=sys.stderr, flush=True)
     LAST_REJECTIONS[:] = rej
     return cases
 

@@ -323,6 +323,8 @@ def markdown(summary, tg, methods, meta):
              "Distances in ‰ of the bounding-box diagonal, medians over the cases of each row where the "
              "method returned a result (`ok`); `valid`: closed at the holes, edge-manifold, oriented, no old "
              "vertex moved. GT→fill: from the removed ground-truth surface to the new faces; fill→GT: back.", ""]
+    for label, why in (meta.get("skipped_meshes") or {}).items():
+        lines += [f"`{label}` gave no case and is not in the tables: {why}", ""]
     for label, c in (meta.get("cleaned") or {}).items():
         b, cl = c["before"], c["cleanup"]
         lines += [f"`{label}` was not an oriented edge-manifold as read ({b['non_manifold_edges']} non-manifold, "
@@ -450,6 +452,10 @@ def main(argv=None) -> int:
         print(text)
         return 0
     cases = ac.make_cases(names, radii=tuple(a.radii), k=a.k, virtual=a.virtual)
+    if not cases:
+        print("no case to measure" + "".join(f"\n  {m}: {why}" for m, why in ac.SKIPPED_MESHES.items()),
+              file=sys.stderr)
+        return 2
     print(f"{len(cases)} cases, methods: {', '.join(methods)}", flush=True)
     load0 = __import__("os").getloadavg()[0]  # other processes inflate every timing: recorded
     rows = bench(cases, methods, a.timeout)
@@ -466,7 +472,8 @@ def main(argv=None) -> int:
     meta = {"command": "python scripts/bench_accuracy.py " + " ".join(sys.argv[1:] if argv is None else argv),
             "platform": platform.platform(), "cpus": __import__("os").cpu_count(),
             "date": time.strftime("%Y-%m-%d %H:%M"), "versions": vers,
-            "load_average_1min": [load0, __import__("os").getloadavg()[0]], "cleaned": ac.CLEANED}
+            "load_average_1min": [load0, __import__("os").getloadavg()[0]], "cleaned": ac.CLEANED,
+            "skipped_meshes": dict(ac.SKIPPED_MESHES)}
     md_text = markdown(summ, tg, methods, meta) + "\n".join(fragments_markdown(frag_rows))
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -405,3 +405,21 @@ def test_bench_optimizers_column_whose_chart_lscm_flips_uses_the_fills_fallback(
     rec = bo.bench_case(case, 1, "consistent")
     assert "so the hole's parameterization is the fill's fallback" in rec["how"]
     assert rec["methods"]["newton"]["converged"] and rec["free_vertices"] >= 1
+
+
+def test_bench_accuracy_skips_an_unreadable_mesh_and_measures_the_others(tmp_path):
+    """One bad file among the meshes ended the run with a traceback; it is now recorded
+    as skipped, with its reason, and the others are measured."""
+    import json
+    import bench_accuracy as ba
+
+    bad = tmp_path / "bad.ply"
+    bad.write_text("garbage\n")
+    out = tmp_path / "out"
+    assert ba.main(["--meshes", str(bad), "pymeshlab:bone.ply", "-k", "1", "--radii", "0.05", "--methods", "dde",
+                    "--out", str(out)]) == 0
+    d = json.loads((out / "accuracy.json").read_text())
+    assert {r["mesh"] for r in d["rows"]} == {"bone"}
+    assert "no vertices could be read" in d["meta"]["skipped_meshes"]["bad"]
+    assert "`bad` gave no case" in (out / "accuracy.md").read_text()
+    assert ba.main(["--meshes", str(bad), "--methods", "dde", "--out", str(out)]) == 2  # nothing left to measure
