@@ -725,10 +725,11 @@ def main(argv=None) -> int:
     skipped = []
     for label, makers in columns:  # one iteration per column
         whys = []
+        unreadable = None
         try:
             makers = makers() if callable(makers) else makers
         except DDEError as exc:  # the scan cannot be read or cleaned
-            makers, whys = [], [str(exc)]
+            makers, unreadable = [], str(exc)
         for make in makers:  # a --scan column: its candidates in turn, until one fills
             try:
                 case = make()
@@ -741,7 +742,8 @@ def main(argv=None) -> int:
                 whys.append(str(exc))
                 print(f"  not this one: {exc}"[:400], file=sys.stderr, flush=True)
         else:  # a --scan without a usable hole: reported, the others still run
-            msg = f"{label}: no hole or cut disc of it could be filled ({len(whys)} tried; last: {whys[-1] if whys else '-'})"
+            msg = (f"cannot be read: {unreadable}" if unreadable else
+                   f"{label}: no hole or cut disc of it could be filled ({len(whys)} tried; last: {whys[-1] if whys else '-'})")
             print(f"skipped: {msg}"[:800], file=sys.stderr, flush=True)
             skipped.append(msg)
     if not recs:
