@@ -59,30 +59,53 @@ def _min_angle_sines(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
         return np.nan_to_num(cross / np.sqrt(l2[:, 1] * l2[:, 2]), nan=0.0)
 
 
-def _safe_move(UV, fidx, d, F, faces_of, step, thr, max_halvings, angle_floor):
+def _face_incidence(F: np.ndarray, fidx: np.ndarray, n: int) -> sp.csr_matrix:
+    """``(k, m)`` 0/1 CSR: row ``j`` marks the faces of ``F`` that use free vertex ``fidx[j]``."""
+    pos = np.full(n, -1, dtype=np.int64)
+    pos[fidx] = np.arange(fidx.size)
+    r = pos[F].reshape(-1)
+    c = np.repeat(np.arange(F.shape[0]), 3)
+    at = r >= 0
+    return sp.csr_matrix((np.ones(int(at.sum())), (r[at], c[at])), shape=(fidx.size, F.shape[0]))
+
+
+def _safe_move(UV, fidx, d, F, faces_of, step, thr, max_halvings, angle_floor, incidence=None,
+               sines=None):
     """Move ``UV[fidx]`` by ``t * d`` with per-vertex ``t`` (start ``step``), halving
     ``t`` at the free vertices of faces that would flip, or whose smallest angle would
     fall below ``min(its angle before the move, angle_floor)`` (degrees); returns the new
-    UV and ``t``."""
+    UV, ``t`` and the smallest-angle sines of ``F[faces_of]`` in the new UV (``sines``: those
+    in ``UV``, when the caller has them from the move before).  After the first pass over all the faces, each pass tests again only the
+    faces of the vertices whose ``t`` it changed (``incidence``: :func:`_face_incidence`
+    of ``F[faces_of]``): a face's test reads its own three vertices only, so the result
+    is the same as testing every face every pass, and a big hole's many passes cost
+    what its few held vertices do."""
     n = UV.shape[0]
     t = np.full(fidx.size, float(step))
     pos = np.full(n, -1, dtype=np.int64)
     pos[fidx] = np.arange(fidx.size)
     Ff = F[faces_of]
-    keep = np.minimum(_min_angle_sines(UV, Ff), np.sin(np.radians(min(angle_floor, 60.0)))) * (1 - 1e-12)
+    inc = _face_incidence(Ff, fidx, n) if incidence is None else incidence
+    keep = np.minimum(_min_angle_sines(UV, Ff) if sines is None else sines,
+                      np.sin(np.radians(min(angle_floor, 60.0)))) * (1 - 1e-12)
+    cand = UV.copy()
+    cand[fidx] += t[:, None] * d
+    sc = _min_angle_sines(cand, Ff)
+    bad = (signed_areas(cand, Ff) <= thr) | (sc < keep)
     h = 0
-    while True:  # backtracking passes: halve, then hold (t = 0) after max_halvings
-        cand = UV.copy()
-        cand[fidx] += t[:, None] * d
-        bad = (signed_areas(cand, Ff) <= thr) | (_min_angle_sines(cand, Ff) < keep)
-        if not bad.any():
-            return cand, t
+    while bad.any():  # backtracking passes: halve, then hold (t = 0) after max_halvings
         pv = pos[Ff[bad]].reshape(-1)
         pv = np.unique(pv[pv >= 0])
         # holding a vertex changes its other faces too, so passes go on until no face
         # is bad; t only decreases and t = 0 everywhere is the valid input, so this ends
         t[pv] = 0.0 if h >= max_halvings else 0.5 * t[pv]
+        cand[fidx[pv]] = UV[fidx[pv]] + t[pv, None] * d[pv]
+        touched = np.unique(inc[pv].indices)  # the faces of the moved vertices
+        Ft = Ff[touched]
+        sc[touched] = _min_angle_sines(cand, Ft)
+        bad[touched] = (signed_areas(cand, Ft) <= thr) | (sc[touched] < keep[touched])
         h += 1
+    return cand, t, sc
 
 
 def smooth_parameterization(UV: np.ndarray, F: np.ndarray, free: np.ndarray, *,
@@ -134,6 +157,7 @@ def smooth_parameterization(UV: np.ndarray, F: np.ndarray, free: np.ndarray, *,
     if fidx.size == 0:
         return UV
     faces_of = np.nonzero(mask[F].any(axis=1))[0]
+    inc = _face_incidence(F[faces_of], fidx, n)
     A0 = signed_areas(UV, F[faces_of])
     thr = 1e-6 * float(np.mean(np.abs(signed_areas(UV, F))))
     if np.any(A0 <= thr):
@@ -148,17 +172,21 @@ def smooth_parameterization(UV: np.ndarray, F: np.ndarray, free: np.ndarray, *,
         fixed = np.nonzero(~mask)[0]
         rhs = Adj[fidx][:, fixed] @ UV[fixed]
         target = spla.splu(sp.csc_matrix(Lap[fidx][:, fidx])).solve(np.asarray(rhs))
+        sines = None
         for _ in range(50):  # passes toward the harmonic solution
             d = target - UV[fidx]
             if np.max(np.abs(d)) <= tol * scale:
                 break
-            UV, t = _safe_move(UV, fidx, d, F, faces_of, 1.0, thr, max_halvings, min_angle_floor_deg)
+            UV, t, sines = _safe_move(UV, fidx, d, F, faces_of, 1.0, thr, max_halvings, min_angle_floor_deg,
+                                      inc, sines)
             if not np.any(t > 0):
                 break
         return UV
+    sines = None
     for _ in range(int(iterations)):  # smoothing iterations
         d = np.asarray(W @ UV) - UV[fidx]
-        UV, t = _safe_move(UV, fidx, d, F, faces_of, step, thr, max_halvings, min_angle_floor_deg)
+        UV, t, sines = _safe_move(UV, fidx, d, F, faces_of, step, thr, max_halvings, min_angle_floor_deg,
+                                  inc, sines)
         if np.max(np.abs(t[:, None] * d)) <= tol * scale:
             break
     return UV

@@ -162,3 +162,53 @@ def test_a_refused_smoothed_fill_keeps_the_fill_of_step_6(monkeypatch):
     assert np.array_equal(on.points, off.points) and np.array_equal(on.faces, off.faces)
     assert "smoothing refused (test)" in on.fairness_note and not off.fairness_note
     assert [r["step"] for r in on.refinements] == [r["step"] for r in off.refinements]
+
+
+def _safe_move_every_face(UV, fidx, d, F, faces_of, step, thr, max_halvings, angle_floor):
+    """The guard of ``dde.fairness._safe_move`` as first written: every face tested again at
+    every pass (the oracle of the incremental one)."""
+    from dde.fairness import _min_angle_sines
+
+    n = UV.shape[0]
+    t = np.full(fidx.size, float(step))
+    pos = np.full(n, -1, dtype=np.int64)
+    pos[fidx] = np.arange(fidx.size)
+    Ff = F[faces_of]
+    keep = np.minimum(_min_angle_sines(UV, Ff), np.sin(np.radians(min(angle_floor, 60.0)))) * (1 - 1e-12)
+    h = 0
+    while True:
+        cand = UV.copy()
+        cand[fidx] += t[:, None] * d
+        bad = (signed_areas(cand, Ff) <= thr) | (_min_angle_sines(cand, Ff) < keep)
+        if not bad.any():
+            return cand, t
+        pv = pos[Ff[bad]].reshape(-1)
+        pv = np.unique(pv[pv >= 0])
+        t[pv] = 0.0 if h >= max_halvings else 0.5 * t[pv]
+        h += 1
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_guard_tests_only_the_faces_it_moved_and_gives_the_same_moves(seed):
+    """``_safe_move`` re-tests only the faces of the vertices whose step it changed (a
+    33k-vertex hole's §2.4 smoothing took 8.4 s of its 14 s, testing all its faces at every
+    pass); the moves are bit-identical to testing every face every pass, here with steps
+    large enough that most vertices are halved or held."""
+    from dde.fairness import _face_incidence, _min_angle_sines, _safe_move
+
+    rng = np.random.default_rng(seed)
+    P = np.c_[np.cos(np.linspace(0, 2 * np.pi, 40, endpoint=False)), np.sin(np.linspace(0, 2 * np.pi, 40, endpoint=False))]
+    tri = triangulate_polygon(P, max_area=0.002)
+    UV, F = np.vstack([P, tri.points]), tri.faces
+    free = np.ones(len(UV), bool)
+    free[:40] = False
+    fidx = np.nonzero(free)[0]
+    faces_of = np.nonzero(free[F].any(axis=1))[0]
+    d = rng.normal(scale=0.04, size=(fidx.size, 2))
+    thr = 1e-6 * float(np.mean(np.abs(signed_areas(UV, F))))
+    ref_UV, ref_t = _safe_move_every_face(UV, fidx, d, F, faces_of, 1.0, thr, 8, 20.0)
+    new_UV, new_t, sines = _safe_move(UV, fidx, d, F, faces_of, 1.0, thr, 8, 20.0,
+                                      _face_incidence(F[faces_of], fidx, len(UV)))
+    assert 0.2 < np.mean(ref_t < 1.0) < 1.0  # the guard had work to do
+    assert np.array_equal(new_UV, ref_UV) and np.array_equal(new_t, ref_t)
+    assert np.array_equal(sines, _min_angle_sines(new_UV, F[faces_of]))
