@@ -10,8 +10,14 @@ Backends of :func:`factorize`:
 ``"cholmod"``
     ``sksparse.cholmod.cholesky`` (PyPI ``scikit-sparse``, built from source against
     the system SuiteSparse: ``apt-get install libsuitesparse-dev``).
+``"cvxopt"``
+    ``cvxopt.cholmod`` (PyPI ``cvxopt``, wheels with CHOLMOD and OpenBLAS inside; GPL-3,
+    so an optional extra of this MIT package): supernodal CHOLMOD on an optimized BLAS.
+    On the Newton Hessians of the largest holes of ``scripts/bench_scale.py`` it is 4x as
+    fast as cholespy at 12,757 unknowns and 2.8x at 49,958 (cholespy's wheel bundles the
+    reference BLAS).
 ``"auto"``
-    the first of :data:`AUTO_ORDER` whose package imports, so SuperLU when neither
+    the first of :data:`AUTO_ORDER` whose package imports, so SuperLU when no
     optional package is installed.
 
 The two Cholesky backends need a symmetric positive-definite matrix and read only its
@@ -50,12 +56,13 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from .errors import ConfigError, OptimizationError, ResourceError
 
-BACKENDS = ("superlu", "cholespy", "cholmod", "auto")
+BACKENDS = ("superlu", "cholespy", "cholmod", "cvxopt", "auto")
 # fastest first, as measured by scripts/bench_solvers.py (benchmarks/solvers.md)
-AUTO_ORDER = ("cholmod", "cholespy", "superlu")
+AUTO_ORDER = ("cvxopt", "cholmod", "cholespy", "superlu")
 # the module each optional backend imports, and how to install it
 _PACKAGES = {
     "cholespy": ("cholespy", "pip install cholespy"),
+    "cvxopt": ("cvxopt.cholmod", "pip install '.[cvxopt]' (or pip install cvxopt; GPL-3)"),
     "cholmod": ("sksparse.cholmod",
                 "apt-get install libsuitesparse-dev, then pip install 'scikit-sparse<0.5' "
                 "(0.5.0 needs SuiteSparse 7; Debian 12 ships 5.12)"),
@@ -221,14 +228,43 @@ def _cholespy(A) -> Solve:
     return solve
 
 
-_FACTORIZERS = {"superlu": _superlu, "cholmod": _cholmod, "cholespy": _cholespy}
+def _cvxopt(A) -> Solve:
+    cholmod = _module("cvxopt")
+    import cvxopt
+
+    n = A.shape[0]
+    indptr, indices, data = lower_triangle_csr(A)  # CSR of the lower half = CSC of the upper
+    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+    # CHOLMOD reads the lower triangle (uplo "L"): the entries (row, col) with row >= col
+    M = cvxopt.spmatrix(cvxopt.matrix(data), cvxopt.matrix(rows), cvxopt.matrix(indices.astype(np.int64)),
+                        (n, n))
+    try:
+        with _c_stdout_silenced():
+            cholmod.options["supernodal"] = 2  # always LL' (a simplicial LDL' takes indefinite matrices)
+            factor = cholmod.symbolic(M)
+            cholmod.numeric(M, factor)
+    except (ArithmeticError, ValueError) as exc:  # "not positive definite"
+        raise OptimizationError(f"Cholesky factorization (cvxopt) failed: {exc}") from None
+
+    def solve(b: np.ndarray) -> np.ndarray:
+        b = np.asarray(b, dtype=np.float64)
+        if b.ndim not in (1, 2) or b.shape[0] != n:
+            raise ValueError(f"right-hand side of shape {b.shape} for a {n}×{n} matrix")
+        B = cvxopt.matrix(np.asfortranarray(b.reshape(n, -1)))  # a copy: b is not modified
+        cholmod.solve(factor, B)
+        return _checked(np.array(B).reshape(b.shape))
+
+    return solve
+
+
+_FACTORIZERS = {"superlu": _superlu, "cholmod": _cholmod, "cholespy": _cholespy, "cvxopt": _cvxopt}
 
 # bytes per stored entry of the factor: the Cholesky backends keep L (8-byte values and
 # indices), SuperLU keeps L and U with their row indices; the resident memory a
 # factorization of the MES systems of scripts/bench_memory_estimate.py adds
 # (benchmarks/memory_estimate.md) was 7.6-12.1 B (cholespy) and 25-27 B (SuperLU) per
 # entry of the minimum-degree L
-_BYTES_PER_FACTOR_ENTRY = {"superlu": 30.0, "cholespy": 14.0, "cholmod": 14.0}
+_BYTES_PER_FACTOR_ENTRY = {"superlu": 30.0, "cholespy": 14.0, "cholmod": 14.0, "cvxopt": 14.0}
 _FACTOR_BASE_BYTES = 8e6  # workspace and allocator granularity (measured: about 4 MB for small systems)
 
 

@@ -57,7 +57,7 @@ from dde import linalg  # noqa: E402
 from dde.errors import OptimizationError  # noqa: E402
 
 BACKENDS = [b for b in linalg.BACKENDS if b != "auto"]
-PACKAGES = {"superlu": "scipy", "cholespy": "cholespy", "cholmod": "scikit-sparse"}
+PACKAGES = {"superlu": "scipy", "cholespy": "cholespy", "cholmod": "scikit-sparse", "cvxopt": "cvxopt"}
 
 
 def laplacian_matrix(path: Path):

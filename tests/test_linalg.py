@@ -13,7 +13,7 @@ from dde import linalg
 from dde.errors import ConfigError, OptimizationError, ResourceError
 from dde.linalg import BACKENDS, MissingBackendError, factorize
 
-MODULES = {"cholespy": "cholespy", "cholmod": "sksparse.cholmod"}
+MODULES = {"cholespy": "cholespy", "cholmod": "sksparse.cholmod", "cvxopt": "cvxopt.cholmod"}
 
 
 def _require(backend: str) -> None:
@@ -33,7 +33,7 @@ def _rel_residual(A, x, b) -> float:
 
 
 def test_backends_list_names_every_backend():
-    assert set(BACKENDS) == {"superlu", "cholespy", "cholmod", "auto"}
+    assert set(BACKENDS) == {"superlu", "cholespy", "cholmod", "cvxopt", "auto"}
     assert "superlu" in linalg.available_backends()
     assert linalg.resolve_backend("auto") in linalg.available_backends()
 
@@ -104,7 +104,7 @@ def test_singular_matrix_raises_optimization_error(backend):
         factorize(sp.diags(d).tocsr(), backend=backend)(np.ones(n))
 
 
-@pytest.mark.parametrize("backend", ["cholespy", "cholmod"])
+@pytest.mark.parametrize("backend", ["cholespy", "cholmod", "cvxopt"])
 def test_cholesky_backend_rejects_indefinite_matrix(backend, capfd):
     """Newton's exact Hessian may be indefinite: the factorization must raise
     OptimizationError, so that dde.optimize falls back to the PSD projection,

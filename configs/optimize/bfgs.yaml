@@ -5,7 +5,7 @@ sqp_first_norms: current  # SQP only, unused by bfgs (current: norms frozen at t
 rel_decrease: 1.0e-6      # stop when an accepted step lowers F by less than this fraction (dimensionless)
 rel_gradient: 1.0e-8      # ... or when |grad F| over the free vertices falls below this fraction of its initial value (dimensionless)
 max_iterations: 2000      # ... or after this many L-BFGS iterations (a count; each costs about one energy + gradient evaluation)
-backend: cholespy         # sparse factorization: cholespy (default, a wheel) | superlu | cholmod (extra) | auto (fastest installed: not reproducible across machines)
+backend: cholespy         # sparse factorization: cholespy (default, a wheel) | superlu | cholmod (extra) | cvxopt (extra, GPL-3; 1.3-1.6x faster fills of holes over 10k new vertices) | auto (fastest installed: not reproducible across machines)
 warm_start_sqp_iterations: 0   # newton/bfgs: SQP iterations run first (a count); with dof=xyz, 10 avoids a collapsed-triangle basin
 dof: normal               # normal: each new vertex moves along the normal of the initial surface (1 variable) | xyz: free in 3D, as in the paper (can collapse triangles)
 reuse_factorization: true # newton/sqp: solve later systems by conjugate gradients preconditioned with the last factorization (same steps to the solve tolerance) | false: factorize every system
