@@ -78,8 +78,8 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
     ``notes``: a dict that receives what the reading changed, for the report: an OBJ with
     polygons (quads, n-gons; Open3D keeps only its triangles and skips the rest without
     a word) is read by :func:`read_obj_polygons`, every polygon split into a fan of
-    triangles, positions only: ``{"polygons_triangulated": n, "dropped": [...]}`` (its
-    texture coordinates, normals or colours, when the file had them).
+    triangles, with its texture coordinates and materials but without vertex normals or
+    colours: ``{"polygons_triangulated": n, "dropped": [...]}`` (what it had of those).
 
     Returns ``(V, F, colors, normals, texture)`` as float64/int64 arrays (colours,
     normals and the :class:`~stages.texture.Texture` ``None`` when absent).  Raises a subclass of :class:`~dde.errors.InputError` naming
@@ -115,10 +115,14 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
     if poly is None and reader_error and ("error" in reader_error.lower() or "fail" in reader_error.lower()):
         raise InputError(f"cannot parse the file ({reader_error[:300]})", str(p))
     src = None  # Open3D's vertex of each vertex, when the file's own numbering replaces Open3D's
+    poly_texture = None
     if poly is not None:
-        V, F, n_poly = poly
+        V, F, n_poly, poly_uv, poly_materials = poly
+        if poly_uv is not None and np.isfinite(poly_uv).all():
+            from .texture import polygon_texture
+            poly_texture = polygon_texture(p, poly_uv, poly_materials)
         if notes is not None:
-            had = {b"vt": "texture coordinates", b"vn": "normals"}
+            had = {b"vn": "normals"} if poly_texture is not None else {b"vt": "texture coordinates", b"vn": "normals"}
             dropped = [what for key, what in had.items() if any(ln.split(b" ", 1)[0] == key for ln in lines)]
             if mesh.has_vertex_colors():
                 dropped.append("vertex colours")
@@ -139,8 +143,8 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
     if F.min() < 0 or F.max() >= V.shape[0]:
         nb = int(np.sum((F < 0) | (F >= V.shape[0])))
         raise InvalidMeshError(f"{nb} face indices are out of range [0, {V.shape[0] - 1}]", str(p))
-    if poly is not None:  # positions only
-        return V, F, None, None, None
+    if poly is not None:  # positions, and the texture coordinates when every corner has them
+        return V, F, None, None, poly_texture
     colors = np.asarray(mesh.vertex_colors, dtype=np.float64) if mesh.has_vertex_colors() else None
     normals = np.asarray(mesh.vertex_normals, dtype=np.float64) if mesh.has_vertex_normals() else None
     if src is not None:
@@ -271,44 +275,71 @@ def obj_face_lines(lines: list) -> list:
     return [ln for ln in lines if ln[:2] in (b"f ", b"f\t")]
 
 
+def _fan(idx: np.ndarray) -> np.ndarray:
+    """The fan triangles ``(0, j, j+1)`` of polygons ``idx`` (``(r, c)``, one row per
+    polygon of ``c`` corners), ``(r, c - 2, 3)``; works on any trailing axes."""
+    c = idx.shape[1]
+    j = np.arange(1, c - 1)
+    return np.stack([np.repeat(idx[:, :1], c - 2, axis=1), idx[:, j], idx[:, j + 1]], axis=2)
+
+
 def read_obj_polygons(p: Path, lines: list | None = None):
-    """``(V, F, n_polygons)`` of an OBJ that has polygons (quads, n-gons), each split into a
-    fan of triangles (``n_polygons``: how many had more than 3 corners); ``None`` when
-    the file has no polygon or cannot be parsed here.  Positions only (no texture,
-    colours or normals): what Open3D's reader drops, since it keeps the triangles of such
-    a file and silently skips every other face.  Relative (negative) indices count back
-    from the vertices defined before the face.  ``lines``: the file's lines (bytes)
-    when the caller has them.  The faces are split into index arrays by corner count,
-    one array per count (3, 4, 5, ...), and fanned together."""
+    """``(V, F, n_polygons, uv, material_names)`` of an OBJ that has polygons (quads,
+    n-gons), each split into a fan of triangles (``n_polygons``: how many had more than 3
+    corners); ``None`` when the file has no polygon or cannot be parsed here.  What
+    Open3D's reader drops: it keeps the triangles of such a file and silently skips every
+    other face.  ``uv``: the ``(m, 3, 2)`` texture coordinates of the triangles' corners
+    when every face corner has a ``vt`` index (else ``None``), and ``material_names`` the
+    ``usemtl`` name in force at each triangle (``None`` before the first).  Vertex
+    normals and colours are not read.  Relative (negative) indices count back from the
+    vertices (texture vertices) defined before the face.  ``lines``: the file's lines
+    (bytes) when the caller has them.  The faces are split into index arrays by corner
+    count, one array per count (3, 4, 5, ...), and fanned together."""
     try:
         lines = p.read_bytes().splitlines() if lines is None else lines
-        is_v = np.array([ln[:2] in (b"v ", b"v\t") for ln in lines], dtype=bool)
+        head = [ln[:3] for ln in lines]
+        is_v = np.array([h[:2] in (b"v ", b"v\t") for h in head], dtype=bool)
+        is_vt = np.array([h in (b"vt ", b"vt\t") for h in head], dtype=bool)
         vl = [ln for ln, v in zip(lines, is_v) if v]
         if not vl:
             return None
         V = np.loadtxt(vl, usecols=(1, 2, 3), dtype=np.float64, ndmin=2)
-        at = [i for i, ln in enumerate(lines) if ln[:2] in (b"f ", b"f\t")]
+        at = [i for i, h in enumerate(head) if h[:2] in (b"f ", b"f\t")]
         if not at:
             return None
         before = np.cumsum(is_v)[at]  # vertices defined before each face (relative indices)
-        # v, v/vt, v//vn, v/vt/vn: the vertex index is the token's part before the first slash
-        toks = [[t.split(b"/", 1)[0] for t in lines[i].split(b"#", 1)[0].split()[1:]] for i in at]
-        n = np.fromiter((len(t) for t in toks), dtype=np.int64, count=len(toks))
+        corners = [lines[i].split(b"#", 1)[0].split()[1:] for i in at]
+        n = np.fromiter((len(t) for t in corners), dtype=np.int64, count=len(corners))
         if n.max() <= 3:
             return None  # no polygon: Open3D's own reading stands
-        # (a line of fewer than 3 corners is no face: skipped, as Open3D skips it)
-        tri = []
-        order = []
+        # v, v/vt, v//vn, v/vt/vn: the vertex index before the first slash, the texture's after it
+        parts = [[t.split(b"/") for t in c] for c in corners]
+        with_uv = bool(is_vt.any()) and all(len(q) > 1 and q[1] for c in parts for q in c)
+        VT = np.loadtxt([ln for ln, v in zip(lines, is_vt) if v], usecols=(1, 2), dtype=np.float64,
+                        ndmin=2) if with_uv else None
+        before_vt = np.cumsum(is_vt)[at]
+        # the material in force at each face line: the last usemtl before it
+        mat_at = [i for i, ln in enumerate(lines) if ln.startswith(b"usemtl")]
+        mat_names = [lines[i].split(None, 1)[1].strip().decode("utf-8", "replace") if len(lines[i].split()) > 1
+                     else "" for i in mat_at]
+        which = np.searchsorted(np.asarray(mat_at, dtype=np.int64), np.asarray(at), side="right") - 1
+        tri, tuv, order = [], [], []
         for c in np.unique(n[n >= 3]):  # one pass per corner count (3, 4, 5, ...), not per face
             rows = np.flatnonzero(n == c)
-            idx = np.array([toks[r] for r in rows], dtype=np.int64)
+            idx = np.array([[q[0] for q in parts[r]] for r in rows], dtype=np.int64)
             idx = np.where(idx > 0, idx - 1, before[rows, None] + idx)
-            j = np.arange(1, c - 1)
-            fan = np.stack([np.repeat(idx[:, :1], c - 2, axis=1), idx[:, j], idx[:, j + 1]], axis=2)
-            tri.append(fan.reshape(-1, 3))
+            tri.append(_fan(idx).reshape(-1, 3))
+            if with_uv:
+                ti = np.array([[q[1] for q in parts[r]] for r in rows], dtype=np.int64)
+                ti = np.where(ti > 0, ti - 1, before_vt[rows, None] + ti)
+                tuv.append(VT[_fan(ti)].reshape(-1, 3, 2))
             order.append(np.repeat(rows, c - 2))
-        F = np.concatenate(tri)[np.argsort(np.concatenate(order), kind="stable")]  # the file's face order
-        return V, F, int(np.count_nonzero(n > 3))
+        sort = np.argsort(np.concatenate(order), kind="stable")  # the file's face order
+        F = np.concatenate(tri)[sort]
+        uv = np.concatenate(tuv)[sort] if with_uv else None
+        face_line = np.concatenate(order)[sort]
+        names = [mat_names[w] if w >= 0 else None for w in which[face_line]]
+        return V, F, int(np.count_nonzero(n > 3)), uv, names
     except (OSError, ValueError, IndexError):
         return None
 

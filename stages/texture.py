@@ -111,6 +111,17 @@ def read_texture(path: Path, mesh) -> Texture | None:
     return Texture(uv=uv.reshape(m, 3, 2), material=ids, materials=mats, source=Path(path))
 
 
+def polygon_texture(path: Path, uv: np.ndarray, names: list) -> Texture:
+    """The :class:`Texture` of an OBJ read by :func:`stages.io.read_obj_polygons`: its
+    per-corner ``uv`` and, per face, the index of its ``usemtl`` material among the MTL's
+    (by name; a face before any ``usemtl``, or with a name the MTL lacks, gets the first
+    material, or -1 without an MTL, as :func:`read_texture` does)."""
+    mats = parse_mtl(Path(path))
+    index = {m.name: i for i, m in enumerate(mats)}
+    ids = np.array([index.get(nm, 0 if mats else -1) for nm in names], dtype=np.int64)
+    return Texture(uv=np.asarray(uv, dtype=np.float64), material=ids, materials=mats, source=Path(path))
+
+
 def track_faces(V0: np.ndarray, F0: np.ndarray, V1: np.ndarray, F1: np.ndarray,
                 tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """For every face of ``(V1, F1)`` (a cleaned ``(V0, F0)``: faces removed, vertices

@@ -187,3 +187,47 @@ def test_an_obj_of_triangles_and_quads_keeps_every_face(tmp_path):
     assert rep["input"]["faces"] == 72 and rep["input"]["read"]["polygons_triangulated"] == 18
     assert rep["input"]["boundary_loops"] == 1 and rep["output"]["faces"] == 72  # its border only: nothing to fill
     assert any("18 polygons" in w and "texture coordinates" in w for w in rep["warnings"])
+
+
+def test_a_textured_obj_of_quads_keeps_its_texture_coordinates_and_materials(tmp_path):
+    """The polygon reader keeps the ``vt`` of every corner and the ``usemtl`` in force:
+    the texture of a quad OBJ with two materials equals Open3D's reading of the same file
+    fan-split by hand, and ``save=obj`` writes it back (before, such a file lost its
+    texture: positions only)."""
+    import open3d as o3d
+
+    V, Q = _quad_grid(6)
+    rng = np.random.default_rng(0)
+    T = rng.random((Q.size, 2))  # one texture vertex per quad corner
+    img = (rng.random((16, 16, 3)) * 255).astype(np.uint8)
+    o3d.io.write_image(str(tmp_path / "img.png"), o3d.geometry.Image(img))
+    (tmp_path / "m.mtl").write_text("newmtl a\nKd 1 1 1\nmap_Kd img.png\nnewmtl b\nKd 1 0 0\nmap_Kd img.png\n")
+    head = ["mtllib m.mtl"] + [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in V] + [f"vt {u:.17g} {v:.17g}" for u, v in T]
+    half = len(Q) // 2
+
+    def faces(split):
+        out = []
+        for i, q in enumerate(Q):
+            if i in (0, half):
+                out.append("usemtl " + ("a" if i == 0 else "b"))
+            c = [f"{q[j] + 1}/{4 * i + j + 1}" for j in range(4)]
+            out += [f"f {c[0]} {c[1]} {c[2]}", f"f {c[0]} {c[2]} {c[3]}"] if split else [f"f {' '.join(c)}"]
+        return out
+
+    (tmp_path / "quads.obj").write_text("\n".join(head + faces(False)) + "\n")
+    (tmp_path / "tris.obj").write_text("\n".join(head + faces(True)) + "\n")
+    notes: dict = {}
+    Vq, Fq, _, _, tq = read_mesh_textured(tmp_path / "quads.obj", notes)
+    Vt, Ft, _, _, tt = read_mesh_textured(tmp_path / "tris.obj")
+    assert notes == {"polygons_triangulated": len(Q), "dropped": []}
+    np.testing.assert_array_equal(Vq, V)  # the file's vertices (Open3D copies one per texture vertex)
+    np.testing.assert_allclose(Vq[Fq], Vt[Ft], rtol=1e-7, atol=0)  # the same triangles (Open3D: float32)
+    np.testing.assert_allclose(tq.uv, tt.uv, rtol=0, atol=1e-7)  # Open3D's UVs: float32-parsed
+    np.testing.assert_array_equal(tq.material, tt.material)
+    assert [m.name for m in tq.materials] == ["a", "b"] and set(tq.material.tolist()) == {0, 1}
+    from stages.pipeline import run_pipeline
+
+    rep = run_pipeline(compose([f"input={tmp_path / 'quads.obj'}", "save=obj"]), tmp_path / "out")
+    out = next((tmp_path / "out").glob("*_dde.obj"))
+    text = out.read_text()
+    assert rep["input"]["has_texture"] and text.count("\nvt ") >= 4 * len(Q) and "usemtl b" in text
