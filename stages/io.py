@@ -330,9 +330,14 @@ def read_obj_polygons(p: Path, lines: list | None = None):
             idx = np.where(idx > 0, idx - 1, before[rows, None] + idx)
             tri.append(_fan(idx).reshape(-1, 3))
             if with_uv:
-                ti = np.array([[q[1] for q in parts[r]] for r in rows], dtype=np.int64)
-                ti = np.where(ti > 0, ti - 1, before_vt[rows, None] + ti)
-                tuv.append(VT[_fan(ti)].reshape(-1, 3, 2))
+                try:
+                    ti = np.array([[q[1] for q in parts[r]] for r in rows], dtype=np.int64)
+                    ti = np.where(ti > 0, ti - 1, before_vt[rows, None] + ti)
+                    if ti.min() < 0:
+                        raise IndexError("texture vertex index out of range")
+                    tuv.append(VT[_fan(ti)].reshape(-1, 3, 2))
+                except (ValueError, IndexError):  # bad vt indices: the positions still stand
+                    with_uv = False
             order.append(np.repeat(rows, c - 2))
         sort = np.argsort(np.concatenate(order), kind="stable")  # the file's face order
         F = np.concatenate(tri)[sort]
