@@ -277,7 +277,7 @@ def obj_face_lines(lines: list) -> list:
 
 def _fan(idx: np.ndarray) -> np.ndarray:
     """The fan triangles ``(0, j, j+1)`` of polygons ``idx`` (``(r, c)``, one row per
-    polygon of ``c`` corners), ``(r, c - 2, 3)``; works on any trailing axes."""
+    polygon of ``c`` corners), as ``(r, c - 2, 3)``."""
     c = idx.shape[1]
     j = np.arange(1, c - 1)
     return np.stack([np.repeat(idx[:, :1], c - 2, axis=1), idx[:, j], idx[:, j + 1]], axis=2)
