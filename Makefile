@@ -9,7 +9,8 @@ setup:
 run: setup
 	$(BIN)/dde-pipeline input=data/bunny_5k_holes.ply output_dir=outputs/demo
 
-test: setup
+test: setup  # also the optional cvxopt backend (GPL-3): installed here for its tests, never by `make run`
+	@$(BIN)/python -c "import cvxopt" 2>/dev/null || $(BIN)/python -m pip install -q -e ".[cvxopt]"
 	$(BIN)/python -m pytest
 
 test-ray: setup  # the Ray launcher is large: an extra, tested here (make test skips its test)
