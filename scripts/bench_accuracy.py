@@ -327,12 +327,16 @@ def markdown(summary, tg, methods, meta):
         lines += [f"`{label}` gave no case and is not in the tables: {why}", ""]
     for label, c in (meta.get("cleaned") or {}).items():
         b, cl = c["before"], c["cleanup"]
+        split = (f"its {c['pinched_split']} pinched vertices were split, one vertex per fan, since "
+                 "the peers' half-edge meshes refuse them" if c.get("pinched_split") else "")
+        if not cl:  # an oriented edge-manifold as read: only its pinched vertices were split
+            lines += [f"`{label}`: {split}.", ""]
+            continue
         lines += [f"`{label}` was not an oriented edge-manifold as read ({b['non_manifold_edges']} non-manifold, "
                   f"{b['misoriented_edges']} misoriented edges): its cases are cut from the output of the "
                   f"pipeline's cleanup stage ({cl.get('vertices', '?')} vertices, {cl.get('faces', '?')} faces; "
                   f"{cl.get('faces_removed', '?')} faces removed), what DDE itself fills, and so are the peers'"
-                  + (f"; its {c['pinched_split']} pinched vertices were split, one vertex per fan, since "
-                     "the peers' half-edge meshes refuse them" if c.get("pinched_split") else "") + ".", ""]
+                  + (f"; {split}" if split else "") + ".", ""]
     lines += ["## Median RMS distance, ground truth → fill (‰)", "",
               "| mesh | kind | radius | " + " | ".join(methods) + " |",
               "|---|---|---|" + "---|" * len(methods)]
