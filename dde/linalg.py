@@ -125,6 +125,12 @@ def _checked(x: np.ndarray) -> np.ndarray:
     return x
 
 
+def _check_rhs(b: np.ndarray, n: int) -> None:
+    """A solve's right-hand side must be ``(n,)`` or ``(n, k)``."""
+    if b.ndim not in (1, 2) or b.shape[0] != n:
+        raise ValueError(f"right-hand side of shape {b.shape} for a {n}×{n} matrix")
+
+
 def _check_square(A: sp.spmatrix) -> None:
     if A.ndim != 2 or A.shape[0] != A.shape[1]:
         raise ValueError(f"factorize needs a square matrix, got shape {A.shape}")
@@ -219,8 +225,7 @@ def _cholespy(A) -> Solve:
 
     def solve(b: np.ndarray) -> np.ndarray:
         b = np.ascontiguousarray(b, dtype=np.float64)
-        if b.ndim not in (1, 2) or b.shape[0] != n:
-            raise ValueError(f"right-hand side of shape {b.shape} for a {n}×{n} matrix")
+        _check_rhs(b, n)
         x = np.empty_like(b)
         chol.solve(b, x)  # in place into x; b is not modified
         return _checked(x)
@@ -248,8 +253,7 @@ def _cvxopt(A) -> Solve:
 
     def solve(b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, dtype=np.float64)
-        if b.ndim not in (1, 2) or b.shape[0] != n:
-            raise ValueError(f"right-hand side of shape {b.shape} for a {n}×{n} matrix")
+        _check_rhs(b, n)
         B = cvxopt.matrix(np.asfortranarray(b.reshape(n, -1)))  # a copy: b is not modified
         cholmod.solve(factor, B)
         return _checked(np.array(B).reshape(b.shape))
@@ -494,8 +498,7 @@ def _band_cholesky(ab: np.ndarray, perm: np.ndarray, *, single_precision: bool =
 
     def solve(b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, dtype=np.float64)
-        if b.ndim not in (1, 2) or b.shape[0] != n:
-            raise ValueError(f"right-hand side of shape {b.shape} for a {n}×{n} matrix")
+        _check_rhs(b, n)
         with guard():
             if single_precision:
                 y, info = lapack.spbtrs(cb, b[perm].astype(np.float32), lower=1)
