@@ -104,13 +104,14 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
     except Exception as exc:
         raise InputError(f"cannot read mesh: {exc}", str(p)) from None
     reader_error = " ".join(l.strip() for l in cap.text.splitlines() if l.strip())
-    poly, lines = None, None
+    poly, lines, face_lines = None, None, None
     if ext == ".obj":
         try:
             lines = p.read_bytes().splitlines()
         except OSError as exc:
             raise InputError(f"cannot read mesh: {exc}", str(p)) from None
-        if len(obj_face_lines(lines)) != len(mesh.triangles):  # Open3D skipped the polygons
+        face_lines = obj_face_lines(lines)
+        if len(face_lines) != len(mesh.triangles):  # Open3D skipped the polygons
             poly = read_obj_polygons(p, lines)
     if poly is None and reader_error and ("error" in reader_error.lower() or "fail" in reader_error.lower()):
         raise InputError(f"cannot parse the file ({reader_error[:300]})", str(p))
@@ -131,7 +132,7 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
         V = np.asarray(mesh.vertices, dtype=np.float64)
         F = np.asarray(mesh.triangles, dtype=np.int64)
         if ext in (".obj", ".off", ".stl") and V.shape[0] and F.shape[0] and np.isfinite(V).all():
-            V, F, src = exact_positions(p, V, F, lines=lines)
+            V, F, src = exact_positions(p, V, F, lines=lines, face_lines=face_lines)
     if V.shape[0] == 0:
         raise EmptyMeshError("no vertices could be read (empty or unreadable file)", str(p))
     if F.shape[0] == 0:
@@ -212,7 +213,8 @@ def _by_corners(V: np.ndarray, F: np.ndarray, Wc: np.ndarray, file_F: np.ndarray
     return W, file_F.copy(), src
 
 
-def exact_positions(p: Path, V: np.ndarray, F: np.ndarray, lines: list | None = None):
+def exact_positions(p: Path, V: np.ndarray, F: np.ndarray, lines: list | None = None,
+                    face_lines: list | None = None):
     """``(V, F, src)``: the vertex positions of an OBJ, OFF or ASCII STL file in float64.
 
     Open3D parses OBJ and OFF coordinates as float32 (7 significant digits), which
@@ -226,7 +228,8 @@ def exact_positions(p: Path, V: np.ndarray, F: np.ndarray, lines: list | None = 
     position must round to Open3D's value; otherwise, for a file this parser does not
     follow (polygons, relative indices), and for a mesh whose float32 values are within
     1e-6 of its diagonal (:func:`_float32_enough`: one near the origin), Open3D's
-    ``(V, F)`` is returned unchanged.
+    ``(V, F)`` is returned unchanged.  ``lines``, ``face_lines``: the file's lines (bytes)
+    and its OBJ face lines (:func:`obj_face_lines`), when the caller has them.
     """
     keep = (V, F, None)
     try:
@@ -255,7 +258,7 @@ def exact_positions(p: Path, V: np.ndarray, F: np.ndarray, lines: list | None = 
             return (W, F, None) if _float32_consistent(W, V) and not _float32_enough(W, V) else keep
         vl = [ln for ln in lines if ln[:2] in (b"v ", b"v\t")]
         W = np.loadtxt(vl, usecols=(1, 2, 3), dtype=np.float64, ndmin=2)
-        fl = obj_face_lines(lines)
+        fl = obj_face_lines(lines) if face_lines is None else face_lines
         if len(fl) != F.shape[0]:  # faces Open3D did not read as they are: left to its values
             return keep
         k = 1  # tokens per corner once the slashes are spaces: 1, 1/2 -> 2, 1//3 and 1/2/3 -> 3
