@@ -113,6 +113,15 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
         face_lines = obj_face_lines(lines)
         if len(face_lines) != len(mesh.triangles):  # Open3D skipped the polygons
             poly = read_obj_polygons(p, lines)
+    off = None  # an OFF that Open3D read no face of, read again here
+    if ext == ".off" and len(mesh.triangles) == 0:
+        off = read_off_polygons(p)
+        if off is not None and off[1].shape[0]:
+            if notes is not None:
+                notes.update(off_reader="Open3D read no face; read by stages.io.read_off_polygons",
+                             polygons_triangulated=off[2], dropped=off[4])
+            V, F, _, colors, _ = off
+            return _checked(p, V, F), F, colors, None, None
     if poly is None and reader_error and ("error" in reader_error.lower() or "fail" in reader_error.lower()):
         raise InputError(f"cannot parse the file ({reader_error[:300]})", str(p))
     src = None  # Open3D's vertex of each vertex, when the file's own numbering replaces Open3D's
@@ -133,6 +142,22 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
         F = np.asarray(mesh.triangles, dtype=np.int64)
         if ext in (".obj", ".off", ".stl") and V.shape[0] and F.shape[0] and np.isfinite(V).all():
             V, F, src = exact_positions(p, V, F, lines=lines, face_lines=face_lines)
+    _checked(p, V, F)
+    if poly is not None:  # positions, and the texture coordinates when every corner has them
+        return V, F, None, None, poly_texture
+    colors = np.asarray(mesh.vertex_colors, dtype=np.float64) if mesh.has_vertex_colors() else None
+    normals = np.asarray(mesh.vertex_normals, dtype=np.float64) if mesh.has_vertex_normals() else None
+    if src is not None:
+        colors = colors[src] if colors is not None and len(colors) == len(mesh.vertices) else None
+        normals = normals[src] if normals is not None and len(normals) == len(mesh.vertices) else None
+    from .texture import read_texture
+    return V, F, colors, normals, read_texture(p, mesh)
+
+
+def _checked(p: Path, V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``V``, once the mesh read from ``p`` has vertices and faces, finite coordinates
+    and face indices in range; a subclass of :class:`~dde.errors.InputError` naming the
+    file otherwise."""
     if V.shape[0] == 0:
         raise EmptyMeshError("no vertices could be read (empty or unreadable file)", str(p))
     if F.shape[0] == 0:
@@ -144,15 +169,7 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
     if F.min() < 0 or F.max() >= V.shape[0]:
         nb = int(np.sum((F < 0) | (F >= V.shape[0])))
         raise InvalidMeshError(f"{nb} face indices are out of range [0, {V.shape[0] - 1}]", str(p))
-    if poly is not None:  # positions, and the texture coordinates when every corner has them
-        return V, F, None, None, poly_texture
-    colors = np.asarray(mesh.vertex_colors, dtype=np.float64) if mesh.has_vertex_colors() else None
-    normals = np.asarray(mesh.vertex_normals, dtype=np.float64) if mesh.has_vertex_normals() else None
-    if src is not None:
-        colors = colors[src] if colors is not None and len(colors) == len(mesh.vertices) else None
-        normals = normals[src] if normals is not None and len(normals) == len(mesh.vertices) else None
-    from .texture import read_texture
-    return V, F, colors, normals, read_texture(p, mesh)
+    return V
 
 
 FLOAT32_KEEP_REL = 1e-6  # Open3D's float32 positions are kept when within this fraction of the bbox diagonal
@@ -348,6 +365,62 @@ def read_obj_polygons(p: Path, lines: list | None = None):
         face_line = np.concatenate(order)[sort]
         names = [mat_names[w] if w >= 0 else None for w in which[face_line]]
         return V, F, int(np.count_nonzero(n > 3)), uv, names
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def read_off_polygons(p: Path, lines: list | None = None):
+    """``(V, F, n_polygons, colors, dropped)`` of an ASCII OFF file, every polygon split into a fan
+    of triangles (``n_polygons``: how many had more than 3 corners), or ``None`` when the
+    file is not an ASCII OFF this parser follows (binary, ``4OFF``/``nOFF``, or counts
+    that do not match).  For the files Open3D's reader gives up on: it reads a ``COFF``
+    whose vertex colours have 3 components (RGB, as CGAL's own data has them) and not
+    its 4 (RGBA) as no faces at all.  ``colors``: the ``(n, 3)`` vertex colours in
+    ``[0, 1]`` (integers above 1 read as 0-255) of a ``COFF``/``CNOFF`` whose every
+    vertex has 3 or 4 colour values, else ``None``; face colours and vertex normals are
+    not read, and ``dropped`` names those the file had.  Comments (``#``) and blank lines are skipped anywhere.  The faces are
+    split into index arrays by corner count, one array per count, and fanned together."""
+    try:
+        lines = p.read_bytes().splitlines() if lines is None else lines
+        body = [t for t in (ln.split(b"#", 1)[0].strip() for ln in lines) if t]
+        if not body:
+            return None
+        head = body[0].split()
+        key = head[0].upper()
+        if not key.endswith(b"OFF") or b"BINARY" in (h.upper() for h in head):
+            return None
+        prefix = key[:-3]  # ST, C, N in any of OFF's combinations (STCNOFF: all three)
+        if b"4" in prefix or head[0][:-3].endswith(b"n"):
+            return None  # homogeneous (4OFF) or n-dimensional (nOFF) vertices
+        counts = head[1:] or body[1].split()
+        start = 1 if len(head) > 1 else 2
+        nv, nf = int(counts[0]), int(counts[1])
+        vl, fl = body[start:start + nv], body[start + nv:start + nv + nf]
+        if nv <= 0 or len(vl) != nv or len(fl) != nf:
+            return None
+        V = np.loadtxt(vl, usecols=(0, 1, 2), dtype=np.float64, ndmin=2)
+        colors = None
+        if b"C" in prefix:
+            ntok = np.fromiter((len(ln.split()) for ln in vl), dtype=np.int64, count=nv)
+            first = 3 + (3 if b"N" in prefix else 0)  # x y z [nx ny nz] r g b [a] [s t]
+            rest = ntok - first - (2 if b"ST" in prefix else 0)
+            if rest.min() >= 3 and rest.max() <= 4:
+                C = np.loadtxt(vl, usecols=(first, first + 1, first + 2), dtype=np.float64, ndmin=2)
+                colors = np.clip(C / 255.0 if C.max() > 1.0 else C, 0.0, 1.0)
+        corners = [ln.split() for ln in fl]
+        n = np.fromiter((int(t[0]) for t in corners), dtype=np.int64, count=nf)
+        dropped = (["vertex normals"] if b"N" in prefix else []) + \
+            (["face colours"] if any(len(t) > k + 1 for t, k in zip(corners, n)) else [])
+        tri, order = [], []
+        for c in np.unique(n[n >= 3]):  # one pass per corner count (3, 4, 5, ...), not per face
+            rows = np.flatnonzero(n == c)
+            idx = np.array([corners[r][1:c + 1] for r in rows], dtype=np.int64)
+            tri.append(_fan(idx).reshape(-1, 3))
+            order.append(np.repeat(rows, c - 2))
+        if not tri:
+            return V, np.zeros((0, 3), dtype=np.int64), 0, colors, dropped
+        sort = np.argsort(np.concatenate(order), kind="stable")  # the file's face order
+        return V, np.concatenate(tri)[sort], int(np.count_nonzero(n > 3)), colors, dropped
     except (OSError, ValueError, IndexError):
         return None
 

@@ -31,7 +31,12 @@ def run(state: MeshState | None, cfg, *, path: str) -> MeshState:
         "bbox_diagonal": st.diag,
         **({"read": notes} if notes else {}),
     }
-    if notes.get("polygons_triangulated"):
+    if notes.get("off_reader"):
+        st.report.setdefault("warnings", []).append(
+            f"{p.name}: Open3D could not read its faces; read by the pipeline's own OFF parser"
+            + (f", {notes['polygons_triangulated']} polygons split into triangles" if notes["polygons_triangulated"] else "")
+            + (f", without its {', '.join(notes['dropped'])}" if notes["dropped"] else ""))
+    elif notes.get("polygons_triangulated"):
         st.report.setdefault("warnings", []).append(
             f"{p.name}: {notes['polygons_triangulated']} polygons (faces of more than 3 corners) split into "
             "triangles; read as positions only" + (f", without its {', '.join(notes['dropped'])}" if notes["dropped"] else ""))

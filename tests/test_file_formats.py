@@ -231,3 +231,41 @@ def test_a_textured_obj_of_quads_keeps_its_texture_coordinates_and_materials(tmp
     out = next((tmp_path / "out").glob("*_dde.obj"))
     text = out.read_text()
     assert rep["input"]["has_texture"] and text.count("\nvt ") >= 4 * len(Q) and "usemtl b" in text
+
+
+def test_a_coff_with_rgb_colours_and_a_hole_is_read_and_filled(tmp_path):
+    """Open3D reads a ``COFF`` whose vertex colours have 3 components (RGB, as in CGAL's
+    own data files; Open3D wants 4) as vertices without a single face, and the run
+    stopped on "no faces".  It is now read by the pipeline's OFF parser: comments
+    anywhere, every polygon fanned, the colours kept, face colours dropped and said so;
+    the sheet's hole (one quad left out) is filled and coloured."""
+    V, Q = _quad_grid(7)
+    keep = np.ones(len(Q), dtype=bool)
+    keep[[17, 25]] = False  # two interior quads left out: one hole
+    rgb = (np.c_[V[:, 0] * 30, V[:, 1] * 30, np.full(len(V), 128)]).astype(int)
+    vlines = [f"{x:.17g} {y:.17g} {z:.17g} {r} {g} {b}  # vertex {i}" for i, ((x, y, z), (r, g, b)) in enumerate(zip(V, rgb))]
+    lines, tris = [], []
+    for i, q in enumerate(Q[keep]):
+        if i % 3 == 0:  # a quad, with a face colour
+            lines.append(f"4 {q[0]} {q[1]} {q[2]} {q[3]} 200 10 10")
+        else:
+            lines += [f"3 {q[0]} {q[1]} {q[2]}", f"3 {q[0]} {q[2]} {q[3]}"]
+        tris += [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]
+    lines = ["# written by a CGAL-style exporter", "COFF", f"{len(V)} {len(lines)} 0", ""] + vlines + lines
+    p = tmp_path / "sheet.off"
+    p.write_text("\n".join(lines) + "\n")
+    before = p.read_bytes()
+    notes: dict = {}
+    V2, F2, C2 = read_mesh_textured(p, notes)[:3]
+    np.testing.assert_array_equal(V2, V)
+    np.testing.assert_array_equal(F2, np.array(tris))
+    np.testing.assert_allclose(C2, rgb / 255.0)
+    n_quads = (int(keep.sum()) + 2) // 3
+    assert notes["polygons_triangulated"] == n_quads and notes["dropped"] == ["face colours"]
+    from stages.pipeline import run_pipeline
+
+    rep = run_pipeline(compose([f"input={p}"]), tmp_path / "out")
+    assert rep["input"]["faces"] == len(tris) and rep["input"]["has_colors"]
+    assert any("OFF parser" in w and "face colours" in w for w in rep["warnings"])
+    assert sum(h["filled"] for h in rep["holes"]) == 1
+    assert p.read_bytes() == before
