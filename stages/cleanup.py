@@ -15,6 +15,65 @@ from .io import from_o3d, to_o3d
 from .state import MeshState
 
 
+def duplicate_merge_map(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, int] | None:
+    """Where :func:`_merge_duplicated_vertices` sends every vertex: ``(target, kept_apart)``,
+    ``target[v]`` the vertex that ``v`` becomes (itself when kept), or ``None`` when no two
+    vertices have the same position.
+
+    Vertices at exactly the same position are merged when each is on a border (an edge
+    of one face) or used by no face: the seams of a mesh exported face by face (STL) or
+    chart by chart.  A vertex whose fan is closed is kept apart (``kept_apart`` counts
+    those that have a twin position): two such vertices at one point are two sheets of a
+    closed surface that touch there (a thin part: CGAL's ``diplodocus.off`` has four),
+    and merging them pinches the surface into non-manifold edges whose faces the next
+    step drops, opening holes in a mesh that had none.  Each merged group goes to its
+    lowest-numbered member.
+    """
+    n = V.shape[0]
+    order = np.lexsort((V[:, 2], V[:, 1], V[:, 0]))
+    Vs = V[order]
+    same = np.all(Vs[1:] == Vs[:-1], axis=1)
+    if not same.any():
+        return None
+    gid = np.empty(n, dtype=np.int64)
+    gid[order] = np.cumsum(np.r_[True, ~same]) - 1  # one id per position
+    used = np.zeros(n, dtype=bool)
+    used[F.reshape(-1)] = True
+    dup = used & (np.bincount(gid, weights=used)[gid] > 1)  # shares its position with another used vertex
+    shared = np.bincount(gid)[gid] > 1
+    # border edges at the shared positions: every face of an edge with a shared end is
+    # among the faces that touch one, so their edges are counted whole there
+    Fs = F[shared[F].any(axis=1)]
+    e = np.sort(Fs[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    key, cnt = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
+    mergeable = ~used  # unreferenced vertices: merged too (removed later anyway)
+    b = np.r_[key[cnt == 1] // n, key[cnt == 1] % n]
+    mergeable[b[shared[b]]] = True
+    rep = np.full(gid.max() + 1, n, dtype=np.int64)
+    m = np.flatnonzero(mergeable)
+    np.minimum.at(rep, gid[m], m)
+    target = np.arange(n)
+    target[m] = rep[gid[m]]
+    return target, int(np.count_nonzero(dup & ~mergeable))
+
+
+def _merge_duplicated_vertices(mesh):
+    """``(mesh, kept_apart)``: Open3D's ``remove_duplicated_vertices`` but for the vertices
+    of closed fans, kept apart (:func:`duplicate_merge_map`); colours and normals of a
+    merged group are its kept vertex's."""
+    V = np.asarray(mesh.vertices)
+    F = np.asarray(mesh.triangles).astype(np.int64)
+    got = duplicate_merge_map(V, F)
+    if got is None:
+        return mesh, 0
+    target, kept_apart = got
+    keep = target == np.arange(V.shape[0])
+    new = np.cumsum(keep) - 1
+    colors = np.asarray(mesh.vertex_colors)[keep] if mesh.has_vertex_colors() else None
+    normals = np.asarray(mesh.vertex_normals)[keep] if mesh.has_vertex_normals() else None
+    return to_o3d(V[keep], new[target[F]], colors, normals), kept_apart
+
+
 def run(state: MeshState, cfg) -> MeshState:
     V0, F0 = state.V, state.F
     mesh = to_o3d(state.V, state.F, state.colors, state.normals)
@@ -29,7 +88,13 @@ def run(state: MeshState, cfg) -> MeshState:
     if cfg.merge_distance_rel_diag and cfg.merge_distance_rel_diag > 0:
         step("merge_close_vertices", lambda: mesh.merge_close_vertices(cfg.merge_distance_rel_diag * diag))
     if cfg.remove_duplicated_vertices:
-        step("duplicated_vertices", mesh.remove_duplicated_vertices)
+        kept_apart = {}
+
+        def duplicated():
+            nonlocal mesh
+            mesh, kept_apart["n"] = _merge_duplicated_vertices(mesh)
+        step("duplicated_vertices", duplicated)
+        counts["duplicated_vertices"]["interior_kept_apart"] = kept_apart["n"]
     if cfg.remove_degenerate_triangles:
         step("degenerate_triangles", mesh.remove_degenerate_triangles)
     if cfg.remove_duplicated_triangles:

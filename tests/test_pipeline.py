@@ -395,3 +395,56 @@ def test_a_first_patch_that_does_not_join_its_ring_goes_on_to_the_next_fallback(
     assert met["holes_filled"] == met["holes_to_fill"] == 32, met
     assert met["topology"]["edge_manifold"] is True
     assert met["self_intersections"]["self_intersections"] == 0
+
+
+def _uv_sphere(centre, r=1.0, n=12):
+    """A closed UV sphere ``(V, F)``, outward, its south pole at ``centre - (0, 0, r)``."""
+    th, ph = np.meshgrid(np.linspace(0, np.pi, n + 1)[1:-1], np.linspace(0, 2 * np.pi, 2 * n, endpoint=False),
+                         indexing="ij")
+    ring = np.c_[np.sin(th).ravel() * np.cos(ph).ravel(), np.sin(th).ravel() * np.sin(ph).ravel(), np.cos(th).ravel()]
+    V = np.vstack([[0, 0, 1], ring, [0, 0, -1]]) * r + centre
+    m, k = 2 * n, n - 1
+    F = []
+    for j in range(m):  # caps and bands, a few hundred faces (a test fixture, not a hot path)
+        j1 = (j + 1) % m
+        F.append([0, 1 + j, 1 + j1])
+        F.append([1 + (k - 1) * m + j, 1 + k * m, 1 + (k - 1) * m + j1])
+        for i in range(k - 1):
+            a, b = 1 + i * m + j, 1 + i * m + j1
+            F += [[a, a + m, b], [b, a + m, b + m]]
+    return V, np.array(F)
+
+
+def test_cleanup_keeps_two_closed_surfaces_that_touch_at_a_point_closed(tmp_path):
+    """Two closed spheres touching at one point, each with its own vertex there (a thin
+    part of a closed model: CGAL's diplodocus.off has four such vertices).  Open3D's
+    duplicate merge joined them, the pinch made non-manifold edges, the next step dropped
+    their faces, and a watertight input came out with holes no closure could fill.  They
+    are now kept apart, while the duplicated seam of a sheet exported in two halves is
+    still stitched."""
+    from dde.topology import edge_face_counts
+    from stages import cleanup
+    from stages.state import MeshState
+
+    V1, F1 = _uv_sphere(np.zeros(3))
+    V2, F2 = _uv_sphere(np.array([0.0, 0.0, -2.0]))  # its north pole on the first's south pole
+    V, F = np.vstack([V1, V2]), np.vstack([F1, F2 + len(V1)])
+    assert np.array_equal(V1[-1], V2[0]) and edge_face_counts(F)["boundary_edges"] == 0
+    cfg = compose(["input=x"]).cleanup
+    st = cleanup.run(MeshState(path=tmp_path / "two.ply", V=V, F=F), cfg)
+    np.testing.assert_array_equal(st.V, V)
+    np.testing.assert_array_equal(st.F, F)
+    assert st.report["cleanup"]["counts"]["duplicated_vertices"]["interior_kept_apart"] == 2
+    assert boundary_loops(st.F, len(st.V)) == []
+    # a sheet in two halves, the seam's vertices written twice: merged
+    x, y = np.meshgrid(np.arange(5.0), np.arange(4.0))
+    G = np.c_[x.ravel(), y.ravel(), np.zeros(20)]
+    a = (np.arange(3)[:, None] * 5 + np.arange(4)[None]).ravel()
+    Q = np.c_[a, a + 1, a + 6, a, a + 6, a + 5].reshape(-1, 3)
+    left = Q[np.all(G[Q][:, :, 0] <= 2, axis=1)]
+    right = Q[~np.all(G[Q][:, :, 0] <= 2, axis=1)]
+    Vs = np.vstack([G, G])
+    Fs = np.vstack([left, right + 20])
+    st = cleanup.run(MeshState(path=tmp_path / "sheet.ply", V=Vs, F=Fs), cfg)
+    assert len(st.V) == 20 and len(boundary_loops(st.F, len(st.V))) == 1
+    assert st.report["cleanup"]["counts"]["duplicated_vertices"]["interior_kept_apart"] == 0

@@ -1,6 +1,6 @@
 # Open3D mesh cleanup (stages/cleanup.py). Each step's counts go to report.json.
 merge_distance_rel_diag: 0.0      # merge vertices closer than this, relative to the bbox diagonal (0: exact duplicates only)
-remove_duplicated_vertices: true
+remove_duplicated_vertices: true # merge vertices at exactly one position when on a border or unused (seams, STL soups); two closed fans that touch stay apart
 remove_degenerate_triangles: true
 remove_duplicated_triangles: true # also faces repeating the same three vertices in another order
 remove_non_manifold_edges: true   # Open3D drops the smallest faces at edges with 3+ faces
