@@ -513,6 +513,9 @@ def bench_case(case: Case, repeat: int, weighting: str = "paper") -> dict:
         case.how += (f"; the chart's LSCM {lscm_note.split('LSCM ', 1)[-1]}, so the hole's parameterization is "
                      f"the fill's fallback ({sysm.fill.parameterization})")
     k = int(sysm.free.sum())
+    if k == 0:  # e.g. closed by the min-dihedral patch after every DDE attempt failed
+        raise FillFailed(f"{case.name}: the fill adds no vertex (parameterization "
+                         f"{sysm.fill.parameterization}): nothing for the optimizers to move")
     fl = floors(sysm, weighting, repeat, with_fn=True)
     res = run_methods(sysm, weighting, repeat, floor_fn=fl.pop("floor_fn"))
     # the floor: the best of its own repeats and of its samples between the methods' runs

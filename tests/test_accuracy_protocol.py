@@ -335,6 +335,28 @@ def test_bench_optimizers_scan_column_goes_on_to_the_next_hole_when_a_fill_fails
     assert col["how"].startswith("natural hole #2 by size")
 
 
+def test_bench_optimizers_scan_column_skips_a_hole_closed_without_new_vertices(tmp_path, monkeypatch):
+    """The two largest holes of CGAL's ``elephant-with-holes.off`` are closed by the
+    min-dihedral patch after every DDE attempt fails: no new vertex, an empty system, and
+    the column ended with "Cholesky factorization (cholespy) failed".  Such a hole is now
+    passed over for the next one."""
+    import json
+    import bench_optimizers as bo
+
+    real = bo.local_system
+
+    def no_new_vertex_for_the_largest(case, *a, **k):
+        sysm = real(case, *a, **k)
+        if case.how.startswith("largest natural hole"):  # as the dihedral patch leaves it
+            sysm.free[:] = False
+        return sysm
+
+    monkeypatch.setattr(bo, "local_system", no_new_vertex_for_the_largest)
+    assert bo.main(["--scan", str(DATA / "bunny_5k_holes.ply"), "--repeat", "1", "--out", str(tmp_path)]) == 0
+    (col,) = json.loads((tmp_path / "optimizers.json").read_text())["cases"]
+    assert col["how"].startswith("natural hole #2 by size") and col["free_vertices"] > 0
+
+
 def test_bench_optimizers_cut_keeps_the_scans_other_pieces():
     """``cut_geodesic_disc`` drops the kept islands the cut encloses, not the scan's other
     pieces: a range image in several pieces had every cut rejected ("the cut made 1 new
