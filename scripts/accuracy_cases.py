@@ -158,13 +158,19 @@ def load_mesh(name: str):
         return _MESH_CACHE[name]
     p = bo.SHARED / MESHES[name]["file"] if name in MESHES else bo.resolve_mesh_path(name)
     V, F, _, _ = read_mesh(p)
+    welded = 0
+    if name not in MESHES:  # coincident border vertices welded (a binary STL reads as a soup)
+        from stages.cleanup import weld_duplicates
+        V, F, welded = weld_duplicates(V, F)
     V, F, _ = bo._compact(V, F)
     ec = edge_face_counts(F)
     if name not in MESHES:
         before = ec
+        if welded:
+            CLEANED.setdefault(mesh_label(name), {"before": before, "cleanup": {}})["welded_vertices"] = welded
         if ec["non_manifold_edges"] or ec["misoriented_edges"]:
             V, F, counts = _cleanup(V, F, p)
-            CLEANED[mesh_label(name)] = {"before": before, "cleanup": counts}
+            CLEANED.setdefault(mesh_label(name), {"before": before})["cleanup"] = counts
             ec = edge_face_counts(F)
         if not (ec["non_manifold_edges"] or ec["misoriented_edges"]):
             V, F, pinched = _split_pinched(V, F)

@@ -327,9 +327,12 @@ def markdown(summary, tg, methods, meta):
         lines += [f"`{label}` gave no case and is not in the tables: {why}", ""]
     for label, c in (meta.get("cleaned") or {}).items():
         b, cl = c["before"], c["cleanup"]
-        split = (f"its {c['pinched_split']} pinched vertices were split, one vertex per fan, since "
-                 "the peers' half-edge meshes refuse them" if c.get("pinched_split") else "")
-        if not cl:  # an oriented edge-manifold as read: only its pinched vertices were split
+        split = "; ".join(
+            ([f"its {c['welded_vertices']} coincident border vertices were welded (a mesh read face by "
+              "face, such as a binary STL, is a soup of one-face pieces otherwise)"] if c.get("welded_vertices") else [])
+            + ([f"its {c['pinched_split']} pinched vertices were split, one vertex per fan, since "
+                "the peers' half-edge meshes refuse them"] if c.get("pinched_split") else []))
+        if not cl:  # an oriented edge-manifold as read: welded, or its pinched vertices split
             lines += [f"`{label}`: {split}.", ""]
             continue
         lines += [f"`{label}` was not an oriented edge-manifold as read ({b['non_manifold_edges']} non-manifold, "

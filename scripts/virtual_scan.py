@@ -355,10 +355,15 @@ def range_scan(V, F, views: int | list[View] = 3, *, width: int = 256, jump_rel:
 
 # ---------------------------------------------------------------------------- CLI
 def load_complete(path) -> tuple[np.ndarray, np.ndarray]:
-    """Read a mesh and drop its unreferenced vertices (the vertex order is kept)."""
+    """Read a mesh, weld its coincident border vertices (a binary STL read face by face is
+    a soup of one-face pieces otherwise, and every view sees almost none of it as a
+    surface: 12 of CGAL's ``pig.stl``'s 16,848 faces) and drop its unreferenced vertices
+    (the vertex order is kept)."""
+    from stages.cleanup import weld_duplicates
     from stages.io import read_mesh
 
     V, F, _, _ = read_mesh(path)
+    V, F, _ = weld_duplicates(V, F)
     used = np.unique(F)
     m = -np.ones(V.shape[0], dtype=np.int64)
     m[used] = np.arange(used.size)
@@ -388,7 +393,11 @@ def main(argv=None) -> int:
         if a.out:
             from stages.io import write_mesh
             write_mesh(a.out, s.V, s.F)
-            write_mesh(a.out.with_name(a.out.stem + "_gt" + a.out.suffix), s.gt_V, s.gt_F)
+            gt = a.out.with_name(a.out.stem + "_gt" + a.out.suffix)
+            if s.gt_F.shape[0]:
+                write_mesh(gt, s.gt_V, s.gt_F)
+            else:  # the views saw every face: no hole, nothing unseen to write
+                print(f"every face was seen: the scan has no hole, and no {gt.name} is written")
     else:
         per, (Vs, Fs) = range_scan(V, F, a.views, width=a.width or 256, max_incidence_deg=a.max_incidence,
                                    noise_rel=a.noise, up=a.up, elevation_deg=a.elevation)

@@ -57,6 +57,20 @@ def duplicate_merge_map(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, int] 
     return target, int(np.count_nonzero(dup & ~mergeable))
 
 
+def weld_duplicates(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(V, F, merged)``: the vertices of ``V`` merged by :func:`duplicate_merge_map`
+    (coincident border or unused vertices; the kept ones in their order) and ``F``
+    re-indexed, for tools that take a mesh as it is without the cleanup stage (the
+    benchmarks' complete meshes: a binary STL read face by face is a soup otherwise)."""
+    got = duplicate_merge_map(V, F)
+    if got is None:
+        return V, F, 0
+    target = got[0]
+    keep = target == np.arange(V.shape[0])
+    new = np.cumsum(keep) - 1
+    return V[keep], new[target[F]], int(V.shape[0] - keep.sum())
+
+
 def _merge_duplicated_vertices(mesh):
     """``(mesh, kept_apart)``: Open3D's ``remove_duplicated_vertices`` but for the vertices
     of closed fans, kept apart (:func:`duplicate_merge_map`); colours and normals of a

@@ -200,6 +200,31 @@ def test_virtual_scan_case_and_perfect_fill():
     assert r["valid"] and r["hausdorff_permille"] < 1e-3
 
 
+def test_a_complete_mesh_read_as_a_soup_is_welded_for_the_scans_and_the_cuts(tmp_path):
+    """A binary STL read face by face is a soup of one-face pieces: the virtual scan of
+    CGAL's ``pig.stl`` kept 12 of its 16,848 faces, and its cut cases were cut from the
+    soup.  The scan and the cut protocol now weld its coincident border vertices first,
+    and the report says so; a fully seen mesh gives no ground-truth file (it was an
+    "Open3D could not write the mesh" error)."""
+    V, F = sphere(12)
+    soup = np.arange(F.size).reshape(-1, 3)
+    p = tmp_path / "soup_sphere.ply"
+    from stages.io import write_mesh
+    write_mesh(p, V[F.reshape(-1)], soup)
+    Vw, Fw = vs.load_complete(p)
+    assert Vw.shape[0] == V.shape[0] and edge_face_counts(Fw)["boundary_edges"] == 0
+    np.testing.assert_array_equal(np.sort(Vw[Fw].reshape(-1, 9), axis=0), np.sort(V[F].reshape(-1, 9), axis=0))
+    ac._MESH_CACHE.pop(str(p), None)
+    ac.CLEANED.pop("soup_sphere", None)
+    Vc, Fc = ac.load_mesh(str(p))
+    assert Vc.shape[0] == V.shape[0] and ac.CLEANED["soup_sphere"]["welded_vertices"] == F.size - V.shape[0]
+    # a tetrahedron: every view sees every face, the scan has no hole
+    T = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
+    write_mesh(tmp_path / "tet.ply", T, np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]))
+    assert vs.main([str(tmp_path / "tet.ply"), "--views", "6", "--out", str(tmp_path / "scan.ply")]) == 0
+    assert (tmp_path / "scan.ply").exists() and not (tmp_path / "scan_gt.ply").exists()
+
+
 def test_range_grid_mode():
     V, F = sphere(30)
     per, (Vg, Fg) = vs.range_scan(V, F, 2, width=64)
