@@ -122,10 +122,13 @@ def base_problem(base: Path) -> str | None:
     from dde.topology import boundary_loops, edge_face_counts, face_components
     from stages.io import read_mesh
 
+    from stages.cleanup import weld_duplicates
+
     try:
         V, F = read_mesh(base)[:2]
     except InputError as exc:
         return str(exc)
+    V, F, _ = weld_duplicates(V, F)  # as the preparation welds it (a binary STL reads as a soup)
     used = np.unique(F)
     ec = edge_face_counts(F)
     loops = len(boundary_loops(F, V.shape[0])) if not ec["non_manifold_edges"] else None
@@ -165,6 +168,14 @@ def _meshlab_decimated(V, F, faces: int):
     return d
 
 
+def _cache_stem(base: Path) -> str:
+    """The cached meshes' name for ``base``: its stem and the start of its sha256, so that
+    two bases of one name (``pig.off`` and ``pig.stl``, two folders' ``scan.ply``) or an
+    edited file never share a cached mesh."""
+    from stages.io import sha256
+    return f"{base.stem}_{sha256(base)[:12]}"
+
+
 def subdivided(base: Path, n_target: int, cache: Path) -> tuple[np.ndarray, np.ndarray, str]:
     """``base`` (closed, genus 0) Loop-subdivided to about ``n_target`` vertices; cached as PLY.
 
@@ -174,17 +185,20 @@ def subdivided(base: Path, n_target: int, cache: Path) -> tuple[np.ndarray, np.n
     subdivided ``k`` times.  (Decimating the big subdivided mesh instead takes minutes.)"""
     import open3d as o3d
     from dde.topology import count_pinched_vertices, split_pinched_vertices
-    out = cache / f"{base.stem}_{n_target}.ply"
+    out = cache / f"{_cache_stem(base)}_{n_target}.ply"
     how_p = out.with_suffix(".how")
     if out.exists() and how_p.exists():
         return (*_arrays(_read(out)), how_p.read_text())
+    from stages.cleanup import weld_duplicates
     m = _read(base)
-    m.remove_duplicated_vertices()
-    V0, F0 = _arrays(m)
+    # coincident border vertices welded as the pipeline's cleanup welds them (Open3D's
+    # merge also joins two closed fans that touch, which pinches the surface)
+    V0, F0, welded = weld_duplicates(*_arrays(m))
     split = count_pinched_vertices(F0, V0.shape[0])
     if split:  # a vertex where two sheets touch (the pipeline keeps them): one vertex per fan
         F0, origin = split_pinched_vertices(F0, V0.shape[0])
         V0 = V0[origin]
+    if welded or split:
         m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V0), o3d.utility.Vector3iVector(F0.astype(np.int32)))
     n0 = len(m.vertices)
     k = 0
@@ -311,7 +325,7 @@ def cut_holes(V, F, centers: np.ndarray, radius, *, max_rounds: int = 6):
 
 
 def holed_mesh(base: Path, n_target: int, holes: int, radius_edges: float, cache: Path) -> dict:
-    out = cache / f"{base.stem}_{n_target}_h{holes}_r{radius_edges:g}.ply"
+    out = cache / f"{_cache_stem(base)}_{n_target}_h{holes}_r{radius_edges:g}.ply"
     meta_p = out.with_suffix(".json")
     if out.exists() and meta_p.exists():
         return json.loads(meta_p.read_text())
@@ -549,9 +563,10 @@ def markdown(res: dict) -> str:
             L.append(f"| {r['vertices']:,} | {r['faces']:,} | {r['holes_filled']}/{r['holes']} | {r['new_vertices']:,} | "
                      + " | ".join(f"{r['stages'].get(s, float('nan')):.2f}" for s in STAGES)
                      + f" | {r['seconds_total']:.2f} | {r['wall_seconds']:.2f} | {_gb(r['max_rss_bytes']):.2f} |")
-        ex = res["exponents"]
-        L += ["", "Growth exponents (log-log least squares of seconds against vertices): "
-              + ", ".join(f"{k} {v:.2f}" for k, v in ex.items() if v is not None), ""]
+        ex = {k: v for k, v in res["exponents"].items() if v is not None}
+        L += ["", ("Growth exponents (log-log least squares of seconds against vertices): "
+                   + ", ".join(f"{k} {v:.2f}" for k, v in ex.items())) if ex else
+              "No growth exponent: it needs two mesh sizes or more (`--sizes`).", ""]
         L += ["Mesh preparation (not timed in the pipeline): "
               + "; ".join(f"{r['vertices']:,} v: {r['mesh']['how']}, cut {r['mesh']['holes']} holes in "
                           f"{r['mesh']['seconds_cut']:.2f} s (+{r['mesh']['seconds_fps']:.2f} s FPS), "
@@ -615,9 +630,12 @@ def markdown(res: dict) -> str:
                       f"{res['metrics_exponent_tail']:.2f} (its self-intersection test of the new faces runs by "
                       f"cells: one Open3D call over the 68k new faces of the largest hole took 34 s); "
                       f"peak RSS {res['rss_exponent_tail']:.2f}."]
-        L += ["", f"Fitted exponent of the dde stage against new vertices: {res['hole_exponent']:.2f} "
-              f"(n log n over the same range: {res['nlogn_exponent']:.2f}); of one factorization: "
-              f"{res['floor_exponent']:.2f}.", ""]
+        if res.get("hole_exponent") is not None:
+            L += ["", f"Fitted exponent of the dde stage against new vertices: {res['hole_exponent']:.2f} "
+                  f"(n log n over the same range: {res['nlogn_exponent']:.2f}); of one factorization: "
+                  f"{res['floor_exponent']:.2f}.", ""]
+        else:  # a single hole size (or one that filled): nothing to fit
+            L += ["", "No growth exponent: it needs holes of two sizes or more (`--hole-radii-edges`).", ""]
     L += ["## 4. Targets", "", "| target | measured | met |", "|---|---|---|"]
     for t in res["targets"]:
         L.append(f"| {t['target']} | {t['measured']} | {'yes' if t['met'] else '**no**' if t['met'] is not None else 'n/a'} |")

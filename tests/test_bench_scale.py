@@ -53,3 +53,47 @@ def test_a_base_with_a_pinched_vertex_is_split_and_subdivided(tmp_path):
     for target in (60, 500):  # decimated, then subdivided
         V2, F2, how = bs.subdivided(p, target, tmp_path / "cache")
         assert bs._closed_manifold(V2, F2) and "1 pinched vertices split" in how
+
+
+def _sphere(resolution=12):
+    import open3d as o3d
+
+    m = o3d.geometry.TriangleMesh.create_sphere(radius=1.0, resolution=resolution)
+    return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.triangles, dtype=np.int64)
+
+
+def test_a_base_read_as_a_soup_is_welded_and_two_bases_of_one_name_do_not_share_a_cache(tmp_path):
+    """A binary STL reads as a soup of one-face pieces: it was refused as "8656 boundary
+    loops, 8656 pieces" (CGAL's pig.stl), while the preparation welds it.  Both now weld
+    the same way.  And the cached meshes were named by the base's stem alone, so
+    ``pig.off`` and then ``pig.stl`` (or an edited file) got the first one's cache."""
+    from stages.io import write_mesh
+
+    V, F = _sphere()
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    soup = tmp_path / "a" / "ball.ply"
+    write_mesh(soup, V[F.reshape(-1)], np.arange(F.size).reshape(-1, 3))
+    assert bs.base_problem(soup) is None
+    V2, F2, _ = bs.subdivided(soup, 600, tmp_path / "cache")
+    assert bs._closed_manifold(V2, F2)
+    other = tmp_path / "b" / "ball.ply"  # same name, another surface: a flattened ball
+    write_mesh(other, V * [1.0, 1.0, 0.3], F)
+    V3, _, _ = bs.subdivided(other, 600, tmp_path / "cache")
+    assert np.ptp(V3[:, 2]) < 0.7 < np.ptp(V2[:, 2])
+
+
+def test_one_mesh_size_and_one_hole_size_give_a_report_without_exponents(tmp_path):
+    """With one size in each series there is nothing to fit: the run ended in
+    ``KeyError: 'hole_exponent'`` after measuring everything."""
+    from stages.io import write_mesh
+
+    V, F = _sphere(20)
+    p = tmp_path / "ball.ply"
+    write_mesh(p, V, F)
+    out = tmp_path / "out"
+    assert bs.main(["--base", str(p), "--sizes", "3000", "--holes", "3", "--hole-radii-edges", "4",
+                    "--hole-mesh-size", "3000", "--no-hole-process", "--repeat", "1", "--cache", str(tmp_path / "c"),
+                    "--out", str(out)]) == 0
+    md = (out / "scale.md").read_text()
+    assert "needs holes of two sizes or more" in md and "needs two mesh sizes or more" in md
