@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Mesh independence of the fill (issue 3 item 6): coarse and refined fills of one hole.
 
-    python scripts/bench_mesh_independence.py [--cases NAME ...] [--wide] [--scales A B] [--out DIR]
+    python scripts/bench_mesh_independence.py [--cases NAME ...] [--wide] [--scan PATH ...] [--scales A B] [--out DIR]
 
 Lévy 2003 (§2.3) claims that "the global shape of the surface is not affected by the
 discretization".  For each real hole, the hole is filled twice, with
@@ -27,8 +27,12 @@ Two more rows fill each hole as the pipeline does (:func:`pipeline_patch`: the o
 
 Cases: the largest natural hole of ``bunny_zipper.ply`` and a 5 % / 10 % geodesic disc cut
 into ``demosthenes_bust.obj`` (see ``bench_optimizers.py``); with ``--wide``, the pipeline
-rows on 24 more cuts (5 % and 10 % at two seeds on six shared meshes).  Writes
-``benchmarks/mesh_independence.md`` and ``.json``.
+rows on 24 more cuts (5 % and 10 % at two seeds on six shared meshes).  ``--scan`` adds
+a column per mesh file of the user's (or ``pymeshlab:<sample>``), as in
+``bench_optimizers.py --scan``: its largest natural hole, or the next one when a fill
+fails, or a 5 % disc cut into it when it has none (no ``../shared/data`` needed then).
+Writes ``benchmarks/mesh_independence.md`` and ``.json`` (``outputs/bench_mesh_independence``
+when only ``--scan`` columns run).
 """
 from __future__ import annotations
 
@@ -385,7 +389,8 @@ def recommend(recs) -> str:
                         f"worst {max(r['weightings'][lb]['hausdorff_pct'] for r in recs):.3f} % "
                         f"({max(recs, key=lambda r: r['weightings'][lb]['hausdorff_pct'])['case']})"
                         for lb in rows)
-        text += f"\n\nWith the {len(recs) - len(named)} holes of `--wide` ({len(recs)} in all): {per}."
+        text += (f"\n\nWith the {len(recs) - len(named)} holes of `--wide` and `--scan` ({len(recs)} in all): "
+                 f"{per}.")
     return text
 
 
@@ -420,7 +425,11 @@ def _recommend_weighting(recs) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--cases", nargs="*", default=None, choices=list(CASES),
+                    help="the shared-data holes (default: all of them, or none with --scan)")
+    ap.add_argument("--scan", nargs="+", default=[], metavar="PATH",
+                    help="more columns from any mesh file (or pymeshlab:<sample>): its largest natural hole "
+                         "that fills, or a 5 %% cut disc when it has none")
     ap.add_argument("--wide", action="store_true",
                     help="also the pipeline rows on 24 more cut holes (5 %% and 10 %%, two seeds, every shared mesh)")
     ap.add_argument("--scales", nargs=2, type=float, default=[1.0, 0.25], metavar=("COARSE", "FINE"),
@@ -428,18 +437,29 @@ def main(argv=None) -> int:
     ap.add_argument("--samples", type=int, default=8, help="barycentric subdivisions per triangle edge (default 8)")
     ap.add_argument("--dof", default=bo.RUN["dof"], choices=("normal", "xyz"),
                     help="free variables: normal displacements (the pipeline's default) or xyz (the paper)")
-    ap.add_argument("--out", default=str(ROOT / "benchmarks"), help="folder for mesh_independence.{md,json}")
+    ap.add_argument("--out", default=None,
+                    help="folder for mesh_independence.{md,json} (default: benchmarks/, or "
+                         "outputs/bench_mesh_independence with --scan alone)")
     ap.add_argument("--report-only", action="store_true",
                     help="rewrite mesh_independence.md from the .json in --out, without running")
     args = ap.parse_args(argv)
     bo.RUN["dof"] = args.dof
+    if args.cases is None:
+        args.cases = [] if args.scan else list(CASES)
+    if args.out is None:
+        args.out = str(ROOT / ("benchmarks" if args.cases or args.wide or not args.scan
+                               else "outputs/bench_mesh_independence"))
     if args.report_only:
         d = json.loads((Path(args.out) / "mesh_independence.json").read_text())
         d["meta"]["recommendation"] = recommend(d["cases"])
         (Path(args.out) / "mesh_independence.md").write_text(markdown(d["cases"], d["meta"]))
         return 0
-    if not bo.SHARED.exists():
-        print(f"{bo.SHARED} is not available", file=sys.stderr)
+    if (args.cases or args.wide) and not bo.SHARED.exists():
+        print(f"{bo.SHARED} is not available (run --scan columns only, or set DDE_SHARED_DATA)", file=sys.stderr)
+        return 2
+    missing = [x for x in args.scan if not bo.resolve_mesh_path(x).is_file()]
+    if missing:
+        print(f"{missing[0]}: no such file", file=sys.stderr)
         return 2
     recs = []
     for name in args.cases:  # one iteration per case
@@ -462,6 +482,30 @@ def main(argv=None) -> int:
         except (DDEError, RuntimeError) as exc:  # the chart's LSCM flips, or a level is not a DDE fill
             skipped.append(f"{name} ({case.how}): {type(exc).__name__}: {exc}")
             print(f"[{name}] skipped: {exc}", flush=True)
+    for path in args.scan:  # a column per scan: its candidate holes in turn until one fills at both levels
+        whys = []
+        try:
+            makers = bo.scan_candidates(path)
+        except DDEError as exc:  # the file cannot be read or cleaned
+            skipped.append(f"{path}: cannot be read: {exc}")
+            print(f"[{path}] skipped: {skipped[-1]}"[:800], flush=True)
+            continue
+        for make in makers:
+            try:
+                case = make()
+                print(f"[{case.name}] {case.how}", flush=True)
+                recs.append(bench_case(case, args.scales, args.samples))
+                break
+            except (ValueError, bo.FillFailed, DDEError, RuntimeError) as exc:
+                whys.append(f"{type(exc).__name__}: {exc}")
+                print(f"  not this one: {exc}"[:400], file=sys.stderr, flush=True)
+        else:
+            skipped.append(f"{path}: no hole of it could be filled at both levels ({len(whys)} tried; last: "
+                           f"{whys[-1] if whys else '-'})")
+            print(f"[{path}] skipped: {skipped[-1]}"[:800], flush=True)
+    if not recs:
+        print("no case to run" + (f" ({'; '.join(skipped)})" if skipped else ""), file=sys.stderr)
+        return 1
     meta = {"command": "python scripts/bench_mesh_independence.py " + " ".join(argv if argv is not None else sys.argv[1:]),
             "platform": platform.platform(), "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
             "scales": args.scales, "samples": args.samples, "target_percent": TARGET_PERCENT,

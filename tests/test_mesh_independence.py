@@ -202,3 +202,28 @@ def test_fill_converges_when_the_whole_surface_is_refined():
         assert h[1] < 0.2, (guess, h)
         if guess == "biharmonic":
             assert fills[2]["move"] < 0.7 * fills[0]["move"], [f["move"] for f in fills]
+
+
+def test_bench_mesh_independence_on_a_users_own_mesh(tmp_path, monkeypatch):
+    """``--scan``: the benchmark ran on the shared holes only, so a user (or a checker)
+    could not measure the claim on a mesh of theirs.  A column per file, its largest hole
+    that fills at both levels (a 5 % cut disc for a closed mesh), without ../shared; a
+    file that cannot be read is reported, and the others still run."""
+    import json
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import bench_mesh_independence as mi
+    import bench_optimizers as bo
+
+    monkeypatch.setattr(bo, "SHARED", tmp_path / "no_shared")
+    bad = tmp_path / "bad.ply"
+    bad.write_text("garbage\n")
+    out = tmp_path / "out"
+    assert mi.main(["--scan", "pymeshlab:bone.ply", str(bad), "--out", str(out)]) == 0
+    d = json.loads((out / "mesh_independence.json").read_text())
+    (rec,) = d["cases"]
+    assert rec["case"] == "bone" and rec["how"].startswith("geodesic disc r = 5 %")
+    for row in rec["weightings"].values():  # both levels filled, the finer one really finer
+        assert row["new_vertices"][1] > 2 * row["new_vertices"][0] and row["hausdorff_pct"] > 0
+    assert any(s.startswith(str(bad)) and "cannot be read" in s for s in d["meta"]["skipped"])
+    assert mi.main(["--scan", str(bad), "--out", str(out)]) == 1  # nothing left to measure
