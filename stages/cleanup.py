@@ -57,18 +57,27 @@ def duplicate_merge_map(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, int] 
     return target, int(np.count_nonzero(dup & ~mergeable))
 
 
+def _welded(V: np.ndarray, F: np.ndarray):
+    """``(keep, F', kept_apart)`` of :func:`duplicate_merge_map`: the vertices kept (in
+    their order) and ``F`` re-indexed onto them; ``None`` when no two vertices coincide."""
+    got = duplicate_merge_map(V, F)
+    if got is None:
+        return None
+    target, kept_apart = got
+    keep = target == np.arange(V.shape[0])
+    return keep, (np.cumsum(keep) - 1)[target[F]], kept_apart
+
+
 def weld_duplicates(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     """``(V, F, merged)``: the vertices of ``V`` merged by :func:`duplicate_merge_map`
     (coincident border or unused vertices; the kept ones in their order) and ``F``
     re-indexed, for tools that take a mesh as it is without the cleanup stage (the
     benchmarks' complete meshes: a binary STL read face by face is a soup otherwise)."""
-    got = duplicate_merge_map(V, F)
+    got = _welded(V, F)
     if got is None:
         return V, F, 0
-    target = got[0]
-    keep = target == np.arange(V.shape[0])
-    new = np.cumsum(keep) - 1
-    return V[keep], new[target[F]], int(V.shape[0] - keep.sum())
+    keep, F2, _ = got
+    return V[keep], F2, int(V.shape[0] - keep.sum())
 
 
 def _merge_duplicated_vertices(mesh):
@@ -76,16 +85,13 @@ def _merge_duplicated_vertices(mesh):
     of closed fans, kept apart (:func:`duplicate_merge_map`); colours and normals of a
     merged group are its kept vertex's."""
     V = np.asarray(mesh.vertices)
-    F = np.asarray(mesh.triangles).astype(np.int64)
-    got = duplicate_merge_map(V, F)
+    got = _welded(V, np.asarray(mesh.triangles).astype(np.int64))
     if got is None:
         return mesh, 0
-    target, kept_apart = got
-    keep = target == np.arange(V.shape[0])
-    new = np.cumsum(keep) - 1
+    keep, F2, kept_apart = got
     colors = np.asarray(mesh.vertex_colors)[keep] if mesh.has_vertex_colors() else None
     normals = np.asarray(mesh.vertex_normals)[keep] if mesh.has_vertex_normals() else None
-    return to_o3d(V[keep], new[target[F]], colors, normals), kept_apart
+    return to_o3d(V[keep], F2, colors, normals), kept_apart
 
 
 def run(state: MeshState, cfg) -> MeshState:
