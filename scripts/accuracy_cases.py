@@ -407,6 +407,7 @@ SKIPPED_MESHES: dict = {}  # label -> why the mesh gave no case (make_cases)
 
 
 # ---------------------------------------------------------------------------- fragments
+FRAGMENT_REJECTIONS: list = []  # fragment cuts that gave no fragment case (fragment_cases)
 FRAGMENT_MESHES = ("face_scan",)
 FRAGMENT_GAPS = (0.01, 0.02)
 
@@ -432,7 +433,10 @@ def cut_strips(V, F, gap_rel: float, pieces: int = 2):
 def fragment_cases(names=FRAGMENT_MESHES, gaps=FRAGMENT_GAPS, pieces=(2, 3)) -> list[Case]:
     """Blending cases: complete meshes cut into 2 or 3 fragments by strips ``gaps`` of the
     diagonal wide (:func:`cut_strips`); the removed strips are the ground truth.
-    ``holes`` is empty (the fragments have no hole of the cut: the gaps are open)."""
+    ``holes`` is empty (the fragments have no hole of the cut: the gaps are open).  A cut
+    that leaves the mesh in one piece (the strips missed a thin part, or they run along a
+    closed mesh's handle) is no fragment case: it is recorded in
+    :data:`FRAGMENT_REJECTIONS` instead."""
     from dde.topology import face_components
 
     out = []
@@ -444,6 +448,10 @@ def fragment_cases(names=FRAGMENT_MESHES, gaps=FRAGMENT_GAPS, pieces=(2, 3)) -> 
                 removed, V2, F2, kept = cut_strips(V, F, g, k)
                 gV, gF, _ = bo._compact(V, F[removed])
                 nfrag = face_components(F2, V2.shape[0])[0]
+                if nfrag < 2:
+                    FRAGMENT_REJECTIONS.append(f"{mesh_label(name)}_frag{k}_g{g:g}: the strips leave the mesh in "
+                                               "one piece, so there is nothing to blend")
+                    continue
                 out.append(Case(name=f"{mesh_label(name)}_frag{k}_g{g:g}", mesh=mesh_label(name), radius_rel=g, V_holed=V2, F_holed=F2,
                                 holes=[], gt_V=gV, gt_F=gF, diag=diag, kind="fragments", full_V=V, full_F=F,
                                 kept_vertex_ids=kept, info={"fragments": int(nfrag), "gap_rel_diag": g}))

@@ -189,8 +189,8 @@ def bench_fragments(cases):
     return rows
 
 
-def fragments_markdown(rows) -> list:
-    if not rows:
+def fragments_markdown(rows, rejections=()) -> list:
+    if not rows and not rejections:
         return []
     lines = ["## Fragments: blending across gaps (paper §1.2, Figure 6)", "",
              "Complete scans cut into 2 or 3 fragments by wavy strips (gap = strip width, ‰ of the diagonal "
@@ -212,6 +212,8 @@ def fragments_markdown(rows) -> list:
                      f"{fmt(a.get('fill_to_gt_rms_permille'))} / {fmt(a.get('fill_to_gt_max_permille'), 2)} | "
                      f"{a.get('new_vertices', '–')} | {fmt(a.get('seconds'), 2)} | "
                      f"{fmt(o.get('gt_to_output_rms_permille'))} / {fmt(o.get('gt_to_output_max_permille'), 2)} |")
+    if rejections:
+        lines += ["", "Not fragment cases (not in the table):", ""] + [f"- {r}" for r in rejections]
     return lines + [""]
 
 
@@ -424,7 +426,8 @@ def main(argv=None) -> int:
         methods = list(d["summary"][0]["methods"]) if d["summary"] else []
         summ = summarize(d["rows"], methods)  # recomputed: the medians follow this script's rules
         tg = targets(summ, d["rows"], methods)
-        text = markdown(summ, tg, methods, d["meta"]) + "\n".join(fragments_markdown(d.get("fragment_rows", [])))
+        text = markdown(summ, tg, methods, d["meta"]) + "\n".join(
+            fragments_markdown(d.get("fragment_rows", []), d["meta"].get("fragment_rejections", [])))
         (Path(a.out) / "accuracy.md").write_text(text)
         print(text)
         return 0
@@ -452,9 +455,11 @@ def main(argv=None) -> int:
         text = "\n".join(["# Blending fragments against ground truth", "",
                            f"Produced by `python scripts/bench_accuracy.py {' '.join(sys.argv[1:] if argv is None else argv)}`"
                            f" on {platform.platform()}, {time.strftime('%Y-%m-%d %H:%M')}.", ""]
-                          + fragments_markdown(frag_rows))
+                          + fragments_markdown(frag_rows, ac.FRAGMENT_REJECTIONS))
         (out / "accuracy_fragments.md").write_text(text)
-        (out / "accuracy_fragments.json").write_text(json.dumps({"rows": frag_rows}, indent=1, default=float))
+        (out / "accuracy_fragments.json").write_text(json.dumps({"rows": frag_rows,
+                                                                 "rejections": ac.FRAGMENT_REJECTIONS},
+                                                                indent=1, default=float))
         print()
         print(text)
         return 0
@@ -481,7 +486,9 @@ def main(argv=None) -> int:
             "date": time.strftime("%Y-%m-%d %H:%M"), "versions": vers,
             "load_average_1min": [load0, __import__("os").getloadavg()[0]], "cleaned": ac.CLEANED,
             "skipped_meshes": dict(ac.SKIPPED_MESHES)}
-    md_text = markdown(summ, tg, methods, meta) + "\n".join(fragments_markdown(frag_rows))
+    if ac.FRAGMENT_REJECTIONS:
+        meta["fragment_rejections"] = list(ac.FRAGMENT_REJECTIONS)
+    md_text = markdown(summ, tg, methods, meta) + "\n".join(fragments_markdown(frag_rows, ac.FRAGMENT_REJECTIONS))
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "accuracy.md").write_text(md_text)

@@ -225,6 +225,28 @@ def test_a_complete_mesh_read_as_a_soup_is_welded_for_the_scans_and_the_cuts(tmp
     assert (tmp_path / "scan.ply").exists() and not (tmp_path / "scan_gt.ply").exists()
 
 
+def test_a_fragment_cut_that_leaves_one_piece_is_no_fragment_case():
+    """The strips of a fragment case can miss every face centroid (a coarse mesh, a thin
+    gap) or leave the mesh in one piece: such a "case" was blended as if joined ("DDE
+    valid True", distances nan).  It is now recorded as no fragment case, and the table
+    says so."""
+    import bench_accuracy as ba
+
+    V, F = sphere(20)
+    ac._MESH_CACHE["sphere20"] = (V, F)
+    ac.FRAGMENT_REJECTIONS.clear()
+    try:
+        cases = ac.fragment_cases(["sphere20"], gaps=(1e-6, 0.1), pieces=(2,))
+    finally:
+        ac._MESH_CACHE.pop("sphere20")
+    assert [c.name for c in cases] == ["sphere20_frag2_g0.1"] and cases[0].info["fragments"] == 2
+    assert ac.FRAGMENT_REJECTIONS == ["sphere20_frag2_g1e-06: the strips leave the mesh in one piece, "
+                                      "so there is nothing to blend"]
+    md = "\n".join(ba.fragments_markdown([], ac.FRAGMENT_REJECTIONS))
+    assert "Not fragment cases" in md and "sphere20_frag2_g1e-06" in md
+    ac.FRAGMENT_REJECTIONS.clear()
+
+
 def test_range_grid_mode():
     V, F = sphere(30)
     per, (Vg, Fg) = vs.range_scan(V, F, 2, width=64)
