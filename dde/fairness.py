@@ -51,12 +51,12 @@ def _min_angle_sines(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
     opposite the shortest edge, ``sin = 2|A| / (l_mid l_max)`` (it is at most 60°, where
     the sine is increasing, so sines compare as the angles do)."""
     q = UV[F]
-    e0, e1, e2 = q[:, 1] - q[:, 0], q[:, 2] - q[:, 1], q[:, 0] - q[:, 2]
-    l2 = np.stack([np.einsum("fc,fc->f", e, e) for e in (e0, e1, e2)], axis=1)
+    E = q[:, [1, 2, 0]] - q  # (m, 3, 2): the edges p -> p + 1
+    l2 = np.einsum("fkc,fkc->fk", E, E)
     l2.sort(axis=1)
-    cross = np.abs(e0[:, 0] * e2[:, 1] - e0[:, 1] * e2[:, 0])  # 2|A|
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.nan_to_num(cross / np.sqrt(l2[:, 1] * l2[:, 2]), nan=0.0)
+    cross = np.abs(E[:, 0, 0] * E[:, 2, 1] - E[:, 0, 1] * E[:, 2, 0])  # 2|A|
+    den = np.sqrt(l2[:, 1] * l2[:, 2])
+    return np.divide(cross, den, out=np.zeros_like(cross), where=den > 0)  # 0 for a collapsed face
 
 
 def _face_incidence(F: np.ndarray, fidx: np.ndarray, n: int) -> sp.csr_matrix:
@@ -86,6 +86,7 @@ def _safe_move(UV, fidx, d, F, faces_of, step, thr, max_halvings, angle_floor, i
     pos[fidx] = np.arange(fidx.size)
     Ff = F[faces_of]
     inc = _face_incidence(Ff, fidx, n) if incidence is None else incidence
+    ip, ix = inc.indptr, inc.indices
     keep = np.minimum(_min_angle_sines(UV, Ff) if sines is None else sines,
                       np.sin(np.radians(min(angle_floor, 60.0)))) * (1 - 1e-12)
     cand = UV.copy()
@@ -100,7 +101,11 @@ def _safe_move(UV, fidx, d, F, faces_of, step, thr, max_halvings, angle_floor, i
         # is bad; t only decreases and t = 0 everywhere is the valid input, so this ends
         t[pv] = 0.0 if h >= max_halvings else 0.5 * t[pv]
         cand[fidx[pv]] = UV[fidx[pv]] + t[pv, None] * d[pv]
-        touched = np.unique(inc[pv].indices)  # the faces of the moved vertices
+        # the faces of the moved vertices: their rows of the incidence, gathered from its
+        # CSR arrays (scipy's row slicing costs 10-20 times as much on these small sets)
+        lo, cnt = ip[pv], ip[pv + 1] - ip[pv]
+        at = np.repeat(lo - np.r_[0, np.cumsum(cnt)[:-1]], cnt) + np.arange(int(cnt.sum()))
+        touched = np.unique(ix[at])
         Ft = Ff[touched]
         sc[touched] = _min_angle_sines(cand, Ft)
         bad[touched] = (signed_areas(cand, Ft) <= thr) | (sc[touched] < keep[touched])
