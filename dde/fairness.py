@@ -184,7 +184,9 @@ def smooth_parameterization(UV: np.ndarray, F: np.ndarray, free: np.ndarray, *,
                 break
             UV, t, sines = _safe_move(UV, fidx, d, F, faces_of, 1.0, thr, max_halvings, min_angle_floor_deg,
                                       inc, sines)
-            if not np.any(t > 0):
+            if not np.any(t[:, None] * d):
+                # nothing moved (the vertices short of the target are held): the next
+                # pass would start from the same positions and hold them again
                 break
         return UV
     sines = None
