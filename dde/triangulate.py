@@ -328,7 +328,7 @@ def min_dihedral_triangulation(P: np.ndarray, rim_normals: np.ndarray, *, max_lo
         all triangulations: the table is indexed by the chord *and* the apex of the
         triangle on it, since the angle across a chord depends on the triangles on both
         sides (quartic cost, ~1 s at 100 edges).  Longer outlines keep only the best
-        apex per chord (cubic cost, ~1 s at 275 edges), which is Liepa's table and gives an
+        apex per chord (cubic cost, 0.14 s at 275 edges), which is Liepa's table and gives an
         upper bound of that minimum.  The area is a tie-break in both.
     angle_quantum_deg : angles within this many degrees count as equal, so that the
         area decides between them.
@@ -353,46 +353,72 @@ def min_dihedral_triangulation(P: np.ndarray, rim_normals: np.ndarray, *, max_lo
     ban = np.zeros((n, n), dtype=bool) if forbidden is None else np.asarray(forbidden, dtype=bool)
     if n <= exact_max_loop:
         return _min_dihedral_exact(P, Nr, q, ban)
-    ang = np.zeros((n, n))           # best largest normal angle of the sub-polygon i..j
+    return _min_dihedral_liepa(P, Nr, q, ban)
+
+
+def _min_dihedral_liepa(P: np.ndarray, Nr: np.ndarray, q: float, ban: np.ndarray) -> np.ndarray:
+    """:func:`min_dihedral_triangulation` with Liepa's table (the best apex per chord).
+
+    The tables are stored by span and start, ``X[k, i]`` for the sub-polygon ``i..i+k``,
+    and the normals by coordinate, so that in the pass of span ``L`` the children
+    ``(i, m)`` are the slice ``X[1:L, :s]`` and ``(m, j)`` a strided view of ``X`` (element
+    ``[L - k, i + k]``): no gather, and every operation runs over one ``(s, L - 1)`` array
+    per coordinate (4x faster than an ``(i, j)`` table with fancy indexing and
+    ``(..., 3)`` vectors, the same arithmetic and the same triangles)."""
+    from numpy.lib.stride_tricks import as_strided
+
+    n = P.shape[0]
+    ang = np.zeros((n, n))           # best largest normal angle of the sub-polygon i..i+k
     area = np.zeros((n, n))          # its total area
-    nadj = np.zeros((n, n, 3))       # normal of the triangle on the inner side of chord (i, j)
     apex = np.full((n, n), -1, dtype=np.int64)
-    i1 = np.arange(n - 1)
-    nadj[i1, i1 + 1] = Nr[:-1]
+    N = np.zeros((3, n, n))          # normal of the triangle on the inner side of chord (i, i+k)
+    N[:, 1, :n - 1] = Nr[:-1].T
     scale = float(np.sum(np.linalg.norm(np.diff(P, axis=0), axis=1))) ** 2 + 1e-300  # bounds any area
+    Pc = np.ascontiguousarray(P.T)   # (3, n)
     for L in range(2, n):  # one pass per span length
-        i = np.arange(n - L)[:, None]
-        j = i + L
-        m = i + 1 + np.arange(L - 1)[None, :]          # (s, L-1) apexes
-        i_, j_ = np.broadcast_to(i, m.shape), np.broadcast_to(j, m.shape)
-        cr = np.cross(P[i_] - P[m], P[j_] - P[m])       # triangle (m, i, j)
-        a2 = np.linalg.norm(cr, axis=-1)
-        nt = cr / np.maximum(a2, 1e-300)[..., None]
+        s = n - L
+
+        def left(X):  # X at chord (i, m), m = i + k, k = 1..L-1: (s, L-1)
+            return X[1:L, :s].T
+
+        def right(X):  # X at chord (m, j), j = i + L: X[L - k, i + k], a view
+            st = X.strides
+            return as_strided(X[L - 1, 1:], shape=(s, L - 1), strides=(st[1], st[1] - st[0]))
+
+        pm = [as_strided(Pc[c, 1:], shape=(s, L - 1), strides=(Pc.strides[1], Pc.strides[1])) for c in range(3)]
+        u = [Pc[c, :s, None] - pm[c] for c in range(3)]          # P[i] - P[m]
+        v = [Pc[c, L:L + s, None] - pm[c] for c in range(3)]     # P[j] - P[m]
+        cx = u[1] * v[2] - u[2] * v[1]                           # triangle (m, i, j)
+        cy = u[2] * v[0] - u[0] * v[2]
+        cz = u[0] * v[1] - u[1] * v[0]
+        a2 = np.sqrt(cx * cx + cy * cy + cz * cz)
+        d = np.maximum(a2, 1e-300)
+        nx, ny, nz = cx / d, cy / d, cz / d
         deg = a2 <= 1e-12 * scale
-        c1 = np.einsum("sak,sak->sa", nt, nadj[i_, m])
-        c2 = np.einsum("sak,sak->sa", nt, nadj[m, j_])
+        c1 = nx * left(N[0]) + ny * left(N[1]) + nz * left(N[2])
+        c2 = nx * right(N[0]) + ny * right(N[1]) + nz * right(N[2])
         worst = np.arccos(np.clip(np.minimum(c1, c2), -1.0, 1.0))
         if L == n - 1:  # the closing edge n-1 -> 0
-            worst = np.maximum(worst, np.arccos(np.clip(nt @ Nr[n - 1], -1.0, 1.0)))
+            r = Nr[n - 1]
+            worst = np.maximum(worst, np.arccos(np.clip(nx * r[0] + ny * r[1] + nz * r[2], -1.0, 1.0)))
         worst = np.where(deg, np.pi, worst)
-        wa = np.maximum(np.maximum(ang[i_, m], ang[m, j_]), worst)
-        ar = area[i_, m] + area[m, j_] + 0.5 * a2
+        wa = np.maximum(np.maximum(left(ang), right(ang)), worst)
+        ar = left(area) + right(area) + 0.5 * a2
         key = np.round(wa / q) + ar / (0.5 * scale + 1e-300)  # angle first, then area
         b = np.argmin(key, axis=1)
-        r = np.arange(m.shape[0])
-        ii, jj, mm = i[:, 0], j[:, 0], m[r, b]
-        ang[ii, jj], area[ii, jj], apex[ii, jj] = wa[r, b], ar[r, b], mm
-        nadj[ii, jj] = nt[r, b]
+        r = np.arange(s)
+        ang[L, :s], area[L, :s], apex[L, :s] = wa[r, b], ar[r, b], r + 1 + b
+        N[0, L, :s], N[1, L, :s], N[2, L, :s] = nx[r, b], ny[r, b], nz[r, b]
         if L < n - 1:
-            ang[ii, jj] = np.where(ban[ii, jj], np.inf, ang[ii, jj])   # a chord the mesh has
-    if not np.isfinite(ang[0, n - 1]):
+            ang[L, :s] = np.where(np.diagonal(ban, L)[:s], np.inf, ang[L, :s])   # a chord the mesh has
+    if not np.isfinite(ang[n - 1, 0]):
         raise TriangulationError("every triangulation of the outline uses a chord that is already an edge")
     faces, stack = [], [(0, n - 1)]
     while stack:  # n - 2 pops: reading the triangles back from the table
         a, c = stack.pop()
         if c - a < 2:
             continue
-        mm = int(apex[a, c])
+        mm = int(apex[c - a, a])
         faces.append((mm, a, c))
         stack += [(a, mm), (mm, c)]
     return np.array(faces, dtype=np.int64)

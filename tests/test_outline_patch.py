@@ -199,3 +199,61 @@ def test_last_resorts_close_a_loop_through_a_vertex_twice_lobe_by_lobe():
         Fm = np.vstack([F, r.faces])
         assert is_edge_manifold(Fm)
         assert [L.vertices.size for L in boundary_loops(Fm, len(V) + r.points.shape[0])] == [24]  # the grid's border
+
+
+def _liepa_reference(P, Nr, q, ban):
+    """Liepa's table as first written (``dde.triangulate``, before its tables were stored by
+    span): ``(i, j)``-indexed, children gathered by fancy indexing; the oracle of
+    :func:`test_liepas_table_by_span_gives_the_same_triangles`."""
+    n = P.shape[0]
+    ang, area = np.zeros((n, n)), np.zeros((n, n))
+    nadj, apex = np.zeros((n, n, 3)), np.full((n, n), -1, dtype=np.int64)
+    i1 = np.arange(n - 1)
+    nadj[i1, i1 + 1] = Nr[:-1]
+    scale = float(np.sum(np.linalg.norm(np.diff(P, axis=0), axis=1))) ** 2 + 1e-300
+    for L in range(2, n):  # one pass per span length
+        i = np.arange(n - L)[:, None]
+        j = i + L
+        m = i + 1 + np.arange(L - 1)[None, :]
+        i_, j_ = np.broadcast_to(i, m.shape), np.broadcast_to(j, m.shape)
+        cr = np.cross(P[i_] - P[m], P[j_] - P[m])
+        a2 = np.linalg.norm(cr, axis=-1)
+        nt = cr / np.maximum(a2, 1e-300)[..., None]
+        c1 = np.einsum("sak,sak->sa", nt, nadj[i_, m])
+        c2 = np.einsum("sak,sak->sa", nt, nadj[m, j_])
+        worst = np.arccos(np.clip(np.minimum(c1, c2), -1.0, 1.0))
+        if L == n - 1:
+            worst = np.maximum(worst, np.arccos(np.clip(nt @ Nr[n - 1], -1.0, 1.0)))
+        worst = np.where(a2 <= 1e-12 * scale, np.pi, worst)
+        wa = np.maximum(np.maximum(ang[i_, m], ang[m, j_]), worst)
+        ar = area[i_, m] + area[m, j_] + 0.5 * a2
+        b = np.argmin(np.round(wa / q) + ar / (0.5 * scale + 1e-300), axis=1)
+        r = np.arange(m.shape[0])
+        ii, jj, mm = i[:, 0], j[:, 0], m[r, b]
+        ang[ii, jj], area[ii, jj], apex[ii, jj], nadj[ii, jj] = wa[r, b], ar[r, b], mm, nt[r, b]
+        if L < n - 1:
+            ang[ii, jj] = np.where(ban[ii, jj], np.inf, ang[ii, jj])
+    faces, stack = [], [(0, n - 1)]
+    while stack:
+        a, c = stack.pop()
+        if c - a >= 2:
+            mm = int(apex[a, c])
+            faces.append((mm, a, c))
+            stack += [(a, mm), (mm, c)]
+    return np.array(faces, dtype=np.int64)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_liepas_table_by_span_gives_the_same_triangles(seed):
+    """The tables stored by span and start (slices and strided views instead of fancy
+    indexing, 4x faster) give exactly the triangles of the ``(i, j)`` tables, chords the
+    mesh has included."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(40, 90))
+    t = np.sort(rng.uniform(0, 2 * np.pi, n))[::-1]
+    P = np.c_[np.cos(t), np.sin(t), 0.1 * rng.standard_normal(n) + 0.3 * np.sin(3 * t)]
+    Nr = _unit(rng.standard_normal((n, 3)) * 0.3 + [0, 0, 1])
+    ban = np.triu(rng.random((n, n)) < 0.02, 2)
+    ban[0, n - 1] = False
+    got = min_dihedral_triangulation(P, Nr, forbidden=ban, exact_max_loop=0)
+    np.testing.assert_array_equal(got, _liepa_reference(P, Nr, np.radians(0.1), ban))
