@@ -327,7 +327,7 @@ def min_dihedral_triangulation(P: np.ndarray, rim_normals: np.ndarray, *, max_lo
     exact_max_loop : up to this many edges the largest angle is the exact minimum over
         all triangulations: the table is indexed by the chord *and* the apex of the
         triangle on it, since the angle across a chord depends on the triangles on both
-        sides (quartic cost, ~1 s at 100 edges).  Longer outlines keep only the best
+        sides (quartic cost, 0.6 s at 100 edges).  Longer outlines keep only the best
         apex per chord (cubic cost, 0.14 s at 275 edges), which is Liepa's table and gives an
         upper bound of that minimum.  The area is a tie-break in both.
     angle_quantum_deg : angles within this many degrees count as equal, so that the
@@ -426,59 +426,80 @@ def _min_dihedral_liepa(P: np.ndarray, Nr: np.ndarray, q: float, ban: np.ndarray
 
 def _min_dihedral_exact(P: np.ndarray, Nr: np.ndarray, q: float, ban: np.ndarray) -> np.ndarray:
     """:func:`min_dihedral_triangulation` with the table indexed by chord and apex:
-    ``W[i, j, m]`` is the best largest normal angle of the sub-polygon ``i..j`` whose
-    triangle on chord ``(i, j)`` is ``(m, i, j)``, so the angle across every chord is known
-    exactly when the parent triangle is chosen.  One pass per span length, vectorized over
-    spans, apexes and the children's apexes."""
+    ``W`` is the best largest normal angle of a sub-polygon whose triangle on its chord
+    is given, so the angle across every chord is known exactly when the parent triangle
+    is chosen.  One pass per span length, vectorized over spans, apexes and the
+    children's apexes.
+
+    As in :func:`_min_dihedral_liepa` the tables are stored by span, start and apex
+    offset, ``X[k, i, p]`` for chord ``(i, i+k)`` under triangle ``(i+p, i, i+k)``, and the
+    normals by coordinate: in the pass of span ``L`` the left children ``(i, i+a)`` are the
+    slice ``X[1:L, :s, 1:L-1]`` and the right ones ``(i+a, i+L)`` a strided view, with the
+    entries of apex offsets past a child's span at ``W = inf`` (never chosen).  3.5x
+    faster than gathering an ``(i, j, m)`` table by fancy indexing; the same triangles."""
+    from numpy.lib.stride_tricks import as_strided
+
     n = P.shape[0]
     scale = float(np.sum(np.linalg.norm(np.diff(P, axis=0), axis=1))) ** 2 + 1e-300
     W = np.full((n, n, n), np.inf)
     AR = np.zeros((n, n, n))
-    NT = np.zeros((n, n, n, 3))
+    NT = np.zeros((3, n, n, n))
     CL = np.full((n, n, n), -1, dtype=np.int64)   # chosen apex on the left chord (i, m)
     CR = np.full((n, n, n), -1, dtype=np.int64)   # on the right chord (m, j)
-
-    def child(a, b, nt):
-        """Best (angle, area, apex) of chord (a, b) under a parent triangle of normal nt;
-        a, b: (s, k) arrays; nt: (s, k, 3).  Chords that are outline edges face their old
-        face."""
-        span = b - a
-        K = int(span.max()) - 1
-        edge = span == 1
-        ang_e = np.arccos(np.clip(np.einsum("skc,skc->sk", nt, Nr[a]), -1.0, 1.0))
-        if K < 1:
-            return ang_e, np.zeros(a.shape), np.full(a.shape, -1)
-        m1 = a[..., None] + 1 + np.arange(K)                 # (s, k, K) candidate apexes
-        ok = m1 < b[..., None]
-        m1c = np.where(ok, m1, a[..., None] + 1)
-        aa, bb = np.broadcast_to(a[..., None], m1.shape), np.broadcast_to(b[..., None], m1.shape)
-        c = np.einsum("skc,skKc->skK", nt, NT[aa, bb, m1c])
-        val = np.maximum(W[aa, bb, m1c], np.arccos(np.clip(c, -1.0, 1.0)))
-        key = np.where(ok, np.round(val / q) + AR[aa, bb, m1c] / (0.5 * scale), np.inf)
-        k = np.argmin(key, axis=-1)
-        pick = lambda X: np.take_along_axis(X, k[..., None], -1)[..., 0]
-        best, area, apex = pick(val), pick(AR[aa, bb, m1c]), pick(m1c)
-        return np.where(edge, ang_e, best), np.where(edge, 0.0, area), np.where(edge, -1, apex)
-
+    Pc = np.ascontiguousarray(P.T)                # (3, n)
     for L in range(2, n):  # one pass per span length
-        i = np.arange(n - L)[:, None]
-        j = i + L
-        m = i + 1 + np.arange(L - 1)[None, :]
-        i_, j_ = np.broadcast_to(i, m.shape), np.broadcast_to(j, m.shape)
-        cr = np.cross(P[i_] - P[m], P[j_] - P[m])
-        a2 = np.linalg.norm(cr, axis=-1)
-        nt = cr / np.maximum(a2, 1e-300)[..., None]
-        la, lar, lap = child(i_, m, nt)
-        ra, rar, rap = child(m, j_, nt)
-        W[i_, j_, m] = np.where(a2 <= 1e-12 * scale, np.pi, np.maximum(la, ra))
+        s, K = n - L, L - 2   # spans i..i+L; child apex offsets p = 1..K
+        pm = [as_strided(Pc[c, 1:], shape=(s, L - 1), strides=(Pc.strides[1], Pc.strides[1])) for c in range(3)]
+        u = [Pc[c, :s, None] - pm[c] for c in range(3)]          # P[i] - P[m], m = i + a
+        v = [Pc[c, L:L + s, None] - pm[c] for c in range(3)]     # P[j] - P[m]
+        cx = u[1] * v[2] - u[2] * v[1]                           # triangle (m, i, j)
+        cy = u[2] * v[0] - u[0] * v[2]
+        cz = u[0] * v[1] - u[1] * v[0]
+        a2 = np.sqrt(cx * cx + cy * cy + cz * cz)
+        d = np.maximum(a2, 1e-300)
+        nt = (cx / d, cy / d, cz / d)                            # (s, L-1) each, column a - 1
+        a_off = np.arange(1, L)
+        ii = np.arange(s)[:, None]
+
+        def facing(start):  # the angle between nt and the old face on outline edge start -> start+1
+            r = Nr[start]
+            return np.arccos(np.clip(nt[0] * r[..., 0] + nt[1] * r[..., 1] + nt[2] * r[..., 2], -1.0, 1.0))
+
+        def left(X):  # X at the left child chords (i, i+a): X[a, i, p]
+            return X[1:L, :s, 1:K + 1].transpose(1, 0, 2)
+
+        def right(X):  # at the right ones (i+a, i+L): X[L - a, i + a, p], a view
+            st = X.strides
+            return as_strided(X[L - 1, 1, 1:], shape=(s, L - 1, K), strides=(st[1], st[1] - st[0], st[2]))
+
+        best = []
+        for side in (left, right) if K >= 1 else ():
+            c = nt[0][..., None] * side(NT[0]) + nt[1][..., None] * side(NT[1]) + nt[2][..., None] * side(NT[2])
+            val = np.maximum(side(W), np.arccos(np.clip(c, -1.0, 1.0)))
+            ar = side(AR)
+            k = np.argmin(np.round(val / q) + ar / (0.5 * scale), axis=-1)
+            pick = lambda X: np.take_along_axis(X, k[..., None], -1)[..., 0]
+            best.append((pick(val), pick(ar), k + 1))
+        if not best:  # L == 2: both children are outline edges
+            z, zi = np.zeros((s, L - 1)), np.zeros((s, L - 1), dtype=np.int64)
+            best = [(z, z, zi), (z, z, zi)]
+        (la, lar, lp), (ra, rar, rp) = best
+        ledge = np.broadcast_to(a_off == 1, (s, L - 1))          # left child (i, i+1): an outline edge
+        redge = np.broadcast_to(a_off == L - 1, (s, L - 1))      # right child (j-1, j)
+        la = np.where(ledge, facing(np.broadcast_to(ii, (s, L - 1))), la)
+        ra = np.where(redge, facing(ii + a_off), ra)
+        Wn = np.where(a2 <= 1e-12 * scale, np.pi, np.maximum(la, ra))
         if L < n - 1:
-            W[i_, j_, m] = np.where(ban[i_, j_], np.inf, W[i_, j_, m])   # a chord the mesh has
-        AR[i_, j_, m] = 0.5 * a2 + lar + rar
-        NT[i_, j_, m] = nt
-        CL[i_, j_, m], CR[i_, j_, m] = lap, rap
+            Wn = np.where(np.diagonal(ban, L)[:s, None], np.inf, Wn)   # a chord the mesh has
+        W[L, :s, 1:L] = Wn
+        AR[L, :s, 1:L] = 0.5 * a2 + np.where(ledge, 0.0, lar) + np.where(redge, 0.0, rar)
+        NT[0, L, :s, 1:L], NT[1, L, :s, 1:L], NT[2, L, :s, 1:L] = nt
+        CL[L, :s, 1:L] = np.where(ledge, -1, ii + lp)            # the left child's apex i + p
+        CR[L, :s, 1:L] = np.where(redge, -1, ii + a_off + rp)    # the right child's (i + a) + p
     m = np.arange(1, n - 1)
-    close = np.arccos(np.clip(NT[0, n - 1, m] @ Nr[n - 1], -1.0, 1.0))
-    key = np.round(np.maximum(W[0, n - 1, m], close) / q) + AR[0, n - 1, m] / (0.5 * scale)
+    top_nt = np.stack([NT[c, n - 1, 0, 1:n - 1] for c in range(3)], axis=1)
+    close = np.arccos(np.clip(top_nt @ Nr[n - 1], -1.0, 1.0))
+    key = np.round(np.maximum(W[n - 1, 0, 1:n - 1], close) / q) + AR[n - 1, 0, 1:n - 1] / (0.5 * scale)
     if not np.isfinite(key).any():
         raise TriangulationError("every triangulation of the outline uses a chord that is already an edge")
     top = int(m[np.argmin(key)])
@@ -487,7 +508,7 @@ def _min_dihedral_exact(P: np.ndarray, Nr: np.ndarray, q: float, ban: np.ndarray
         a, c, mm = stack.pop()
         faces.append((mm, a, c))
         if mm - a >= 2:
-            stack.append((a, mm, int(CL[a, c, mm])))
+            stack.append((a, mm, int(CL[c - a, a, mm - a])))
         if c - mm >= 2:
-            stack.append((mm, c, int(CR[a, c, mm])))
+            stack.append((mm, c, int(CR[c - a, a, mm - a])))
     return np.array(faces, dtype=np.int64)

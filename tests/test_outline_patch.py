@@ -11,6 +11,7 @@ import pytest
 
 from conftest import ROOT, disc, shared
 from dde.geometry import new_face_intersections, triangle_pairs_intersect
+from dde.errors import TriangulationError
 from dde.triangulate import min_dihedral_triangulation
 
 
@@ -257,3 +258,86 @@ def test_liepas_table_by_span_gives_the_same_triangles(seed):
     ban[0, n - 1] = False
     got = min_dihedral_triangulation(P, Nr, forbidden=ban, exact_max_loop=0)
     np.testing.assert_array_equal(got, _liepa_reference(P, Nr, np.radians(0.1), ban))
+
+
+def _exact_reference(P: np.ndarray, Nr: np.ndarray, q: float, ban: np.ndarray) -> np.ndarray:
+    """The exact table as first written (``(i, j, m)``-indexed, gathered by fancy indexing):
+    the oracle of :func:`test_the_exact_table_by_span_gives_the_same_triangles`."""
+    n = P.shape[0]
+    scale = float(np.sum(np.linalg.norm(np.diff(P, axis=0), axis=1))) ** 2 + 1e-300
+    W = np.full((n, n, n), np.inf)
+    AR = np.zeros((n, n, n))
+    NT = np.zeros((n, n, n, 3))
+    CL = np.full((n, n, n), -1, dtype=np.int64)   # chosen apex on the left chord (i, m)
+    CR = np.full((n, n, n), -1, dtype=np.int64)   # on the right chord (m, j)
+
+    def child(a, b, nt):
+        """Best (angle, area, apex) of chord (a, b) under a parent triangle of normal nt;
+        a, b: (s, k) arrays; nt: (s, k, 3).  Chords that are outline edges face their old
+        face."""
+        span = b - a
+        K = int(span.max()) - 1
+        edge = span == 1
+        ang_e = np.arccos(np.clip(np.einsum("skc,skc->sk", nt, Nr[a]), -1.0, 1.0))
+        if K < 1:
+            return ang_e, np.zeros(a.shape), np.full(a.shape, -1)
+        m1 = a[..., None] + 1 + np.arange(K)                 # (s, k, K) candidate apexes
+        ok = m1 < b[..., None]
+        m1c = np.where(ok, m1, a[..., None] + 1)
+        aa, bb = np.broadcast_to(a[..., None], m1.shape), np.broadcast_to(b[..., None], m1.shape)
+        c = np.einsum("skc,skKc->skK", nt, NT[aa, bb, m1c])
+        val = np.maximum(W[aa, bb, m1c], np.arccos(np.clip(c, -1.0, 1.0)))
+        key = np.where(ok, np.round(val / q) + AR[aa, bb, m1c] / (0.5 * scale), np.inf)
+        k = np.argmin(key, axis=-1)
+        pick = lambda X: np.take_along_axis(X, k[..., None], -1)[..., 0]
+        best, area, apex = pick(val), pick(AR[aa, bb, m1c]), pick(m1c)
+        return np.where(edge, ang_e, best), np.where(edge, 0.0, area), np.where(edge, -1, apex)
+
+    for L in range(2, n):  # one pass per span length
+        i = np.arange(n - L)[:, None]
+        j = i + L
+        m = i + 1 + np.arange(L - 1)[None, :]
+        i_, j_ = np.broadcast_to(i, m.shape), np.broadcast_to(j, m.shape)
+        cr = np.cross(P[i_] - P[m], P[j_] - P[m])
+        a2 = np.linalg.norm(cr, axis=-1)
+        nt = cr / np.maximum(a2, 1e-300)[..., None]
+        la, lar, lap = child(i_, m, nt)
+        ra, rar, rap = child(m, j_, nt)
+        W[i_, j_, m] = np.where(a2 <= 1e-12 * scale, np.pi, np.maximum(la, ra))
+        if L < n - 1:
+            W[i_, j_, m] = np.where(ban[i_, j_], np.inf, W[i_, j_, m])   # a chord the mesh has
+        AR[i_, j_, m] = 0.5 * a2 + lar + rar
+        NT[i_, j_, m] = nt
+        CL[i_, j_, m], CR[i_, j_, m] = lap, rap
+    m = np.arange(1, n - 1)
+    close = np.arccos(np.clip(NT[0, n - 1, m] @ Nr[n - 1], -1.0, 1.0))
+    key = np.round(np.maximum(W[0, n - 1, m], close) / q) + AR[0, n - 1, m] / (0.5 * scale)
+    if not np.isfinite(key).any():
+        raise TriangulationError("every triangulation of the outline uses a chord that is already an edge")
+    top = int(m[np.argmin(key)])
+    faces, stack = [], [(0, n - 1, top)]
+    while stack:  # n - 2 pops: reading the triangles back from the table
+        a, c, mm = stack.pop()
+        faces.append((mm, a, c))
+        if mm - a >= 2:
+            stack.append((a, mm, int(CL[a, c, mm])))
+        if c - mm >= 2:
+            stack.append((mm, c, int(CR[a, c, mm])))
+    return np.array(faces, dtype=np.int64)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_exact_table_by_span_gives_the_same_triangles(seed):
+    """The exact (chord and apex) table stored by span, start and apex offset (slices
+    and strided views, 3.5x faster) gives exactly the triangles of the ``(i, j, m)`` one."""
+    from dde.triangulate import _min_dihedral_exact
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(5, 45))
+    t = np.sort(rng.uniform(0, 2 * np.pi, n))[::-1]
+    P = np.c_[np.cos(t), np.sin(t), 0.1 * rng.standard_normal(n) + 0.3 * np.sin(3 * t)]
+    Nr = _unit(rng.standard_normal((n, 3)) * 0.3 + [0, 0, 1])
+    ban = np.triu(rng.random((n, n)) < 0.02, 2)
+    ban[0, n - 1] = False
+    q = np.radians(0.1)
+    np.testing.assert_array_equal(_min_dihedral_exact(P, Nr, q, ban), _exact_reference(P, Nr, q, ban))
