@@ -218,6 +218,12 @@ def mesh_facts(V, F) -> MeshFacts:
                      face_piece=face_components(F, n)[1], pinched=count_pinched_vertices(F, n))
 
 
+# a cut whose removed faces cover more than this many times the disc's area pi r^2 is rejected:
+# the mesh is too coarse for the radius (on CGAL's 12-face cube a "2 %" disc removes 16-800x
+# its area); over the cut cases of the shared meshes and of pymeshlab's samples it is 0.33-3.02
+MAX_AREA_RATIO = 8.0
+
+
 def cut_disc(V, F, seed: int, radius: float, *, G=None, facts: MeshFacts | None = None, max_grow: int = 3):
     """Cut the geodesic disc of ``radius`` (mesh units) around vertex ``seed``.
 
@@ -228,7 +234,8 @@ def cut_disc(V, F, seed: int, radius: float, *, G=None, facts: MeshFacts | None 
     ``max_grow`` times, so the hole stays one simple loop and the removed patch, the
     ground truth, stays exactly what was cut.  Returns ``(removed_mask, V2, F2, loop,
     kept_ids)`` or raises :class:`ValueError` with the reason of the rejection:
-    ``patch not a disc: ...``, ``loops: ...``, ``pinched``, ``planar``.  ``facts``: the
+    ``too coarse for this radius`` (:data:`MAX_AREA_RATIO`), ``patch not a disc: ...``,
+    ``loops: ...``, ``pinched``, ``planar``.  ``facts``: the
     mesh's :func:`mesh_facts`, when the caller cuts it many times.
     """
     from scipy.sparse.csgraph import dijkstra
@@ -239,6 +246,12 @@ def cut_disc(V, F, seed: int, radius: float, *, G=None, facts: MeshFacts | None 
     removed = (d < radius)[F].any(axis=1)
     facts = mesh_facts(V, F) if facts is None else facts
     for grow in range(max_grow + 1):  # a few rounds at most
+        q = V[F[removed]]
+        ratio = 0.5 * float(np.linalg.norm(np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), axis=1).sum()) \
+            / (np.pi * radius ** 2)
+        if ratio > MAX_AREA_RATIO:
+            raise ValueError(f"too coarse for this radius: the faces touching the disc cover {ratio:.1f}x its "
+                             f"area (more than MAX_AREA_RATIO={MAX_AREA_RATIO:g}), so the hole is not the disc")
         try:
             return _check_cut(V, F, removed, facts)
         except _Pinched as exc:
@@ -483,6 +496,9 @@ def make_cases(names=None, radii=RADII, k: int = K_SEEDS, *, virtual=None, views
             continue
         cases += c
         rej += r
+        if not c:  # every seed rejected: said in the report, not only among the rejections
+            why = sorted({x["reason"] for x in r if x.get("seed_vertex") is not None}) or [x["reason"] for x in r]
+            SKIPPED_MESHES[mesh_label(n)] = "every cut was rejected (" + "; ".join(why)[:300] + ")"
     for n in virtual:  # one mesh at a time
         try:
             cases += virtual_cases([n], views, noise_rel=noise_rel)

@@ -247,6 +247,34 @@ def test_a_fragment_cut_that_leaves_one_piece_is_no_fragment_case():
     ac.FRAGMENT_REJECTIONS.clear()
 
 
+def test_a_mesh_too_coarse_for_the_radius_gives_no_case_and_says_so():
+    """On a coarse mesh (CGAL's 12-face cube) the faces touching a "2 %" disc are a whole
+    side of it, 16-800x the disc's area: such cases were measured as 2 % holes (DDE and
+    CGAL at 147 per mille, "valid").  They are now rejected, and a mesh that gives no case
+    is listed with its reason (it was left out of the tables without a word)."""
+    import open3d as o3d
+
+    m = o3d.geometry.TriangleMesh.create_box()
+    V, F = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.triangles, dtype=np.int64)
+    ac._MESH_CACHE["box12"] = (V, F)
+    try:
+        cases, rej = ac.cut_cases("box12", (0.02, 0.05, 0.10), 1)
+        assert cases == [] and rej and all("too coarse for this radius" in r["reason"]
+                                           for r in rej if r["seed_vertex"] is not None)
+        assert ac.make_cases(["box12"], k=1) == []
+        assert "every cut was rejected (too coarse" in ac.SKIPPED_MESHES["box12"]
+    finally:
+        ac._MESH_CACHE.pop("box12")
+    Vs, Fs = sphere(30)  # a fine mesh: every cut is a disc of about its area
+    ac._MESH_CACHE["sphere30"] = (Vs, Fs)
+    try:
+        cases, _ = ac.cut_cases("sphere30", (0.05,), 2)
+    finally:
+        ac._MESH_CACHE.pop("sphere30")
+    for c in cases:
+        assert 0.5 < area(c.gt_V, c.gt_F) / (np.pi * (0.05 * c.diag) ** 2) < 2.0
+
+
 def test_range_grid_mode():
     V, F = sphere(30)
     per, (Vg, Fg) = vs.range_scan(V, F, 2, width=64)
