@@ -370,16 +370,17 @@ def read_obj_polygons(p: Path, lines: list | None = None):
 
 
 def read_off_polygons(p: Path, lines: list | None = None):
-    """``(V, F, n_polygons, colors, dropped)`` of an ASCII OFF file, every polygon split into a fan
-    of triangles (``n_polygons``: how many had more than 3 corners), or ``None`` when the
-    file is not an ASCII OFF this parser follows (binary, ``4OFF``/``nOFF``, or counts
-    that do not match).  For the files Open3D's reader gives up on: it reads a ``COFF``
-    whose vertex colours have 3 components (RGB, as CGAL's own data has them) and not
-    its 4 (RGBA) as no faces at all.  ``colors``: the ``(n, 3)`` vertex colours in
-    ``[0, 1]`` (integers above 1 read as 0-255) of a ``COFF``/``CNOFF`` whose every
+    """``(V, F, n_polygons, colors, dropped)`` of an ASCII OFF file, every polygon split
+    into a fan of triangles (``n_polygons``: how many had more than 3 corners), or ``None``
+    when the file is not an ASCII OFF this parser follows (binary, ``4OFF``/``nOFF``, or
+    counts that do not match).  For the files Open3D's reader gives up on: it reads a
+    ``COFF`` whose vertex colours have 3 components (RGB, as CGAL's own data has them)
+    and not its 4 (RGBA) as no faces at all.  ``colors``: the ``(n, 3)`` vertex colours
+    in ``[0, 1]`` (integers above 1 read as 0-255) of a ``COFF``/``CNOFF`` whose every
     vertex has 3 or 4 colour values, else ``None``; face colours and vertex normals are
-    not read, and ``dropped`` names those the file had.  Comments (``#``) and blank lines are skipped anywhere.  The faces are
-    split into index arrays by corner count, one array per count, and fanned together."""
+    not read, and ``dropped`` names those the file had.  Comments (``#``) and blank
+    lines are skipped anywhere.  The faces are split into index arrays by corner count,
+    one array per count, and fanned together."""
     try:
         lines = p.read_bytes().splitlines() if lines is None else lines
         body = [t for t in (ln.split(b"#", 1)[0].strip() for ln in lines) if t]
