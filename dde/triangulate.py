@@ -356,6 +356,25 @@ def min_dihedral_triangulation(P: np.ndarray, rim_normals: np.ndarray, *, max_lo
     return _min_dihedral_liepa(P, Nr, q, ban)
 
 
+def _span_triangles(Pc: np.ndarray, L: int):
+    """The triangles ``(m, i, i+L)`` of the span-``L`` pass of the min-dihedral tables, for
+    every start ``i`` (rows) and apex ``m = i + a``, ``a = 1..L-1`` (columns), from the
+    outline's coordinates ``Pc`` (``(3, n)``): ``(2 × area, (nx, ny, nz))``, each
+    ``(n - L, L - 1)``, the unit normals by coordinate."""
+    from numpy.lib.stride_tricks import as_strided
+
+    s = Pc.shape[1] - L
+    pm = [as_strided(Pc[c, 1:], shape=(s, L - 1), strides=(Pc.strides[1], Pc.strides[1])) for c in range(3)]
+    u = [Pc[c, :s, None] - pm[c] for c in range(3)]          # P[i] - P[m]
+    v = [Pc[c, L:L + s, None] - pm[c] for c in range(3)]     # P[j] - P[m]
+    cx = u[1] * v[2] - u[2] * v[1]
+    cy = u[2] * v[0] - u[0] * v[2]
+    cz = u[0] * v[1] - u[1] * v[0]
+    a2 = np.sqrt(cx * cx + cy * cy + cz * cz)
+    d = np.maximum(a2, 1e-300)
+    return a2, (cx / d, cy / d, cz / d)
+
+
 def _min_dihedral_liepa(P: np.ndarray, Nr: np.ndarray, q: float, ban: np.ndarray) -> np.ndarray:
     """:func:`min_dihedral_triangulation` with Liepa's table (the best apex per chord).
 
@@ -385,15 +404,7 @@ def _min_dihedral_liepa(P: np.ndarray, Nr: np.ndarray, q: float, ban: np.ndarray
             st = X.strides
             return as_strided(X[L - 1, 1:], shape=(s, L - 1), strides=(st[1], st[1] - st[0]))
 
-        pm = [as_strided(Pc[c, 1:], shape=(s, L - 1), strides=(Pc.strides[1], Pc.strides[1])) for c in range(3)]
-        u = [Pc[c, :s, None] - pm[c] for c in range(3)]          # P[i] - P[m]
-        v = [Pc[c, L:L + s, None] - pm[c] for c in range(3)]     # P[j] - P[m]
-        cx = u[1] * v[2] - u[2] * v[1]                           # triangle (m, i, j)
-        cy = u[2] * v[0] - u[0] * v[2]
-        cz = u[0] * v[1] - u[1] * v[0]
-        a2 = np.sqrt(cx * cx + cy * cy + cz * cz)
-        d = np.maximum(a2, 1e-300)
-        nx, ny, nz = cx / d, cy / d, cz / d
+        a2, (nx, ny, nz) = _span_triangles(Pc, L)
         deg = a2 <= 1e-12 * scale
         c1 = nx * left(N[0]) + ny * left(N[1]) + nz * left(N[2])
         c2 = nx * right(N[0]) + ny * right(N[1]) + nz * right(N[2])
@@ -449,15 +460,7 @@ def _min_dihedral_exact(P: np.ndarray, Nr: np.ndarray, q: float, ban: np.ndarray
     Pc = np.ascontiguousarray(P.T)                # (3, n)
     for L in range(2, n):  # one pass per span length
         s, K = n - L, L - 2   # spans i..i+L; child apex offsets p = 1..K
-        pm = [as_strided(Pc[c, 1:], shape=(s, L - 1), strides=(Pc.strides[1], Pc.strides[1])) for c in range(3)]
-        u = [Pc[c, :s, None] - pm[c] for c in range(3)]          # P[i] - P[m], m = i + a
-        v = [Pc[c, L:L + s, None] - pm[c] for c in range(3)]     # P[j] - P[m]
-        cx = u[1] * v[2] - u[2] * v[1]                           # triangle (m, i, j)
-        cy = u[2] * v[0] - u[0] * v[2]
-        cz = u[0] * v[1] - u[1] * v[0]
-        a2 = np.sqrt(cx * cx + cy * cy + cz * cz)
-        d = np.maximum(a2, 1e-300)
-        nt = (cx / d, cy / d, cz / d)                            # (s, L-1) each, column a - 1
+        a2, nt = _span_triangles(Pc, L)                          # (s, L-1) each, column a - 1
         a_off = np.arange(1, L)
         ii = np.arange(s)[:, None]
 
