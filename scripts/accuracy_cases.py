@@ -240,15 +240,15 @@ def cut_disc(V, F, seed: int, radius: float, *, G=None, facts: MeshFacts | None 
     """
     from scipy.sparse.csgraph import dijkstra
 
+    from dde.geometry import face_areas
+
     n = V.shape[0]
     G = bo._edge_graph(V, F) if G is None else G
     d = dijkstra(G, indices=seed, limit=1.5 * radius)
     removed = (d < radius)[F].any(axis=1)
     facts = mesh_facts(V, F) if facts is None else facts
     for grow in range(max_grow + 1):  # a few rounds at most
-        q = V[F[removed]]
-        ratio = 0.5 * float(np.linalg.norm(np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), axis=1).sum()) \
-            / (np.pi * radius ** 2)
+        ratio = float(face_areas(V, F[removed]).sum()) / (np.pi * radius ** 2)
         if ratio > MAX_AREA_RATIO:
             raise ValueError(f"too coarse for this radius: the faces touching the disc cover {ratio:.1f}x its "
                              f"area (more than MAX_AREA_RATIO={MAX_AREA_RATIO:g}), so the hole is not the disc")

@@ -120,9 +120,8 @@ def base_problem(base: Path) -> str | None:
     scan with holes or borders is first closed by the pipeline itself."""
     from dde.errors import InputError
     from dde.topology import boundary_loops, edge_face_counts, face_components
-    from stages.io import read_mesh
-
     from stages.cleanup import weld_duplicates
+    from stages.io import read_mesh
 
     try:
         V, F = read_mesh(base)[:2]
