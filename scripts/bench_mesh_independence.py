@@ -483,22 +483,17 @@ def main(argv=None) -> int:
             skipped.append(f"{name} ({case.how}): {type(exc).__name__}: {exc}")
             print(f"[{name}] skipped: {exc}", flush=True)
     for path in args.scan:  # a column per scan: its candidate holes in turn until one fills at both levels
-        whys = []
         try:
             makers = bo.scan_candidates(path)
         except DDEError as exc:  # the file cannot be read or cleaned
             skipped.append(f"{path}: cannot be read: {exc}")
             print(f"[{path}] skipped: {skipped[-1]}"[:800], flush=True)
             continue
-        for make in makers:
-            try:
-                case = make()
-                print(f"[{case.name}] {case.how}", flush=True)
-                recs.append(bench_case(case, args.scales, args.samples))
-                break
-            except (ValueError, bo.FillFailed, DDEError, RuntimeError) as exc:
-                whys.append(f"{type(exc).__name__}: {exc}")
-                print(f"  not this one: {exc}"[:400], file=sys.stderr, flush=True)
+        rec, errors = bo.first_measured(makers, lambda case: bench_case(case, args.scales, args.samples),
+                                        (ValueError, bo.FillFailed, DDEError, RuntimeError))
+        whys = [f"{type(e).__name__}: {e}" for e in errors]
+        if rec is not None:
+            recs.append(rec)
         else:
             skipped.append(f"{path}: no hole of it could be filled at both levels ({len(whys)} tried; last: "
                            f"{whys[-1] if whys else '-'})")

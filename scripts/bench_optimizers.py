@@ -330,6 +330,23 @@ def scan_case(path, cut_radius_rel: float = 0.05) -> Case:
                      f"{100 * cut_radius_rel:g} % discs cut at seeds) can be built ({why})")
 
 
+def first_measured(makers, measure, errors=(ValueError, FillFailed)):
+    """Build and measure the cases of ``makers`` in turn until one works (the columns of
+    ``--scan`` here and in ``bench_mesh_independence.py``): ``(record, failures)``, the
+    first ``measure(case)`` (``None`` when every candidate failed) and the exceptions of
+    ``errors`` raised on the way, each printed; any other exception propagates."""
+    failures = []
+    for make in makers:  # a few candidates
+        try:
+            case = make()
+            print(f"[{case.name}] {case.how}", flush=True)
+            return measure(case), failures
+        except errors as exc:
+            failures.append(exc)
+            print(f"  not this one: {exc}"[:400], file=sys.stderr, flush=True)
+    return None, failures
+
+
 CASES = {
     "bunny_zipper": lambda: natural_hole_case("bunny_zipper", SHARED / "bunny_zipper.ply"),
     "face_scan": lambda: cut_case("face_scan", SHARED / "face_scan.off", 0.05),
@@ -727,23 +744,17 @@ def main(argv=None) -> int:
     columns += [(str(p), lambda p=p: scan_candidates(p, args.cut_radius)) for p in args.scan]
     skipped = []
     for label, makers in columns:  # one iteration per column
-        whys = []
         unreadable = None
         try:
             makers = makers() if callable(makers) else makers
         except DDEError as exc:  # the scan cannot be read or cleaned
             makers, unreadable = [], str(exc)
-        for make in makers:  # a --scan column: its candidates in turn, until one fills
-            try:
-                case = make()
-                print(f"[{case.name}] {case.how}", flush=True)
-                recs.append(bench_case(case, args.repeat, args.weighting))
-                break
-            except (ValueError, FillFailed) as exc:
-                if label in CASES:
-                    raise
-                whys.append(str(exc))
-                print(f"  not this one: {exc}"[:400], file=sys.stderr, flush=True)
+        # a --scan column: its candidates in turn, until one fills (a named case's failure raises)
+        rec, errors = first_measured(makers, lambda case: bench_case(case, args.repeat, args.weighting),
+                                     () if label in CASES else (ValueError, FillFailed))
+        whys = [str(e) for e in errors]
+        if rec is not None:
+            recs.append(rec)
         else:  # a --scan without a usable hole: reported, the others still run
             msg = (f"cannot be read: {unreadable}" if unreadable else
                    f"{label}: no hole or cut disc of it could be filled ({len(whys)} tried; last: {whys[-1] if whys else '-'})")
