@@ -104,6 +104,18 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
     except Exception as exc:
         raise InputError(f"cannot read mesh: {exc}", str(p)) from None
     reader_error = " ".join(l.strip() for l in cap.text.splitlines() if l.strip())
+    if ext == ".ply" and ("parse header" in reader_error.lower() or "unexpected token" in reader_error.lower()):
+        fixed = ply_header_as_comments(p)
+        if fixed is not None:  # read again from a repaired copy; the input is left as it is
+            data, moved = fixed
+            with tempfile.TemporaryDirectory(prefix="dde-ply-") as tmp:
+                q = Path(tmp) / "header_repaired.ply"
+                q.write_bytes(data)
+                with _CaptureStderr() as cap:
+                    mesh = o3d.io.read_triangle_mesh(str(q), enable_post_processing=False, print_progress=False)
+            reader_error = " ".join(l.strip() for l in cap.text.splitlines() if l.strip())
+            if notes is not None:
+                notes.update(ply_header_lines_as_comments=moved)
     poly, lines, face_lines = None, None, None
     if ext == ".obj":
         try:
@@ -152,6 +164,38 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
         normals = normals[src] if normals is not None and len(normals) == len(mesh.vertices) else None
     from .texture import read_texture
     return V, F, colors, normals, read_texture(p, mesh)
+
+
+PLY_HEADER_KEYWORDS = (b"format", b"comment", b"obj_info", b"element", b"property", b"end_header")
+
+
+def ply_header_as_comments(p: Path):
+    """``(data, moved)``: the bytes of the PLY file ``p`` with every header line that is
+    not a PLY keyword turned into a comment, and those lines (``[(line number, text)]``,
+    1-based), or ``None`` when the file has no such line or is not a PLY.  For the files
+    RPly (Open3D's reader) rejects as a whole ("Unexpected token", "unable to parse header"): Blender
+    2.4x's exporter writes its ``Created by Blender3D ...`` line without ``comment``.
+    Only the header is rewritten; the body (ASCII or binary) is kept byte for byte."""
+    try:
+        data = p.read_bytes()
+    except OSError:
+        return None
+    end = data.find(b"end_header")
+    if not data.startswith(b"ply") or end < 0:
+        return None
+    stop = data.find(b"\n", end)
+    stop = len(data) if stop < 0 else stop + 1
+    lines = data[:stop].splitlines(keepends=True)
+    moved, out = [], [lines[0]]
+    for i, ln in enumerate(lines[1:], start=2):
+        word = ln.split(None, 1)[0] if ln.strip() else b""
+        if word and word not in PLY_HEADER_KEYWORDS:
+            moved.append((i, ln.strip().decode("utf-8", "replace")[:120]))
+            ln = b"comment " + ln.lstrip()
+        out.append(ln)
+    if not moved:
+        return None
+    return b"".join(out) + data[stop:], moved
 
 
 def _checked(p: Path, V: np.ndarray, F: np.ndarray) -> np.ndarray:

@@ -31,6 +31,10 @@ def run(state: MeshState | None, cfg, *, path: str) -> MeshState:
         "bbox_diagonal": st.diag,
         **({"read": notes} if notes else {}),
     }
+    if notes.get("ply_header_lines_as_comments"):
+        st.report.setdefault("warnings", []).append(
+            f"{p.name}: its PLY header has lines that are not PLY keywords, read as comments: "
+            + "; ".join(f"line {i}: {t!r}" for i, t in notes["ply_header_lines_as_comments"]))
     if notes.get("off_reader"):
         st.report.setdefault("warnings", []).append(
             f"{p.name}: Open3D could not read its faces; read by the pipeline's own OFF parser"

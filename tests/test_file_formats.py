@@ -269,3 +269,53 @@ def test_a_coff_with_rgb_colours_and_a_hole_is_read_and_filled(tmp_path):
     assert any("OFF parser" in w and "face colours" in w for w in rep["warnings"])
     assert sum(h["filled"] for h in rep["holes"]) == 1
     assert p.read_bytes() == before
+
+
+@pytest.mark.parametrize("binary", [False, True])
+def test_a_ply_whose_header_has_a_line_without_comment_is_read_and_filled(tmp_path, binary):
+    """Blender 2.4x's PLY exporter writes ``Created by Blender3D ...`` in the header
+    without the ``comment`` keyword (as in assimp's ``Wuson.ply``); RPly rejects the whole
+    file ("Unexpected token") and the run stopped on "no vertices could be read".  It is
+    now read from a copy whose offending header lines are comments, the body kept byte
+    for byte (binary too), the input file left as it is, and the report names the line."""
+    V, Q = _quad_grid(7)
+    keep = np.ones(len(Q), dtype=bool)
+    keep[[17, 25]] = False  # one hole
+    T = np.concatenate([Q[keep][:, [0, 1, 2]], Q[keep][:, [0, 2, 3]]])
+    fmt = "binary_little_endian" if binary else "ascii"
+    head = (f"ply\nformat {fmt} 1.0\nCreated by Blender3D 247 - www.blender.org, source file: \n"
+            f"element vertex {len(V)}\nproperty float x\nproperty float y\nproperty float z\n"
+            f"element face {len(T)}\nproperty list uchar uint vertex_indices\nend_header\n").encode()
+    if binary:
+        body = V.astype("<f4").tobytes() + b"".join(
+            np.uint8(3).tobytes() + t.astype("<u4").tobytes() for t in T)
+    else:
+        body = ("".join(f"{x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in V)
+                + "".join(f"3 {a} {b} {c}\n" for a, b, c in T)).encode()
+    p = tmp_path / "blender247.ply"
+    p.write_bytes(head + body)
+    before = p.read_bytes()
+    notes: dict = {}
+    V2, F2 = read_mesh_textured(p, notes)[:2]
+    np.testing.assert_allclose(V2, V.astype(np.float32), rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(F2, T)
+    assert notes["ply_header_lines_as_comments"] == [(3, "Created by Blender3D 247 - www.blender.org, source file:")]
+    from stages.pipeline import run_pipeline
+
+    rep = run_pipeline(compose([f"input={p}"]), tmp_path / "out")
+    assert any("line 3: 'Created by Blender3D" in w for w in rep["warnings"])
+    assert sum(h["filled"] for h in rep["holes"]) == 1
+    assert p.read_bytes() == before
+
+
+def test_a_ply_header_that_is_not_ply_is_still_an_error_naming_the_file(tmp_path):
+    """The header repair only turns stray lines into comments: a file that is no PLY at
+    all, or whose elements are wrong, still fails with a typed error naming it."""
+    from dde.errors import InputError
+
+    p = tmp_path / "broken.ply"
+    p.write_bytes(b"ply\nformat ascii 1.0\nCreated by hand\nelement vertex 3\nproperty float x\n"
+                  b"end_header\n0\n1\n")  # 2 of 3 vertices, no y, z, no faces
+    with pytest.raises(InputError) as e:
+        read_mesh_textured(p)
+    assert str(p) in str(e.value)
