@@ -43,8 +43,12 @@ def _o3d():
 
 
 class _CaptureStderr:
-    """Capture what C++ readers print on file descriptor 2 (RPly, tinyobj, ...), so that
-    a parse failure becomes part of one typed error instead of stray lines."""
+    """Capture what the readers print: the C++ parsers (RPly, tinyobj) on file
+    descriptor 2, Open3D's own logger through Python's ``sys.stdout``, so that a parse
+    failure becomes part of one typed error instead of stray lines.  Open3D's warnings
+    are let through for the time of the read (the pipeline keeps it at errors only
+    otherwise): one of them is the only sign that its PLY and OFF readers dropped a
+    polygon they could not split."""
 
     def __enter__(self):
         self.text = ""
@@ -55,16 +59,32 @@ class _CaptureStderr:
             os.dup2(self._tmp.fileno(), 2)
         except (OSError, ValueError):  # no real fd 2 (embedded interpreters): do nothing
             self._saved = None
+        self._py_stdout, sys.stdout = sys.stdout, __import__("io").StringIO()
+        self._o3d = sys.modules.get("open3d")
+        if self._o3d is not None:
+            self._o3d.utility.set_verbosity_level(self._o3d.utility.VerbosityLevel.Warning)
         return self
 
     def __exit__(self, *exc):
+        if self._o3d is not None:
+            self._o3d.utility.set_verbosity_level(self._o3d.utility.VerbosityLevel.Error)
+        text, sys.stdout = sys.stdout.getvalue(), self._py_stdout
         if self._saved is not None:
             os.dup2(self._saved, 2)
             os.close(self._saved)
             self._tmp.seek(0)
-            self.text = self._tmp.read().decode("utf-8", "replace").strip()
+            text = self._tmp.read().decode("utf-8", "replace") + "\n" + text
             self._tmp.close()
+        self.text = "\n".join(_ANSI.sub("", ln).strip() for ln in text.splitlines() if ln.strip())
         return False
+
+    def reader_lines(self) -> str:
+        """What the C++ parsers printed, without Open3D's own warnings."""
+        return " ".join(ln for ln in self.text.splitlines() if not ln.startswith("[Open3D"))
+
+
+_ANSI = __import__("re").compile(r"\x1b\[[0-9;]*m")
+UNSPLIT_POLYGON = "could not be decomposed into triangles"  # Open3D's warning when it drops a polygon
 
 
 def read_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
@@ -77,7 +97,7 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
 
     ``notes``: a dict that receives what the reading changed, for the report: an OBJ with
     polygons (quads, n-gons; Open3D keeps only its triangles and skips the rest without
-    a word) is read by :func:`read_obj_polygons`, every polygon split into a fan of
+    a word) is read by :func:`read_obj_polygons`, every polygon split into
     triangles, with its texture coordinates and materials but without vertex normals or
     colours: ``{"polygons_triangulated": n, "dropped": [...]}`` (what it had of those).
 
@@ -103,7 +123,8 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
             mesh = o3d.io.read_triangle_mesh(str(p), enable_post_processing=False, print_progress=False)
     except Exception as exc:
         raise InputError(f"cannot read mesh: {exc}", str(p)) from None
-    reader_error = " ".join(l.strip() for l in cap.text.splitlines() if l.strip())
+    reader_error = cap.reader_lines()
+    unsplit = cap.text.count(UNSPLIT_POLYGON)
     if ext == ".ply" and ("parse header" in reader_error.lower() or "unexpected token" in reader_error.lower()):
         fixed = ply_header_as_comments(p)
         if fixed is not None:  # read again from a repaired copy; the input is left as it is
@@ -113,9 +134,22 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
                 q.write_bytes(data)
                 with _CaptureStderr() as cap:
                     mesh = o3d.io.read_triangle_mesh(str(q), enable_post_processing=False, print_progress=False)
-            reader_error = " ".join(l.strip() for l in cap.text.splitlines() if l.strip())
+            reader_error = cap.reader_lines()
+            unsplit = cap.text.count(UNSPLIT_POLYGON)
             if notes is not None:
                 notes.update(ply_header_lines_as_comments=moved)
+    if unsplit and ext in (".ply", ".off"):  # Open3D dropped polygons it could not split
+        own = (read_ply_polygons if ext == ".ply" else read_off_polygons)(p)
+        if own is None or not own[1].shape[0]:
+            raise InputError(f"Open3D could not split {unsplit} of its polygons into triangles (concave "
+                             f"polygons) and would drop them, and the pipeline's own {ext[1:].upper()} reader "
+                             "does not follow this file; save it with triangles only", str(p))
+        if notes is not None:
+            notes.update(**{f"{ext[1:]}_reader": f"Open3D could not split {unsplit} polygons into triangles "
+                            f"and drops them; read by stages.io.read_{ext[1:]}_polygons"},
+                         polygons_triangulated=own[2], dropped=own[4])
+        V, F, _, colors, _ = own
+        return _checked(p, V, F), F, colors, None, None
     poly, lines, face_lines = None, None, None
     if ext == ".obj":
         try:
@@ -347,10 +381,77 @@ def _fan(idx: np.ndarray) -> np.ndarray:
     return np.stack([np.repeat(idx[:, :1], c - 2, axis=1), idx[:, j], idx[:, j + 1]], axis=2)
 
 
+def _ear_clip(P: np.ndarray) -> np.ndarray | None:
+    """Local corner triples ``(c - 2, 3)`` of one simple polygon ``P`` (``(c, 2)``,
+    counter-clockwise), by ear clipping; ``None`` when it finds no ear (a self-crossing
+    or degenerate outline).  O(c^2) on one polygon: only the concave ones come here."""
+    left = list(range(len(P)))
+    out = []
+    while len(left) > 3:
+        m = len(left)
+        for k in range(m):
+            a, b, c = left[k - 1], left[k], left[(k + 1) % m]
+            ab, ac = P[b] - P[a], P[c] - P[a]
+            if ab[0] * ac[1] - ab[1] * ac[0] <= 0:
+                continue  # a reflex (or flat) corner is no ear
+            Q = P[left]
+            Q = Q[~((Q == P[a]).all(1) | (Q == P[b]).all(1) | (Q == P[c]).all(1))]
+            # no other corner inside the triangle (a, b, c), its edges included; the
+            # corners at a, b or c themselves (a keyhole's bridge visits a vertex twice) aside
+            d1 = (P[b, 0] - P[a, 0]) * (Q[:, 1] - P[a, 1]) - (P[b, 1] - P[a, 1]) * (Q[:, 0] - P[a, 0])
+            d2 = (P[c, 0] - P[b, 0]) * (Q[:, 1] - P[b, 1]) - (P[c, 1] - P[b, 1]) * (Q[:, 0] - P[b, 0])
+            d3 = (P[a, 0] - P[c, 0]) * (Q[:, 1] - P[c, 1]) - (P[a, 1] - P[c, 1]) * (Q[:, 0] - P[c, 0])
+            if np.any((d1 >= 0) & (d2 >= 0) & (d3 >= 0)):
+                continue
+            out.append((a, b, c))
+            del left[k]
+            break
+        else:
+            return None
+    out.append(tuple(left))
+    return np.array(out, dtype=np.int64)
+
+
+def _polygon_triangles(V: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """The triangles of polygons ``idx`` (``(r, c)``, one row per polygon of ``c``
+    corners, in their order around the face) as local corner triples ``(r, c - 2, 3)``
+    (indices 0..c-1 into each row).  A convex polygon is fanned from its first corner;
+    a concave one (a corner turning against the face's Newell normal, in the face's
+    plane) is split by ear clipping in that plane, so that no triangle covers what is
+    outside the face, as a fan would; a polygon ear clipping cannot split (a
+    self-crossing outline) stays a fan.  The orientation is the face's in every case."""
+    r, c = idx.shape
+    local = np.broadcast_to(_fan(np.arange(c)[None, :]), (r, c - 2, 3)).copy()
+    if c == 3 or r == 0 or idx.min() < 0 or idx.max() >= V.shape[0]:
+        return local  # triangles; or indices out of range, which the caller reports
+    P = V[idx]  # (r, c, 3)
+    Pn = np.roll(P, -1, axis=1)
+    N = np.cross(P, Pn).sum(axis=1)  # twice the Newell normal (vector area)
+    E = Pn - P
+    turn = np.einsum("rcx,rx->rc", np.cross(np.roll(E, 1, axis=1), E), N)
+    scale = np.einsum("rcx,rcx->rc", E, E).max(axis=1) * np.linalg.norm(N, axis=1)
+    concave = np.flatnonzero((turn < -1e-12 * scale[:, None]).any(axis=1) & (scale > 0))
+    for i in concave:  # only the concave polygons: none in a scan's quads
+        n = N[i] / np.linalg.norm(N[i])
+        e1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(n, e1)  # (e1, e2, n) right-handed: the face runs counter-clockwise
+        tri = _ear_clip(np.c_[P[i] @ e1, P[i] @ e2])
+        if tri is not None:
+            local[i] = tri
+    return local
+
+
+def _split(a: np.ndarray, local: np.ndarray) -> np.ndarray:
+    """Per-corner indices ``a`` (``(r, c)``) gathered by local corner triples ``local``
+    (``(r, c - 2, 3)``, :func:`_polygon_triangles`): ``(r * (c - 2), 3)``."""
+    return np.take_along_axis(a, local.reshape(a.shape[0], -1), axis=1).reshape(-1, 3)
+
+
 def read_obj_polygons(p: Path, lines: list | None = None):
     """``(V, F, n_polygons, uv, material_names)`` of an OBJ that has polygons (quads,
-    n-gons), each split into a fan of triangles (``n_polygons``: how many had more than 3
-    corners); ``None`` when the file has no polygon or cannot be parsed here.  What
+    n-gons), each split into triangles (a fan; ear clipping when concave;
+    ``n_polygons``: how many had more than 3 corners); ``None`` when the file has no polygon or cannot be parsed here.  What
     Open3D's reader drops: it keeps the triangles of such a file and silently skips every
     other face.  ``uv``: the ``(m, 3, 2)`` texture coordinates of the triangles' corners
     when every face corner has a ``vt`` index (else ``None``), and ``material_names`` the
@@ -358,7 +459,8 @@ def read_obj_polygons(p: Path, lines: list | None = None):
     normals and colours are not read.  Relative (negative) indices count back from the
     vertices (texture vertices) defined before the face.  ``lines``: the file's lines
     (bytes) when the caller has them.  The faces are split into index arrays by corner
-    count, one array per count (3, 4, 5, ...), and fanned together."""
+    count, one array per count (3, 4, 5, ...), and split together (:func:`_polygon_triangles`:
+    a fan, or ear clipping for a concave polygon)."""
     try:
         lines = p.read_bytes().splitlines() if lines is None else lines
         head = [ln[:3] for ln in lines]
@@ -392,14 +494,15 @@ def read_obj_polygons(p: Path, lines: list | None = None):
             rows = np.flatnonzero(n == c)
             idx = np.array([[q[0] for q in parts[r]] for r in rows], dtype=np.int64)
             idx = np.where(idx > 0, idx - 1, before[rows, None] + idx)
-            tri.append(_fan(idx).reshape(-1, 3))
+            local = _polygon_triangles(V, idx)
+            tri.append(_split(idx, local))
             if with_uv:
                 try:
                     ti = np.array([[q[1] for q in parts[r]] for r in rows], dtype=np.int64)
                     ti = np.where(ti > 0, ti - 1, before_vt[rows, None] + ti)
                     if ti.min() < 0:
                         raise IndexError("texture vertex index out of range")
-                    tuv.append(VT[_fan(ti)].reshape(-1, 3, 2))
+                    tuv.append(VT[_split(ti, local)])
                 except (ValueError, IndexError):  # bad vt indices: the positions still stand
                     with_uv = False
             order.append(np.repeat(rows, c - 2))
@@ -415,8 +518,8 @@ def read_obj_polygons(p: Path, lines: list | None = None):
 
 def read_off_polygons(p: Path, lines: list | None = None):
     """``(V, F, n_polygons, colors, dropped)`` of an ASCII OFF file, every polygon split
-    into a fan of triangles (``n_polygons``: how many had more than 3 corners), or ``None``
-    when the file is not an ASCII OFF this parser follows (binary, ``4OFF``/``nOFF``, or
+    into triangles (a fan; ear clipping when concave; ``n_polygons``: how many had more
+    than 3 corners), or ``None`` when the file is not an ASCII OFF this parser follows (binary, ``4OFF``/``nOFF``, or
     counts that do not match).  For the files Open3D's reader gives up on: it reads a
     ``COFF`` whose vertex colours have 3 components (RGB, as CGAL's own data has them)
     and not its 4 (RGBA) as no faces at all.  ``colors``: the ``(n, 3)`` vertex colours
@@ -424,7 +527,8 @@ def read_off_polygons(p: Path, lines: list | None = None):
     vertex has 3 or 4 colour values, else ``None``; face colours and vertex normals are
     not read, and ``dropped`` names those the file had.  Comments (``#``) and blank
     lines are skipped anywhere.  The faces are split into index arrays by corner count,
-    one array per count, and fanned together."""
+    one array per count, and split together (:func:`_polygon_triangles`: a fan, or ear
+    clipping for a concave polygon)."""
     try:
         lines = p.read_bytes().splitlines() if lines is None else lines
         body = [t for t in (ln.split(b"#", 1)[0].strip() for ln in lines) if t]
@@ -460,7 +564,7 @@ def read_off_polygons(p: Path, lines: list | None = None):
         for c in np.unique(n[n >= 3]):  # one pass per corner count (3, 4, 5, ...), not per face
             rows = np.flatnonzero(n == c)
             idx = np.array([corners[r][1:c + 1] for r in rows], dtype=np.int64)
-            tri.append(_fan(idx).reshape(-1, 3))
+            tri.append(_split(idx, _polygon_triangles(V, idx)))
             order.append(np.repeat(rows, c - 2))
         if not tri:
             return V, np.zeros((0, 3), dtype=np.int64), 0, colors, dropped
@@ -468,6 +572,150 @@ def read_off_polygons(p: Path, lines: list | None = None):
         return V, np.concatenate(tri)[sort], int(np.count_nonzero(n > 3)), colors, dropped
     except (OSError, ValueError, IndexError):
         return None
+
+
+_PLY_TYPES = {b"char": "i1", b"int8": "i1", b"uchar": "u1", b"uint8": "u1", b"short": "i2",
+              b"int16": "i2", b"ushort": "u2", b"uint16": "u2", b"int": "i4", b"int32": "i4",
+              b"uint": "u4", b"uint32": "u4", b"float": "f4", b"float32": "f4",
+              b"double": "f8", b"float64": "f8"}
+
+
+def read_ply_polygons(p: Path):
+    """``(V, F, n_polygons, colors, dropped)`` of a PLY file (ASCII or binary, either
+    byte order), every face split into triangles (:func:`_polygon_triangles`: a fan, or
+    ear clipping when concave; ``n_polygons``: how many had more than 3 corners), or
+    ``None`` when this parser does not follow the file.  For the files whose concave
+    polygons Open3D's reader cannot split: it drops each one with a warning, which opens
+    a hole that is not in the scan (and fails the whole read of a PLY).  ``colors``: the
+    vertex colours (``red``/``green``/``blue``, or ``diffuse_*``) in ``[0, 1]``, else
+    ``None``; ``dropped`` names the vertex and face properties not read.  Binary faces
+    with one corner count throughout are read in one block; mixed counts are read face
+    by face (this reader runs only where Open3D's failed)."""
+    try:
+        data = p.read_bytes()
+        end = data.find(b"end_header")
+        stop = data.find(b"\n", end) + 1
+        if not data.startswith(b"ply") or end < 0 or stop <= 0:
+            return None
+        fmt, elements = None, []
+        for t in (ln.split() for ln in data[:stop].splitlines()[1:]):
+            if not t:
+                continue
+            if t[0] == b"format":
+                fmt = t[1]
+            elif t[0] == b"element":
+                elements.append((t[1], int(t[2]), []))
+            elif t[0] == b"property" and elements:
+                elements[-1][2].append(t[1:])
+        body = data[stop:]
+        endian = {b"binary_little_endian": "<", b"binary_big_endian": ">"}.get(fmt)
+        if fmt != b"ascii" and endian is None:
+            return None
+        lines = body.splitlines() if fmt == b"ascii" else None
+        at, V, colors, dropped, faces = 0, None, None, [], None
+        for name, count, props in elements:
+            is_list = [q[0] == b"list" for q in props]
+            if name == b"vertex":
+                if any(is_list):
+                    return None
+                names = [q[-1] for q in props]
+                if fmt == b"ascii":
+                    rows = np.loadtxt(lines[at:at + count], dtype=np.float64, ndmin=2)
+                    at += count
+                    cols = {n: rows[:, i] for i, n in enumerate(names)}
+                else:
+                    dt = np.dtype([(n.decode(), endian + _PLY_TYPES[q[0]]) for n, q in zip(names, props)])
+                    rec = np.frombuffer(body, dtype=dt, count=count, offset=at)
+                    at += count * dt.itemsize
+                    cols = {n: rec[n.decode()].astype(np.float64) for n in names}
+                V = np.c_[cols[b"x"], cols[b"y"], cols[b"z"]]
+                rgb = next(([cols[k + c] for c in (b"red", b"green", b"blue")] for k in (b"", b"diffuse_")
+                            if all(k + c in cols for c in (b"red", b"green", b"blue"))), None)
+                if rgb is not None:
+                    C = np.c_[tuple(rgb)]
+                    colors = np.clip(C / 255.0 if C.max() > 1.0 else C, 0.0, 1.0)
+                used = {b"x", b"y", b"z"} | ({b"red", b"green", b"blue", b"diffuse_red", b"diffuse_green",
+                                              b"diffuse_blue", b"alpha"} if rgb is not None else set())
+                dropped += [f"vertex property {n.decode()}" for n in names if n not in used]
+            elif name == b"face":
+                which = [i for i, q in enumerate(props) if q[0] == b"list" and q[-1] in
+                         (b"vertex_indices", b"vertex_index")]
+                if not which:
+                    return None
+                dropped += [f"face property {q[-1].decode()}" for i, q in enumerate(props) if i != which[0]]
+                if fmt == b"ascii":
+                    faces = []
+                    for ln in lines[at:at + count]:  # the tokens of each face, property by property
+                        t, k, out = ln.split(), 0, None
+                        for i, q in enumerate(props):
+                            n = int(float(t[k])) + 1 if q[0] == b"list" else 1
+                            if i == which[0]:
+                                out = t[k + 1:k + n]
+                            k += n
+                        faces.append(out)
+                    at += count
+                else:
+                    faces, at = _binary_ply_faces(body, at, count, props, which[0], endian)
+                    if faces is None:
+                        return None
+            else:  # another element: skipped, when its size can be known
+                if fmt == b"ascii":
+                    at += count
+                elif any(is_list):
+                    return None
+                else:
+                    at += count * sum(np.dtype(_PLY_TYPES[q[0]]).itemsize for q in props)
+        if V is None or faces is None:
+            return None
+        if isinstance(faces, np.ndarray):  # one corner count throughout
+            groups = {faces.shape[1]: (np.arange(len(faces)), faces)}
+        else:
+            n = np.fromiter((len(t) for t in faces), dtype=np.int64, count=len(faces))
+            groups = {c: (rows, np.array([faces[r] for r in rows], dtype=np.int64))
+                      for c in np.unique(n[n >= 3]) for rows in [np.flatnonzero(n == c)]}
+        tri, order, n_poly = [], [], 0
+        for c, (rows, idx) in groups.items():
+            if c < 3:
+                continue
+            tri.append(_split(idx, _polygon_triangles(V, idx)))
+            order.append(np.repeat(rows, c - 2))
+            n_poly += len(rows) if c > 3 else 0
+        if not tri:
+            return V, np.zeros((0, 3), dtype=np.int64), 0, colors, dropped
+        sort = np.argsort(np.concatenate(order), kind="stable")  # the file's face order
+        return V, np.concatenate(tri)[sort], n_poly, colors, dropped
+    except (OSError, ValueError, IndexError, KeyError, TypeError):
+        return None
+
+
+def _binary_ply_faces(body: bytes, at: int, count: int, props: list, which: int, endian: str):
+    """The corner lists of a binary PLY's ``count`` faces from byte ``at``, and the byte
+    after them: an ``(count, c)`` array when the vertex list is the only property and
+    every face has ``c`` corners (read in one block), else a list of arrays, face by face."""
+    q = props[which]
+    ct, it = np.dtype(endian + _PLY_TYPES[q[1]]), np.dtype(endian + _PLY_TYPES[q[2]])
+    if len(props) == 1 and count:
+        c = int(np.frombuffer(body, dtype=ct, count=1, offset=at)[0])
+        dt = np.dtype([("n", ct), ("i", it, (c,))])
+        if at + count * dt.itemsize <= len(body):
+            rec = np.frombuffer(body, dtype=dt, count=count, offset=at)
+            if (rec["n"] == c).all():
+                return rec["i"].astype(np.int64), at + count * dt.itemsize
+    faces = []
+    for _ in range(count):
+        out = None
+        for i, r in enumerate(props):
+            if r[0] == b"list":
+                cdt, idt = np.dtype(endian + _PLY_TYPES[r[1]]), np.dtype(endian + _PLY_TYPES[r[2]])
+                n = int(np.frombuffer(body, dtype=cdt, count=1, offset=at)[0])
+                at += cdt.itemsize
+                if i == which:
+                    out = np.frombuffer(body, dtype=idt, count=n, offset=at).astype(np.int64)
+                at += n * idt.itemsize
+            else:
+                at += np.dtype(_PLY_TYPES[r[0]]).itemsize
+        faces.append(out)
+    return faces, at
 
 
 def to_o3d(V, F, colors=None, normals=None):

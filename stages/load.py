@@ -35,9 +35,11 @@ def run(state: MeshState | None, cfg, *, path: str) -> MeshState:
         st.report.setdefault("warnings", []).append(
             f"{p.name}: its PLY header has lines that are not PLY keywords, read as comments: "
             + "; ".join(f"line {i}: {t!r}" for i, t in notes["ply_header_lines_as_comments"]))
-    if notes.get("off_reader"):
+    own = notes.get("off_reader") or notes.get("ply_reader")
+    if own:
+        why = own.split(";")[0] if own.startswith("Open3D could not split") else "Open3D could not read its faces"
         st.report.setdefault("warnings", []).append(
-            f"{p.name}: Open3D could not read its faces; read by the pipeline's own OFF parser"
+            f"{p.name}: {why}; read by the pipeline's own {'OFF' if notes.get('off_reader') else 'PLY'} parser"
             + (f", {notes['polygons_triangulated']} polygons split into triangles" if notes["polygons_triangulated"] else "")
             + (f", without its {', '.join(notes['dropped'])}" if notes["dropped"] else ""))
     elif notes.get("polygons_triangulated"):

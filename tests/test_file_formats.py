@@ -319,3 +319,114 @@ def test_a_ply_header_that_is_not_ply_is_still_an_error_naming_the_file(tmp_path
     with pytest.raises(InputError) as e:
         read_mesh_textured(p)
     assert str(p) in str(e.value)
+
+
+def _shoelace(P2):
+    x, y = P2[:, 0], P2[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+@pytest.mark.parametrize("fmt", ["obj", "off"])
+def test_a_concave_polygon_is_split_into_triangles_inside_it(tmp_path, fmt):
+    """A fan from the first corner covers what lies outside a concave polygon, with
+    triangles turned over (assimp's ``concave_polygon.obj``, a 66-corner keyhole, came out
+    as 29 flipped and 35 upright triangles).  A concave face is now split by ear clipping
+    in its plane: every triangle faces the way the face does, and their areas add up to
+    the face's (shoelace) area.  The faces are an L-shaped hexagon whose fan from corner
+    0 leaves it, and a keyhole (a square ring joined by a bridge, corners visited twice),
+    in a tilted plane; in the OBJ each corner's texture coordinates follow it."""
+    L = np.array([[2, 0], [2, 2], [0, 2], [0, 1], [1, 1], [1, 0]], float)  # reflex corner: 4
+    outer = np.array([[3, 0], [6, 0], [6, 3], [3, 3]], float)
+    inner = np.array([[4, 1], [4, 2], [5, 2], [5, 1]], float)  # clockwise: the ring's hole
+    key2 = np.r_[outer, outer[:1], inner[:1]]  # 0..3, back to 0, over to the inner ring
+    key_idx = np.r_[np.arange(4), 0, 4 + np.r_[0, 1, 2, 3, 0]]  # ..inner, and back over the bridge
+    P2 = np.r_[L, outer, inner]
+    R = np.linalg.qr(np.random.default_rng(3).normal(size=(3, 3)))[0]
+    R *= np.sign(np.linalg.det(R))  # a rotation: the tilted plane
+    V = np.c_[P2, np.zeros(len(P2))] @ R.T + [10.0, -4.0, 7.0]
+    faces = [np.arange(6), 6 + key_idx]
+    areas = [3.0, 9.0 - 1.0]  # the L: 4 - 1; the ring: 9 - 1
+    assert _shoelace(L) == areas[0]
+    p = tmp_path / f"concave.{fmt}"
+    if fmt == "obj":
+        lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in V]
+        lines += [f"vt {u / 6:.17g} {v / 3:.17g}" for u, v in P2]
+        lines += ["f " + " ".join(f"{i + 1}/{i + 1}" for i in f) for f in faces]
+    else:
+        lines = ["OFF", f"{len(V)} {len(faces)} 0"] + [f"{x:.17g} {y:.17g} {z:.17g}" for x, y, z in V]
+        lines += [f"{len(f)} " + " ".join(str(i) for i in f) for f in faces]
+    p.write_text("\n".join(lines) + "\n")
+    if fmt == "obj":
+        from stages.io import read_obj_polygons
+
+        V2, F2, n_poly, uv = read_obj_polygons(p)[:4]
+        np.testing.assert_allclose(uv, P2[F2] / [6.0, 3.0])  # each corner's (u, v) is its vertex's
+    else:
+        from stages.io import read_off_polygons
+
+        V2, F2, n_poly = read_off_polygons(p)[:3]
+    assert n_poly == 2
+    n_face = R[:, 2]  # the faces' normal (their 2D outlines run counter-clockwise)
+    cross = np.cross(V2[F2[:, 1]] - V2[F2[:, 0]], V2[F2[:, 2]] - V2[F2[:, 0]])
+    assert (cross @ n_face > 1e-9).all(), "a triangle is turned over or degenerate"
+    first = len(L) - 2
+    np.testing.assert_allclose(0.5 * (cross[:first] @ n_face).sum(), areas[0], rtol=1e-12)
+    np.testing.assert_allclose(0.5 * (cross[first:] @ n_face).sum(), areas[1], rtol=1e-12)
+    assert len(F2) == (6 - 2) + (len(key_idx) - 2)
+
+
+@pytest.mark.parametrize("fmt", ["ply_ascii", "ply_binary_little_endian", "ply_binary_big_endian", "off"])
+def test_a_concave_polygon_open3d_cannot_split_is_not_dropped(tmp_path, fmt):
+    """Open3D's PLY and OFF readers split polygons by ear clipping of their own, which
+    gives up on some concave ones, such as this L-shaped hexagon: it then drops the
+    polygon with a warning that the pipeline (quiet below errors) never showed, keeping
+    2 of its 4 triangles, and for a PLY reports the whole read as failed while still
+    returning the rest.  The dropped part is a hole that is not in the scan, which the
+    pipeline would then have filled.  Such a file is now read by the pipeline's own
+    parser (PLY: ASCII and both binary byte orders, other face properties skipped),
+    the hexagon split by ear clipping, and the report says so."""
+    L = np.array([[2, 0, 0], [2, 2, 0], [0, 2, 0], [0, 1, 0], [1, 1, 0], [1, 0, 0]], float)
+    V = np.r_[L, [[3, 0, 0], [4, 0, 0], [3, 1, 0]]]  # and a triangle beside it
+    faces = [list(range(6)), [6, 7, 8]]
+    if fmt == "off":
+        p = tmp_path / "L.off"
+        p.write_text("OFF\n9 2 0\n" + "".join(f"{x:g} {y:g} {z:g}\n" for x, y, z in V)
+                     + "".join(f"{len(f)} " + " ".join(map(str, f)) + "\n" for f in faces))
+    else:
+        enc = fmt[4:]
+        head = (f"ply\nformat {enc} 1.0\nelement vertex 9\nproperty float x\nproperty float y\n"
+                "property float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n"
+                "element face 2\nproperty uchar flags\nproperty list uchar int vertex_indices\nend_header\n")
+        rgb = np.c_[np.arange(9) * 20, np.full(9, 100), np.full(9, 255)].astype(np.uint8)
+        if enc == "ascii":
+            body = ("".join(f"{x:g} {y:g} {z:g} {r} {g} {b}\n" for (x, y, z), (r, g, b) in zip(V, rgb))
+                    + "".join(f"7 {len(f)} " + " ".join(map(str, f)) + "\n" for f in faces)).encode()
+        else:
+            e = "<" if enc == "binary_little_endian" else ">"
+            vt = np.dtype([("p", e + "f4", 3), ("c", "u1", 3)])
+            vert = np.zeros(9, dtype=vt)
+            vert["p"], vert["c"] = V, rgb
+            body = vert.tobytes() + b"".join(
+                np.uint8(7).tobytes() + np.uint8(len(f)).tobytes() + np.array(f, dtype=e + "i4").tobytes()
+                for f in faces)
+        p = tmp_path / "L.ply"
+        p.write_bytes(head.encode() + body)
+    before = p.read_bytes()
+    notes: dict = {}
+    V2, F2, C2 = read_mesh_textured(p, notes)[:3]
+    assert "could not split 1 polygons" in notes[f"{fmt[:3]}_reader"]
+    np.testing.assert_allclose(V2, V)
+    assert len(F2) == 5
+    cross = np.cross(V2[F2[:, 1]] - V2[F2[:, 0]], V2[F2[:, 2]] - V2[F2[:, 0]])
+    assert (cross[:, 2] > 1e-12).all(), "a triangle is turned over or degenerate"
+    np.testing.assert_allclose(0.5 * cross[:4, 2].sum(), 3.0)  # the L's area, 4 - 1
+    np.testing.assert_array_equal(F2[4], [6, 7, 8])
+    if fmt != "off":
+        np.testing.assert_allclose(C2, rgb / 255.0)
+        assert notes["dropped"] == ["face property flags"]
+    from stages.pipeline import run_pipeline
+
+    rep = run_pipeline(compose([f"input={p}"]), tmp_path / "out")
+    assert rep["input"]["faces"] == 5
+    assert any("could not split 1 polygons" in w and "own" in w for w in rep["warnings"])
+    assert p.read_bytes() == before
