@@ -117,6 +117,20 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
             f"unsupported extension {ext or '(none)'!r}; readable: {', '.join(READ_FORMATS)}", str(p))
     if p.stat().st_size == 0:
         raise EmptyMeshError("the file is empty", str(p))
+    recoded = _utf16_as_utf8(p)
+    if recoded is not None:  # read from a UTF-8 copy; errors and the report name the input
+        data, encoding = recoded
+        with tempfile.TemporaryDirectory(prefix="dde-utf8-") as tmp:
+            q = Path(tmp) / p.name
+            q.write_bytes(data)
+            try:
+                out = read_mesh_textured(q, notes)
+            except InputError as exc:
+                raise type(exc)(exc.message, str(p)) from None
+        if notes is not None:
+            notes.update(text_encoding=f"{encoding}, read from a UTF-8 copy"
+                         + ("; its MTL and texture images not looked for" if ext == ".obj" else ""))
+        return out[:4] + (None,)
     o3d = _o3d()
     try:
         with _CaptureStderr() as cap:
@@ -198,6 +212,25 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
         normals = normals[src] if normals is not None and len(normals) == len(mesh.vertices) else None
     from .texture import read_texture
     return V, F, colors, normals, read_texture(p, mesh)
+
+
+def _utf16_as_utf8(p: Path):
+    """``(utf8 bytes, encoding)`` of a text mesh file saved as UTF-16 (a byte-order mark
+    ``FF FE`` or ``FE FF`` first: Windows tools and PowerShell's redirection write these),
+    or of a PLY that starts with UTF-8's mark (which RPly rejects; the OBJ, OFF and STL
+    readers skip it); ``None`` otherwise, or when the text does not decode.  No mesh
+    reader here reads UTF-16: every line of such a file is unreadable to them."""
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(3)
+        if head[:2] in (b"\xff\xfe", b"\xfe\xff"):
+            enc = "UTF-16LE" if head[:2] == b"\xff\xfe" else "UTF-16BE"
+            return p.read_bytes()[2:].decode(enc.lower().replace("utf-16", "utf-16-")).encode("utf-8"), enc
+        if head == b"\xef\xbb\xbf" and p.suffix.lower() == ".ply":
+            return p.read_bytes()[3:], "UTF-8 with a byte-order mark"
+    except (OSError, UnicodeDecodeError):
+        return None
+    return None
 
 
 PLY_HEADER_KEYWORDS = (b"format", b"comment", b"obj_info", b"element", b"property", b"end_header")

@@ -31,6 +31,8 @@ def run(state: MeshState | None, cfg, *, path: str) -> MeshState:
         "bbox_diagonal": st.diag,
         **({"read": notes} if notes else {}),
     }
+    if notes.get("text_encoding"):
+        st.report.setdefault("warnings", []).append(f"{p.name}: text in {notes['text_encoding']}")
     if notes.get("ply_header_lines_as_comments"):
         st.report.setdefault("warnings", []).append(
             f"{p.name}: its PLY header has lines that are not PLY keywords, read as comments: "

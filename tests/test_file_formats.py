@@ -430,3 +430,58 @@ def test_a_concave_polygon_open3d_cannot_split_is_not_dropped(tmp_path, fmt):
     assert rep["input"]["faces"] == 5
     assert any("could not split 1 polygons" in w and "own" in w for w in rep["warnings"])
     assert p.read_bytes() == before
+
+
+@pytest.mark.parametrize("name, encoding, bom", [("sheet.obj", "utf-16-le", b"\xff\xfe"),
+                                                 ("sheet.off", "utf-16-be", b"\xfe\xff"),
+                                                 ("sheet.ply", "utf-8", b"\xef\xbb\xbf")])
+def test_a_mesh_saved_as_utf16_text_is_read_and_filled(tmp_path, name, encoding, bom):
+    """Windows tools and PowerShell's ``>`` save text as UTF-16 (assimp's
+    ``box_UTF16BE.obj``): no reader here reads it, and the run stopped on "no vertices
+    could be read".  RPly also rejects a PLY that starts with UTF-8's byte-order mark.
+    Such a file is read from a UTF-8 copy; the input stays as it is, the report says
+    which encoding it had, and the sheet's hole is filled as from the plain file."""
+    V, Q = _quad_grid(7)
+    keep = np.ones(len(Q), dtype=bool)
+    keep[[17, 25]] = False
+    T = np.concatenate([Q[keep][:, [0, 1, 2]], Q[keep][:, [0, 2, 3]]])
+    if name.endswith(".obj"):
+        text = "".join(f"v {x:.17g} {y:.17g} {z:.17g}\n" for x, y, z in V) + "".join(
+            f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in T)
+    elif name.endswith(".off"):
+        text = f"OFF\n{len(V)} {len(T)} 0\n" + "".join(f"{x:.17g} {y:.17g} {z:.17g}\n" for x, y, z in V) + "".join(
+            f"3 {a} {b} {c}\n" for a, b, c in T)
+    else:
+        text = (f"ply\nformat ascii 1.0\nelement vertex {len(V)}\nproperty double x\nproperty double y\n"
+                f"property double z\nelement face {len(T)}\nproperty list uchar int vertex_indices\nend_header\n"
+                + "".join(f"{x:.17g} {y:.17g} {z:.17g}\n" for x, y, z in V)
+                + "".join(f"3 {a} {b} {c}\n" for a, b, c in T))
+    plain = tmp_path / f"plain_{name}"
+    plain.write_text(text)
+    V1, F1 = read_mesh_textured(plain)[:2]
+    p = tmp_path / name
+    p.write_bytes(bom + text.encode(encoding))
+    before = p.read_bytes()
+    notes: dict = {}
+    V2, F2 = read_mesh_textured(p, notes)[:2]
+    np.testing.assert_array_equal(V2, V1)  # what the plain file gives, bit for bit
+    np.testing.assert_array_equal(F2, F1)
+    np.testing.assert_allclose(np.sort(V2, axis=0), np.sort(V, axis=0), rtol=0, atol=1e-6)  # float32 where enough
+    assert notes["text_encoding"].startswith(encoding.upper().replace("-LE", "LE").replace("-BE", "BE")[:8])
+    from stages.pipeline import run_pipeline
+
+    rep = run_pipeline(compose([f"input={p}"]), tmp_path / "out")
+    assert any("text in UTF-" in w for w in rep["warnings"])
+    assert sum(h["filled"] for h in rep["holes"]) == 1
+    assert p.read_bytes() == before
+
+
+def test_a_utf16_file_that_is_no_mesh_is_an_error_naming_the_input(tmp_path):
+    """The error of a UTF-16 file that holds no mesh names the input, not the copy."""
+    from dde.errors import InputError
+
+    p = tmp_path / "notes.obj"
+    p.write_bytes(b"\xff\xfe" + "# no vertices here\n".encode("utf-16-le"))
+    with pytest.raises(InputError) as e:
+        read_mesh_textured(p)
+    assert str(e.value).startswith(str(p) + ":")
