@@ -152,18 +152,22 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
             unsplit = cap.text.count(UNSPLIT_POLYGON)
             if notes is not None:
                 notes.update(ply_header_lines_as_comments=moved)
-    if unsplit and ext in (".ply", ".off"):  # Open3D dropped polygons it could not split
-        own = (read_ply_polygons if ext == ".ply" else read_off_polygons)(p)
-        if own is None or not own[1].shape[0]:
+    textured_ply = ext == ".ply" and "texcoord" in ply_face_properties(p)  # Open3D drops PLY texcoords
+    if (unsplit and ext in (".ply", ".off")) or textured_ply:  # or drops polygons it could not split
+        own = read_ply_polygons(p) if ext == ".ply" else read_off_polygons(p)
+        if unsplit and (own is None or not own[1].shape[0]):
             raise InputError(f"Open3D could not split {unsplit} of its polygons into triangles (concave "
                              f"polygons) and would drop them, and the pipeline's own {ext[1:].upper()} reader "
                              "does not follow this file; save it with triangles only", str(p))
-        if notes is not None:
-            notes.update(**{f"{ext[1:]}_reader": f"Open3D could not split {unsplit} polygons into triangles "
-                            f"and drops them; read by stages.io.read_{ext[1:]}_polygons"},
-                         polygons_triangulated=own[2], dropped=own[4])
-        V, F, _, colors, _ = own
-        return _checked(p, V, F), F, colors, None, None
+        if own is not None and own[1].shape[0]:
+            parts = own[5] if ext == ".ply" else None
+            why = (f"Open3D could not split {unsplit} polygons into triangles and drops them" if unsplit
+                   else "Open3D does not read a PLY's texture coordinates (face property texcoord)")
+            if notes is not None:
+                notes.update(**{f"{ext[1:]}_reader": f"{why}; read by stages.io.read_{ext[1:]}_polygons"},
+                             polygons_triangulated=own[2], dropped=own[4])
+            V, F, colors = own[0], own[1], own[3]
+            return _checked(p, V, F), F, colors, None, _ply_texture(p, parts)
     poly, lines, face_lines = None, None, None
     if ext == ".obj":
         try:
@@ -613,24 +617,58 @@ _PLY_TYPES = {b"char": "i1", b"int8": "i1", b"uchar": "u1", b"uint8": "u1", b"sh
               b"double": "f8", b"float64": "f8"}
 
 
+def _ply_texture(p: Path, parts):
+    """The :class:`~stages.texture.Texture` of :func:`read_ply_polygons`'s ``texture``
+    part (``None`` for none)."""
+    if parts is None or not np.isfinite(parts[0]).all():
+        return None
+    from .texture import ply_texture
+    return ply_texture(p, *parts)
+
+
+def ply_face_properties(p: Path) -> list:
+    """The names of the face element's properties in a PLY file's header (``[]`` when it
+    has none or is no PLY); read from the header alone."""
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(1 << 16)
+    except OSError:
+        return []
+    end = head.find(b"end_header")
+    if not head.startswith(b"ply") or end < 0:
+        return []
+    names, in_face = [], False
+    for t in (ln.split() for ln in head[:end].splitlines()):
+        if t and t[0] == b"element":
+            in_face = len(t) > 1 and t[1] == b"face"
+        elif t and t[0] == b"property" and in_face:
+            names.append(t[-1].decode("ascii", "replace"))
+    return names
+
+
 def read_ply_polygons(p: Path):
-    """``(V, F, n_polygons, colors, dropped)`` of a PLY file (ASCII or binary, either
-    byte order), every face split into triangles (:func:`_polygon_triangles`: a fan, or
-    ear clipping when concave; ``n_polygons``: how many had more than 3 corners), or
-    ``None`` when this parser does not follow the file.  For the files whose concave
+    """``(V, F, n_polygons, colors, dropped, texture)`` of a PLY file (ASCII or binary,
+    either byte order), every face split into triangles (:func:`_polygon_triangles`: a
+    fan, or ear clipping when concave; ``n_polygons``: how many had more than 3 corners),
+    or ``None`` when this parser does not follow the file.  For the files whose concave
     polygons Open3D's reader cannot split: it drops each one with a warning, which opens
-    a hole that is not in the scan (and fails the whole read of a PLY).  ``colors``: the
-    vertex colours (``red``/``green``/``blue``, or ``diffuse_*``) in ``[0, 1]``, else
-    ``None``; ``dropped`` names the vertex and face properties not read.  Binary faces
-    with one corner count throughout are read in one block; mixed counts are read face
-    by face (this reader runs only where Open3D's failed)."""
+    a hole that is not in the scan (and fails the whole read of a PLY); and for textured
+    PLY files, whose texture Open3D does not read.  ``colors``: the vertex colours
+    (``red``/``green``/``blue``, or ``diffuse_*``) in ``[0, 1]``, else ``None``;
+    ``dropped`` names the vertex and face properties not read.  ``texture``: ``(uv,
+    texnumber, files)`` for a face property ``texcoord`` (MeshLab's and Agisoft
+    Metashape's layout: ``u v`` per corner, the images in ``comment TextureFile`` lines,
+    ``texnumber`` the image of each face): ``uv`` ``(m, 3, 2)`` per triangle corner,
+    ``texnumber`` ``(m,)`` or ``None``; else ``None``.  Binary faces with one layout
+    throughout (the same corner count in every face) are read in one block; mixed counts
+    are read face by face."""
     try:
         data = p.read_bytes()
         end = data.find(b"end_header")
         stop = data.find(b"\n", end) + 1
         if not data.startswith(b"ply") or end < 0 or stop <= 0:
             return None
-        fmt, elements = None, []
+        fmt, elements, files = None, [], []
         for t in (ln.split() for ln in data[:stop].splitlines()[1:]):
             if not t:
                 continue
@@ -640,6 +678,8 @@ def read_ply_polygons(p: Path):
                 elements.append((t[1], int(t[2]), []))
             elif t[0] == b"property" and elements:
                 elements[-1][2].append(t[1:])
+            elif t[0] == b"comment" and len(t) > 2 and t[1].lower() == b"texturefile":
+                files.append(b" ".join(t[2:]).decode("utf-8", "replace"))
         body = data[stop:]
         endian = {b"binary_little_endian": "<", b"binary_big_endian": ">"}.get(fmt)
         if fmt != b"ascii" and endian is None:
@@ -671,26 +711,22 @@ def read_ply_polygons(p: Path):
                                               b"diffuse_blue", b"alpha"} if rgb is not None else set())
                 dropped += [f"vertex property {n.decode()}" for n in names if n not in used]
             elif name == b"face":
-                which = [i for i, q in enumerate(props) if q[0] == b"list" and q[-1] in
-                         (b"vertex_indices", b"vertex_index")]
-                if not which:
+                pn = [q[-1] for q in props]
+                vi = next((i for i, q in enumerate(props) if q[0] == b"list" and q[-1] in
+                           (b"vertex_indices", b"vertex_index")), None)
+                if vi is None:
                     return None
-                dropped += [f"face property {q[-1].decode()}" for i, q in enumerate(props) if i != which[0]]
+                want = {vi: "v"}
+                if b"texcoord" in pn and props[pn.index(b"texcoord")][0] == b"list":
+                    want[pn.index(b"texcoord")] = "uv"
+                if b"texnumber" in pn and props[pn.index(b"texnumber")][0] != b"list":
+                    want[pn.index(b"texnumber")] = "tn"
+                dropped += [f"face property {q[-1].decode()}" for i, q in enumerate(props) if i not in want]
                 if fmt == b"ascii":
-                    faces = []
-                    for ln in lines[at:at + count]:  # the tokens of each face, property by property
-                        t, k, out = ln.split(), 0, None
-                        for i, q in enumerate(props):
-                            n = int(float(t[k])) + 1 if q[0] == b"list" else 1
-                            if i == which[0]:
-                                out = t[k + 1:k + n]
-                            k += n
-                        faces.append(out)
+                    faces = _ascii_ply_faces(lines[at:at + count], props, want)
                     at += count
                 else:
-                    faces, at = _binary_ply_faces(body, at, count, props, which[0], endian)
-                    if faces is None:
-                        return None
+                    faces, at = _binary_ply_faces(body, at, count, props, want, endian)
             else:  # another element: skipped, when its size can be known
                 if fmt == b"ascii":
                     at += count
@@ -700,55 +736,96 @@ def read_ply_polygons(p: Path):
                     at += count * sum(np.dtype(_PLY_TYPES[q[0]]).itemsize for q in props)
         if V is None or faces is None:
             return None
-        if isinstance(faces, np.ndarray):  # one corner count throughout
-            groups = {faces.shape[1]: (np.arange(len(faces)), faces)}
-        else:
-            n = np.fromiter((len(t) for t in faces), dtype=np.int64, count=len(faces))
-            groups = {c: (rows, np.array([faces[r] for r in rows], dtype=np.int64))
-                      for c in np.unique(n[n >= 3]) for rows in [np.flatnonzero(n == c)]}
-        tri, order, n_poly = [], [], 0
-        for c, (rows, idx) in groups.items():
-            if c < 3:
-                continue
-            tri.append(_split(idx, _polygon_triangles(V, idx)))
+        corners, uvs, tns = faces["v"], faces.get("uv"), faces.get("tn")
+        n = np.fromiter((len(t) for t in corners), dtype=np.int64, count=len(corners))
+        if uvs is not None and not all(len(u) == 2 * len(c) for u, c in zip(uvs, corners)):
+            dropped.append("face property texcoord (not two values per corner)")
+            uvs = None
+        tri, tuv, order, n_poly = [], [], [], 0
+        for c in np.unique(n[n >= 3]):  # one pass per corner count (3, 4, 5, ...), not per face
+            rows = np.flatnonzero(n == c)
+            idx = np.asarray(corners[rows] if isinstance(corners, np.ndarray)
+                             else [corners[r] for r in rows], dtype=np.int64)
+            local = _polygon_triangles(V, idx)
+            tri.append(_split(idx, local))
+            if uvs is not None:
+                U = np.asarray(uvs[rows] if isinstance(uvs, np.ndarray) else [uvs[r] for r in rows],
+                               dtype=np.float64).reshape(len(rows), c, 2)
+                tuv.append(U[np.arange(len(rows))[:, None, None], local].reshape(-1, 3, 2))
             order.append(np.repeat(rows, c - 2))
             n_poly += len(rows) if c > 3 else 0
         if not tri:
-            return V, np.zeros((0, 3), dtype=np.int64), 0, colors, dropped
+            return V, np.zeros((0, 3), dtype=np.int64), 0, colors, dropped, None
         sort = np.argsort(np.concatenate(order), kind="stable")  # the file's face order
-        return V, np.concatenate(tri)[sort], n_poly, colors, dropped
+        face_of = np.concatenate(order)[sort]
+        texture = None
+        if uvs is not None:
+            tn = None if tns is None else np.asarray(tns, dtype=np.int64).reshape(-1)[face_of]
+            texture = (np.concatenate(tuv)[sort], tn, files)
+        return V, np.concatenate(tri)[sort], n_poly, colors, dropped, texture
     except (OSError, ValueError, IndexError, KeyError, TypeError):
         return None
 
 
-def _binary_ply_faces(body: bytes, at: int, count: int, props: list, which: int, endian: str):
-    """The corner lists of a binary PLY's ``count`` faces from byte ``at``, and the byte
-    after them: an ``(count, c)`` array when the vertex list is the only property and
-    every face has ``c`` corners (read in one block), else a list of arrays, face by face."""
-    q = props[which]
-    ct, it = np.dtype(endian + _PLY_TYPES[q[1]]), np.dtype(endian + _PLY_TYPES[q[2]])
-    if len(props) == 1 and count:
-        c = int(np.frombuffer(body, dtype=ct, count=1, offset=at)[0])
-        dt = np.dtype([("n", ct), ("i", it, (c,))])
-        if at + count * dt.itemsize <= len(body):
-            rec = np.frombuffer(body, dtype=dt, count=count, offset=at)
-            if (rec["n"] == c).all():
-                return rec["i"].astype(np.int64), at + count * dt.itemsize
-    faces = []
-    for _ in range(count):
-        out = None
-        for i, r in enumerate(props):
-            if r[0] == b"list":
-                cdt, idt = np.dtype(endian + _PLY_TYPES[r[1]]), np.dtype(endian + _PLY_TYPES[r[2]])
-                n = int(np.frombuffer(body, dtype=cdt, count=1, offset=at)[0])
-                at += cdt.itemsize
-                if i == which:
-                    out = np.frombuffer(body, dtype=idt, count=n, offset=at).astype(np.int64)
-                at += n * idt.itemsize
+def _ascii_ply_faces(lines: list, props: list, want: dict) -> dict:
+    """The wanted face properties (``want``: property index -> key) of an ASCII PLY's
+    face lines: lists as lists of tokens, scalars as tokens, one entry per face."""
+    out = {key: [] for key in want.values()}
+    for ln in lines:  # the tokens of each face, property by property
+        t, k = ln.split(), 0
+        for i, q in enumerate(props):
+            n = int(float(t[k])) if q[0] == b"list" else None
+            val = t[k + 1:k + 1 + n] if n is not None else t[k]
+            k += 1 + n if n is not None else 1
+            if i in want:
+                out[want[i]].append([float(x) for x in val] if want[i] == "uv" else
+                                    [int(x) for x in val] if want[i] == "v" else int(float(val)))
+    return out
+
+
+def _binary_ply_faces(body: bytes, at: int, count: int, props: list, want: dict, endian: str):
+    """The wanted face properties of a binary PLY's ``count`` faces from byte ``at``
+    (as :func:`_ascii_ply_faces`, arrays), and the byte after them, as ``(dict, end)``:
+    one structured block when every face has the first face's list lengths (the usual
+    layout: one corner count throughout), else face by face."""
+    def dt(name):
+        return np.dtype(endian + _PLY_TYPES[name])
+
+    first, k = [], at  # the first face's list lengths
+    for q in props:
+        if q[0] == b"list":
+            n0 = int(np.frombuffer(body, dtype=dt(q[1]), count=1, offset=k)[0])
+            first.append(n0)
+            k += dt(q[1]).itemsize + n0 * dt(q[2]).itemsize
+        else:
+            first.append(None)
+            k += dt(q[0]).itemsize
+    fields = []
+    for i, (q, n0) in enumerate(zip(props, first)):
+        if q[0] == b"list":
+            fields += [(f"n{i}", dt(q[1])), (f"p{i}", dt(q[2]), (n0,))]
+        else:
+            fields.append((f"p{i}", dt(q[0])))
+    block = np.dtype(fields)
+    if count and at + count * block.itemsize <= len(body):
+        rec = np.frombuffer(body, dtype=block, count=count, offset=at)
+        if all((rec[f"n{i}"] == n0).all() for i, n0 in enumerate(first) if n0 is not None):
+            out = {key: rec[f"p{i}"].astype(np.float64 if key == "uv" else np.int64) for i, key in want.items()}
+            return out, at + count * block.itemsize
+    out = {key: [] for key in want.values()}
+    for _ in range(count):  # mixed corner counts: face by face
+        for i, q in enumerate(props):
+            if q[0] == b"list":
+                n = int(np.frombuffer(body, dtype=dt(q[1]), count=1, offset=at)[0])
+                at += dt(q[1]).itemsize
+                if i in want:
+                    out[want[i]].append(np.frombuffer(body, dtype=dt(q[2]), count=n, offset=at))
+                at += n * dt(q[2]).itemsize
             else:
-                at += np.dtype(_PLY_TYPES[r[0]]).itemsize
-        faces.append(out)
-    return faces, at
+                if i in want:
+                    out[want[i]].append(np.frombuffer(body, dtype=dt(q[0]), count=1, offset=at)[0])
+                at += dt(q[0]).itemsize
+    return out, at
 
 
 def to_o3d(V, F, colors=None, normals=None):

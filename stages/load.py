@@ -39,7 +39,7 @@ def run(state: MeshState | None, cfg, *, path: str) -> MeshState:
             + "; ".join(f"line {i}: {t!r}" for i, t in notes["ply_header_lines_as_comments"]))
     own = notes.get("off_reader") or notes.get("ply_reader")
     if own:
-        why = own.split(";")[0] if own.startswith("Open3D could not split") else "Open3D could not read its faces"
+        why = own.split(";")[0]
         st.report.setdefault("warnings", []).append(
             f"{p.name}: {why}; read by the pipeline's own {'OFF' if notes.get('off_reader') else 'PLY'} parser"
             + (f", {notes['polygons_triangulated']} polygons split into triangles" if notes["polygons_triangulated"] else "")

@@ -6,7 +6,8 @@ overwritten: a destination that resolves to the input path is refused, and so is
 A symbolic link already at the destination is replaced by the file, its target is not
 written (:func:`stages.io.atomic_path` renames over the link).  A textured
 input saved as OBJ is written with its texture coordinates, an MTL and copies of the
-images (:func:`stages.texture.write_textured_obj`); other formats drop the texture
+images (:func:`stages.texture.write_textured_obj`), and as PLY in MeshLab's textured
+layout (:func:`stages.texture.write_textured_ply`); OFF and STL drop the texture
 coordinates, which the report says.
 """
 from __future__ import annotations
@@ -35,13 +36,20 @@ def run(state: MeshState, cfg, *, out_dir: Path) -> MeshState:
         files = write_textured_obj(dest, state.V, state.F, state.texture,
                                    state.normals if cfg.write_normals else None)
         tex_note = {"written": True, "mtl": files["mtl"], "images": files["images"]}
+    elif state.texture is not None and fmt == "ply" and cfg.get("write_texture", True):
+        from .texture import write_textured_ply
+        files = write_textured_ply(dest, state.V, state.F, state.texture,
+                                   state.colors if cfg.write_colors else None,
+                                   state.normals if cfg.write_normals else None, ascii=bool(cfg.ascii))
+        tex_note = {"written": True, "images": files["images"],
+                    "layout": "PLY: comment TextureFile, face texcoord (MeshLab's)"}
     else:
         write_mesh(dest, state.V, state.F, state.colors if cfg.write_colors else None,
                    state.normals if cfg.write_normals else None, ascii=bool(cfg.ascii))
         if state.texture is not None:
             tex_note = {"written": False,
                         "note": f"the input is textured; {fmt.upper()} output drops the texture "
-                                "coordinates: save=obj writes them with the MTL and the images"}
+                                "coordinates: save=obj or save=ply writes them, with the images"}
     state.outputs["mesh"] = dest
     state.report["output"] = {
         "path": str(dest),

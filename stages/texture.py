@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from dde.errors import OutputError
-from .io import copy_file, write_text
+from .io import atomic_path, copy_file, write_text
 from .writers import XYZ, rows
 
 
@@ -111,6 +111,29 @@ def read_texture(path: Path, mesh) -> Texture | None:
     return Texture(uv=uv.reshape(m, 3, 2), material=ids, materials=mats, source=Path(path))
 
 
+def ply_texture(path: Path, uv: np.ndarray, texnumber: np.ndarray | None, files: list) -> Texture:
+    """The :class:`Texture` of a textured PLY (:func:`stages.io.read_ply_polygons`): one
+    material per ``comment TextureFile`` image, in header order (named after the image,
+    ``map_Kd`` the image, so that ``save=obj`` writes an MTL that opens textured), and the
+    face's ``texnumber`` as its material (the first image without one; -1 without an
+    image).  An image that is not next to the file is kept by name only."""
+    mats = []
+    for i, name in enumerate(files):
+        src = (Path(path).parent / name).resolve()
+        stem = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in Path(name).stem) or f"texture{i}"
+        mats.append(Material(name=f"{stem}_{i}" if any(m.name == stem for m in mats) else stem,
+                             lines=["Ka 1 1 1", "Kd 1 1 1", f"map_Kd {name}"],
+                             images={name: src} if src.is_file() else {}))
+    m = uv.shape[0]
+    if not mats:
+        ids = np.full(m, -1, dtype=np.int64)
+    elif texnumber is None:
+        ids = np.zeros(m, dtype=np.int64)
+    else:
+        ids = np.where((texnumber >= 0) & (texnumber < len(mats)), texnumber, 0).astype(np.int64)
+    return Texture(uv=np.asarray(uv, dtype=np.float64), material=ids, materials=mats, source=Path(path))
+
+
 def polygon_texture(path: Path, uv: np.ndarray, names: list) -> Texture:
     """The :class:`Texture` of an OBJ read by :func:`stages.io.read_obj_polygons`: its
     per-corner ``uv`` and, per face, the index of its ``usemtl`` material among the MTL's
@@ -170,17 +193,14 @@ def vertex_uv(F: np.ndarray, uv: np.ndarray, n: int, tol: float = 1e-6) -> tuple
     return U, seam
 
 
-def write_textured_obj(dest: Path, V: np.ndarray, F: np.ndarray, tex: Texture,
-                       normals: np.ndarray | None = None) -> dict:
-    """Write ``dest`` (OBJ with ``vt`` per corner and ``usemtl`` groups), ``<stem>.mtl`` and
-    the images the materials use, next to it, each atomically.  Returns the paths."""
-    dest = Path(dest)
+def _copy_images(dest: Path, tex: Texture) -> tuple[dict, list]:
+    """Copy the images of ``tex``'s materials next to ``dest``, under their own names
+    (sub-folders flattened), never over the input or its images: ``(image name as
+    written -> local name, [copied paths])``."""
     if dest.resolve() == tex.source.resolve():
         raise OutputError("refusing to overwrite the input file", str(dest))
-    mtl_name = dest.with_suffix(".mtl").name
-    written = {"mesh": str(dest), "mtl": str(dest.with_suffix(".mtl")), "images": []}
-    # images: copied under their own names (sub-folders flattened), never over the input
     img_map: dict = {}
+    images: list = []
     for m in tex.materials:
         for name, src in m.images.items():
             local = Path(name).name
@@ -191,8 +211,89 @@ def write_textured_obj(dest: Path, V: np.ndarray, F: np.ndarray, tex: Texture,
                 raise OutputError("refusing to overwrite the input texture", str(target))
             if local not in img_map.values():
                 copy_file(src, target)
-                written["images"].append(str(target))
+                images.append(str(target))
             img_map[name] = local
+    return img_map, images
+
+
+def _diffuse_image(m: Material) -> str | None:
+    """The ``map_Kd`` image name of a material, as written in its MTL block."""
+    for ln in m.lines:
+        t = ln.split()
+        if t and t[0] == "map_Kd" and len(t) > 1:
+            return t[-1]
+    return None
+
+
+def write_textured_ply(dest: Path, V: np.ndarray, F: np.ndarray, tex: Texture, colors=None,
+                       normals=None, *, ascii: bool = False) -> dict:
+    """Write ``dest`` as a textured PLY in MeshLab's layout (as Agisoft Metashape writes
+    it too): one ``comment TextureFile`` per material (its ``map_Kd`` image, copied next
+    to ``dest``), the face properties ``texcoord`` (``u v`` per corner, float32) and,
+    with more than one material, ``texnumber``; float64 coordinates, binary little-endian
+    unless ``ascii``.  :func:`stages.io.read_ply_polygons` reads it back.  Returns the
+    paths written."""
+    dest = Path(dest)
+    img_map, images = _copy_images(dest, tex)
+    files = []
+    for m in tex.materials:
+        name = _diffuse_image(m)
+        files.append(img_map.get(name, Path(name).name) if name else m.name)
+    n, m_ = V.shape[0], F.shape[0]
+    with_tn = len(files) > 1
+    head = ["ply", f"format {'ascii' if ascii else 'binary_little_endian'} 1.0",
+            f"comment dde-pipeline output, from {tex.source.name}"]
+    head += [f"comment TextureFile {f}" for f in files]
+    head += [f"element vertex {n}", "property double x", "property double y", "property double z"]
+    vfields = [("p", "<f8", 3)]
+    if normals is not None:
+        head += ["property float nx", "property float ny", "property float nz"]
+        vfields.append(("n", "<f4", 3))
+    if colors is not None:
+        head += ["property uchar red", "property uchar green", "property uchar blue"]
+        vfields.append(("c", "u1", 3))
+    head += [f"element face {m_}", "property list uchar int vertex_indices", "property list uchar float texcoord"]
+    ffields = [("n", "u1"), ("v", "<i4", 3), ("m", "u1"), ("t", "<f4", 6)]
+    if with_tn:
+        head.append("property int texnumber")
+        ffields.append(("k", "<i4"))
+    head.append("end_header")
+    vert = np.zeros(n, dtype=vfields)
+    vert["p"] = V
+    if normals is not None:
+        vert["n"] = normals
+    if colors is not None:
+        vert["c"] = np.clip(np.rint(np.asarray(colors) * 255.0), 0, 255)
+    face = np.zeros(m_, dtype=ffields)
+    face["n"], face["v"], face["m"], face["t"] = 3, F, 6, tex.uv.reshape(m_, 6)
+    if with_tn:
+        face["k"] = np.maximum(tex.material, 0)
+    if ascii:
+        vcols = [V] + ([normals] if normals is not None else []) + ([vert["c"]] if colors is not None else [])
+        vfmt = " ".join(["%.17g"] * 3 + ["%.9g"] * (3 if normals is not None else 0)
+                        + ["%d"] * (3 if colors is not None else 0))
+        fcols = [np.full((m_, 1), 3), F, np.full((m_, 1), 6), face["t"].astype(np.float64)]
+        ffmt = "%d %d %d %d %d" + " %.9g" * 6
+        if with_tn:
+            fcols.append(face["k"][:, None])
+            ffmt += " %d"
+        body = (rows(vfmt, np.hstack([np.asarray(c, dtype=np.float64) for c in vcols])) + "\n"
+                + rows(ffmt, np.hstack([np.asarray(c, dtype=np.float64) for c in fcols])) + "\n").encode()
+    else:
+        body = vert.tobytes() + face.tobytes()
+    with atomic_path(dest) as tmp:
+        Path(tmp).write_bytes(("\n".join(head) + "\n").encode() + body)
+    return {"mesh": str(dest), "images": images}
+
+
+def write_textured_obj(dest: Path, V: np.ndarray, F: np.ndarray, tex: Texture,
+                       normals: np.ndarray | None = None) -> dict:
+    """Write ``dest`` (OBJ with ``vt`` per corner and ``usemtl`` groups), ``<stem>.mtl`` and
+    the images the materials use, next to it, each atomically.  Returns the paths."""
+    dest = Path(dest)
+    img_map, images = _copy_images(dest, tex)
+    mtl_name = dest.with_suffix(".mtl").name
+    written = {"mesh": str(dest), "mtl": str(dest.with_suffix(".mtl")), "images": images}
     lines = [f"# written by dde-pipeline from {tex.source.name}"]
     for m in tex.materials:
         lines.append(f"newmtl {m.name}")

@@ -136,11 +136,74 @@ def test_extension_gets_coordinates_inside_the_image(tmp_path):
     assert np.abs(tex.uv[near] - _tex_of(V2)[F2][near]).max() < 1e-6
 
 
-def test_ply_output_of_a_textured_input_says_the_texture_is_dropped(tmp_path):
+def test_off_output_of_a_textured_input_says_the_texture_is_dropped(tmp_path):
     from stages.pipeline import run_pipeline
     path, _, _ = _write_textured_disc(tmp_path)
-    rep = run_pipeline(compose([f"input={path}"]), tmp_path / "out")
+    rep = run_pipeline(compose([f"input={path}", "save=off"]), tmp_path / "out")
     assert rep["output"]["texture"]["written"] is False and "save=obj" in rep["output"]["texture"]["note"]
+
+
+@pytest.mark.parametrize("ascii", [False, True])
+def test_a_textured_ply_is_read_filled_and_written_textured(tmp_path, ascii):
+    """Open3D reads no texture from a PLY, and the pipeline's PLY output dropped it: a
+    textured PLY in MeshLab's and Metashape's layout (``comment TextureFile``, per-corner
+    ``texcoord``) lost its texture on the default ``save=ply``.  The texture is now read
+    (stages.io.read_ply_polygons) and written back in the same layout: the oracle disc's
+    coordinates, an affine function of the position, continue over the filled hole
+    exactly, read back from the output by the pipeline and by MeshLab (pymeshlab), and
+    the image is copied next to the output."""
+    import pymeshlab
+    from stages.pipeline import run_pipeline
+    from stages.texture import write_textured_ply
+
+    obj, _, _ = _write_textured_disc(tmp_path)
+    V0, F0, tex0 = _read(obj)
+    src = tmp_path / "src"
+    src.mkdir()
+    ply = src / "disc.ply"
+    write_textured_ply(ply, V0, F0, tex0, ascii=ascii)  # an input in that layout, image beside it
+    assert (src / "pattern.png").exists() and b"comment TextureFile pattern.png" in ply.read_bytes()[:400]
+    V1, F1, tex1 = _read(ply)
+    np.testing.assert_array_equal(F1, F0)
+    np.testing.assert_allclose(tex1.uv, tex0.uv, rtol=0, atol=1e-7)  # float32 texcoords
+    assert list(tex1.materials[0].images) == ["pattern.png"]
+    before = ply.read_bytes()
+    rep = run_pipeline(compose([f"input={ply}"] + (["save.ascii=true"] if ascii else [])), tmp_path / "out")
+    assert rep["status"] == "ok" and rep["holes"][0]["filled"] and rep["holes"][0]["texture"] == "seamless"
+    assert rep["output"]["texture"]["written"] and (tmp_path / "out" / "pattern.png").exists()
+    out = tmp_path / "out" / "disc_dde.ply"
+    V2, F2, tex2 = _read(out)
+    assert len(V2) > len(V0) and tex2.uv.shape == (len(F2), 3, 2)
+    assert np.abs(tex2.uv - _tex_of(V2)[F2]).max() < 1e-6  # old and new corners alike
+    ms = pymeshlab.MeshSet()
+    ms.load_new_mesh(str(out))
+    m = ms.current_mesh()
+    assert m.has_wedge_tex_coord() and m.face_number() == len(F2)
+    np.testing.assert_allclose(m.wedge_tex_coord_matrix().reshape(-1, 3, 2), tex2.uv, atol=1e-7)
+    assert ply.read_bytes() == before
+
+
+def test_a_textured_ply_of_quads_with_two_images_keeps_corners_and_images(tmp_path):
+    """Per-corner ``texcoord`` follows each corner when a quad is split, and
+    ``texnumber`` picks the image of each face."""
+    from stages.io import read_ply_polygons
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0]], float)
+    head = ("ply\nformat ascii 1.0\ncomment TextureFile a.png\ncomment TextureFile b.png\n"
+            "element vertex 6\nproperty float x\nproperty float y\nproperty float z\nelement face 2\n"
+            "property list uchar int vertex_indices\nproperty list uchar float texcoord\n"
+            "property int texnumber\nend_header\n")
+    body = "".join(f"{x:g} {y:g} {z:g}\n" for x, y, z in V)
+    body += "4 0 1 2 3 8 0 0 .5 0 .5 .5 0 .5 0\n3 1 4 5 6 .1 .2 .3 .4 .5 .6 1\n"
+    p = tmp_path / "quads.ply"
+    p.write_text(head + body)
+    V2, F2, n_poly, _, dropped, (uv, tn, files) = read_ply_polygons(p)
+    assert n_poly == 1 and files == ["a.png", "b.png"] and tn.tolist() == [0, 0, 1]
+    by_vertex = {0: (0, 0), 1: (.5, 0), 2: (.5, .5), 3: (0, .5)}
+    for f in range(2):
+        for c in range(3):
+            np.testing.assert_allclose(uv[f, c], by_vertex[F2[f, c]], atol=1e-7)
+    np.testing.assert_allclose(uv[2], [[.1, .2], [.3, .4], [.5, .6]], atol=1e-7)
 
 
 def test_real_textured_bunny(tmp_path):
