@@ -152,6 +152,10 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
             unsplit = cap.text.count(UNSPLIT_POLYGON)
             if notes is not None:
                 notes.update(ply_header_lines_as_comments=moved)
+    if ext == ".stl" and len(mesh.triangles) == 0:
+        short = stl_shortfall(p)
+        if short:
+            raise InputError(short, str(p))
     textured_ply = ext == ".ply" and "texcoord" in ply_face_properties(p)  # Open3D drops PLY texcoords
     if (unsplit and ext in (".ply", ".off")) or textured_ply:  # or drops polygons it could not split
         own = read_ply_polygons(p) if ext == ".ply" else read_off_polygons(p)
@@ -187,7 +191,8 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
             V, F, _, colors, _ = off
             return _checked(p, V, F), F, colors, None, None
     if poly is None and reader_error and ("error" in reader_error.lower() or "fail" in reader_error.lower()):
-        raise InputError(f"cannot parse the file ({reader_error[:300]})", str(p))
+        short = ply_shortfall(p) if ext == ".ply" else None
+        raise InputError(f"cannot parse the file ({reader_error[:300]})" + (f"; {short}" if short else ""), str(p))
     src = None  # Open3D's vertex of each vertex, when the file's own numbering replaces Open3D's
     poly_texture = None
     if poly is not None:
@@ -624,6 +629,76 @@ def _ply_texture(p: Path, parts):
         return None
     from .texture import ply_texture
     return ply_texture(p, *parts)
+
+
+def stl_shortfall(p: Path) -> str | None:
+    """For a binary STL shorter than its triangle count says (84 + 50 bytes a triangle),
+    where it ends; ``None`` otherwise (an ASCII STL, or a size that matches)."""
+    try:
+        size = p.stat().st_size
+        with open(p, "rb") as fh:
+            head = fh.read(84)
+            ascii_stl = head.lstrip().startswith(b"solid") and b"facet" in fh.read(4096)
+    except OSError:
+        return None
+    if len(head) < 84 or ascii_stl:
+        return None
+    n = int(np.frombuffer(head[80:84], dtype="<u4")[0])
+    if 84 + 50 * n <= size:
+        return None
+    return (f"a binary STL whose header announces {n} triangles ({84 + 50 * n} bytes) holds {size} bytes, "
+            f"{max(size - 84, 0) // 50} whole triangles: truncated, by an interrupted copy or download?")
+
+
+def ply_shortfall(p: Path) -> str | None:
+    """For a binary PLY shorter than its header says (an interrupted copy or download
+    of a large scan), where it ends: "the file ends inside vertex 70049 of 70051 ...";
+    ``None`` when it is not such a file.  An element with a list property (the faces) is
+    sized by its first item's list lengths (every face a triangle, as scanners write
+    them), so the place is approximate there ("or so")."""
+    try:
+        size = p.stat().st_size
+        with open(p, "rb") as fh:
+            head = fh.read(1 << 16)
+    except OSError:
+        return None
+    end = head.find(b"end_header")
+    stop = head.find(b"\n", end) + 1
+    if not head.startswith(b"ply") or end < 0 or stop <= 0 or b"binary" not in head[:end]:
+        return None
+    elements = []  # [name, count, [(type, None) or (count type, item type)]]
+    for t in (ln.split() for ln in head[:end].splitlines()):
+        if t and t[0] == b"element" and len(t) > 2:
+            elements.append([t[1].decode("ascii", "replace"), int(t[2]), []])
+        elif t and t[0] == b"property" and elements:
+            elements[-1][2].append((t[2], t[3]) if t[1] == b"list" else (t[1], None))
+    order = "<" if b"binary_little_endian" in head[:end] else ">"
+    try:
+        with open(p, "rb") as fh:
+            at = stop
+            for name, count, props in elements:
+                item, listed = 0, False  # bytes per item; lists sized by the first item's lengths
+                for a, b in props:
+                    if b is None:
+                        item += np.dtype(_PLY_TYPES[a]).itemsize
+                        continue
+                    fh.seek(at + item)
+                    raw = fh.read(np.dtype(_PLY_TYPES[a]).itemsize)
+                    if len(raw) < np.dtype(_PLY_TYPES[a]).itemsize:
+                        item = None
+                        break
+                    n = int(np.frombuffer(raw, dtype=order + _PLY_TYPES[a])[0])
+                    item += np.dtype(_PLY_TYPES[a]).itemsize + n * np.dtype(_PLY_TYPES[b]).itemsize
+                    listed = True
+                if item is None or at + count * item > size:
+                    got = 0 if item is None else (size - at) // max(item, 1)
+                    return (f"the file ends inside {name} {got + 1}{' or so' if listed else ''} of {count} "
+                            f"({size} bytes; the header announces {count} {name} elements): truncated, by an "
+                            "interrupted copy or download?")
+                at += count * item
+    except (OSError, KeyError, ValueError, IndexError):
+        return None
+    return None
 
 
 def ply_face_properties(p: Path) -> list:

@@ -485,3 +485,37 @@ def test_a_utf16_file_that_is_no_mesh_is_an_error_naming_the_input(tmp_path):
     with pytest.raises(InputError) as e:
         read_mesh_textured(p)
     assert str(e.value).startswith(str(p) + ":")
+
+
+@pytest.mark.parametrize("cut", ["vertices", "faces", "stl"])
+def test_a_truncated_binary_file_is_an_error_that_says_where_it_ends(tmp_path, cut):
+    """An interrupted copy or download of a large scan leaves a binary PLY or STL shorter
+    than its header says.  RPly's own message names a property of some element, and a
+    short binary STL read as "no vertices could be read"; the error now says that the
+    file is truncated and where it ends.  The input stays as it is."""
+    from dde.errors import InputError
+    import open3d as o3d
+
+    V, F = read_mesh(DATA / "bunny_5k_holes.ply")[:2]
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F))
+    if cut == "stl":
+        m.compute_triangle_normals()
+        full = tmp_path / "full.stl"
+    else:
+        full = tmp_path / "full.ply"
+    o3d.io.write_triangle_mesh(str(full), m, write_ascii=False)
+    data = full.read_bytes()
+    end = data.find(b"end_header\n") + 11
+    keep = {"vertices": end + 24 * 1000 + 7, "faces": len(data) - 5000, "stl": 84 + 50 * 3000 + 20}[cut]
+    p = tmp_path / f"short{full.suffix}"
+    p.write_bytes(data[:keep])
+    with pytest.raises(InputError) as e:
+        read_mesh_textured(p)
+    msg = str(e.value)
+    assert msg.startswith(str(p)) and "truncated" in msg
+    want = {"vertices": f"ends inside vertex 1001 of {len(V)}", "faces": "ends inside face",
+            "stl": f"announces {len(F)} triangles"}[cut]
+    assert want in msg
+    if cut == "stl":
+        assert "3000 whole triangles" in msg
+    assert read_mesh_textured(full)[1].shape == F.shape  # the whole file reads
