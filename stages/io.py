@@ -812,10 +812,17 @@ def read_ply_polygons(p: Path):
         if V is None or faces is None:
             return None
         corners, uvs, tns = faces["v"], faces.get("uv"), faces.get("tn")
-        n = np.fromiter((len(t) for t in corners), dtype=np.int64, count=len(corners))
-        if uvs is not None and not all(len(u) == 2 * len(c) for u, c in zip(uvs, corners)):
+        block = isinstance(corners, np.ndarray)  # one layout throughout: no per-face lengths to check
+        n = (np.full(len(corners), corners.shape[1], dtype=np.int64) if block else
+             np.fromiter((len(t) for t in corners), dtype=np.int64, count=len(corners)))
+        if uvs is not None and (uvs.shape[1] != 2 * corners.shape[1] if block else
+                                not all(len(u) == 2 * len(c) for u, c in zip(uvs, corners))):
             dropped.append("face property texcoord (not two values per corner)")
             uvs = None
+        if block and corners.shape[1] == 3:  # triangles throughout (a scan): as they are
+            tex = None if uvs is None else (uvs.reshape(-1, 3, 2), None if tns is None else
+                                            np.asarray(tns, dtype=np.int64).reshape(-1), files)
+            return V, corners, 0, colors, dropped, tex
         tri, tuv, order, n_poly = [], [], [], 0
         for c in np.unique(n[n >= 3]):  # one pass per corner count (3, 4, 5, ...), not per face
             rows = np.flatnonzero(n == c)
