@@ -179,6 +179,13 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
         except OSError as exc:
             raise InputError(f"cannot read mesh: {exc}", str(p)) from None
         face_lines = obj_face_lines(lines)
+        if not face_lines and len(mesh.triangles) == 0:  # Open3D reads no vertex of a faceless OBJ either
+            nv = sum(ln[:2] in (b"v ", b"v\t") for ln in lines)
+            other = sorted({ln[:1].decode() for ln in lines if ln[:2] in (b"l ", b"p ", b"l\t", b"p\t")})
+            if nv:
+                raise EmptyMeshError(f"the file has {nv} vertices but no faces (no 'f' lines"
+                                     + (f"; only {' and '.join(repr(k) for k in other)} elements: lines or points"
+                                        if other else ": a point cloud") + ")", str(p))
         if len(face_lines) != len(mesh.triangles):  # Open3D skipped the polygons
             poly = read_obj_polygons(p, lines)
     off = None  # an OFF that Open3D read no face of, read again here

@@ -519,3 +519,18 @@ def test_a_truncated_binary_file_is_an_error_that_says_where_it_ends(tmp_path, c
     if cut == "stl":
         assert "3000 whole triangles" in msg
     assert read_mesh_textured(full)[1].shape == F.shape  # the whole file reads
+
+
+@pytest.mark.parametrize("extra, says", [("", "a point cloud"), ("l 1 2 3\n", "'l' elements"),
+                                         ("p 1 2\n", "'p' elements")])
+def test_an_obj_without_faces_says_so(tmp_path, extra, says):
+    """Open3D reads no vertex at all from an OBJ without faces (a point cloud, a line
+    drawing: assimp's ``testline.obj``), so the error said "no vertices could be read";
+    it now counts the file's vertices and says that it has no faces."""
+    from dde.errors import EmptyMeshError
+
+    p = tmp_path / "points.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n" + extra)
+    with pytest.raises(EmptyMeshError) as e:
+        read_mesh_textured(p)
+    assert str(e.value).startswith(f"{p}: the file has 3 vertices but no faces") and says in str(e.value)
