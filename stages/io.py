@@ -131,6 +131,10 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
             notes.update(text_encoding=f"{encoding}, read from a UTF-8 copy"
                          + ("; its MTL and texture images not looked for" if ext == ".obj" else ""))
         return out[:4] + (None,)
+    if ext in (".ply", ".off"):  # before Open3D, which crashes the process on these
+        bad = (ply_header_error(p) if ext == ".ply" else None) or polygon_index_error(p)
+        if bad:
+            raise InvalidMeshError(bad, str(p))
     o3d = _o3d()
     try:
         with _CaptureStderr() as cap:
@@ -146,6 +150,9 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
             with tempfile.TemporaryDirectory(prefix="dde-ply-") as tmp:
                 q = Path(tmp) / "header_repaired.ply"
                 q.write_bytes(data)
+                bad = polygon_index_error(q)
+                if bad:
+                    raise InvalidMeshError(bad, str(p))
                 with _CaptureStderr() as cap:
                     mesh = o3d.io.read_triangle_mesh(str(q), enable_post_processing=False, print_progress=False)
             reader_error = cap.reader_lines()
@@ -158,7 +165,11 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
             raise InputError(short, str(p))
     textured_ply = ext == ".ply" and "texcoord" in ply_face_properties(p)  # Open3D drops PLY texcoords
     if (unsplit and ext in (".ply", ".off")) or textured_ply:  # or drops polygons it could not split
-        own = read_ply_polygons(p) if ext == ".ply" else read_off_polygons(p)
+        try:
+            own = read_ply_polygons(p) if ext == ".ply" else read_off_polygons(p)
+        except PlyDamaged as exc:
+            raise InvalidMeshError(f"its faces do not fit the file: {exc}: a damaged or truncated file?",
+                                   str(p)) from None
         if unsplit and (own is None or not own[1].shape[0]):
             raise InputError(f"Open3D could not split {unsplit} of its polygons into triangles (concave "
                              f"polygons) and would drop them, and the pipeline's own {ext[1:].upper()} reader "
@@ -254,8 +265,11 @@ PLY_HEADER_KEYWORDS = (b"format", b"comment", b"obj_info", b"element", b"propert
 
 def ply_header_as_comments(p: Path):
     """``(data, moved)``: the bytes of the PLY file ``p`` with every header line that is
-    not a PLY keyword turned into a comment, and those lines (``[(line number, text)]``,
-    1-based), or ``None`` when the file has no such line or is not a PLY.  For the files
+    not a PLY keyword, before the first ``element`` line, turned into a comment, and
+    those lines (``[(line number, text)]``,
+    1-based), or ``None`` when the file has no such line, has one after the first
+    ``element`` line (a damaged element or property line, not a stray one), or is not a
+    PLY.  For the files
     RPly (Open3D's reader) rejects as a whole ("Unexpected token", "unable to parse header"): Blender
     2.4x's exporter writes its ``Created by Blender3D ...`` line without ``comment``.
     Only the header is rewritten; the body (ASCII or binary) is kept byte for byte."""
@@ -269,9 +283,12 @@ def ply_header_as_comments(p: Path):
     stop = data.find(b"\n", end)
     stop = len(data) if stop < 0 else stop + 1
     lines = data[:stop].splitlines(keepends=True)
-    moved, out = [], [lines[0]]
+    moved, out, elements = [], [lines[0]], False
     for i, ln in enumerate(lines[1:], start=2):
         word = ln.split(None, 1)[0] if ln.strip() else b""
+        elements = elements or word == b"element"
+        if word and word not in PLY_HEADER_KEYWORDS and elements:
+            return None  # a damaged element or property line: no guess at what it was
         if word and word not in PLY_HEADER_KEYWORDS:
             moved.append((i, ln.strip().decode("utf-8", "replace")[:120]))
             ln = b"comment " + ln.lstrip()
@@ -565,6 +582,26 @@ def read_obj_polygons(p: Path, lines: list | None = None):
         return None
 
 
+def _off_sections(lines: list):
+    """``(prefix, nv, nf, vertex lines, face lines)`` of an ASCII OFF file's lines
+    (comments and blank lines dropped; ``prefix``: ``ST``, ``C``, ``N`` before ``OFF``),
+    or ``None`` for one this parser does not follow (binary, ``4OFF``/``nOFF``)."""
+    body = [t for t in (ln.split(b"#", 1)[0].strip() for ln in lines) if t]
+    if not body:
+        return None
+    head = body[0].split()
+    key = head[0].upper()
+    if not key.endswith(b"OFF") or b"BINARY" in (h.upper() for h in head):
+        return None
+    prefix = key[:-3]  # ST, C, N in any of OFF's combinations (STCNOFF: all three)
+    if b"4" in prefix or head[0][:-3].endswith(b"n"):
+        return None  # homogeneous (4OFF) or n-dimensional (nOFF) vertices
+    counts = head[1:] or body[1].split()
+    start = 1 if len(head) > 1 else 2
+    nv, nf = int(counts[0]), int(counts[1])
+    return prefix, nv, nf, body[start:start + nv], body[start + nv:start + nv + nf]
+
+
 def read_off_polygons(p: Path, lines: list | None = None):
     """``(V, F, n_polygons, colors, dropped)`` of an ASCII OFF file, every polygon split
     into triangles (a fan; ear clipping when concave; ``n_polygons``: how many had more
@@ -580,20 +617,10 @@ def read_off_polygons(p: Path, lines: list | None = None):
     clipping for a concave polygon)."""
     try:
         lines = p.read_bytes().splitlines() if lines is None else lines
-        body = [t for t in (ln.split(b"#", 1)[0].strip() for ln in lines) if t]
-        if not body:
+        sections = _off_sections(lines)
+        if sections is None:
             return None
-        head = body[0].split()
-        key = head[0].upper()
-        if not key.endswith(b"OFF") or b"BINARY" in (h.upper() for h in head):
-            return None
-        prefix = key[:-3]  # ST, C, N in any of OFF's combinations (STCNOFF: all three)
-        if b"4" in prefix or head[0][:-3].endswith(b"n"):
-            return None  # homogeneous (4OFF) or n-dimensional (nOFF) vertices
-        counts = head[1:] or body[1].split()
-        start = 1 if len(head) > 1 else 2
-        nv, nf = int(counts[0]), int(counts[1])
-        vl, fl = body[start:start + nv], body[start + nv:start + nv + nf]
+        prefix, nv, nf, vl, fl = sections
         if nv <= 0 or len(vl) != nv or len(fl) != nf:
             return None
         V = np.loadtxt(vl, usecols=(0, 1, 2), dtype=np.float64, ndmin=2)
@@ -638,6 +665,148 @@ def _ply_texture(p: Path, parts):
     return ply_texture(p, *parts)
 
 
+_PLY_FORMATS = (b"ascii", b"binary_little_endian", b"binary_big_endian")
+_PLY_COUNT_TYPES = (b"char", b"int8", b"uchar", b"uint8", b"short", b"int16", b"ushort", b"uint16",
+                    b"int", b"int32", b"uint", b"uint32")
+
+
+def ply_header_error(p: Path) -> str | None:
+    """What is wrong with a PLY file's header (``"line 4: 'element vertex 505x': the
+    count is not a whole number"``), or ``None`` when every line is well formed: ``format``
+    with a known encoding, ``element <name> <count>``, ``property <type> <name>`` and
+    ``property list <count type> <type> <name>`` with PLY's types, ``comment``,
+    ``obj_info``, ``end_header``.  A line that is none of these before the first
+    ``element`` is let through (:func:`ply_header_as_comments` reads it as a comment).
+    RPly accepts some damaged headers (a count such as ``505x``, an unknown type) and
+    Open3D then crashes the whole process on the file."""
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(1 << 16)
+    except OSError:
+        return None
+    end = head.find(b"end_header")
+    if not head.startswith(b"ply") or end < 0:
+        return None  # RPly's own message
+    elements = False
+    for k, ln in enumerate(head[:end].splitlines()[1:], start=2):
+        t = ln.split()
+        if not t or t[0] in (b"comment", b"obj_info"):
+            continue
+        why = None
+        if t[0] == b"format":
+            if len(t) != 3 or t[1] not in _PLY_FORMATS:
+                why = "not a PLY format (ascii, binary_little_endian, binary_big_endian)"
+        elif t[0] == b"element":
+            elements = True
+            if len(t) != 3 or not t[2].isdigit():
+                why = "the element count is not a whole number"
+        elif t[0] == b"property":
+            if not elements:
+                why = "a property before any element"
+            elif len(t) >= 2 and t[1] == b"list":
+                if len(t) != 5 or t[2] not in _PLY_COUNT_TYPES or t[3] not in _PLY_TYPES:
+                    why = "a list property is 'property list <integer type> <type> <name>'"
+            elif len(t) != 3 or t[1] not in _PLY_TYPES:
+                why = "a property is 'property <type> <name>' with a PLY type (float, uchar, int, ...)"
+        elif elements:
+            why = "not a PLY header keyword"
+        if why:
+            return (f"its PLY header is damaged: line {k}: {ln.strip()[:60].decode('utf-8', 'replace')!r}: "
+                    f"{why}")
+    return None
+
+
+def polygon_index_error(p: Path) -> str | None:
+    """A message when a polygon (a face of more than 3 corners) of a PLY or OFF file
+    names a vertex that does not exist, else ``None``.  Open3D's PLY and OFF readers split
+    such a polygon without checking its indices and crash the whole process (a
+    segmentation fault: no error, no report, and a batch's other meshes never run); a
+    triangle with such an index is read, and reported by :func:`_checked`.  Files of
+    triangles only are recognized without parsing them (one vectorized look at a binary
+    PLY's face block, or at the first token of each face line); only files with polygons
+    are parsed, by :func:`read_ply_polygons` or :func:`read_off_polygons`."""
+    try:
+        return _polygon_index_error(p)
+    except PlyDamaged as exc:  # shorter than its header says, or bytes lost or added inside
+        return ply_shortfall(p) or f"its faces do not fit the file: {exc}: a damaged or truncated file?"
+    except (OSError, ValueError, IndexError, KeyError, TypeError, StopIteration):
+        return None  # a header this look does not follow: left to the readers' own errors
+
+
+def _polygon_index_error(p: Path) -> str | None:
+    ext = p.suffix.lower()
+    data = p.read_bytes()
+    if ext == ".ply":
+        end = data.find(b"end_header")
+        stop = data.find(b"\n", end) + 1
+        if not data.startswith(b"ply") or end < 0 or stop <= 0:
+            return None
+        head = data[:end]
+        if b"element face" not in head:
+            return None
+        fmt = b"ascii" if b"format ascii" in head else b"binary"
+        elements, nv = [], 0
+        for t in (ln.split() for ln in head.splitlines()):
+            if t and t[0] == b"element" and len(t) > 2:
+                elements.append([t[1], int(t[2]), []])
+            elif t and t[0] == b"property" and elements:
+                elements[-1][2].append(t[1:])
+        nv = next((c for name, c, _ in elements if name == b"vertex"), 0)
+        if fmt == b"ascii":
+            before = sum(c for name, c, _ in elements[:[e[0] for e in elements].index(b"face")])
+            lines = data[stop:].splitlines()[before:]
+            face = next(e for e in elements if e[0] == b"face")
+            if all(ln.startswith(b"3 ") for ln in lines[:face[1]]):
+                return None  # triangles only
+        else:
+            order = "<" if b"little" in head else ">"
+            at, face = stop, None
+            for name, count, props in elements:  # the face block, when everything before it has fixed size
+                if name == b"face":
+                    face = (count, props)
+                    break
+                if any(q[0] == b"list" for q in props):
+                    at = None
+                    break
+                at += count * sum(np.dtype(_PLY_TYPES.get(q[0], "u1")).itemsize for q in props)
+            if face is not None and at is not None and len(face[1]) == 1 and face[1][0][0] == b"list":
+                q = face[1][0]
+                ct, it = np.dtype(order + _PLY_TYPES[q[1]]), np.dtype(order + _PLY_TYPES[q[2]])
+                tri = np.dtype([("n", ct), ("i", it, (3,))])
+                if at + face[0] * tri.itemsize <= len(data):
+                    rec = np.frombuffer(data, dtype=tri, count=face[0], offset=at)
+                    if (rec["n"] == 3).all():
+                        return None  # triangles only
+        own = read_ply_polygons(p)
+        if own is None:
+            return None  # left to Open3D's own error
+        F = own[1]
+    elif ext == ".off":
+        lines = data.splitlines()
+        sections = _off_sections(lines)
+        if sections is None:
+            return None
+        _, nv, nf, _, fl = sections
+        firsts = [ln.split(None, 1)[0] for ln in fl]  # Open3D crashes on a count that is no number
+        bad = next((k for k, t in enumerate(firsts) if not t.isdigit()), None)
+        if bad is not None:
+            return (f"face {bad + 1} of {nf} does not start with its corner count: "
+                    f"{fl[bad][:60].decode('utf-8', 'replace')!r}: a damaged file?")
+        if all(t == b"3" for t in firsts):
+            return None  # triangles only
+        own = read_off_polygons(p, lines)
+        if own is None:
+            return None
+        F = own[1]
+    else:
+        return None
+    out = (F < 0) | (F >= nv)
+    if not out.any():
+        return None
+    return (f"its faces name vertices that do not exist ({int(out.sum())} indices out of range, the first "
+            f"{int(F[out][0])}; the file has {nv} vertices, 0 to {nv - 1}): a damaged or truncated file?")
+
+
 def stl_shortfall(p: Path) -> str | None:
     """For a binary STL shorter than its triangle count says (84 + 50 bytes a triangle),
     where it ends; ``None`` otherwise (an ASCII STL, or a size that matches)."""
@@ -674,11 +843,14 @@ def ply_shortfall(p: Path) -> str | None:
     if not head.startswith(b"ply") or end < 0 or stop <= 0 or b"binary" not in head[:end]:
         return None
     elements = []  # [name, count, [(type, None) or (count type, item type)]]
-    for t in (ln.split() for ln in head[:end].splitlines()):
-        if t and t[0] == b"element" and len(t) > 2:
-            elements.append([t[1].decode("ascii", "replace"), int(t[2]), []])
-        elif t and t[0] == b"property" and elements:
-            elements[-1][2].append((t[2], t[3]) if t[1] == b"list" else (t[1], None))
+    try:
+        for t in (ln.split() for ln in head[:end].splitlines()):
+            if t and t[0] == b"element" and len(t) > 2:
+                elements.append([t[1].decode("ascii", "replace"), int(t[2]), []])
+            elif t and t[0] == b"property" and elements:
+                elements[-1][2].append((t[2], t[3]) if t[1] == b"list" else (t[1], None))
+    except (IndexError, ValueError):
+        return None  # a damaged header: RPly's own message stands
     order = "<" if b"binary_little_endian" in head[:end] else ">"
     try:
         with open(p, "rb") as fh:
@@ -775,6 +947,8 @@ def read_ply_polygons(p: Path):
                     return None
                 names = [q[-1] for q in props]
                 if fmt == b"ascii":
+                    if count <= 0 or at + count > len(lines):
+                        return None
                     rows = np.loadtxt(lines[at:at + count], dtype=np.float64, ndmin=2)
                     at += count
                     cols = {n: rows[:, i] for i, n in enumerate(names)}
@@ -902,19 +1076,32 @@ def _binary_ply_faces(body: bytes, at: int, count: int, props: list, want: dict,
             out = {key: rec[f"p{i}"].astype(np.float64 if key == "uv" else np.int64) for i, key in want.items()}
             return out, at + count * block.itemsize
     out = {key: [] for key in want.values()}
-    for _ in range(count):  # mixed corner counts: face by face
+    size = len(body)
+    for f in range(count):  # mixed corner counts: face by face
         for i, q in enumerate(props):
             if q[0] == b"list":
+                if at + dt(q[1]).itemsize > size:
+                    raise PlyDamaged(f"face {f + 1} of {count} starts past the end of the file")
                 n = int(np.frombuffer(body, dtype=dt(q[1]), count=1, offset=at)[0])
                 at += dt(q[1]).itemsize
+                if at + n * dt(q[2]).itemsize > size:
+                    raise PlyDamaged(f"face {f + 1} of {count} says it has {n} values, which run past the "
+                                     "end of the file")
                 if i in want:
                     out[want[i]].append(np.frombuffer(body, dtype=dt(q[2]), count=n, offset=at))
                 at += n * dt(q[2]).itemsize
             else:
+                if at + dt(q[0]).itemsize > size:
+                    raise PlyDamaged(f"face {f + 1} of {count} starts past the end of the file")
                 if i in want:
                     out[want[i]].append(np.frombuffer(body, dtype=dt(q[0]), count=1, offset=at)[0])
                 at += dt(q[0]).itemsize
     return out, at
+
+
+class PlyDamaged(Exception):
+    """The face block of a binary PLY does not fit the file: its list lengths run past its
+    end (bytes inserted or lost: a damaged or truncated file)."""
 
 
 def to_o3d(V, F, colors=None, normals=None):

@@ -534,3 +534,69 @@ def test_an_obj_without_faces_says_so(tmp_path, extra, says):
     with pytest.raises(EmptyMeshError) as e:
         read_mesh_textured(p)
     assert str(e.value).startswith(f"{p}: the file has 3 vertices but no faces") and says in str(e.value)
+
+
+_TWO_FACES = "0 0 0\n1 0 0\n0 1 0\n1 1 0\n"
+_CRASHERS = {  # files on which Open3D's reader crashes the process (a segmentation fault)
+    "polygon_index.ply": ("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+                          "property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n"
+                          + _TWO_FACES + "3 0 1 2\n5 1 3 2 900000 7\n", "vertices that do not exist"),
+    "polygon_index.off": ("OFF\n4 2 0\n" + _TWO_FACES + "3 0 1 2\n5 1 3 2 900000 7\n", "vertices that do not exist"),
+    "face_count.off": ("OFF\n4 2 0\n" + _TWO_FACES + "3 0 1 2\nK 1 3 2\n", "does not start with its corner count"),
+    "element_count.ply": ("ply\nformat ascii 1.0\nelement vertex 4x\nproperty float x\nproperty float y\n"
+                          "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                          + _TWO_FACES + "3 0 1 2\n", "line 3: 'element vertex 4x'"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(_CRASHERS))
+def test_files_that_crash_open3d_are_typed_errors_and_a_batch_goes_on(tmp_path, name):
+    """Open3D's PLY and OFF readers crash the whole process (a segmentation fault: no
+    error, no report) on some damaged files: a polygon naming a vertex that does not
+    exist, an OFF face line that does not start with a number, a PLY header count such
+    as ``4x``.  In a batch the sweep died with the file, and the meshes after it never
+    ran.  These are now found before Open3D reads the file: a typed error that names the
+    file and the problem, and the batch goes on.  (The reads run in child processes, so
+    that a regression fails this test instead of crashing the test run.)"""
+    import subprocess
+    import sys
+
+    text, says = _CRASHERS[name]
+    d = tmp_path / "scans"
+    d.mkdir()
+    bad = d / f"a_{name}"
+    bad.write_text(text)
+    code = ("from stages.io import read_mesh_textured\nfrom dde.errors import InputError\n"
+            f"try:\n    read_mesh_textured({str(bad)!r})\nexcept InputError as e:\n    print('ERR', e)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, f"the read crashed (return code {r.returncode})"
+    assert f"ERR {bad}:" in r.stdout and says in r.stdout, r.stdout
+    if name != "polygon_index.ply":
+        return
+    write_mesh(d / "b_good.ply", *read_mesh(DATA / "bunny_5k_holes.ply")[:2])
+    sweep = tmp_path / "sweep"
+    p = subprocess.run([sys.executable, "-c", "from stages.cli import entry; entry()", "-m", "dataset=folder",
+                        f"dataset.path={d}", f"hydra.sweep.dir={sweep}", "report_html=false"],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert "sweep: 1 ok, 1 failed, 0 skipped" in p.stdout, p.stdout + p.stderr
+
+
+def test_a_binary_ply_with_bytes_inserted_in_its_faces_is_a_typed_error(tmp_path):
+    """Bytes inserted into a binary PLY's face block (a damaged transfer) shift every list
+    after them; the face lists then run past the end of the file, which is said."""
+    import open3d as o3d
+    from dde.errors import InputError
+
+    V, F = read_mesh(DATA / "bunny_5k_holes.ply")[:2]
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F))
+    full = tmp_path / "full.ply"
+    o3d.io.write_triangle_mesh(str(full), m, write_ascii=False)
+    data = full.read_bytes()
+    at = data.find(b"end_header\n") + 11 + 24 * len(V) + 13 * 10 + 1  # inside face 11's indices
+    p = tmp_path / "damaged.ply"
+    p.write_bytes(data[:at] + b"\xff" * 7 + data[at:])
+    from stages.io import polygon_index_error
+    msg = polygon_index_error(p)
+    assert msg and ("do not fit the file" in msg or "do not exist" in msg), msg
+    with pytest.raises(InputError):
+        read_mesh_textured(p)
