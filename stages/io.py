@@ -716,6 +716,20 @@ def ply_header_error(p: Path) -> str | None:
     return None
 
 
+def _triangle_lines(buf: bytes, skip: int, count: int) -> bool:
+    """Whether the ``count`` lines of ``buf`` after its first ``skip`` lines all start
+    with ``3`` and a blank (the face lines of an ASCII PLY or OFF of triangles), looked
+    at in one vectorized pass over the bytes."""
+    arr = np.frombuffer(buf, dtype=np.uint8)
+    starts = np.r_[0, np.flatnonzero(arr == 10) + 1]  # where each line begins
+    if count <= 0 or skip + count > starts.size:
+        return False
+    s = starts[skip:skip + count]
+    if s[-1] + 1 >= arr.size:
+        return False
+    return bool(((arr[s] == 51) & ((arr[s + 1] == 32) | (arr[s + 1] == 9))).all())
+
+
 def polygon_index_error(p: Path) -> str | None:
     """A message when a polygon (a face of more than 3 corners) of a PLY or OFF file
     names a vertex that does not exist, else ``None``.  Open3D's PLY and OFF readers split
@@ -754,9 +768,8 @@ def _polygon_index_error(p: Path) -> str | None:
         nv = next((c for name, c, _ in elements if name == b"vertex"), 0)
         if fmt == b"ascii":
             before = sum(c for name, c, _ in elements[:[e[0] for e in elements].index(b"face")])
-            lines = data[stop:].splitlines()[before:]
             face = next(e for e in elements if e[0] == b"face")
-            if all(ln.startswith(b"3 ") for ln in lines[:face[1]]):
+            if _triangle_lines(data[stop:], before, face[1]):
                 return None  # triangles only
         else:
             order = "<" if b"little" in head else ">"
@@ -782,6 +795,14 @@ def _polygon_index_error(p: Path) -> str | None:
             return None  # left to Open3D's own error
         F = own[1]
     elif ext == ".off":
+        if b"#" not in data and b"\n\n" not in data.replace(b"\r", b""):  # no comment, no blank line
+            head = data[:256].split(b"\n", 2)
+            first = head[0].split()
+            counts = first[1:] if len(first) > 1 else head[1].split()
+            start = 1 if len(first) > 1 else 2
+            if first and first[0].upper() == b"OFF" and len(counts) >= 2 and \
+                    _triangle_lines(data, start + int(counts[0]), int(counts[1])):
+                return None  # triangles only
         lines = data.splitlines()
         sections = _off_sections(lines)
         if sections is None:
