@@ -771,6 +771,11 @@ def _polygon_index_error(p: Path) -> str | None:
             face = next(e for e in elements if e[0] == b"face")
             if _triangle_lines(data[stop:], before, face[1]):
                 return None  # triangles only
+            lines = [ln for ln in data[stop:].splitlines() if ln.strip()]
+            total = sum(c for _, c, _ in elements)
+            if len(lines) < total:  # RPly reads tokens, not lines: the faces would be read from vertex values
+                return (f"its body has {len(lines)} lines for the {total} elements its header announces (one "
+                        "a line): a damaged or truncated file?")
         else:
             order = "<" if b"little" in head else ">"
             at, face = stop, None

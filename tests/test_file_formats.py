@@ -600,3 +600,22 @@ def test_a_binary_ply_with_bytes_inserted_in_its_faces_is_a_typed_error(tmp_path
     assert msg and ("do not fit the file" in msg or "do not exist" in msg), msg
     with pytest.raises(InputError):
         read_mesh_textured(p)
+
+
+def test_an_ascii_ply_with_fewer_lines_than_its_header_says_is_a_typed_error(tmp_path):
+    """RPly reads an ASCII PLY as a stream of numbers, not line by line: with fewer
+    vertex lines than the header announces, the faces are read from the values after
+    them, and Open3D crashed the process on what came out.  The body's lines are counted
+    against the header first."""
+    import subprocess
+    import sys
+
+    p = tmp_path / "short.ply"
+    p.write_text("ply\nformat ascii 1.0\nelement vertex 6\nproperty float x\nproperty float y\nproperty float z\n"
+                 "element face 2\nproperty list uchar int vertex_indices\nproperty list uchar float texcoord\n"
+                 "end_header\n0 0 0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2 6 0 0 1 0 0 1\n3 1 3 2 6 1 0 1 1 0 1\n")
+    code = ("from stages.io import read_mesh_textured\nfrom dde.errors import InputError\n"
+            f"try:\n    read_mesh_textured({str(p)!r})\nexcept InputError as e:\n    print('ERR', e)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, f"the read crashed (return code {r.returncode})"
+    assert "its body has 6 lines for the 8 elements" in r.stdout, r.stdout
