@@ -163,6 +163,13 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
         short = stl_shortfall(p)
         if short:
             raise InputError(short, str(p))
+        own = read_stl_miscounted(p)
+        if own is not None:  # a binary STL whose header's count is wrong (0 from a streaming writer)
+            V, F, n_head = own
+            if notes is not None:
+                notes.update(stl_reader=f"the header says {n_head} triangles and the file holds {len(F)}: "
+                             "Open3D reads none; read by stages.io.read_stl_miscounted")
+            return _checked(p, V, F), F, None, None, None
     textured_ply = ext == ".ply" and "texcoord" in ply_face_properties(p)  # Open3D drops PLY texcoords
     if (unsplit and ext in (".ply", ".off")) or textured_ply:  # or drops polygons it could not split
         try:
@@ -850,6 +857,29 @@ def stl_shortfall(p: Path) -> str | None:
         return None
     return (f"a binary STL whose header announces {n} triangles ({84 + 50 * n} bytes) holds {size} bytes, "
             f"{max(size - 84, 0) // 50} whole triangles: truncated, by an interrupted copy or download?")
+
+
+def read_stl_miscounted(p: Path):
+    """``(V, F, header count)`` of a binary STL whose header's triangle count disagrees
+    with its size (streaming writers leave it 0), when the size is a whole number of
+    50-byte triangles after the 84-byte header; ``None`` otherwise (an ASCII STL, a count
+    that matches, a size that does not divide).  Open3D's reader refuses such a file.  Each
+    triangle keeps its own three corners (a soup, as a binary STL is; cleanup welds it)."""
+    try:
+        size = p.stat().st_size
+        with open(p, "rb") as fh:
+            head = fh.read(84)
+            ascii_stl = head.lstrip().startswith(b"solid") and b"facet" in fh.read(4096)
+        if len(head) < 84 or ascii_stl or (size - 84) % 50:
+            return None
+        n_head, k = int(np.frombuffer(head[80:84], dtype="<u4")[0]), (size - 84) // 50
+        if k == 0 or k == n_head:
+            return None
+        rec = np.fromfile(p, dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]),
+                          count=k, offset=84)
+        return rec["v"].reshape(-1, 3).astype(np.float64), np.arange(3 * k, dtype=np.int64).reshape(k, 3), n_head
+    except (OSError, ValueError):
+        return None
 
 
 def ply_shortfall(p: Path) -> str | None:

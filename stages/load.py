@@ -31,6 +31,9 @@ def run(state: MeshState | None, cfg, *, path: str) -> MeshState:
         "bbox_diagonal": st.diag,
         **({"read": notes} if notes else {}),
     }
+    if notes.get("stl_reader"):
+        st.report.setdefault("warnings", []).append(f"{p.name}: {notes['stl_reader'].split(':')[0]}; "
+                                                    "read by the pipeline's own STL parser")
     if notes.get("text_encoding"):
         st.report.setdefault("warnings", []).append(f"{p.name}: text in {notes['text_encoding']}")
     if notes.get("ply_header_lines_as_comments"):

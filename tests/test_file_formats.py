@@ -619,3 +619,32 @@ def test_an_ascii_ply_with_fewer_lines_than_its_header_says_is_a_typed_error(tmp
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, f"the read crashed (return code {r.returncode})"
     assert "its body has 6 lines for the 8 elements" in r.stdout, r.stdout
+
+
+@pytest.mark.parametrize("count", [0, 1234])
+def test_a_binary_stl_whose_header_count_is_wrong_is_read_whole(tmp_path, count):
+    """Streaming STL writers leave the header's triangle count at 0; Open3D then reads
+    no triangle at all ("no vertices could be read").  When the size is a whole number of
+    50-byte triangles, they are read by the pipeline, and the report says so; the holes
+    are filled as from the correct file."""
+    import struct
+    import open3d as o3d
+    from stages.pipeline import run_pipeline
+
+    V, F = read_mesh(DATA / "bunny_5k_holes.ply")[:2]
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F))
+    m.compute_triangle_normals()
+    good = tmp_path / "good.stl"
+    o3d.io.write_triangle_mesh(str(good), m)
+    data = good.read_bytes()
+    p = tmp_path / "streamed.stl"
+    p.write_bytes(data[:80] + struct.pack("<I", count) + data[84:])
+    notes: dict = {}
+    V2, F2 = read_mesh_textured(p, notes)[:2]
+    assert len(F2) == len(F) and f"says {count} triangles" in notes["stl_reader"]
+    Vg, Fg = read_mesh_textured(good)[:2]
+    np.testing.assert_array_equal(np.sort(V2[F2].reshape(-1, 9), axis=0), np.sort(Vg[Fg].reshape(-1, 9), axis=0))
+    rep = run_pipeline(compose([f"input={p}"]), tmp_path / "out")
+    ref = run_pipeline(compose([f"input={good}"]), tmp_path / "ref")
+    assert sum(h["filled"] for h in rep["holes"]) == sum(h["filled"] for h in ref["holes"]) == len(ref["holes"])
+    assert any("own STL parser" in w for w in rep["warnings"])
