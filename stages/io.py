@@ -13,6 +13,7 @@ import os
 import sys
 import tempfile
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -672,6 +673,41 @@ def _ply_texture(p: Path, parts):
     return ply_texture(p, *parts)
 
 
+class PlyHeader(NamedTuple):
+    """A PLY header as :func:`ply_header` reads it."""
+
+    fmt: bytes          # b"ascii", b"binary_little_endian" or b"binary_big_endian"
+    elements: list      # [(name, count, [property tokens after "property"])], in file order
+    files: list         # the images of its ``comment TextureFile`` lines
+    body_start: int     # the byte after ``end_header``'s line
+
+
+def ply_header(data: bytes) -> PlyHeader | None:
+    """The header of a PLY file's bytes (its start is enough), or ``None`` when they are
+    not a PLY with an ``end_header`` line or an element count is no number.  A property
+    is its tokens: ``[type, name]``, or ``[b"list", count type, item type, name]``."""
+    end = data.find(b"end_header")
+    stop = data.find(b"\n", end) + 1
+    if not data.startswith(b"ply") or end < 0 or stop <= 0:
+        return None
+    fmt, elements, files = b"", [], []
+    try:
+        for t in (ln.split() for ln in data[:end].splitlines()[1:]):
+            if not t:
+                continue
+            if t[0] == b"format" and len(t) > 1:
+                fmt = t[1]
+            elif t[0] == b"element" and len(t) > 2:
+                elements.append((t[1], int(t[2]), []))
+            elif t[0] == b"property" and elements:
+                elements[-1][2].append(t[1:])
+            elif t[0] == b"comment" and len(t) > 2 and t[1].lower() == b"texturefile":
+                files.append(b" ".join(t[2:]).decode("utf-8", "replace"))
+    except ValueError:
+        return None
+    return PlyHeader(fmt, elements, files, stop)
+
+
 _PLY_FORMATS = (b"ascii", b"binary_little_endian", b"binary_big_endian")
 _PLY_COUNT_TYPES = (b"char", b"int8", b"uchar", b"uint8", b"short", b"int16", b"ushort", b"uint16",
                     b"int", b"int32", b"uint", b"uint32")
@@ -758,22 +794,12 @@ def _polygon_index_error(p: Path) -> str | None:
     ext = p.suffix.lower()
     data = p.read_bytes()
     if ext == ".ply":
-        end = data.find(b"end_header")
-        stop = data.find(b"\n", end) + 1
-        if not data.startswith(b"ply") or end < 0 or stop <= 0:
+        h = ply_header(data)
+        if h is None or b"face" not in [e[0] for e in h.elements]:
             return None
-        head = data[:end]
-        if b"element face" not in head:
-            return None
-        fmt = b"ascii" if b"format ascii" in head else b"binary"
-        elements, nv = [], 0
-        for t in (ln.split() for ln in head.splitlines()):
-            if t and t[0] == b"element" and len(t) > 2:
-                elements.append([t[1], int(t[2]), []])
-            elif t and t[0] == b"property" and elements:
-                elements[-1][2].append(t[1:])
+        elements, stop = h.elements, h.body_start
         nv = next((c for name, c, _ in elements if name == b"vertex"), 0)
-        if fmt == b"ascii":
+        if h.fmt == b"ascii":
             before = sum(c for name, c, _ in elements[:[e[0] for e in elements].index(b"face")])
             face = next(e for e in elements if e[0] == b"face")
             if _triangle_lines(data[stop:], before, face[1]):
@@ -784,7 +810,7 @@ def _polygon_index_error(p: Path) -> str | None:
                 return (f"its body has {len(lines)} lines for the {total} elements its header announces (one "
                         "a line): a damaged or truncated file?")
         else:
-            order = "<" if b"little" in head else ">"
+            order = "<" if h.fmt == b"binary_little_endian" else ">"
             at, face = stop, None
             for name, count, props in elements:  # the face block, when everything before it has fixed size
                 if name == b"face":
@@ -894,29 +920,21 @@ def ply_shortfall(p: Path) -> str | None:
             head = fh.read(1 << 16)
     except OSError:
         return None
-    end = head.find(b"end_header")
-    stop = head.find(b"\n", end) + 1
-    if not head.startswith(b"ply") or end < 0 or stop <= 0 or b"binary" not in head[:end]:
+    h = ply_header(head)
+    if h is None or not h.fmt.startswith(b"binary"):
         return None
-    elements = []  # [name, count, [(type, None) or (count type, item type)]]
-    try:
-        for t in (ln.split() for ln in head[:end].splitlines()):
-            if t and t[0] == b"element" and len(t) > 2:
-                elements.append([t[1].decode("ascii", "replace"), int(t[2]), []])
-            elif t and t[0] == b"property" and elements:
-                elements[-1][2].append((t[2], t[3]) if t[1] == b"list" else (t[1], None))
-    except (IndexError, ValueError):
-        return None  # a damaged header: RPly's own message stands
-    order = "<" if b"binary_little_endian" in head[:end] else ">"
+    order = "<" if h.fmt == b"binary_little_endian" else ">"
     try:
         with open(p, "rb") as fh:
-            at = stop
-            for name, count, props in elements:
+            at = h.body_start
+            for name, count, props in h.elements:
+                name = name.decode("ascii", "replace")
                 item, listed = 0, False  # bytes per item; lists sized by the first item's lengths
-                for a, b in props:
-                    if b is None:
-                        item += np.dtype(_PLY_TYPES[a]).itemsize
+                for q in props:
+                    if q[0] != b"list":
+                        item += np.dtype(_PLY_TYPES[q[0]]).itemsize
                         continue
+                    a, b = q[1], q[2]
                     fh.seek(at + item)
                     raw = fh.read(np.dtype(_PLY_TYPES[a]).itemsize)
                     if len(raw) < np.dtype(_PLY_TYPES[a]).itemsize:
@@ -944,16 +962,9 @@ def ply_face_properties(p: Path) -> list:
             head = fh.read(1 << 16)
     except OSError:
         return []
-    end = head.find(b"end_header")
-    if not head.startswith(b"ply") or end < 0:
-        return []
-    names, in_face = [], False
-    for t in (ln.split() for ln in head[:end].splitlines()):
-        if t and t[0] == b"element":
-            in_face = len(t) > 1 and t[1] == b"face"
-        elif t and t[0] == b"property" and in_face:
-            names.append(t[-1].decode("ascii", "replace"))
-    return names
+    h = ply_header(head)
+    face = [] if h is None else [props for name, _, props in h.elements if name == b"face"]
+    return [q[-1].decode("ascii", "replace") for q in face[0] if q] if face else []
 
 
 def read_ply_polygons(p: Path):
@@ -974,23 +985,11 @@ def read_ply_polygons(p: Path):
     are read face by face."""
     try:
         data = p.read_bytes()
-        end = data.find(b"end_header")
-        stop = data.find(b"\n", end) + 1
-        if not data.startswith(b"ply") or end < 0 or stop <= 0:
+        h = ply_header(data)
+        if h is None:
             return None
-        fmt, elements, files = None, [], []
-        for t in (ln.split() for ln in data[:stop].splitlines()[1:]):
-            if not t:
-                continue
-            if t[0] == b"format":
-                fmt = t[1]
-            elif t[0] == b"element":
-                elements.append((t[1], int(t[2]), []))
-            elif t[0] == b"property" and elements:
-                elements[-1][2].append(t[1:])
-            elif t[0] == b"comment" and len(t) > 2 and t[1].lower() == b"texturefile":
-                files.append(b" ".join(t[2:]).decode("utf-8", "replace"))
-        body = data[stop:]
+        fmt, elements, files = h.fmt, h.elements, h.files
+        body = data[h.body_start:]
         endian = {b"binary_little_endian": "<", b"binary_big_endian": ">"}.get(fmt)
         if fmt != b"ascii" and endian is None:
             return None
