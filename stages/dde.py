@@ -27,7 +27,8 @@ import numpy as np
 from dde.errors import ConfigError, DDEError
 from dde.fill import (INITIAL_GUESSES, LAST_RESORTS, FillOptions, HoleFill, close_without_chart, edge_keys,
                       fill_holes_in_chart, merge_edge_keys, new_chord_keys)
-from dde.geometry import PlacedTriangles, TriangleIndex
+from dde.geometry import PlacedTriangles, TriangleIndex, crossing_pairs
+from dde.topology import face_components
 from dde.optimize import Convergence
 from .charts import per_hole_charts, rim_chart, ring_widths
 from .state import MeshState
@@ -269,6 +270,32 @@ def run(state: MeshState, cfg) -> MeshState:
         ix = ctx["index"]
         state.report["crossing_index"] = {"faces": int(ix.F.shape[0]), "queries": ix.queries,
                                           "tree": ix.uses_tree, "seconds": ix.seconds}
+    comp = None
     for h, why in reasons.items():
+        if "cross the surface" in why or "crosses the surface" in why:
+            if comp is None:
+                comp = face_components(state.F, state.V.shape[0])[1]
+            why += _other_part_hint(state, state.loops[h].vertices, comp)
         state.loops[h].reason = why
     return state
+
+
+def _other_part_hint(state: MeshState, loop: np.ndarray, comp: np.ndarray) -> str:
+    """For a hole left open because its closures cross the surface: when a fan over
+    its outline crosses only faces of other pieces of the mesh (edge-connected
+    components), the hint that a separate part passes through the hole (a model
+    assembled from parts: a tusk or a leg pushed into the body), which no fill can avoid;
+    else ``""``."""
+    loop = np.asarray(loop, dtype=np.int64)
+    X = np.vstack([state.V, state.V[loop].mean(axis=0)])
+    fan = np.c_[loop, np.roll(loop, -1), np.full(loop.size, state.V.shape[0])]
+    _, hit = crossing_pairs(X, state.F, fan)
+    hit = hit[hit < state.F.shape[0]]
+    own = np.unique(comp[np.flatnonzero(np.isin(state.F, loop).any(axis=1))])
+    others = np.setdiff1d(np.unique(comp[hit]), own)
+    if hit.size == 0 or others.size != np.unique(comp[hit]).size:
+        return ""
+    faces = int(np.isin(comp, others).sum())
+    return (f"; a separate part of the mesh passes through this hole ({others.size} other piece"
+            f"{'s' if others.size > 1 else ''}, {faces} faces: a fan over the outline crosses only it): join the parts first "
+            "(a boolean union), or keep a crossing fill with fill.reject_crossings=false")

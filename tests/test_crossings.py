@@ -124,14 +124,19 @@ def test_a_fill_that_would_cross_an_obstacle_is_refused():
 def test_the_pipeline_leaves_a_hole_open_rather_than_cross_another_component():
     """Through the stages: the ball is another component of the mesh (outside the hole's
     chart).  By default the hole stays open, reported, and the output has no
-    self-intersection; with ``fill.reject_crossings=false`` it is filled and the metrics
-    stage counts the crossings."""
+    self-intersection, and the reason says that a separate part passes through the hole
+    (as in meshio's ``elephav.obj`` and assimp's ``spider.obj``: parts pushed into the
+    body); with ``fill.reject_crossings=false`` it is filled and the metrics stage counts
+    the crossings."""
     from stages.pipeline import repair_arrays
 
     V, F, _, _ = _disc_with_hole_and_ball()
     st, rep = repair_arrays(V, F, compose(["input=x"]))
     holes = [h for h in rep["holes"]]
     assert len(holes) == 1 and not holes[0]["filled"] and "cross" in holes[0]["reason"]
+    # and the reason says why no fill can help: a separate piece passes through the hole
+    assert "a separate part of the mesh passes through this hole (1 other piece" in holes[0]["reason"]
+    assert "boolean union" in holes[0]["reason"]
     st, rep = repair_arrays(V, F, compose(["input=x", "fill.reject_crossings=false"]))
     assert rep["holes"][0]["filled"]
     assert rep["metrics"]["self_intersections"]["self_intersections"] > 0
