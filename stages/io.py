@@ -164,12 +164,13 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
         short = stl_shortfall(p)
         if short:
             raise InputError(short, str(p))
-        own = read_stl_miscounted(p)
-        if own is not None:  # a binary STL whose header's count is wrong (0 from a streaming writer)
+        own = read_stl_binary(p)
+        if own is not None:  # a binary STL Open3D refuses (a wrong count in its header, a header it misreads)
             V, F, n_head = own
+            why = (f"the header says {n_head} triangles and the file holds {len(F)}" if n_head != len(F)
+                   else f"its header starts with {p.read_bytes()[:2]!r}")
             if notes is not None:
-                notes.update(stl_reader=f"the header says {n_head} triangles and the file holds {len(F)}: "
-                             "Open3D reads none; read by stages.io.read_stl_miscounted")
+                notes.update(stl_reader=f"{why}: Open3D reads none; read by stages.io.read_stl_binary")
             return _checked(p, V, F), F, None, None, None
     textured_ply = ext == ".ply" and "texcoord" in ply_face_properties(p)  # Open3D drops PLY texcoords
     if (unsplit and ext in (".ply", ".off")) or textured_ply:  # or drops polygons it could not split
@@ -260,7 +261,10 @@ def _utf16_as_utf8(p: Path):
             head = fh.read(3)
         if head[:2] in (b"\xff\xfe", b"\xfe\xff"):
             enc = "UTF-16LE" if head[:2] == b"\xff\xfe" else "UTF-16BE"
-            return p.read_bytes()[2:].decode(enc.lower().replace("utf-16", "utf-16-")).encode("utf-8"), enc
+            text = p.read_bytes()[2:].decode(enc.lower().replace("utf-16", "utf-16-"))
+            if not text[:4096].isascii():
+                return None  # binary data (a binary STL's free header can start so), not UTF-16 text
+            return text.encode("utf-8"), enc
         if head == b"\xef\xbb\xbf" and p.suffix.lower() == ".ply":
             return p.read_bytes()[3:], "UTF-8 with a byte-order mark"
     except (OSError, UnicodeDecodeError):
@@ -885,11 +889,12 @@ def stl_shortfall(p: Path) -> str | None:
             f"{max(size - 84, 0) // 50} whole triangles: truncated, by an interrupted copy or download?")
 
 
-def read_stl_miscounted(p: Path):
-    """``(V, F, header count)`` of a binary STL whose header's triangle count disagrees
-    with its size (streaming writers leave it 0), when the size is a whole number of
-    50-byte triangles after the 84-byte header; ``None`` otherwise (an ASCII STL, a count
-    that matches, a size that does not divide).  Open3D's reader refuses such a file.  Each
+def read_stl_binary(p: Path):
+    """``(V, F, header count)`` of a binary STL whose size is a whole number of 50-byte
+    triangles after the 84-byte header, or ``None`` (an ASCII STL, a size that does not
+    divide).  For the files Open3D's reader (assimp) refuses: a triangle count in the
+    header that disagrees with the size (streaming writers leave it 0), or a free 80-byte
+    header it takes for something else (one starting with the bytes ``FE FF``).  Each
     triangle keeps its own three corners (a soup, as a binary STL is; cleanup welds it)."""
     try:
         size = p.stat().st_size
@@ -899,7 +904,7 @@ def read_stl_miscounted(p: Path):
         if len(head) < 84 or ascii_stl or (size - 84) % 50:
             return None
         n_head, k = int(np.frombuffer(head[80:84], dtype="<u4")[0]), (size - 84) // 50
-        if k == 0 or k == n_head:
+        if k == 0:
             return None
         rec = np.fromfile(p, dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]),
                           count=k, offset=84)

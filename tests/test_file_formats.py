@@ -648,3 +648,20 @@ def test_a_binary_stl_whose_header_count_is_wrong_is_read_whole(tmp_path, count)
     ref = run_pipeline(compose([f"input={good}"]), tmp_path / "ref")
     assert sum(h["filled"] for h in rep["holes"]) == sum(h["filled"] for h in ref["holes"]) == len(ref["holes"])
     assert any("own STL parser" in w for w in rep["warnings"])
+
+
+def test_a_binary_stl_whose_free_header_starts_like_utf16_is_read_as_binary(tmp_path):
+    """A binary STL's 80-byte header is free: it may start with the bytes of UTF-16's
+    byte-order mark.  That is no reason to read the file as UTF-16 text."""
+    import open3d as o3d
+
+    V, F = read_mesh(DATA / "bunny_5k_holes.ply")[:2]
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F))
+    m.compute_triangle_normals()
+    good = tmp_path / "good.stl"
+    o3d.io.write_triangle_mesh(str(good), m)
+    for bom in (b"\xff\xfe", b"\xfe\xff"):
+        p = tmp_path / "bom_header.stl"
+        p.write_bytes(bom + good.read_bytes()[2:])
+        notes: dict = {}
+        assert read_mesh_textured(p, notes)[1].shape == F.shape and "text_encoding" not in notes
