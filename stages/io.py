@@ -502,19 +502,22 @@ def _polygon_triangles(V: np.ndarray, idx: np.ndarray) -> np.ndarray:
     local = np.broadcast_to(_fan(np.arange(c)[None, :]), (r, c - 2, 3)).copy()
     if c == 3 or r == 0 or idx.min() < 0 or idx.max() >= V.shape[0]:
         return local  # triangles; or indices out of range, which the caller reports
-    P = V[idx]  # (r, c, 3)
-    Pn = np.roll(P, -1, axis=1)
-    N = np.cross(P, Pn).sum(axis=1)  # twice the Newell normal (vector area)
-    E = Pn - P
-    turn = np.einsum("rcx,rx->rc", np.cross(np.roll(E, 1, axis=1), E), N)
-    scale = np.einsum("rcx,rcx->rc", E, E).max(axis=1) * np.linalg.norm(N, axis=1)
+    nxt, prv = np.r_[1:c, 0], np.r_[c - 1, 0:c - 1]
+    X, Y, Z = (V[:, k][idx] for k in range(3))  # (r, c) each: coordinate-major, contiguous
+    Xn, Yn, Zn = X[:, nxt], Y[:, nxt], Z[:, nxt]
+    N = np.stack([(Y * Zn - Z * Yn).sum(1), (Z * Xn - X * Zn).sum(1), (X * Yn - Y * Xn).sum(1)], axis=1)
+    ex, ey, ez = Xn - X, Yn - Y, Zn - Z  # twice the Newell normal above; the edges here
+    px, py, pz = ex[:, prv], ey[:, prv], ez[:, prv]  # the edge before each corner
+    turn = ((py * ez - pz * ey) * N[:, :1] + (pz * ex - px * ez) * N[:, 1:2] + (px * ey - py * ex) * N[:, 2:])
+    scale = (ex * ex + ey * ey + ez * ez).max(axis=1) * np.linalg.norm(N, axis=1)
     concave = np.flatnonzero((turn < -1e-12 * scale[:, None]).any(axis=1) & (scale > 0))
     for i in concave:  # only the concave polygons: none in a scan's quads
         n = N[i] / np.linalg.norm(N[i])
         e1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
         e1 /= np.linalg.norm(e1)
         e2 = np.cross(n, e1)  # (e1, e2, n) right-handed: the face runs counter-clockwise
-        tri = _ear_clip(np.c_[P[i] @ e1, P[i] @ e2])
+        Pi = V[idx[i]]
+        tri = _ear_clip(np.c_[Pi @ e1, Pi @ e2])
         if tri is not None:
             local[i] = tri
     return local
