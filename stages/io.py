@@ -860,6 +860,12 @@ def _polygon_index_error(p: Path) -> str | None:
                     f"{fl[bad][:60].decode('utf-8', 'replace')!r}: a damaged file?")
         if all(t == b"3" for t in firsts):
             return None  # triangles only
+        for k, ln in enumerate(fl):  # a file with polygons: each face line, as Open3D would read it
+            t = ln.split()
+            c = int(t[0])
+            if len(t) < 1 + c or not all(x.lstrip(b"-").isdigit() for x in t[1:1 + c]):
+                return (f"face {k + 1} of {nf} is not its corner count and as many vertex numbers: "
+                        f"{ln[:60].decode('utf-8', 'replace')!r}: a damaged file?")
         own = read_off_polygons(p, lines)
         if own is None:
             return None

@@ -543,6 +543,7 @@ _CRASHERS = {  # files on which Open3D's reader crashes the process (a segmentat
                           + _TWO_FACES + "3 0 1 2\n5 1 3 2 900000 7\n", "vertices that do not exist"),
     "polygon_index.off": ("OFF\n4 2 0\n" + _TWO_FACES + "3 0 1 2\n5 1 3 2 900000 7\n", "vertices that do not exist"),
     "face_count.off": ("OFF\n4 2 0\n" + _TWO_FACES + "3 0 1 2\nK 1 3 2\n", "does not start with its corner count"),
+    "face_numbers.off": ("OFF\n4 2 0\n" + _TWO_FACES + "3 0 1 2\n4 0 1 2-3\n", "as many vertex numbers"),
     "element_count.ply": ("ply\nformat ascii 1.0\nelement vertex 4x\nproperty float x\nproperty float y\n"
                           "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
                           + _TWO_FACES + "3 0 1 2\n", "line 3: 'element vertex 4x'"),
