@@ -292,8 +292,9 @@ def _other_part_hint(state: MeshState, loop: np.ndarray, comp: np.ndarray) -> st
     _, hit = crossing_pairs(X, state.F, fan)
     hit = hit[hit < state.F.shape[0]]
     own = np.unique(comp[np.flatnonzero(np.isin(state.F, loop).any(axis=1))])
-    others = np.setdiff1d(np.unique(comp[hit]), own)
-    if hit.size == 0 or others.size != np.unique(comp[hit]).size:
+    crossed = np.unique(comp[hit])
+    others = np.setdiff1d(crossed, own)
+    if hit.size == 0 or others.size != crossed.size:
         return ""
     faces = int(np.isin(comp, others).sum())
     return (f"; a separate part of the mesh passes through this hole ({others.size} other piece"

@@ -43,7 +43,7 @@ def _o3d():
     return o3d
 
 
-class _CaptureStderr:
+class _CaptureReaderOutput:
     """Capture what the readers print: the C++ parsers (RPly, tinyobj) on file
     descriptor 2, Open3D's own logger through Python's ``sys.stdout``, so that a parse
     failure becomes part of one typed error instead of stray lines.  Open3D's warnings
@@ -138,7 +138,7 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
             raise InvalidMeshError(bad, str(p))
     o3d = _o3d()
     try:
-        with _CaptureStderr() as cap:
+        with _CaptureReaderOutput() as cap:
             mesh = o3d.io.read_triangle_mesh(str(p), enable_post_processing=False, print_progress=False)
     except Exception as exc:
         raise InputError(f"cannot read mesh: {exc}", str(p)) from None
@@ -154,7 +154,7 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
                 bad = polygon_index_error(q)
                 if bad:
                     raise InvalidMeshError(bad, str(p))
-                with _CaptureStderr() as cap:
+                with _CaptureReaderOutput() as cap:
                     mesh = o3d.io.read_triangle_mesh(str(q), enable_post_processing=False, print_progress=False)
             reader_error = cap.reader_lines()
             unsplit = cap.text.count(UNSPLIT_POLYGON)
@@ -879,9 +879,9 @@ def _polygon_index_error(p: Path) -> str | None:
             f"{int(F[out][0])}; the file has {nv} vertices, 0 to {nv - 1}): a damaged or truncated file?")
 
 
-def stl_shortfall(p: Path) -> str | None:
-    """For a binary STL shorter than its triangle count says (84 + 50 bytes a triangle),
-    where it ends; ``None`` otherwise (an ASCII STL, or a size that matches)."""
+def _binary_stl(p: Path) -> tuple[int, int] | None:
+    """``(size in bytes, the header's triangle count)`` of a binary STL, or ``None`` for an
+    ASCII STL (``solid`` then ``facet``) or a file shorter than the 84-byte header."""
     try:
         size = p.stat().st_size
         with open(p, "rb") as fh:
@@ -891,7 +891,16 @@ def stl_shortfall(p: Path) -> str | None:
         return None
     if len(head) < 84 or ascii_stl:
         return None
-    n = int(np.frombuffer(head[80:84], dtype="<u4")[0])
+    return size, int(np.frombuffer(head[80:84], dtype="<u4")[0])
+
+
+def stl_shortfall(p: Path) -> str | None:
+    """For a binary STL shorter than its triangle count says (84 + 50 bytes a triangle),
+    where it ends; ``None`` otherwise (an ASCII STL, or a size that matches)."""
+    layout = _binary_stl(p)
+    if layout is None:
+        return None
+    size, n = layout
     if 84 + 50 * n <= size:
         return None
     return (f"a binary STL whose header announces {n} triangles ({84 + 50 * n} bytes) holds {size} bytes, "
@@ -905,16 +914,14 @@ def read_stl_binary(p: Path):
     header that disagrees with the size (streaming writers leave it 0), or a free 80-byte
     header it takes for something else (one starting with the bytes ``FE FF``).  Each
     triangle keeps its own three corners (a soup, as a binary STL is; cleanup welds it)."""
+    layout = _binary_stl(p)
+    if layout is None:
+        return None
+    size, n_head = layout
+    k, rest = divmod(size - 84, 50)
+    if rest or k == 0:
+        return None
     try:
-        size = p.stat().st_size
-        with open(p, "rb") as fh:
-            head = fh.read(84)
-            ascii_stl = head.lstrip().startswith(b"solid") and b"facet" in fh.read(4096)
-        if len(head) < 84 or ascii_stl or (size - 84) % 50:
-            return None
-        n_head, k = int(np.frombuffer(head[80:84], dtype="<u4")[0]), (size - 84) // 50
-        if k == 0:
-            return None
         rec = np.fromfile(p, dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]),
                           count=k, offset=84)
         return rec["v"].reshape(-1, 3).astype(np.float64), np.arange(3 * k, dtype=np.int64).reshape(k, 3), n_head
@@ -1076,12 +1083,11 @@ def read_ply_polygons(p: Path):
         tri, tuv, order, n_poly = [], [], [], 0
         for c in np.unique(n[n >= 3]):  # one pass per corner count (3, 4, 5, ...), not per face
             rows = np.flatnonzero(n == c)
-            idx = np.asarray(corners[rows] if isinstance(corners, np.ndarray)
-                             else [corners[r] for r in rows], dtype=np.int64)
+            idx = np.asarray(corners[rows] if block else [corners[r] for r in rows], dtype=np.int64)
             local = _polygon_triangles(V, idx)
             tri.append(_split(idx, local))
             if uvs is not None:
-                U = np.asarray(uvs[rows] if isinstance(uvs, np.ndarray) else [uvs[r] for r in rows],
+                U = np.asarray(uvs[rows] if block else [uvs[r] for r in rows],
                                dtype=np.float64).reshape(len(rows), c, 2)
                 tuv.append(U[np.arange(len(rows))[:, None, None], local].reshape(-1, 3, 2))
             order.append(np.repeat(rows, c - 2))
