@@ -104,11 +104,18 @@ def _boxes(X: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return lo, a
 
 
+def cell_spans(lo, hi, origin, h) -> tuple[np.ndarray, np.ndarray]:
+    """``(i0, c)``, both ``(m, 3)``: the first grid cell (of side ``h`` from ``origin``)
+    that every box ``[lo, hi]`` overlaps and the number of cells it spans per axis (>= 1);
+    ``c.prod(1)`` is the box's row count in :func:`grid_cells`."""
+    i0 = np.floor((lo - origin) / h).astype(np.int64)
+    return i0, np.floor((hi - origin) / h).astype(np.int64) - i0 + 1
+
+
 def grid_cells(lo, hi, origin, h):
     """The grid cells (of side ``h`` from ``origin``) that every box ``[lo, hi]`` overlaps:
     ``(box, ix, iy, iz)`` arrays, one row per (box, cell)."""
-    i0 = np.floor((lo - origin) / h).astype(np.int64)
-    c = np.floor((hi - origin) / h).astype(np.int64) - i0 + 1   # cells per axis, >= 1
+    i0, c = cell_spans(lo, hi, origin, h)
     tot = c[:, 0] * c[:, 1] * c[:, 2]
     box = np.repeat(np.arange(lo.shape[0]), tot)
     k = np.arange(box.size) - np.repeat(np.cumsum(tot) - tot, tot)  # rank within the box's cells
@@ -125,28 +132,89 @@ def cell_keys(ix, iy, iz) -> np.ndarray:
 
 # up to this many (first box, second box) pairs they are compared all against all
 _DENSE_PAIRS_MAX = 100_000
+# the uniform grid holds at most this many (box, cell) rows per box of the two sets; the
+# largest boxes beyond it are compared all against all instead (see _overlapping_pairs)
+_GRID_ROWS_PER_BOX = 16
+
+
+def _dense_pairs(lo_n, hi_n, lo_c, hi_c) -> tuple[np.ndarray, np.ndarray]:
+    """Every overlapping pair of a box of ``[lo_n, hi_n]`` and one of ``[lo_c, hi_c]``,
+    all against all, per axis, in chunks of the first set so that no boolean array
+    holds more than about :data:`_DENSE_PAIRS_MAX` pairs."""
+    nn, nc = lo_n.shape[0], lo_c.shape[0]
+    step = max(1, _DENSE_PAIRS_MAX // max(nc, 1))
+    out_a, out_b = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
+    for s0 in range(0, nn, step):  # chunks of boxes (one when the sets are small)
+        sl = slice(s0, s0 + step)
+        over = (hi_n[sl, None, 0] >= lo_c[None, :, 0]) & (lo_n[sl, None, 0] <= hi_c[None, :, 0])
+        for ax in (1, 2):
+            over &= (hi_n[sl, None, ax] >= lo_c[None, :, ax]) & (lo_n[sl, None, ax] <= hi_c[None, :, ax])
+        a, b = np.nonzero(over)
+        out_a.append(a + s0)
+        out_b.append(b)
+    return np.concatenate(out_a), np.concatenate(out_b)
 
 
 def _overlapping_pairs(lo_n, hi_n, lo_c, hi_c) -> tuple[np.ndarray, np.ndarray]:
     """``(a, b)``: every pair of a box ``a`` of ``[lo_n, hi_n]`` and a box ``b`` of
-    ``[lo_c, hi_c]`` that overlap (closed boxes): all against all when there are few
-    (:data:`_DENSE_PAIRS_MAX`), else through a uniform grid whose cells are
+    ``[lo_c, hi_c]`` that overlap (closed boxes), each once: all against all when there
+    are few (:data:`_DENSE_PAIRS_MAX`), else through a uniform grid whose cells are
     about the size of the boxes (their 90th percentile extent): the two sets are put in
     the cells they overlap, matched cell by cell by one sort, each pair kept in one cell
-    only (the one that holds the corner ``max(lo_a, lo_b)``), then the exact test."""
+    only (the one that holds the corner ``max(lo_a, lo_b)``), then the exact test.
+
+    A box much larger than the cells spans many of them (a stray triangle across a
+    scan of small ones: one box of 0.73 among boxes of 0.002 is 5·10⁷ cells, which took
+    17 GB).  So the grid holds at most :data:`_GRID_ROWS_PER_BOX` rows per box of the two
+    sets, and a box that spans more cells than a sixteenth of the other set's boxes is
+    left out of it: those boxes are compared all against all with the other set
+    (:func:`_dense_pairs`, memory bounded by chunks), and the grid pairs the rest."""
     nn, nc = lo_n.shape[0], lo_c.shape[0]
     if nn == 0 or nc == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     if nn * nc <= _DENSE_PAIRS_MAX:  # small: all against all, per axis
-        over = (hi_n[:, None, 0] >= lo_c[None, :, 0]) & (lo_n[:, None, 0] <= hi_c[None, :, 0])
-        for ax in (1, 2):
-            over &= (hi_n[:, None, ax] >= lo_c[None, :, ax]) & (lo_n[:, None, ax] <= hi_c[None, :, ax])
-        return np.nonzero(over)
+        return _dense_pairs(lo_n, hi_n, lo_c, hi_c)
     ext = np.concatenate([(hi_n - lo_n).max(1), (hi_c - lo_c).max(1)])
     origin = np.minimum(lo_n.min(0), lo_c.min(0))
     h = float(np.quantile(ext, 0.9))
     span = float(np.max(np.maximum(hi_n.max(0), hi_c.max(0)) - origin))
     h = max(h, span / 1e5, 1e-300)   # at most 10⁵ cells per axis: the keys fit in 64 bits
+    tot = np.concatenate([cell_spans(lo, hi, origin, h)[1].prod(axis=1) for lo, hi in ((lo_n, hi_n), (lo_c, hi_c))])
+    # out of the grid: a box with more cells than 1/16 of the other set's boxes (comparing
+    # it with each of them costs less than its grid rows), and then the largest boxes left
+    # until the grid holds at most _GRID_ROWS_PER_BOX rows per box (its memory bound)
+    k = _GRID_ROWS_PER_BOX
+    big = np.concatenate([tot[:nn] > max(k, nc / 16), tot[nn:] > max(k, nn / 16)])
+    grid = np.where(big, 0, tot)
+    if grid.sum() > k * (nn + nc):
+        order = np.argsort(-grid, kind="stable")
+        rest = np.append(np.cumsum(grid[order][::-1])[::-1], 0)  # rows of the boxes order[i:]
+        big[order[:int(np.argmax(rest <= k * (nn + nc)))]] = True
+    big_n, big_c = np.flatnonzero(big[:nn]), np.flatnonzero(big[nn:])
+    sn, sc = np.flatnonzero(~big[:nn]), np.flatnonzero(~big[nn:])
+    out_a, out_b = [], []
+    if big_n.size:  # the large boxes of the first set against the whole second set
+        a, b = _dense_pairs(lo_n[big_n], hi_n[big_n], lo_c, hi_c)
+        out_a.append(big_n[a])
+        out_b.append(b)
+    if big_c.size and sn.size:  # the other boxes of the first set against the large of the second
+        a, b = _dense_pairs(lo_n[sn], hi_n[sn], lo_c[big_c], hi_c[big_c])
+        out_a.append(sn[a])
+        out_b.append(big_c[b])
+    if big.any():
+        lo_n, hi_n, lo_c, hi_c = lo_n[sn], hi_n[sn], lo_c[sc], hi_c[sc]
+    if lo_n.shape[0] and lo_c.shape[0]:
+        a, b = _grid_pairs(lo_n, hi_n, lo_c, hi_c, origin, h)
+        out_a.append(sn[a] if big.any() else a)
+        out_b.append(sc[b] if big.any() else b)
+    if not out_a:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(out_a), np.concatenate(out_b)
+
+
+def _grid_pairs(lo_n, hi_n, lo_c, hi_c, origin, h) -> tuple[np.ndarray, np.ndarray]:
+    """The overlapping pairs of :func:`_overlapping_pairs` through the uniform grid of
+    side ``h`` from ``origin``, each pair once."""
     bn, *gn = grid_cells(lo_n, hi_n, origin, h)
     bc, *gc = grid_cells(lo_c, hi_c, origin, h)
     kn, kc = cell_keys(*gn), cell_keys(*gc)

@@ -31,6 +31,32 @@ def test_box_pairs_are_exactly_the_overlapping_ones(monkeypatch, dense_max):
     assert len(got) == len(set(got)) and set(got) == want and want
 
 
+@pytest.mark.parametrize("n_large", [1, 40])
+def test_box_pairs_with_boxes_far_larger_than_the_cells(monkeypatch, n_large):
+    """A few boxes hundreds of times larger than the rest (a stray triangle across a scan
+    of small ones: on the decimated Stanford dragon one such box spanned 5·10⁷ grid cells
+    and the crossing test took 17 GB and 220 s): the pairs are still exactly the
+    overlapping ones, and the grid holds at most ``_GRID_ROWS_PER_BOX`` rows per box."""
+    rng = np.random.default_rng(5)
+    lo_n, hi_n = _random_boxes(rng, 400)
+    lo_c, hi_c = _random_boxes(rng, 3000)
+    hi_n = hi_n * 0.02 + lo_n * 0.98    # small boxes, about 0.002 wide
+    hi_c = hi_c * 0.02 + lo_c * 0.98
+    big = rng.choice(400, n_large, replace=False)
+    hi_n[big] = lo_n[big] + rng.random((n_large, 3)) * 0.6   # hundreds of cells per axis
+    hi_c[:3] = lo_c[:3] + 0.5                                 # and three in the other set
+    rows = []
+    cells = g.grid_cells
+    monkeypatch.setattr(g, "grid_cells", lambda *a: rows.append(cells(*a)[0].size) or cells(*a))
+    a, b = g._overlapping_pairs(lo_n, hi_n, lo_c, hi_c)
+    over = np.all(hi_n[:, None] >= lo_c[None], axis=2) & np.all(lo_n[:, None] <= hi_c[None], axis=2)
+    want = set(zip(*(x.tolist() for x in np.nonzero(over))))
+    got = list(zip(a.tolist(), b.tolist()))
+    assert len(got) == len(set(got)) and set(got) == want
+    assert len(want) > 40 and rows                       # the grid path was taken
+    assert sum(rows) <= g._GRID_ROWS_PER_BOX * (400 + 3000)
+
+
 @pytest.mark.parametrize("dense_max", [0, 10**9])
 def test_crossing_count_matches_every_pair_tested(monkeypatch, dense_max):
     """``new_face_intersections`` (broad phase, pairs sharing an edge and separated by a
