@@ -217,6 +217,9 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
                              polygons_triangulated=off[2], dropped=off[4])
             V, F, _, colors, _ = off
             return _checked(p, V, F), F, colors, None, None
+        why = off_format_error(p) if off is None and len(mesh.vertices) == 0 else None
+        if why:
+            raise UnsupportedFormatError(why, str(p))
     if poly is None and reader_error and ("error" in reader_error.lower() or "fail" in reader_error.lower()):
         short = ply_shortfall(p) if ext == ".ply" else None
         raise InputError(f"cannot parse the file ({reader_error[:300]})" + (f"; {short}" if short else ""), str(p))
@@ -597,30 +600,90 @@ def read_obj_polygons(p: Path, lines: list | None = None):
         return None
 
 
-def _off_sections(lines: list):
-    """``(prefix, nv, nf, vertex lines, face lines)`` of an ASCII OFF file's lines
-    (comments and blank lines dropped; ``prefix``: ``ST``, ``C``, ``N`` before ``OFF``),
-    or ``None`` for one this parser does not follow (binary, ``4OFF``/``nOFF``)."""
+class OffSections(NamedTuple):
+    """An ASCII OFF file's parts as :func:`_off_sections` splits them."""
+
+    prefix: bytes       # the letters before OFF (ST, C, N, 4; n for nOFF), b"" without a keyword
+    nv: int
+    nf: int
+    vertices: list      # the vertex lines
+    faces: list         # the face lines
+    homogeneous: bool   # 4OFF: x y z w, the point (x, y, z) / w
+
+
+def _off_sections(lines: list) -> OffSections | None:
+    """The parts of an ASCII OFF file's lines (comments and blank lines dropped), or
+    ``None`` for one this parser does not follow (binary, ``nOFF`` of another dimension
+    than 3, not an OFF at all: :func:`off_format_error` says which).  The header follows
+    Geomview's OFF, ``[ST][C][N][4][n]OFF``: texture coordinates, colours and normals per
+    vertex, homogeneous coordinates (``4``), a dimension line (``n``, read when it is 3);
+    the keyword itself may be left out (Geomview's own samples do), when the first line
+    holds only the counts."""
     body = [t for t in (ln.split(b"#", 1)[0].strip() for ln in lines) if t]
     if not body:
         return None
     head = body[0].split()
-    key = head[0].upper()
-    if not key.endswith(b"OFF") or b"BINARY" in (h.upper() for h in head):
+    key = head[0]
+    if key.upper().endswith(b"OFF"):
+        if b"BINARY" in (h.upper() for h in head):
+            return None
+        prefix, tokens = key[:-3], head[1:]
+    elif 2 <= len(head) <= 3 and all(t.isdigit() for t in head):  # no keyword: the counts first
+        prefix, tokens = b"", head
+    else:
         return None
-    prefix = key[:-3]  # ST, C, N in any of OFF's combinations (STCNOFF: all three)
-    if b"4" in prefix or head[0][:-3].endswith(b"n"):
-        return None  # homogeneous (4OFF) or n-dimensional (nOFF) vertices
-    counts = head[1:] or body[1].split()
-    start = 1 if len(head) > 1 else 2
-    nv, nf = int(counts[0]), int(counts[1])
-    return prefix, nv, nf, body[start:start + nv], body[start + nv:start + nv + nf]
+    start = 1
+    need = 3 if prefix.endswith(b"n") else 2  # [Ndim] NVertices NFaces (NEdges unused)
+    while len(tokens) < need and start < len(body):  # the counts may follow on the next lines
+        tokens = tokens + body[start].split()
+        start += 1
+    if prefix.endswith(b"n"):
+        if int(tokens[0]) != 3:
+            return None  # n-dimensional vertices
+        tokens = tokens[1:]
+    nv, nf = int(tokens[0]), int(tokens[1])
+    return OffSections(prefix, nv, nf, body[start:start + nv], body[start + nv:start + nv + nf], b"4" in prefix)
+
+
+def off_format_error(p: Path) -> str | None:
+    """Why an OFF file is not one :func:`_off_sections` follows, as a message, or ``None``
+    when it is (or cannot be read: the caller's error stands)."""
+    try:
+        lines = p.read_bytes().splitlines()
+    except OSError:
+        return None
+    body = [t for t in (ln.split(b"#", 1)[0].strip() for ln in lines) if t]
+    if not body:
+        return None
+    head = body[0].split()
+    word = head[0].decode("utf-8", "replace")[:40]
+    if head[0].upper().endswith(b"OFF") and b"BINARY" in (h.upper() for h in head):
+        return (f"a binary OFF ({' '.join(h.decode('utf-8', 'replace') for h in head[:2])}), which the "
+                "pipeline does not read: save it as ASCII OFF, PLY or OBJ")
+    if head[0].upper().endswith(b"OFF") and head[0][:-3].endswith(b"n"):
+        dim = (head[1:] or (body[1].split() if len(body) > 1 else [b"?"]))[0].decode("utf-8", "replace")[:20]
+        if dim != "3":
+            return f"an {word} file of {dim}-dimensional vertices, not a 3D mesh"
+    if not head[0].upper().endswith(b"OFF") and not all(t.isdigit() for t in head):
+        return (f"it does not start with an OFF header (its first word is {word!r}"
+                + ("; a Geomview OOGL file with an appearance block or a list of objects?"
+                   if head[0] in (b"appearance", b"{", b"LIST", b"INST", b"<") else "") + ")")
+    sec = _off_sections(lines)
+    if sec is not None and sec.homogeneous:
+        try:
+            w = np.loadtxt(sec.vertices, usecols=(3,), dtype=np.float64, ndmin=1)
+        except (ValueError, IndexError):
+            return None
+        if not w.all():
+            return (f"a {word} file (homogeneous coordinates x y z w) with {int(np.sum(w == 0))} of its {w.size} "
+                    "vertices at w = 0, points at infinity: a 4-dimensional object, not a 3D mesh")
+    return None
 
 
 def read_off_polygons(p: Path, lines: list | None = None):
     """``(V, F, n_polygons, colors, dropped)`` of an ASCII OFF file, every polygon split
     into triangles (a fan; ear clipping when concave; ``n_polygons``: how many had more
-    than 3 corners), or ``None`` when the file is not an ASCII OFF this parser follows (binary, ``4OFF``/``nOFF``, or
+    than 3 corners), or ``None`` when the file is not an ASCII OFF this parser follows (binary, ``nOFF`` not in 3D, or
     counts that do not match).  For the files Open3D's reader gives up on: it reads a
     ``COFF`` whose vertex colours have 3 components (RGB, as CGAL's own data has them)
     and not its 4 (RGBA) as no faces at all.  ``colors``: the ``(n, 3)`` vertex colours
@@ -635,14 +698,18 @@ def read_off_polygons(p: Path, lines: list | None = None):
         sections = _off_sections(lines)
         if sections is None:
             return None
-        prefix, nv, nf, vl, fl = sections
+        prefix, nv, nf, vl, fl, homogeneous = sections
         if nv <= 0 or len(vl) != nv or len(fl) != nf:
             return None
-        V = np.loadtxt(vl, usecols=(0, 1, 2), dtype=np.float64, ndmin=2)
+        V = np.loadtxt(vl, usecols=(0, 1, 2, 3) if homogeneous else (0, 1, 2), dtype=np.float64, ndmin=2)
+        if homogeneous:  # 4OFF: (x, y, z) / w
+            if not V[:, 3].all():
+                return None  # points at infinity (w = 0): off_format_error says so
+            V = V[:, :3] / V[:, 3:]
         colors = None
         if b"C" in prefix:
             ntok = np.fromiter((len(ln.split()) for ln in vl), dtype=np.int64, count=nv)
-            first = 3 + (3 if b"N" in prefix else 0)  # x y z [nx ny nz] r g b [a] [s t]
+            first = (4 if homogeneous else 3) + (3 if b"N" in prefix else 0)  # x y z [w] [nx ny nz] r g b [a] [s t]
             rest = ntok - first - (2 if b"ST" in prefix else 0)
             if rest.min() >= 3 and rest.max() <= 4:
                 C = np.loadtxt(vl, usecols=(first, first + 1, first + 2), dtype=np.float64, ndmin=2)
@@ -852,7 +919,7 @@ def _polygon_index_error(p: Path) -> str | None:
         sections = _off_sections(lines)
         if sections is None:
             return None
-        _, nv, nf, _, fl = sections
+        nv, nf, fl = sections.nv, sections.nf, sections.faces
         firsts = [ln.split(None, 1)[0] for ln in fl]  # Open3D crashes on a count that is no number
         bad = next((k for k, t in enumerate(firsts) if not t.isdigit()), None)
         if bad is not None:

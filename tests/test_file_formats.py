@@ -666,3 +666,72 @@ def test_a_binary_stl_whose_free_header_starts_like_utf16_is_read_as_binary(tmp_
         p.write_bytes(bom + good.read_bytes()[2:])
         notes: dict = {}
         assert read_mesh_textured(p, notes)[1].shape == F.shape and "text_encoding" not in notes
+
+
+def _off_sheet(tmp_path, header: list, scale_w=None, quads=True):
+    """The sheet of :func:`_quad_grid` with one quad left out (a hole), as an OFF with
+    the ``header`` lines; ``scale_w``: homogeneous coordinates (x w, y w, z w, w) with
+    that ``w`` per vertex (4OFF)."""
+    V, Q = _quad_grid(6)
+    keep = np.ones(len(Q), dtype=bool)
+    keep[12] = False
+    if scale_w is None:
+        vlines = [f"{x:.17g} {y:.17g} {z:.17g}" for x, y, z in V]
+    else:
+        vlines = [f"{x * w:.17g} {y * w:.17g} {z * w:.17g} {w:.17g}" for (x, y, z), w in zip(V, scale_w)]
+    flines = [f"4 {a} {b} {c} {d}" for a, b, c, d in Q[keep]] if quads else \
+        [ln for a, b, c, d in Q[keep] for ln in (f"3 {a} {b} {c}", f"3 {a} {c} {d}")]
+    nf = len(flines)
+    lines = [ln.replace("{nv}", str(len(V))).replace("{nf}", str(nf)) for ln in header] + vlines + flines
+    tmp_path.mkdir(exist_ok=True)
+    p = tmp_path / "sheet.off"
+    p.write_text("\n".join(lines) + "\n")
+    return p, V
+
+
+@pytest.mark.parametrize("variant", ["4OFF", "no keyword", "nOFF 3", "4OFF triangles"])
+def test_geomview_off_variants_are_read_as_the_plain_off(tmp_path, variant):
+    """Geomview's OFF (``[ST][C][N][4][n]OFF``), which CGAL also reads: ``4OFF`` gives
+    homogeneous coordinates ``x y z w`` (the point is ``(x, y, z) / w``), ``nOFF`` a
+    dimension line, and the keyword may be left out (Geomview's own sample files do).
+    Open3D reads none of these (the run stopped on "no vertices could be read"); they
+    are now read as the same mesh as the plain OFF, and its hole is filled."""
+    w = np.linspace(0.5, 3.0, 36)
+    header, scale = {"4OFF": (["4OFF", "{nv} {nf} 0"], w), "no keyword": (["# a Geomview sample", "{nv} {nf} 0"], None),
+                     "nOFF 3": (["nOFF", "3", "{nv} {nf} 0"], None),
+                     "4OFF triangles": (["4OFF {nv} {nf} 0"], w)}[variant]
+    quads = variant != "4OFF triangles"
+    V0, F0 = read_mesh(_off_sheet(tmp_path / "plain", ["OFF", "{nv} {nf} 0"], quads=quads)[0])[:2]
+    p, V = _off_sheet(tmp_path, header, scale, quads=quads)
+    before = p.read_bytes()
+    V1, F1 = read_mesh(p)[:2]
+    np.testing.assert_allclose(V1, V, rtol=0, atol=1e-14)  # float64 (Open3D's plain OFF reader: float32)
+    np.testing.assert_allclose(V1, V0, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(F1, F0)
+    from stages.pipeline import run_pipeline
+
+    rep = run_pipeline(compose([f"input={p}"]), tmp_path / "out")
+    assert sum(h["filled"] for h in rep["holes"]) == 1
+    assert p.read_bytes() == before
+
+
+@pytest.mark.parametrize("header,says", [
+    (["OFF BINARY", "{nv} {nf} 0"], "a binary OFF (OFF BINARY), which the pipeline does not read"),
+    (["nOFF", "4", "{nv} {nf} 0"], "an nOFF file of 4-dimensional vertices, not a 3D mesh"),
+    (["appearance {", "  +texturing", "}", "{nv} {nf} 0"], "it does not start with an OFF header (its first word is "
+                                                           "'appearance'; a Geomview OOGL file"),
+    (["4OFF", "{nv} {nf} 0"], "a 4OFF file (homogeneous coordinates x y z w) with 1 of its 36 vertices at w = 0, "
+                              "points at infinity"),
+])
+def test_off_files_the_pipeline_does_not_read_say_why(tmp_path, header, says):
+    """An OFF that is binary, of another dimension than 3, wrapped in Geomview's OOGL
+    ``appearance`` block, or with homogeneous points at infinity: a typed error that
+    names the file and says which, instead of "no vertices could be read"."""
+    from dde.errors import UnsupportedFormatError
+
+    w = np.ones(36)
+    w[7] = 0.0
+    p, _ = _off_sheet(tmp_path, header, w if header[0] == "4OFF" else None)
+    with pytest.raises(UnsupportedFormatError) as e:
+        read_mesh(p)
+    assert str(p) in str(e.value) and says in str(e.value)
