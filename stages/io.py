@@ -218,8 +218,8 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
             V, F, _, colors, _ = off
             return _checked(p, V, F), F, colors, None, None
         why = off_format_error(p) if off is None and len(mesh.vertices) == 0 else None
-        if why:
-            raise UnsupportedFormatError(why, str(p))
+        if why is not None:
+            raise why
     if poly is None and reader_error and ("error" in reader_error.lower() or "fail" in reader_error.lower()):
         short = ply_shortfall(p) if ext == ".ply" else None
         raise InputError(f"cannot parse the file ({reader_error[:300]})" + (f"; {short}" if short else ""), str(p))
@@ -645,9 +645,11 @@ def _off_sections(lines: list) -> OffSections | None:
     return OffSections(prefix, nv, nf, body[start:start + nv], body[start + nv:start + nv + nf], b"4" in prefix)
 
 
-def off_format_error(p: Path) -> str | None:
-    """Why an OFF file is not one :func:`_off_sections` follows, as a message, or ``None``
-    when it is (or cannot be read: the caller's error stands)."""
+def off_format_error(p: Path) -> InputError | None:
+    """Why an OFF file is not one :func:`_off_sections` follows, as the error to raise
+    (:class:`~dde.errors.UnsupportedFormatError` for a variant the pipeline does not read,
+    :class:`~dde.errors.InvalidMeshError` for a damaged header), or ``None`` when it is
+    (or cannot be read: the caller's error stands)."""
     try:
         lines = p.read_bytes().splitlines()
     except OSError:
@@ -658,25 +660,32 @@ def off_format_error(p: Path) -> str | None:
     head = body[0].split()
     word = head[0].decode("utf-8", "replace")[:40]
     if head[0].upper().endswith(b"OFF") and b"BINARY" in (h.upper() for h in head):
-        return (f"a binary OFF ({' '.join(h.decode('utf-8', 'replace') for h in head[:2])}), which the "
-                "pipeline does not read: save it as ASCII OFF, PLY or OBJ")
+        return UnsupportedFormatError(f"a binary OFF ({' '.join(h.decode('utf-8', 'replace') for h in head[:2])}), "
+                                      "which the pipeline does not read: save it as ASCII OFF, PLY or OBJ", str(p))
     if head[0].upper().endswith(b"OFF") and head[0][:-3].endswith(b"n"):
         dim = (head[1:] or (body[1].split() if len(body) > 1 else [b"?"]))[0].decode("utf-8", "replace")[:20]
         if dim != "3":
-            return f"an {word} file of {dim}-dimensional vertices, not a 3D mesh"
+            return UnsupportedFormatError(f"an {word} file of {dim}-dimensional vertices, not a 3D mesh", str(p))
     if not head[0].upper().endswith(b"OFF") and not all(t.isdigit() for t in head):
-        return (f"it does not start with an OFF header (its first word is {word!r}"
-                + ("; a Geomview OOGL file with an appearance block or a list of objects?"
-                   if head[0] in (b"appearance", b"{", b"LIST", b"INST", b"<") else "") + ")")
-    sec = _off_sections(lines)
+        return UnsupportedFormatError(f"it does not start with an OFF header (its first word is {word!r}"
+                                      + ("; a Geomview OOGL file with an appearance block or a list of objects?"
+                                         if head[0] in (b"appearance", b"{", b"LIST", b"INST", b"<") else "") + ")",
+                                      str(p))
+    try:
+        sec = _off_sections(lines)
+    except (ValueError, IndexError):
+        shown = b" | ".join(body[:3])[:80].decode("utf-8", "replace")
+        return InvalidMeshError(f"its header has no vertex and face counts that are numbers ({shown!r}): a damaged "
+                                "file?", str(p))
     if sec is not None and sec.homogeneous:
         try:
             w = np.loadtxt(sec.vertices, usecols=(3,), dtype=np.float64, ndmin=1)
         except (ValueError, IndexError):
             return None
         if not w.all():
-            return (f"a {word} file (homogeneous coordinates x y z w) with {int(np.sum(w == 0))} of its {w.size} "
-                    "vertices at w = 0, points at infinity: a 4-dimensional object, not a 3D mesh")
+            return UnsupportedFormatError(f"a {word} file (homogeneous coordinates x y z w) with {int(np.sum(w == 0))} "
+                                          f"of its {w.size} vertices at w = 0, points at infinity: a 4-dimensional "
+                                          "object, not a 3D mesh", str(p))
     return None
 
 

@@ -722,16 +722,18 @@ def test_geomview_off_variants_are_read_as_the_plain_off(tmp_path, variant):
                                                            "'appearance'; a Geomview OOGL file"),
     (["4OFF", "{nv} {nf} 0"], "a 4OFF file (homogeneous coordinates x y z w) with 1 of its 36 vertices at w = 0, "
                               "points at infinity"),
+    (["4OFF", "{nv}S {nf} 0"], "its header has no vertex and face counts that are numbers ('4OFF | 36S 24 0"),
 ])
 def test_off_files_the_pipeline_does_not_read_say_why(tmp_path, header, says):
     """An OFF that is binary, of another dimension than 3, wrapped in Geomview's OOGL
     ``appearance`` block, or with homogeneous points at infinity: a typed error that
-    names the file and says which, instead of "no vertices could be read"."""
-    from dde.errors import UnsupportedFormatError
+    names the file and says which, instead of "no vertices could be read"; a header
+    whose counts are damaged (found by fuzzing the OFF variants) is an invalid mesh."""
+    from dde.errors import InvalidMeshError, UnsupportedFormatError
 
     w = np.ones(36)
     w[7] = 0.0
     p, _ = _off_sheet(tmp_path, header, w if header[0] == "4OFF" else None)
-    with pytest.raises(UnsupportedFormatError) as e:
+    with pytest.raises(InvalidMeshError if "S" in header[1] else UnsupportedFormatError) as e:
         read_mesh(p)
     assert str(p) in str(e.value) and says in str(e.value)
