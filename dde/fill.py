@@ -49,6 +49,7 @@ class FillOptions(OptimizerSettings):
     local_rings: int = 3               # count of face rings around the hole, for area_reference="local"
     area_scale: float = 1.0            # target area = area_scale × the reference mean area (step 4 uses 1)
     min_angle_deg: float = 20.0        # Triangle's quality bound, degrees
+    outline_area: str = "empty"        # new triangles on the outline above the target area: "none" (Triangle's), "empty" (refined when Triangle adds no vertex), "all"
     max_new_vertices: int = 200_000    # resource guard per hole, a count of vertices
     max_chord_splits: int = 8          # rounds of splitting chords that duplicate existing edges
     projection_fallback: bool = True   # retry a hole that fails with the chart's LSCM on a planar projection
@@ -369,7 +370,8 @@ def _triangulate_hole(P, loop, ids, keys, target, opt: FillOptions, interior=Non
         pts, faces, base = [], [], loop.size
         for p, ex in zip(parts, extra):  # one iteration per simple sub-loop
             t = triangulate_polygon(P[p], target, min_angle_deg=opt.min_angle_deg,
-                                    max_new_vertices=opt.max_new_vertices, interior_points=ex)
+                                    max_new_vertices=opt.max_new_vertices, interior_points=ex,
+                                    outline_area=opt.outline_area)
             idx = np.concatenate([p, base + np.arange(t.points.shape[0])])
             faces.append(idx[t.faces])
             pts.append(t.points)
@@ -925,7 +927,7 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
             P, pts_uv, faces_poly, X_pts, V[loop], ratio_target,
             reference_area=target if opt.skinny_score == "area" else None, reoptimize=reopt,
             max_rounds=opt.skinny_max_rounds, max_new_vertices=opt.max_new_vertices,
-            min_angle_deg=opt.min_angle_deg)
+            min_angle_deg=opt.min_angle_deg, outline_area=opt.outline_area)
         tri2 = type(tri)(points=sk.points_uv, faces=sk.faces)
         X2 = sk.X_points
         if sk.total_inserted and _bad_edges(tri2, loop, ids, keys).shape[0]:

@@ -319,7 +319,8 @@ def remove_skinny_triangles(P: np.ndarray, points_uv: np.ndarray, faces: np.ndar
                             reoptimize: Reoptimize | None = None,
                             max_rounds: int = 8, max_new_vertices: int | None = 10_000,
                             min_angle_deg: float = 20.0, rtol: float = 1e-6,
-                            stall_decrease: float = 0.01, band: tuple | None = None) -> SkinnyRemoval:
+                            stall_decrease: float = 0.01, band: tuple | None = None,
+                            outline_area: str = "none") -> SkinnyRemoval:
     """Refine the new triangles of a filled hole until their 3D/UV ratio meets a target
     (paper, §2 step 6).
 
@@ -350,6 +351,10 @@ def remove_skinny_triangles(P: np.ndarray, points_uv: np.ndarray, faces: np.ndar
     rtol : a face is bad when its score exceeds ``ratio_target * (1 + rtol)``.
     stall_decrease : stop (``"stalled"``) when a round lowers the max score by less than
         this fraction.
+    outline_area : ``"all"``: the holes' re-triangulations keep every triangle at most
+        ``reference_area`` (:func:`~dde.triangulate.triangulate_polygon`'s
+        ``outline_area``; with the area score only), so that a round never brings back
+        a triangle larger than step 4 allows; otherwise Triangle's own refinement.
     band : ``(m, new_inside)`` for a border extension: the region is the band between
         ``P`` (the old border, kept) and the new border made of the first ``m`` points
         (kept, in order; inside ``P`` when ``new_inside``), re-triangulated with
@@ -414,9 +419,10 @@ def remove_skinny_triangles(P: np.ndarray, points_uv: np.ndarray, faces: np.ndar
         if np.isfinite(budget):
             cand = cand[:max(int(budget - added), 0)]
         k0 = pts.shape[0]
-        if band is None:
-            tri = triangulate_polygon(P, poly_area, min_angle_deg=min_angle_deg,
-                                      interior_points=np.vstack([pts, cand]))
+        if band is None:  # outline_area "all": with the area score, no triangle above step 4's area comes back
+            every = outline_area == "all" and reference_area is not None
+            tri = triangulate_polygon(P, reference_area if every else poly_area, min_angle_deg=min_angle_deg,
+                                      interior_points=np.vstack([pts, cand]), outline_area="all" if every else "none")
         else:
             m = int(band[0])
             tri = triangulate_band(P, pts[:m], 4.0 * (poly_area + _polygon_area(pts[:m])),

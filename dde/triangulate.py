@@ -117,7 +117,8 @@ class PolygonTriangulation:
 
 def triangulate_polygon(P: np.ndarray, max_area: float, *, min_angle_deg: float = 20.0,
                         max_new_vertices: int | None = None,
-                        interior_points: np.ndarray | None = None) -> PolygonTriangulation:
+                        interior_points: np.ndarray | None = None,
+                        outline_area: str = "none") -> PolygonTriangulation:
     """Constrained Delaunay triangulation of a simple polygon, refined to ``max_area``.
 
     Parameters
@@ -131,6 +132,12 @@ def triangulate_polygon(P: np.ndarray, max_area: float, *, min_angle_deg: float 
         ``area / max_area / 2`` would exceed it; a resource guard.
     interior_points : optional ``(k, 2)`` points strictly inside the polygon that the
         triangulation must use (they come first among the new points).
+    outline_area : the triangles along the outline, which Triangle may leave above
+        ``max_area`` (see :func:`_run_triangle`): ``"none"``, Triangle's own refinement;
+        ``"empty"``, refined when no ``interior_points`` are given and Triangle adds no
+        point at all to a polygon larger than a triangle of ``max_area`` (no new vertex:
+        nothing for the MES energy to place);
+        ``"all"``, every triangle at most ``max_area``.
 
     Raises
     ------
@@ -162,7 +169,10 @@ def triangulate_polygon(P: np.ndarray, max_area: float, *, min_angle_deg: float 
         raise TriangulationError(f"hole outline intersects itself in parameter space ({nx} crossings)")
     seg = np.stack([np.arange(L), (np.arange(L) + 1) % L], 1)
     pts = P if interior_points is None or len(interior_points) == 0 else np.vstack([P, interior_points])
-    Vout, T = _run_triangle(pts, seg, P, max_area, min_angle_deg)
+    if outline_area not in OUTLINE_AREA:
+        raise ValueError(f"outline_area must be one of {OUTLINE_AREA}, got {outline_area!r}")
+    when = "none" if outline_area == "empty" and pts.shape[0] > L else outline_area  # given points: not empty
+    Vout, T = _run_triangle(pts, seg, P, max_area, min_angle_deg, passes=_AREA_PASSES, when=when)
     new = Vout[L:]
     if new.size:
         ins = points_in_polygon(new, P)
@@ -171,17 +181,53 @@ def triangulate_polygon(P: np.ndarray, max_area: float, *, min_angle_deg: float 
     return PolygonTriangulation(points=new, faces=T)
 
 
+# re-runs of Triangle with the centroids of the triangles still above the target area
+# (triangulate_polygon's outline_area)
+_AREA_PASSES = 8
+OUTLINE_AREA = ("none", "empty", "all")
+
+
 def _run_triangle(pts: np.ndarray, seg: np.ndarray, frame: np.ndarray, max_area: float, min_angle_deg: float,
-                  hole: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  hole: np.ndarray | None = None, passes: int = 0,
+                  when: str = "all") -> tuple[np.ndarray, np.ndarray]:
     """Triangle's constrained Delaunay refinement of the PSLG ``(pts, seg)`` (``-pYzQ``,
     quality ``q``, area ``a``; ``hole`` a point inside a hole, or ``(h, 2)`` points inside
     several, or none), with the input
     points kept first and exactly as given; triangles counter-clockwise.  Messages name
     a band when there is a hole point, a hole otherwise.
 
+    With ``-Y`` (no point on the outline, which must stay the chart's edges) Triangle
+    leaves a triangle above the area bound when the circumcentre it would insert
+    encroaches on an outline segment: on small holes it often adds no point at all (a
+    6-edge hole of Geometry Central's ``bob_small.ply``: 4 triangles, one 1.7 times
+    the target, no new vertex, so no vertex for the MES energy to place).  With
+    ``passes`` > 0 (and ``when`` ``"all"``, or ``"empty"`` when Triangle added no point),
+    the centroids of the triangles still too large are added to the input points and
+    Triangle runs again, up to ``passes`` times (a centroid is strictly inside its
+    triangle, so inside the hole or band), so that every triangle ends at most
+    ``max_area`` (paper §2.2 step 4, to the letter).  The price: a triangle on an
+    outline edge split so has smaller angles at that edge (measured in README,
+    *Configuration*: ``fill.outline_area``).
+
     Triangle's switch parser reads no exponent ("a8e-05" would mean 8), so the points
     are moved to the unit frame of ``frame`` (the outer polygon), where the area is
     written in plain fixed-point digits."""
+    Vout, T = _triangle_once(pts, seg, frame, max_area, min_angle_deg, hole)
+    if when == "none" or (when == "empty" and Vout.shape[0] > pts.shape[0]):
+        passes = 0
+    for _ in range(passes):  # one pass per round of centroids (none for most holes)
+        q = Vout[T]
+        sa = (q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1]) - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0])
+        big = 0.5 * np.abs(sa) > max_area * (1.0 + 1e-9)
+        if not big.any():
+            break
+        Vout, T = _triangle_once(np.vstack([Vout, q[big].mean(axis=1)]), seg, frame, max_area, min_angle_deg, hole)
+    return Vout, T
+
+
+def _triangle_once(pts: np.ndarray, seg: np.ndarray, frame: np.ndarray, max_area: float, min_angle_deg: float,
+                   hole: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """One run of Triangle for :func:`_run_triangle`."""
     import triangle as tr
 
     what, on = ("band", " on the band") if hole is not None else ("hole", "")

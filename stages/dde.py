@@ -29,6 +29,7 @@ from dde.fill import (INITIAL_GUESSES, LAST_RESORTS, FillOptions, HoleFill, clos
                       fill_holes_in_chart, merge_edge_keys, new_chord_keys)
 from dde.geometry import PlacedTriangles, TriangleIndex, crossing_pairs
 from dde.topology import face_components
+from dde.triangulate import OUTLINE_AREA
 from dde.optimize import Convergence
 from .charts import per_hole_charts, rim_chart, ring_widths
 from .state import MeshState
@@ -85,11 +86,14 @@ def fill_options(cfg) -> FillOptions:
     f, o = cfg.fill, cfg.optimize
     if str(f.get("last_resort", "dihedral_patch")) not in LAST_RESORTS:
         raise ConfigError(f"fill.last_resort must be one of {LAST_RESORTS}, got {f.get('last_resort')!r}")
+    if str(f.get("outline_area", "empty")) not in OUTLINE_AREA:
+        raise ConfigError(f"fill.outline_area must be one of {OUTLINE_AREA}, got {f.get('outline_area')!r}")
     if str(f.get("initial_guess", "biharmonic")) not in INITIAL_GUESSES:
         raise ConfigError(f"fill.initial_guess must be one of {INITIAL_GUESSES}, got {f.get('initial_guess')!r}")
     return FillOptions(
         area_reference=str(f.area_reference), local_rings=int(f.local_rings),
         area_scale=float(f.area_scale), min_angle_deg=float(f.min_angle_deg),
+        outline_area=str(f.get("outline_area", "empty")),
         max_new_vertices=int(f.max_new_vertices), projection_fallback=bool(f.projection_fallback),
         min_new_angle_deg=float(f.min_new_angle_deg), skinny_max_rounds=int(f.skinny_max_rounds),
         max_fold_deg=None if f.get("max_fold_deg", 120.0) is None else float(f.get("max_fold_deg", 120.0)),

@@ -28,6 +28,16 @@ def test_the_fill_options_carry_the_initial_guess_and_refuse_an_unknown_one():
         fill_options(compose(["input=a.ply", "fill.initial_guess=cubic"]))
 
 
+def test_the_fill_options_carry_outline_area_and_refuse_an_unknown_one():
+    from dde.errors import ConfigError
+    from stages.dde import fill_options
+
+    assert fill_options(compose(["input=a.ply"])).outline_area == "empty"
+    assert fill_options(compose(["input=a.ply", "fill.outline_area=all"])).outline_area == "all"
+    with pytest.raises(ConfigError, match="fill.outline_area must be one of"):
+        fill_options(compose(["input=a.ply", "fill.outline_area=some"]))
+
+
 def test_the_fill_options_carry_inner_fairness():
     from stages.dde import fill_options
 

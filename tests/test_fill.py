@@ -6,7 +6,7 @@ from conftest import cut, disc
 from dde.errors import ResourceError, TriangulationError
 from dde.fill import FillOptions, HoleFill, fill_holes_in_chart
 from dde.topology import boundary_loops, is_edge_manifold
-from dde.triangulate import triangulate_polygon
+from dde.triangulate import points_in_polygon, triangulate_polygon
 
 
 def _holed_disc(r_hole=0.35, max_area=0.002):
@@ -90,11 +90,51 @@ def test_triangulation_keeps_boundary_and_respects_area():
     area = 0.5 * ((q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1]) - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0]))
     assert np.all(area > 0)
     # triangles that do not touch the outline are refined to the target area; those on it
-    # cannot be split further because the outline keeps its vertices (Triangle's -Y)
+    # cannot always be split because the outline keeps its vertices (Triangle's -Y), unless
+    # every_triangle (the next test)
     inner = (t.faces >= P.shape[0]).all(1)
     assert inner.sum() > 10 and np.max(area[inner]) <= 0.01 + 1e-12
     assert np.all(np.linalg.norm(t.points, axis=1) < 1 - 1e-9)  # no Steiner point on the boundary
     assert area.sum() == pytest.approx(abs(0.5 * np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1])))
+
+
+def test_a_small_hole_whose_triangles_triangle_leaves_too_large_gets_new_vertices():
+    """A 6-edge hole cut in Geometry Central's ``bob_small.ply`` (its parameter-space
+    outline, from the accuracy protocol): with no point allowed on the outline (``-Y``),
+    Triangle left a triangle 1.7 times the target area and added no vertex, so the fill
+    was a flat patch with nothing for the MES energy to move.  Every triangle now meets
+    the target (``fill.outline_area``: ``empty``, the default, refines a hole Triangle
+    gives no vertex; ``all``, every hole: paper §2.2 step 4 to the letter), through new
+    vertices strictly inside; on the disc of the test above, which Triangle refines,
+    ``empty`` changes nothing and ``all`` splits the triangles left on its outline."""
+    P = np.array([[0.70257229, 0.17942234], [0.58901796, 0.24485008], [0.72176799, 0.30816356],
+                  [0.85255545, 0.32766498], [0.97056661, 0.28047682], [0.92085231, 0.20443473]])
+    target = 0.008377621241610065
+    plain = triangulate_polygon(P, target, outline_area="none")
+    assert plain.points.shape[0] == 0  # what Triangle alone gives
+    for mode in ("all", "empty"):  # empty: the pipeline's default (Triangle added no vertex)
+        t = triangulate_polygon(P, target, outline_area=mode)
+        assert t.points.shape[0] >= 1
+    # a hole given a vertex (a chord split's, step 6's) is not empty: as Triangle leaves it
+    given = np.array([[0.8, 0.25]])
+    np.testing.assert_array_equal(triangulate_polygon(P, target, outline_area="empty", interior_points=given).faces,
+                                  triangulate_polygon(P, target, outline_area="none", interior_points=given).faces)
+    q = np.vstack([P, t.points])[t.faces]
+    area = 0.5 * np.abs((q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1])
+                        - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0]))
+    assert t.points.shape[0] >= 1 and area.max() <= target * (1 + 1e-9)
+    assert points_in_polygon(t.points, P).all()
+    hexagon = abs(0.5 * np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1]))
+    assert area.sum() == pytest.approx(hexagon)
+    th = np.linspace(0, 2 * np.pi, 30, endpoint=False)[::-1]
+    D = np.c_[np.cos(th), np.sin(th)]
+    d = triangulate_polygon(D, 0.01, outline_area="all")
+    assert triangulate_polygon(D, 0.01, outline_area="empty").points.shape[0] == \
+        triangulate_polygon(D, 0.01, outline_area="none").points.shape[0]
+    q = np.vstack([D, d.points])[d.faces]
+    area = 0.5 * np.abs((q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1])
+                        - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0]))
+    assert area.max() <= 0.01 * (1 + 1e-9) and np.all(np.linalg.norm(d.points, axis=1) < 1 - 1e-9)
 
 
 def test_self_intersecting_outline_is_refused():
@@ -171,3 +211,32 @@ def test_an_inconsistent_local_system_fails_its_attempt_so_the_next_parameteriza
     _, (r,) = fill_holes_in_chart(V, F, [hole], options=FillOptions(projection_fallback=False))
     assert not isinstance(r, HoleFill)
     assert "TriangulationError" in r.reason and "directed edge" in r.reason
+
+
+def test_outline_area_keeps_every_new_triangle_to_the_target_through_the_fill():
+    """``FillOptions.outline_area="all"`` (``fill.outline_area``) through the whole fill,
+    steps 4-6: on a cap of a sphere with a small hole, every new triangle is at most the
+    target area in parameter space (Triangle alone and step 6's re-triangulations leave
+    triangles on the outline larger), and the fill still closes the hole."""
+    import dataclasses
+
+    UV, F = disc(1.0, 0.004, 60)
+    V = np.c_[UV, np.sqrt(4.0 - (UV ** 2).sum(1))]  # on the sphere of radius 2
+    c = (UV[F].mean(1) - [0.3, 0.1])
+    keep = (c[:, 0] / 0.09) ** 2 + (c[:, 1] / 0.16) ** 2 > 1.0  # an elliptic hole of a few faces
+    Vh, Fh, _ = cut(V, F, keep)
+    loops = boundary_loops(Fh, len(Vh))
+    hole = min((L.vertices for L in loops), key=len)
+    worst = {}
+    for on in (False, True):
+        opts = dataclasses.replace(FillOptions(), outline_area="all" if on else "none")
+        UVc, (r,) = fill_holes_in_chart(Vh, Fh, [hole], options=opts)
+        assert isinstance(r, HoleFill)
+        Q = np.vstack([UVc, r.uv])
+        q = Q[r.faces]
+        area = 0.5 * np.abs((q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1])
+                            - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0]))
+        worst[on] = area.max() / r.target_area
+        Fa = np.vstack([Fh, r.faces])
+        assert len(boundary_loops(Fa, len(Vh) + r.points.shape[0])) == len(loops) - 1 and is_edge_manifold(Fa)
+    assert worst[True] <= 1 + 1e-9 < worst[False]

@@ -3,6 +3,7 @@ area_reference: local   # local: mean parameter-space area of the faces within l
 local_rings: 3          # a count of face rings, for area_reference=local
 area_scale: 1.0         # max new-triangle area = area_scale x the reference mean area (paper: 1)
 min_angle_deg: 20.0     # Triangle's minimum-angle bound in degrees (0: none)
+outline_area: empty     # new triangles on the hole's outline above the target area, which Triangle leaves when it may add no point on the outline: none (as Triangle leaves them) | empty (default: when Triangle adds no vertex at all to a hole larger than one target triangle, nothing for the MES energy to place, the centroids of the too-large triangles are added and Triangle re-run: bob_small.ply's 6- and 8-edge cuts 3.86 -> 1.35 and 8.06 -> 4.87 permille RMS to the ground truth; no cut hole of ../shared/data's accuracy cases has none) | all (every new triangle, and step 6 keeps to it: the median RMS of the 54 shared cut holes x1.004, the median min angle of their new triangles 23.7 -> 21.8 degrees)
 max_new_vertices: 200000  # resource guard: holes needing more new vertices (a count) are skipped
 projection_fallback: true  # retry a hole whose chart LSCM fails on a planar projection of its ring
 min_new_angle_deg: 0.5     # guard: a hole whose optimized new triangles have a smaller angle (degrees) is reported as failed
