@@ -677,7 +677,7 @@ def off_format_error(p: Path) -> InputError | None:
         shown = b" | ".join(body[:3])[:80].decode("utf-8", "replace")
         return InvalidMeshError(f"its header has no vertex and face counts that are numbers ({shown!r}): a damaged "
                                 "file?", str(p))
-    if sec is not None and sec.homogeneous:
+    if sec is not None and sec.homogeneous and sec.vertices:
         try:
             w = np.loadtxt(sec.vertices, usecols=(3,), dtype=np.float64, ndmin=1)
         except (ValueError, IndexError):

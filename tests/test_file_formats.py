@@ -737,3 +737,19 @@ def test_off_files_the_pipeline_does_not_read_say_why(tmp_path, header, says):
     with pytest.raises(InvalidMeshError if "S" in header[1] else UnsupportedFormatError) as e:
         read_mesh(p)
     assert str(p) in str(e.value) and says in str(e.value)
+
+
+def test_a_4off_whose_vertex_lines_are_missing_is_an_empty_mesh_without_a_warning(tmp_path):
+    """A ``4OFF`` header announcing vertices with none after it (a truncated file, found by
+    running the pipeline on fuzzed Geomview files): "no vertices", and no numpy warning
+    from the homogeneous-coordinate check on the empty vertex block."""
+    import warnings
+
+    from dde.errors import EmptyMeshError
+
+    p = tmp_path / "cut.off"
+    p.write_text("4OFF\n3 1 0\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(EmptyMeshError, match="no vertices could be read"):
+            read_mesh(p)
