@@ -275,13 +275,40 @@ def run(state: MeshState, cfg) -> MeshState:
         state.report["crossing_index"] = {"faces": int(ix.F.shape[0]), "queries": ix.queries,
                                           "tree": ix.uses_tree, "seconds": ix.seconds}
     comp = None
-    for h, why in reasons.items():
+    for h, why in reasons.items():  # one iteration per hole left open
         if "cross the surface" in why or "crosses the surface" in why:
             if comp is None:
                 comp = face_components(state.F, state.V.shape[0])[1]
-            why += _other_part_hint(state, state.loops[h].vertices, comp)
+            hint = _other_part_hint(state, state.loops[h].vertices, comp)
+            why += hint or _self_crossing_hint(state, state.loops[h].vertices)
+        elif "flipped or collapsed" in why or "overlaps the chart" in why or "folds over" in why:
+            why += _self_crossing_hint(state, state.loops[h].vertices)
         state.loops[h].reason = why
     return state
+
+
+SELF_CROSSING_RINGS = 3  # face rings around a hole left open where the scan's own crossings are counted
+
+
+def _self_crossing_hint(state: MeshState, loop: np.ndarray) -> str:
+    """For a hole left open because its fills cross the surface, fold or flip: when the
+    scan's own faces within :data:`SELF_CROSSING_RINGS` rings of the hole cross each
+    other, the hint that the surface there is already self-intersecting (a folded or
+    doubled sheet: 8 of the 9 holes of the Snowden bust left open sit in one, 2 to 65
+    crossing pairs), which no fill in it can avoid; else ``""``."""
+    from dde.topology import ring_face_ids
+
+    ids = ring_face_ids(state.F, state.V.shape[0], np.asarray(loop, dtype=np.int64), SELF_CROSSING_RINGS,
+                        state.vertex_faces())
+    if ids.size < 2:
+        return ""
+    a, _ = crossing_pairs(state.V, np.zeros((0, 3), dtype=np.int64), state.F[ids])
+    if a.size == 0:
+        return ""
+    return (f"; the scan crosses itself around this hole ({a.size} pairs of its own faces within "
+            f"{SELF_CROSSING_RINGS} rings cross each other): repair the self-intersections first (for example "
+            "MeshLab's 'Select Self Intersecting Faces' and delete them, or pymeshfix), or keep crossing fills "
+            "with fill.reject_crossings=false")
 
 
 def _other_part_hint(state: MeshState, loop: np.ndarray, comp: np.ndarray) -> str:

@@ -226,3 +226,40 @@ def test_the_self_intersection_metric_by_cells_finds_the_pairs_of_one_open3d_cal
         assert one["self_intersections"] > 200
         for cell_faces in (50, 400):
             assert self_intersections(V, F, new, cell_faces=cell_faces) == one
+
+
+def test_a_hole_left_open_in_a_scan_that_crosses_itself_says_so():
+    """8 of the 9 holes of the Snowden bust (npm ``snowden``) that stay open sit where the
+    scan's own faces cross each other (2 to 65 pairs within 3 rings), so every fill
+    there crosses, folds or flips.  The reason now says so: on a sheet with a hole and a
+    fin through the sheet next to it, the hint counts the fin's crossings; on the sheet
+    alone, and on a hole far from the fin, there is none."""
+    from conftest import grid
+    from stages.dde import _self_crossing_hint
+    from stages.state import MeshState
+    from pathlib import Path
+
+    UV, F = grid(12, 12)
+    V = np.c_[UV, np.zeros(len(UV))]
+    c = UV[F].mean(1)
+    hole_faces = (np.abs(c[:, 0] - 3.0) < 1.0) & (np.abs(c[:, 1] - 3.0) < 1.0)
+    far_faces = (np.abs(c[:, 0] - 9.0) < 1.0) & (np.abs(c[:, 1] - 9.0) < 1.0)
+    Fh = F[~hole_faces & ~far_faces]
+    from dde.topology import boundary_loops
+
+    loops = sorted((L.vertices for L in boundary_loops(Fh, len(V))), key=lambda L: V[L, 0].mean())
+    near, far = loops[0], loops[-1]  # the hole at (3, 3) and the one at (9, 9) (the outer border between)
+    assert np.allclose(V[near, :2].mean(0), 3.0) and np.allclose(V[far, :2].mean(0), 9.0)
+    clean = MeshState(path=Path("sheet"), V=V, F=Fh)
+    assert _self_crossing_hint(clean, near) == ""
+    # a fin hanging from a vertex of the hole's rim down through the sheet beside it
+    v = int(near[0])
+    out = V[v, :2] - 3.0
+    out = 1.4 * out / np.linalg.norm(out) + [0.3, -0.2]  # outward from the hole, off the grid lines
+    W = np.vstack([V, V[v] + [*out, 1.0], V[v] + [*out, -1.0]])
+    Fin = np.vstack([Fh, [v, len(V), len(V) + 1]])
+    st = MeshState(path=Path("sheet"), V=W, F=Fin)
+    hint = _self_crossing_hint(st, near)
+    assert "the scan crosses itself around this hole (" in hint and "fill.reject_crossings=false" in hint
+    assert int(hint.split("(")[1].split(" ")[0]) >= 1
+    assert _self_crossing_hint(st, far) == ""
