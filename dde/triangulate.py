@@ -206,8 +206,8 @@ def _run_triangle(pts: np.ndarray, seg: np.ndarray, frame: np.ndarray, max_area:
     Triangle runs again, up to ``passes`` times (a centroid is strictly inside its
     triangle, so inside the hole or band), so that every triangle ends at most
     ``max_area`` (paper §2.2 step 4, to the letter).  The price: a triangle on an
-    outline edge split so has smaller angles at that edge (measured in README,
-    *Configuration*: ``fill.outline_area``).
+    outline edge split so has smaller angles at that edge (measured in README, *Triangles
+    on a hole's outline*).
 
     Triangle's switch parser reads no exponent ("a8e-05" would mean 8), so the points
     are moved to the unit frame of ``frame`` (the outer polygon), where the area is
