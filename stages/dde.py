@@ -28,7 +28,7 @@ from dde.errors import ConfigError, DDEError
 from dde.fill import (INITIAL_GUESSES, LAST_RESORTS, FillOptions, HoleFill, close_without_chart, edge_keys,
                       fill_holes_in_chart, merge_edge_keys, new_chord_keys)
 from dde.geometry import PlacedTriangles, TriangleIndex, crossing_pairs
-from dde.topology import face_components
+from dde.topology import face_components, ring_face_ids
 from dde.triangulate import OUTLINE_AREA
 from dde.optimize import Convergence
 from .charts import per_hole_charts, rim_chart, ring_widths
@@ -296,8 +296,6 @@ def _self_crossing_hint(state: MeshState, loop: np.ndarray) -> str:
     other, the hint that the surface there is already self-intersecting (a folded or
     doubled sheet: 8 of the 9 holes of the Snowden bust left open sit in one, 2 to 65
     crossing pairs), which no fill in it can avoid; else ``""``."""
-    from dde.topology import ring_face_ids
-
     ids = ring_face_ids(state.F, state.V.shape[0], np.asarray(loop, dtype=np.int64), SELF_CROSSING_RINGS,
                         state.vertex_faces())
     if ids.size < 2:

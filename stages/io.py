@@ -421,16 +421,10 @@ def exact_positions(p: Path, V: np.ndarray, F: np.ndarray, lines: list | None = 
             W = np.loadtxt(vl, usecols=(1, 2, 3), dtype=np.float64, ndmin=2)
             return _by_corners(V, F, W.reshape(-1, 3, 3), np.arange(W.shape[0]).reshape(-1, 3), W.shape[0])
         if p.suffix.lower() == ".off":
-            body = [t for t in (ln.split(b"#", 1)[0].strip() for ln in lines) if t]
-            head = body[0].split()
-            i = 1
-            if head[0].upper().endswith(b"OFF"):
-                head = head[1:] or body[1].split()
-                i = 1 if len(body[0].split()) > 1 else 2
-            n = int(head[0])
-            if n != V.shape[0]:
+            sec = _off_sections(lines)
+            if sec is None or sec.nv != V.shape[0]:
                 return keep
-            W = np.loadtxt(body[i:i + n], usecols=(0, 1, 2), dtype=np.float64, ndmin=2)
+            W = np.loadtxt(sec.vertices, usecols=(0, 1, 2), dtype=np.float64, ndmin=2)
             return (W, F, None) if _float32_consistent(W, V) and not _float32_enough(W, V) else keep
         vl = [ln for ln in lines if ln[:2] in (b"v ", b"v\t")]
         W = np.loadtxt(vl, usecols=(1, 2, 3), dtype=np.float64, ndmin=2)
@@ -611,6 +605,11 @@ class OffSections(NamedTuple):
     homogeneous: bool   # 4OFF: x y z w, the point (x, y, z) / w
 
 
+def _off_body(lines: list) -> list:
+    """An OFF file's lines without comments (``#`` to the end of a line) and blank lines."""
+    return [t for t in (ln.split(b"#", 1)[0].strip() for ln in lines) if t]
+
+
 def _off_sections(lines: list) -> OffSections | None:
     """The parts of an ASCII OFF file's lines (comments and blank lines dropped), or
     ``None`` for one this parser does not follow (binary, ``nOFF`` of another dimension
@@ -619,7 +618,7 @@ def _off_sections(lines: list) -> OffSections | None:
     vertex, homogeneous coordinates (``4``), a dimension line (``n``, read when it is 3);
     the keyword itself may be left out (Geomview's own samples do), when the first line
     holds only the counts."""
-    body = [t for t in (ln.split(b"#", 1)[0].strip() for ln in lines) if t]
+    body = _off_body(lines)
     if not body:
         return None
     head = body[0].split()
@@ -654,7 +653,7 @@ def off_format_error(p: Path) -> InputError | None:
         lines = p.read_bytes().splitlines()
     except OSError:
         return None
-    body = [t for t in (ln.split(b"#", 1)[0].strip() for ln in lines) if t]
+    body = _off_body(lines)
     if not body:
         return None
     head = body[0].split()
