@@ -172,6 +172,20 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
             if notes is not None:
                 notes.update(stl_reader=f"{why}: Open3D reads none; read by stages.io.read_stl_binary")
             return _checked(p, V, F), F, None, None, None
+        own = read_stl_ascii(p)
+        if own is not None:  # an ASCII STL Open3D reads nothing of (keywords in upper case)
+            V, F, n_split, n_dropped = own
+            if not F.shape[0]:
+                raise EmptyMeshError(f"the ASCII STL has {V.shape[0]} vertex lines but no face of three or "
+                                     "more vertices", str(p))
+            if notes is not None:
+                head = p.read_bytes()[:4180]
+                upper = head.lstrip()[:5] != b"solid" or b"facet" not in head
+                notes.update(stl_reader=("its keywords are not in lower case" if upper else "an ASCII STL")
+                             + ": Open3D reads none; read by stages.io.read_stl_ascii",
+                             **({"polygons_triangulated": n_split, "dropped": []} if n_split else {}),
+                             **({"stl_loops_dropped": n_dropped} if n_dropped else {}))
+            return _checked(p, V, F), F, None, None, None
     textured_ply = ext == ".ply" and "texcoord" in ply_face_properties(p)  # Open3D drops PLY texcoords
     if (unsplit and ext in (".ply", ".off")) or textured_ply:  # or drops polygons it could not split
         try:
@@ -413,9 +427,9 @@ def exact_positions(p: Path, V: np.ndarray, F: np.ndarray, lines: list | None = 
             return keep
         lines = p.read_bytes().splitlines() if lines is None else lines
         if p.suffix.lower() == ".stl":  # ASCII STL: one `vertex` line per corner, face by face
-            if not lines or not lines[0].lstrip().startswith(b"solid"):
+            if not lines or lines[0].lstrip()[:5].lower() != b"solid":
                 return keep
-            vl = [ln for ln in (t.strip() for t in lines) if ln.startswith(b"vertex")]
+            vl = [ln for ln in (t.strip() for t in lines) if ln[:6].lower() == b"vertex"]
             if len(vl) != 3 * F.shape[0]:
                 return keep
             W = np.loadtxt(vl, usecols=(1, 2, 3), dtype=np.float64, ndmin=2)
@@ -954,14 +968,22 @@ def _polygon_index_error(p: Path) -> str | None:
             f"{int(F[out][0])}; the file has {nv} vertices, 0 to {nv - 1}): a damaged or truncated file?")
 
 
+def _ascii_stl_start(head: bytes, more: bytes = b"") -> bool:
+    """Whether a file that starts with ``head`` (then ``more``) is an ASCII STL: ``solid``
+    first, then ``facet`` (keywords in any case, as old CAD exports write them upper
+    case).  A binary STL's free 80-byte header may start with ``solid`` too, but holds
+    no ``facet`` keyword after it."""
+    return head.lstrip()[:5].lower() == b"solid" and b"facet" in (head + more).lower()
+
+
 def _binary_stl(p: Path) -> tuple[int, int] | None:
     """``(size in bytes, the header's triangle count)`` of a binary STL, or ``None`` for an
-    ASCII STL (``solid`` then ``facet``) or a file shorter than the 84-byte header."""
+    ASCII STL (:func:`_ascii_stl_start`) or a file shorter than the 84-byte header."""
     try:
         size = p.stat().st_size
         with open(p, "rb") as fh:
             head = fh.read(84)
-            ascii_stl = head.lstrip().startswith(b"solid") and b"facet" in fh.read(4096)
+            ascii_stl = _ascii_stl_start(head, fh.read(4096))
     except OSError:
         return None
     if len(head) < 84 or ascii_stl:
@@ -1002,6 +1024,65 @@ def read_stl_binary(p: Path):
         return rec["v"].reshape(-1, 3).astype(np.float64), np.arange(3 * k, dtype=np.int64).reshape(k, 3), n_head
     except (OSError, ValueError):
         return None
+
+
+def read_stl_ascii(p: Path):
+    """``(V, F, polygons split, loops dropped)`` of an ASCII STL, or ``None`` for a file
+    that is not one (:func:`_ascii_stl_start`).  For the ASCII files Open3D's reader
+    (assimp) reads nothing of: it matches the keywords in lower case only, and CAD
+    exports (ADMesh's own example among them) write ``SOLID``, ``FACET NORMAL``,
+    ``VERTEX`` in upper case.  Keywords are matched in any case; several ``solid``
+    blocks in one file are read one after the other.  Every ``outer loop`` ... ``endloop``
+    is one face: a loop of more than three vertices (some writers emit planar polygons)
+    is split as a fan and counted, one of fewer than three is dropped and counted.
+    Each face keeps its own corners (a soup, as an STL is; cleanup welds it).  Raises
+    :class:`~dde.errors.InvalidMeshError` naming the line when a ``vertex`` line does not
+    hold three numbers."""
+    try:
+        data = p.read_bytes()
+    except OSError:
+        return None
+    if not _ascii_stl_start(data[:84], data[84:4180]):
+        return None
+    lines = [ln.strip() for ln in data.splitlines()]
+    heads = [ln[:7].lower() for ln in lines]
+    at = [i for i, h in enumerate(heads) if h.startswith(b"vertex")]
+    vl = [lines[i] for i in at]
+    if not vl:
+        return None
+    try:
+        W = np.loadtxt(vl, usecols=(1, 2, 3), dtype=np.float64, ndmin=2)
+    except (ValueError, IndexError):
+        for j, ln in enumerate(vl):  # the first line that is not "vertex x y z"
+            try:
+                np.loadtxt([ln], usecols=(1, 2, 3), dtype=np.float64, ndmin=2)
+            except (ValueError, IndexError):
+                raise InvalidMeshError(f"line {at[j] + 1} is {ln[:60].decode('ascii', 'replace')!r}: an ASCII "
+                                       "STL 'vertex' line holds three numbers", str(p)) from None
+        raise
+    # the vertices of each loop: those before each `endloop` (or before each `endfacet`
+    # in a file without loops), counted by a running sum over the lines
+    ends = [i for i, h in enumerate(heads) if h.startswith(b"endloop")]
+    if not ends:
+        ends = [i for i, h in enumerate(heads) if h.startswith(b"endfacet")]
+    is_v = np.zeros(len(lines) + 1, dtype=np.int64)
+    is_v[np.asarray(at) + 1] = 1
+    before = np.cumsum(is_v)[np.asarray(ends, dtype=np.int64)] if ends else np.array([len(vl)])
+    counts = np.diff(np.concatenate([[0], before]))
+    if counts.sum() < len(vl):  # vertices after the last loop's end: one more loop
+        counts = np.append(counts, len(vl) - counts.sum())
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    keep = counts >= 3
+    faces = []
+    for c in np.unique(counts[keep]):  # one fan per polygon size, not a loop over faces
+        starts = first[counts == c]
+        idx = starts[:, None] + np.arange(c)[None]
+        faces.append(_fan(idx).reshape(-1, 3))
+    if not faces:
+        return W, np.zeros((0, 3), dtype=np.int64), 0, int((~keep).sum())
+    F = np.concatenate(faces)
+    F = F[np.argsort(F[:, 0], kind="stable")]  # the file's face order
+    return W, F.astype(np.int64), int((counts > 3).sum()), int((~keep).sum())
 
 
 def ply_shortfall(p: Path) -> str | None:

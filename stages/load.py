@@ -34,6 +34,9 @@ def run(state: MeshState | None, cfg, *, path: str) -> MeshState:
     if notes.get("stl_reader"):
         st.report.setdefault("warnings", []).append(f"{p.name}: {notes['stl_reader'].split(':')[0]}; "
                                                     "read by the pipeline's own STL parser")
+    if notes.get("stl_loops_dropped"):
+        st.report.setdefault("warnings", []).append(f"{p.name}: {notes['stl_loops_dropped']} facet loops of fewer "
+                                                    "than 3 vertices dropped")
     if notes.get("text_encoding"):
         st.report.setdefault("warnings", []).append(f"{p.name}: text in {notes['text_encoding']}")
     if notes.get("ply_header_lines_as_comments"):

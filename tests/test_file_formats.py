@@ -668,6 +668,90 @@ def test_a_binary_stl_whose_free_header_starts_like_utf16_is_read_as_binary(tmp_
         assert read_mesh_textured(p, notes)[1].shape == F.shape and "text_encoding" not in notes
 
 
+@pytest.mark.parametrize("case", ["upper", "solid_only", "two_solids"])
+def test_an_ascii_stl_in_upper_case_is_read_and_filled_as_the_lower_case_file(tmp_path, case):
+    """Open3D's STL reader (assimp) matches the keywords in lower case only: the ASCII STL
+    of older CAD exports (``SOLID``, ``FACET NORMAL``, ``VERTEX``; ADMesh's example file)
+    read as no triangle, and the pipeline then called it a truncated binary STL.  It is
+    read by the pipeline's own parser: the same corners, to the bit, as the lower-case
+    file (ASCII STL keeps float64), and the same holes filled."""
+    from stages.pipeline import run_pipeline
+    from stages.writers import stl_bytes
+
+    V, F = read_mesh(DATA / "bunny_5k_holes.ply")[:2]
+    low = stl_bytes(V, F, ascii=True)
+    good = tmp_path / "lower.stl"
+    good.write_bytes(low)
+    if case == "upper":
+        data = low.upper()  # exponents too: 1E-05 reads as 1e-05
+    elif case == "solid_only":
+        data = b"SOLID" + low[5:]
+    else:  # two solid blocks, as some exporters write one per part
+        body = low.split(b"\n", 1)[1].rsplit(b"endsolid", 1)[0].splitlines(keepends=True)
+        half = (len(body) // 14) * 7  # 7 lines per facet
+        data = (b"SOLID part1\n" + b"".join(body[:half]).upper() + b"ENDSOLID part1\n"
+                b"solid part2\n" + b"".join(body[half:]) + b"endsolid part2\n")
+    p = tmp_path / "upper.stl"
+    p.write_bytes(data)
+    notes: dict = {}
+    V2, F2 = read_mesh_textured(p, notes)[:2]
+    Vg, Fg = read_mesh_textured(good)[:2]
+    assert "read by stages.io.read_stl_ascii" in notes["stl_reader"]
+    assert notes["stl_reader"].startswith("its keywords are not in lower case:")
+    np.testing.assert_array_equal(V2[F2], V[F])  # the file's corners, face by face
+    np.testing.assert_array_equal(np.sort(Vg[Fg].reshape(-1, 9), axis=0), np.sort(V2[F2].reshape(-1, 9), axis=0))
+    rep = run_pipeline(compose([f"input={p}"]), tmp_path / "out")
+    ref = run_pipeline(compose([f"input={good}"]), tmp_path / "ref")
+    assert rep["status"] == "ok"
+    assert sum(h["filled"] for h in rep["holes"]) == sum(h["filled"] for h in ref["holes"]) == len(ref["holes"]) > 0
+
+
+def test_an_ascii_stl_with_polygon_facets_and_short_loops(tmp_path):
+    """A facet loop of four vertices (a planar quad, as some writers emit) is split into
+    two triangles, one of two vertices is dropped, and the read notes say both."""
+    quad = ("FACET NORMAL 0 0 1\nOUTER LOOP\nVERTEX 0 0 0\nVERTEX 1 0 0\nVERTEX 1 1 0\nVERTEX 0 1 0\n"
+            "ENDLOOP\nENDFACET\n")
+    tri = "FACET NORMAL 0 0 1\nOUTER LOOP\nVERTEX 1 0 0\nVERTEX 2 0 0\nVERTEX 1 1 0\nENDLOOP\nENDFACET\n"
+    short = "FACET NORMAL 0 0 1\nOUTER LOOP\nVERTEX 5 5 5\nVERTEX 6 6 6\nENDLOOP\nENDFACET\n"
+    p = tmp_path / "poly.stl"
+    p.write_text("SOLID x\n" + quad + short + tri + "ENDSOLID x\n")
+    notes: dict = {}
+    V, F = read_mesh_textured(p, notes)[:2]
+    np.testing.assert_array_equal(V[F], [[[0, 0, 0], [1, 0, 0], [1, 1, 0]], [[0, 0, 0], [1, 1, 0], [0, 1, 0]],
+                                         [[1, 0, 0], [2, 0, 0], [1, 1, 0]]])
+    assert notes["polygons_triangulated"] == 1 and notes["stl_loops_dropped"] == 1
+    from stages.load import run as load
+    warnings = load(None, None, path=str(p)).report["warnings"]
+    assert any("1 polygons" in w for w in warnings) and any("1 facet loops" in w for w in warnings), warnings
+
+
+def test_an_ascii_stl_with_a_damaged_vertex_line_is_a_typed_error_naming_the_line(tmp_path):
+    from dde.errors import InvalidMeshError
+
+    p = tmp_path / "bad.stl"
+    p.write_text("SOLID x\nFACET NORMAL 0 0 1\nOUTER LOOP\nVERTEX 0 0 0\nVERTEX 1 0\nVERTEX 0 1 0\n"
+                 "ENDLOOP\nENDFACET\nENDSOLID x\n")
+    with pytest.raises(InvalidMeshError, match=r"line 5 is 'VERTEX 1 0'") as e:
+        read_mesh_textured(p)
+    assert e.value.path == str(p)
+
+
+def test_a_binary_stl_whose_header_starts_with_solid_in_upper_case_is_read_as_binary(tmp_path):
+    """A binary STL's free header may start with ``SOLID`` (or ``solid``): without a
+    ``facet`` keyword after it, the file is binary."""
+    import open3d as o3d
+
+    V, F = read_mesh(DATA / "bunny_5k_holes.ply")[:2]
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F))
+    m.compute_triangle_normals()
+    good = tmp_path / "good.stl"
+    o3d.io.write_triangle_mesh(str(good), m)
+    for head in (b"SOLID exported", b"solid exported"):
+        p = tmp_path / "solid_header.stl"
+        p.write_bytes(head + good.read_bytes()[len(head):])
+        assert read_mesh_textured(p)[1].shape == F.shape
+
+
 def _off_sheet(tmp_path, header: list, scale_w=None, quads=True):
     """The sheet of :func:`_quad_grid` with one quad left out (a hole), as an OFF with
     the ``header`` lines; ``scale_w``: homogeneous coordinates (x w, y w, z w, w) with
