@@ -186,6 +186,16 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
                              **({"polygons_triangulated": n_split, "dropped": []} if n_split else {}),
                              **({"stl_loops_dropped": n_dropped} if n_dropped else {}))
             return _checked(p, V, F), F, None, None, None
+    if ext == ".stl" and len(mesh.triangles):
+        own = _ascii_stl_recount(p, len(mesh.triangles))
+        if own is not None:  # an ASCII STL with facets of more than three vertices: Open3D keeps three
+            V, F, n_split, n_dropped = own
+            if notes is not None:
+                notes.update(stl_reader=f"it has facets of more than three vertices: Open3D reads {len(mesh.triangles)} "
+                             f"triangles of them, {F.shape[0]} in all; read by stages.io.read_stl_ascii",
+                             polygons_triangulated=n_split, dropped=[],
+                             **({"stl_loops_dropped": n_dropped} if n_dropped else {}))
+            return _checked(p, V, F), F, None, None, None
     textured_ply = ext == ".ply" and "texcoord" in ply_face_properties(p)  # Open3D drops PLY texcoords
     if (unsplit and ext in (".ply", ".off")) or textured_ply:  # or drops polygons it could not split
         try:
@@ -1083,6 +1093,25 @@ def read_stl_ascii(p: Path):
     F = np.concatenate(faces)
     F = F[np.argsort(F[:, 0], kind="stable")]  # the file's face order
     return W, F.astype(np.int64), int((counts > 3).sum()), int((~keep).sum())
+
+
+def _ascii_stl_recount(p: Path, n_open3d: int):
+    """:func:`read_stl_ascii` of an ASCII STL that Open3D read ``n_open3d`` triangles of,
+    when the file holds another number (facets of four or more vertices: Open3D keeps
+    the first three of each and drops the rest without a word); ``None`` otherwise (a
+    binary STL, or one ``vertex`` keyword per corner of Open3D's triangles, the count
+    taken over the bytes first, so that a consistent file is not parsed twice)."""
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(4180)
+        if not _ascii_stl_start(head[:84], head[84:]):
+            return None
+        if p.read_bytes().lower().count(b"vertex") == 3 * n_open3d:
+            return None
+    except OSError:
+        return None
+    own = read_stl_ascii(p)
+    return own if own is not None and own[1].shape[0] != n_open3d else None
 
 
 def ply_shortfall(p: Path) -> str | None:

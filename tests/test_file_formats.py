@@ -706,15 +706,20 @@ def test_an_ascii_stl_in_upper_case_is_read_and_filled_as_the_lower_case_file(tm
     assert sum(h["filled"] for h in rep["holes"]) == sum(h["filled"] for h in ref["holes"]) == len(ref["holes"]) > 0
 
 
-def test_an_ascii_stl_with_polygon_facets_and_short_loops(tmp_path):
+@pytest.mark.parametrize("case", ["upper", "lower"])
+def test_an_ascii_stl_with_polygon_facets_and_short_loops(tmp_path, case):
     """A facet loop of four vertices (a planar quad, as some writers emit) is split into
-    two triangles, one of two vertices is dropped, and the read notes say both."""
+    two triangles, one of two vertices is dropped, and the read notes say both.  In
+    lower case Open3D reads the file, but keeps three vertices of the quad and drops
+    its other half without a word: the pipeline counts the ``vertex`` keywords and
+    reads such a file itself."""
     quad = ("FACET NORMAL 0 0 1\nOUTER LOOP\nVERTEX 0 0 0\nVERTEX 1 0 0\nVERTEX 1 1 0\nVERTEX 0 1 0\n"
             "ENDLOOP\nENDFACET\n")
     tri = "FACET NORMAL 0 0 1\nOUTER LOOP\nVERTEX 1 0 0\nVERTEX 2 0 0\nVERTEX 1 1 0\nENDLOOP\nENDFACET\n"
     short = "FACET NORMAL 0 0 1\nOUTER LOOP\nVERTEX 5 5 5\nVERTEX 6 6 6\nENDLOOP\nENDFACET\n"
     p = tmp_path / "poly.stl"
-    p.write_text("SOLID x\n" + quad + short + tri + "ENDSOLID x\n")
+    text = "SOLID x\n" + quad + short + tri + "ENDSOLID x\n"
+    p.write_text(text if case == "upper" else text.lower())
     notes: dict = {}
     V, F = read_mesh_textured(p, notes)[:2]
     np.testing.assert_array_equal(V[F], [[[0, 0, 0], [1, 0, 0], [1, 1, 0]], [[0, 0, 0], [1, 1, 0], [0, 1, 0]],
