@@ -69,8 +69,20 @@ def _done(out_dir: Path) -> bool:
 
 def _quote(f) -> str:
     """A path as a quoted Hydra override value, taken literally: ``${`` is escaped, so a
-    file named ``scan_${oc.env:HOME}.ply`` is never interpolated (no code from data)."""
-    return "'" + str(f).replace("\\", "\\\\").replace("'", "\\'").replace("${", "\\${") + "'"
+    file named ``scan_${oc.env:HOME}.ply`` is never interpolated (no code from data).
+
+    The escapes follow the two parsers the value goes through.  Hydra's override grammar
+    keeps a backslash as it is unless it precedes a quote: the backslashes before an
+    inner quote (escaped as ``\\'``) and before the closing one are doubled.  OmegaConf
+    reads ``\\${`` as a literal ``${`` and ``\\\\`` before it as one backslash: the
+    backslashes before a ``${`` are doubled and one more escapes it.  Every other
+    backslash (``back\\slash.ply``) stays single; doubling it, as before, named a file
+    that does not exist."""
+    import re
+    s = re.sub(r"(\\*)\$\{", lambda m: 2 * m.group(1) + "\\${", str(f))
+    s = re.sub(r"(\\*)'", lambda m: 2 * m.group(1) + "\\'", s)
+    s = re.sub(r"(\\+)$", lambda m: 2 * m.group(1), s)
+    return "'" + s + "'"
 
 
 def _folder_inputs(args: list[str]) -> list[str]:

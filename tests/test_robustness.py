@@ -301,6 +301,24 @@ def test_file_names_are_data_not_code(tmp_path):
     assert Path(rep["output"]["path"]).resolve().is_relative_to(sweep.resolve())
 
 
+ODD_NAMES = ["back\\slash.ply", "trailing\\", "two\\\\back.ply", "o'neil.ply", "o\\'neil.ply", 'quote"d.ply',
+             "scan, part 1.ply", "scan=2.ply", "a$b.ply", "brace{x}.ply", "${oc.env:HOME}.ply",
+             "\\${oc.env:HOME}.ply", "\\\\${x}.ply", "semi;colon.ply", "star*.ply", "ünïcode 東京.ply"]
+
+
+@pytest.mark.parametrize("name", ODD_NAMES)
+def test_a_quoted_path_reads_back_as_the_same_path(name):
+    """The sweep's ``input=`` values (``stages.cli._quote``) go through Hydra's override
+    grammar, then OmegaConf: every file name comes out as it is.  A backslash that
+    precedes no quote is literal to Hydra, and was doubled, so ``back\\slash.ply`` in a
+    folder was reported as "no such file"."""
+    from conftest import compose
+    from stages.cli import _quote
+
+    path = f"/data/scans/{name}"
+    assert compose([f"input={_quote(path)}"]).input == path
+
+
 def test_slim_is_the_last_parameterization_of_a_hole_fill(monkeypatch):
     """The fallback order of a hole fill: LSCM, a planar projection, Tutte, then Tutte
     refined by SLIM; with the first three made to fail, SLIM fills the hole."""
