@@ -34,6 +34,12 @@ def run(state: MeshState | None, cfg, *, path: str) -> MeshState:
     if notes.get("stl_reader"):
         st.report.setdefault("warnings", []).append(f"{p.name}: {notes['stl_reader'].split(':')[0]}; "
                                                     "read by the pipeline's own STL parser")
+    for m in (texture.materials if texture is not None else []):
+        for img in m.missing:
+            st.report.setdefault("warnings", []).append(
+                f"{p.name}: material {m.name!r} names the image {img!r}, which is not found (as written, with "
+                "'\\' as '/', by its own name next to the MTL, in any case): the output's MTL names it, "
+                "without a copy")
     if notes.get("stl_loops_dropped"):
         st.report.setdefault("warnings", []).append(f"{p.name}: {notes['stl_loops_dropped']} facet loops of fewer "
                                                     "than 3 vertices dropped")

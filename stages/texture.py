@@ -24,7 +24,7 @@ material names and image files.  The UVs live per face corner (``Texture.uv``,
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PureWindowsPath
 
 import numpy as np
 
@@ -38,6 +38,7 @@ class Material:
     name: str
     lines: list                  # the MTL block after ``newmtl`` (raw lines)
     images: dict = field(default_factory=dict)  # image name as written -> absolute source path
+    missing: list = field(default_factory=list)  # image names as written that no file matches
 
 
 @dataclass
@@ -62,17 +63,99 @@ class Texture:
 _IMAGE_KEYS = ("map_Ka", "map_Kd", "map_Ks", "map_Ns", "map_d", "map_bump", "bump", "disp", "norm", "map_Pr")
 
 
+# the options of an MTL map statement and how many values each takes (at most; -o, -s
+# and -t take one to three numbers)
+_MAP_OPTIONS = {"-blendu": 1, "-blendv": 1, "-bm": 1, "-boost": 1, "-cc": 1, "-clamp": 1,
+                "-imfchan": 1, "-mm": 2, "-o": 3, "-s": 3, "-t": 3, "-texres": 1, "-type": 1}
+
+
+def map_file(line: str) -> tuple[str, str]:
+    """``(key and options, file name)`` of an MTL map statement (``map_Kd -s 1 1 1 my
+    scan.jpg``): the options skipped with their values, the rest of the line is the
+    name, spaces included (photogrammetry exports name images ``Texture 1.jpg``)."""
+    t = line.split()
+    i = 1
+    while i < len(t) and t[i].lower() in _MAP_OPTIONS:
+        n = _MAP_OPTIONS[t[i].lower()]
+        i += 1
+        for _ in range(n):  # the option's values: numbers, or on/off
+            if i < len(t) - 1 and (t[i].lower() in ("on", "off") or _is_number(t[i])):
+                i += 1
+    if i >= len(t):
+        return line.strip(), ""
+    head = " ".join(t[:i])
+    rest = line.strip()
+    for tok in t[:i]:  # the name as written, its inner spacing kept
+        rest = rest[rest.index(tok) + len(tok):]
+    return head, rest.strip()
+
+
+def _is_number(tok: str) -> bool:
+    try:
+        float(tok)
+    except ValueError:
+        return False
+    return True
+
+
+def find_file(base: Path, name: str) -> Path | None:
+    """The file an MTL or OBJ names as ``name``, relative to the folder ``base``, or
+    ``None``.  As written first; then with Windows separators (``textures\\a.jpg``, a
+    file exported on Windows); then, for a path that does not exist here (``C:\\Users\\
+    ...\\a.jpg``, another machine's folder), the file's own name next to ``base``; each
+    also in any case of its letters, as a Windows file system reads them (``A.JPG`` for
+    ``a.jpg``), one folder listing per part of the path."""
+    from pathlib import PureWindowsPath
+
+    alt = name.replace("\\", "/")
+    leaf = PureWindowsPath(name).name
+    tries = [name, alt] + ([leaf] if leaf and leaf != alt else [])
+    for c in tries:
+        q = Path(c) if Path(c).is_absolute() else base / c
+        if q.is_file():
+            return q.resolve()
+    for c in ([] if PureWindowsPath(name).drive or alt.startswith("/") else [alt]) + ([leaf] if leaf else []):
+        q = _case_insensitive(base, c)
+        if q is not None:
+            return q
+    return None
+
+
+def _case_insensitive(base: Path, rel: str) -> Path | None:
+    """``base / rel`` with every part of ``rel`` matched to a directory entry in any case."""
+    import os
+
+    cur = base
+    for part in [x for x in rel.split("/") if x not in ("", ".")]:
+        if part == "..":
+            cur = cur.parent
+            continue
+        try:
+            with os.scandir(cur) as it:
+                found = next((e.path for e in it if e.name.lower() == part.lower()), None)
+        except OSError:
+            return None
+        if found is None:
+            return None
+        cur = Path(found)
+    return cur.resolve() if cur.is_file() else None
+
+
 def parse_mtl(obj_path: Path) -> list:
-    """The materials of an OBJ's ``mtllib`` files, in file order; ``[]`` without one."""
+    """The materials of an OBJ's ``mtllib`` files, in file order; ``[]`` without one.
+    Library and image files are looked for by :func:`find_file`; an image that no file
+    matches is listed in its material's ``missing``."""
     mats: list = []
     try:
         text = obj_path.read_text(encoding="utf-8", errors="replace")
     except OSError:
         return mats
-    libs = [ln.split(None, 1)[1].strip() for ln in text.splitlines() if ln.startswith("mtllib ") and " " in ln]
-    for lib in libs:  # one iteration per material library (usually one)
-        p = (obj_path.parent / lib).resolve()
-        if not p.is_file():
+    libs = []
+    for rest in (ln.split(None, 1)[1].strip() for ln in text.splitlines() if ln.startswith("mtllib ") and " " in ln):
+        one = find_file(obj_path.parent, rest)  # a name with spaces, or several names
+        libs += [one] if one is not None else [find_file(obj_path.parent, t) for t in rest.split()]
+    for p in libs:  # one iteration per material library (usually one)
+        if p is None:
             continue
         cur = None
         for ln in p.read_text(encoding="utf-8", errors="replace").splitlines():  # MTL lines
@@ -83,10 +166,12 @@ def parse_mtl(obj_path: Path) -> list:
             elif cur is not None and s and not s.startswith("#"):
                 key = s.split(None, 1)[0]
                 if key in _IMAGE_KEYS:
-                    img = s.split()[-1]
-                    src = (p.parent / img).resolve()
-                    if src.is_file():
+                    img = map_file(s)[1]
+                    src = find_file(p.parent, img) if img else None
+                    if src is not None:
                         cur.images[img] = src
+                    elif img and img not in cur.missing:
+                        cur.missing.append(img)
                 cur.lines.append(s)
     return mats
 
@@ -201,17 +286,23 @@ def _copy_images(dest: Path, tex: Texture) -> tuple[dict, list]:
         raise OutputError("refusing to overwrite the input file", str(dest))
     img_map: dict = {}
     images: list = []
+    copied: dict = {}  # local name -> its source
     for m in tex.materials:
         for name, src in m.images.items():
-            local = Path(name).name
+            local = PureWindowsPath(name).name  # either separator: textures\a.jpg -> a.jpg
             if local in ("", ".", "..") or local.startswith("."):  # data, not a path: a plain name
                 local = f"image_{len(img_map)}{Path(src).suffix}"
+            k = 1
+            while local in copied and copied[local] != Path(src).resolve():  # a/tex.jpg and b/tex.jpg
+                local = f"{Path(PureWindowsPath(name).name).stem}_{k}{Path(src).suffix}"
+                k += 1
             target = dest.parent / local
             if target.resolve() == Path(src).resolve():
                 raise OutputError("refusing to overwrite the input texture", str(target))
-            if local not in img_map.values():
+            if local not in copied:
                 copy_file(src, target)
                 images.append(str(target))
+                copied[local] = Path(src).resolve()
             img_map[name] = local
     return img_map, images
 
@@ -221,7 +312,7 @@ def _diffuse_image(m: Material) -> str | None:
     for ln in m.lines:
         t = ln.split()
         if t and t[0] == "map_Kd" and len(t) > 1:
-            return t[-1]
+            return map_file(ln)[1] or None
     return None
 
 
@@ -238,7 +329,7 @@ def write_textured_ply(dest: Path, V: np.ndarray, F: np.ndarray, tex: Texture, c
     files = []
     for m in tex.materials:
         name = _diffuse_image(m)
-        files.append(img_map.get(name, Path(name).name) if name else m.name)
+        files.append(img_map.get(name, PureWindowsPath(name).name) if name else m.name)
     n, m_ = V.shape[0], F.shape[0]
     with_tn = len(files) > 1
     head = ["ply", f"format {'ascii' if ascii else 'binary_little_endian'} 1.0",
@@ -299,10 +390,10 @@ def write_textured_obj(dest: Path, V: np.ndarray, F: np.ndarray, tex: Texture,
         lines.append(f"newmtl {m.name}")
         for ln in m.lines:
             key = ln.split(None, 1)[0]
-            if key in _IMAGE_KEYS and ln.split()[-1] in img_map:
-                parts = ln.split()
-                parts[-1] = img_map[parts[-1]]
-                ln = " ".join(parts)
+            if key in _IMAGE_KEYS:
+                head, name = map_file(ln)
+                if name in img_map:
+                    ln = f"{head} {img_map[name]}"
             lines.append(ln)
     write_text(dest.with_suffix(".mtl"), "\n".join(lines) + "\n")
     # one vt per distinct corner UV

@@ -218,3 +218,83 @@ def test_real_textured_bunny(tmp_path):
     assert (tmp_path / "out" / "TextureDouble_A.png").exists()
     # the input is never touched
     assert path.read_bytes().startswith(b"#") or path.stat().st_size > 0
+
+
+# (the MTL's map_Kd value, where the image is, relative to the OBJ's folder; the mtllib value,
+# where the MTL is) of OBJ exports from other tools and machines
+WRITTEN = {
+    "windows_separators": ("textures\\pattern.png", "textures/pattern.png", "disc.mtl", "disc.mtl"),
+    "windows_absolute": ("C:\\Users\\scan\\Desktop\\pattern.png", "pattern.png", "disc.mtl", "disc.mtl"),
+    "spaces": ("my pattern 1.png", "my pattern 1.png", "disc.mtl", "disc.mtl"),
+    "options": ("-s 1 1 1 -o 0.5 0 -clamp on pattern.png", "pattern.png", "disc.mtl", "disc.mtl"),
+    "letter_case": ("Pattern.PNG", "pattern.png", "disc.mtl", "disc.mtl"),
+    "mtllib_windows": ("pattern.png", "sub/pattern.png", "sub\\disc.mtl", "sub/disc.mtl"),
+    "mtllib_spaces": ("pattern.png", "pattern.png", "my materials.mtl", "my materials.mtl"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(WRITTEN))
+def test_the_texture_image_is_found_as_other_tools_write_its_name(tmp_path, case):
+    """MTL files from Windows (``textures\\a.jpg``, ``C:\\...\\a.jpg``, letters in another
+    case), with options before the name, or names with spaces: the image was not found,
+    so the output OBJ named an image it did not copy, and said nothing.  Each is found
+    (as written, with '/' for '\\', by its own name next to the MTL, in any case), copied
+    next to the output, and the output's MTL names the copy."""
+    import shutil
+    from stages.pipeline import run_pipeline
+
+    src = tmp_path / "src"
+    src.mkdir()
+    path, _, _ = _write_textured_disc(src)
+    mapkd, img_at, mtllib, mtl_at = WRITTEN[case]
+    png = (src / "pattern.png").read_bytes()
+    (src / "pattern.png").unlink()
+    (src / img_at).parent.mkdir(parents=True, exist_ok=True)
+    (src / img_at).write_bytes(png)
+    mtl = (src / "disc.mtl").read_text().replace("map_Kd pattern.png", f"map_Kd {mapkd}")
+    (src / "disc.mtl").unlink()
+    (src / mtl_at).parent.mkdir(parents=True, exist_ok=True)
+    (src / mtl_at).write_text(mtl)
+    path.write_text(path.read_text().replace("mtllib disc.mtl", f"mtllib {mtllib}"))
+    rep = run_pipeline(compose([f"input={path}", "save=obj"]), tmp_path / "out")
+    assert rep["input"]["texture_images"] == [str((src / img_at).resolve())]
+    assert not [w for w in rep.get("warnings", []) if "not found" in w]
+    from stages.texture import map_file
+    out_mtl = (tmp_path / "out" / "disc_dde.mtl").read_text().splitlines()
+    name = map_file(next(ln for ln in out_mtl if ln.startswith("map_Kd")))[1]
+    assert (tmp_path / "out" / name).read_bytes() == png
+    shutil.rmtree(src)  # the output stands alone: read back with its image
+    tex = _read(tmp_path / "out" / "disc_dde.obj")[2]
+    assert (tmp_path / "out" / name).resolve() in tex.materials[0].images.values()
+
+
+def test_a_missing_texture_image_is_a_warning(tmp_path):
+    from stages.pipeline import run_pipeline
+
+    path, _, _ = _write_textured_disc(tmp_path)
+    (tmp_path / "pattern.png").unlink()
+    rep = run_pipeline(compose([f"input={path}", "save=obj"]), tmp_path / "out")
+    assert rep["status"] == "ok"
+    assert any("names the image 'pattern.png', which is not found" in w for w in rep["warnings"]), rep["warnings"]
+
+
+def test_map_statements_and_images_of_one_name_in_two_folders(tmp_path):
+    """The options of a map statement are skipped with their values, and two images of one
+    name from two folders are copied under two names (one overwrote the other)."""
+    from stages.texture import Material, Texture, _copy_images, map_file
+
+    assert map_file("map_Kd -s 1 1 1 -o 0.5 0 -clamp on my scan 1.jpg") == ("map_Kd -s 1 1 1 -o 0.5 0 -clamp on",
+                                                                             "my scan 1.jpg")
+    assert map_file("map_Kd tex.jpg") == ("map_Kd", "tex.jpg")
+    assert map_file("map_Kd -bm 0.3 bump.png") == ("map_Kd -bm 0.3", "bump.png")
+    for d in ("a", "b"):
+        (tmp_path / d).mkdir()
+        (tmp_path / d / "tex.png").write_bytes(d.encode())
+    mats = [Material(name=d, lines=[f"map_Kd {d}/tex.png"], images={f"{d}/tex.png": tmp_path / d / "tex.png"})
+            for d in ("a", "b")]
+    tex = Texture(uv=np.zeros((0, 3, 2)), material=np.zeros(0, dtype=np.int64), materials=mats,
+                  source=tmp_path / "in.obj")
+    (tmp_path / "out").mkdir()
+    img_map, _ = _copy_images(tmp_path / "out" / "x.obj", tex)
+    assert len(set(img_map.values())) == 2
+    assert [(tmp_path / "out" / img_map[f"{d}/tex.png"]).read_bytes() for d in ("a", "b")] == [b"a", b"b"]
