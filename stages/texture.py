@@ -201,14 +201,16 @@ def ply_texture(path: Path, uv: np.ndarray, texnumber: np.ndarray | None, files:
     material per ``comment TextureFile`` image, in header order (named after the image,
     ``map_Kd`` the image, so that ``save=obj`` writes an MTL that opens textured), and the
     face's ``texnumber`` as its material (the first image without one; -1 without an
-    image).  An image that is not next to the file is kept by name only."""
+    image).  Images are looked for by :func:`find_file`; one that is not found is kept
+    by name only (and listed in ``missing``)."""
     mats = []
     for i, name in enumerate(files):
-        src = (Path(path).parent / name).resolve()
-        stem = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in Path(name).stem) or f"texture{i}"
+        src = find_file(Path(path).parent, name)
+        stem = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in Path(PureWindowsPath(name).name).stem) \
+            or f"texture{i}"
         mats.append(Material(name=f"{stem}_{i}" if any(m.name == stem for m in mats) else stem,
                              lines=["Ka 1 1 1", "Kd 1 1 1", f"map_Kd {name}"],
-                             images={name: src} if src.is_file() else {}))
+                             images={name: src} if src is not None else {}, missing=[] if src is not None else [name]))
     m = uv.shape[0]
     if not mats:
         ids = np.full(m, -1, dtype=np.int64)

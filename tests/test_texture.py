@@ -298,3 +298,26 @@ def test_map_statements_and_images_of_one_name_in_two_folders(tmp_path):
     img_map, _ = _copy_images(tmp_path / "out" / "x.obj", tex)
     assert len(set(img_map.values())) == 2
     assert [(tmp_path / "out" / img_map[f"{d}/tex.png"]).read_bytes() for d in ("a", "b")] == [b"a", b"b"]
+
+
+def test_a_textured_ply_written_on_windows_finds_its_image(tmp_path):
+    """``comment TextureFile textures\\pattern.png`` (a Metashape export on Windows): the
+    image is found with '/' for '\\', and the pipeline's textured output copies it."""
+    from stages.pipeline import run_pipeline
+    from stages.texture import write_textured_ply
+
+    obj, _, _ = _write_textured_disc(tmp_path)
+    V0, F0, tex0 = _read(obj)
+    src = tmp_path / "src"
+    src.mkdir()
+    ply = src / "disc.ply"
+    write_textured_ply(ply, V0, F0, tex0, ascii=True)
+    (src / "textures").mkdir()
+    (src / "pattern.png").rename(src / "textures" / "pattern.png")
+    ply.write_bytes(ply.read_bytes().replace(b"comment TextureFile pattern.png",
+                                             b"comment TextureFile textures\\pattern.png"))
+    tex1 = _read(ply)[2]
+    assert list(tex1.materials[0].images.values()) == [(src / "textures" / "pattern.png").resolve()]
+    rep = run_pipeline(compose([f"input={ply}"]), tmp_path / "out")
+    assert rep["output"]["texture"]["written"] and (tmp_path / "out" / "pattern.png").exists()
+    assert b"comment TextureFile pattern.png" in (tmp_path / "out" / "disc_dde.ply").read_bytes()[:400]
