@@ -17,6 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from dde.errors import ConfigError, DDEError
 from . import blend, charts, cleanup, dde as dde_stage, extrapolate, holes, load, merge, metrics, save, smooth
+from .validate import check_config
 from .io import write_json
 from .state import MeshState
 
@@ -85,6 +86,7 @@ def repair_arrays(V, F, cfg: DictConfig, *, colors=None, normals=None, name: str
     are the repaired mesh (old vertices first, unchanged), ``state.new_faces`` marks the
     new faces.  Raises :class:`~dde.errors.DDEError` like the CLI.
     """
+    check_config(cfg)
     state = MeshState(path=Path(name), V=np.asarray(V, dtype=np.float64), F=np.asarray(F, dtype=np.int64),
                       colors=colors, normals=normals)
     ctx = {"input": name, "out_dir": None}
@@ -123,6 +125,7 @@ def run_pipeline(cfg: DictConfig, out_dir: str | Path) -> dict:
         inp = OmegaConf.select(cfg, "input", throw_on_missing=False)
         if inp is None or inp == "???" or OmegaConf.is_missing(cfg, "input"):
             raise ConfigError("no input mesh given: run `dde-pipeline input=<mesh>`")
+        check_config(cfg)
         ctx = {"input": str(inp), "out_dir": out_dir}
         for name in cfg.chain:  # one iteration per stage
             if name not in STAGES:
