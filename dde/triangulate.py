@@ -225,6 +225,12 @@ def _run_triangle(pts: np.ndarray, seg: np.ndarray, frame: np.ndarray, max_area:
     return Vout, T
 
 
+# Triangle's minimum-angle bound (-q) is guaranteed to end up to 20.7 degrees and in
+# practice up to about 34 (Shewchuk's documentation); above, the refinement may not end:
+# a hole fill at 45 degrees ran over 120 s on data/bunny_5k_holes.ply without ending
+MAX_MIN_ANGLE_DEG = 34.0
+
+
 def _triangle_once(pts: np.ndarray, seg: np.ndarray, frame: np.ndarray, max_area: float, min_angle_deg: float,
                    hole: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """One run of Triangle for :func:`_run_triangle`."""
@@ -237,6 +243,9 @@ def _triangle_once(pts: np.ndarray, seg: np.ndarray, frame: np.ndarray, max_area
     area_n = max_area / scale**2
     if area_n < 1e-15:
         raise TriangulationError(f"target area {max_area!r} is too small for the {what}'s size")
+    if not 0 <= min_angle_deg <= MAX_MIN_ANGLE_DEG:  # NaN included
+        raise ValueError(f"min_angle_deg must be in [0, {MAX_MIN_ANGLE_DEG}] degrees (Triangle's refinement may "
+                         f"not end above), got {min_angle_deg!r}")
     opts = "pYzQ" + (f"q{min_angle_deg:.6f}" if min_angle_deg > 0 else "") + f"a{area_n:.17f}"
     data = {"vertices": pts_n, "segments": seg}
     if hole is not None:

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from omegaconf import OmegaConf
 
 from dde.errors import ConfigError
+from dde.triangulate import MAX_MIN_ANGLE_DEG
 
 
 @dataclass(frozen=True)
@@ -74,7 +75,8 @@ def _nonneg(what: str, null: bool = False) -> Num:
 
 
 # Triangle's -q bound: guaranteed to end up to 20.7°, in practice up to about 34°
-TRIANGLE_ANGLE = Num(lo=0, hi=34, what="degrees; Triangle's refinement may not end above 34")
+TRIANGLE_ANGLE = Num(lo=0, hi=MAX_MIN_ANGLE_DEG,
+                     what=f"degrees; Triangle's refinement may not end above {MAX_MIN_ANGLE_DEG:g}")
 GUARD_ANGLE = Num(lo=0, hi=60, what="degrees; no triangle has a smallest angle above 60")
 BUDGET = Num(lo=0, null=True, what="seconds")
 FRACTION = Num(lo=0, hi=1, what="a fraction")

@@ -98,6 +98,16 @@ def test_triangulation_keeps_boundary_and_respects_area():
     assert area.sum() == pytest.approx(abs(0.5 * np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1])))
 
 
+@pytest.mark.parametrize("angle", [34.5, 45.0, -1.0, float("nan")])
+def test_a_minimum_angle_triangle_may_not_end_on_is_refused(angle):
+    """Triangle's quality refinement is not guaranteed to end above about 34 degrees (a
+    fill at 45 ran on without end): the library refuses such a bound at once."""
+    th = np.linspace(0, 2 * np.pi, 30, endpoint=False)[::-1]
+    with pytest.raises(ValueError, match="min_angle_deg must be in"):
+        triangulate_polygon(np.c_[np.cos(th), np.sin(th)], 0.01, min_angle_deg=angle)
+    assert triangulate_polygon(np.c_[np.cos(th), np.sin(th)], 0.01, min_angle_deg=34.0).faces.size
+
+
 def test_a_small_hole_whose_triangles_triangle_leaves_too_large_gets_new_vertices():
     """A 6-edge hole cut in Geometry Central's ``bob_small.ply`` (its parameter-space
     outline, from the accuracy protocol): with no point allowed on the outline (``-Y``),
