@@ -36,7 +36,7 @@ def compose_config(overrides=()):
         return compose("pipeline", overrides=[f"hydra.searchpath=[file://{CONFIG_DIR}]"] + list(overrides))
 
 
-def _arrays(mesh):
+def _arrays(mesh, name: str = "mesh"):
     import open3d as o3d
     if isinstance(mesh, o3d.t.geometry.TriangleMesh):
         mesh = mesh.to_legacy()
@@ -44,13 +44,12 @@ def _arrays(mesh):
         raise InputError(f"repair() takes an open3d TriangleMesh, got {type(mesh).__name__}")
     V = np.asarray(mesh.vertices, dtype=np.float64).copy()
     F = np.asarray(mesh.triangles, dtype=np.int64).copy()
-    if V.shape[0] == 0 or F.shape[0] == 0:
-        raise InputError("the mesh has no vertices or no faces")
-    if not np.all(np.isfinite(V)):
-        raise InputError("the mesh has NaN or Inf coordinates")
     C = np.asarray(mesh.vertex_colors, dtype=np.float64).copy() if mesh.has_vertex_colors() else None
     N = np.asarray(mesh.vertex_normals, dtype=np.float64).copy() if mesh.has_vertex_normals() else None
-    return V, F, C, N
+    from .io import checked_arrays
+    # no faces or vertices, NaN or Inf, indices out of range (Open3D keeps what it is given)
+    return checked_arrays(V, F, name, C if C is not None and len(C) == len(V) else None,
+                          N if N is not None and len(N) == len(V) else None)
 
 
 def repair(mesh, overrides=(), *, output_dir: str | Path | None = None, name: str = "mesh"):
@@ -63,7 +62,7 @@ def repair(mesh, overrides=(), *, output_dir: str | Path | None = None, name: st
     from .io import to_o3d, write_mesh
     from .pipeline import repair_arrays, run_pipeline
 
-    V, F, C, N = _arrays(mesh)
+    V, F, C, N = _arrays(mesh, name)
     if output_dir is not None:
         out = Path(output_dir)
         out.mkdir(parents=True, exist_ok=True)

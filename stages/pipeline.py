@@ -84,11 +84,14 @@ def repair_arrays(V, F, cfg: DictConfig, *, colors=None, normals=None, name: str
     No file is read or written.  ``cfg`` is a composed pipeline config (see
     ``tests/conftest.py:compose``).  Returns ``(state, report)``; ``state.V``, ``state.F``
     are the repaired mesh (old vertices first, unchanged), ``state.new_faces`` marks the
-    new faces.  Raises :class:`~dde.errors.DDEError` like the CLI.
+    new faces.  Raises :class:`~dde.errors.DDEError` like the CLI; arrays that are not a
+    triangle mesh (:func:`stages.io.checked_arrays`) are an
+    :class:`~dde.errors.InvalidMeshError` naming ``name``.
     """
     check_config(cfg)
-    state = MeshState(path=Path(name), V=np.asarray(V, dtype=np.float64), F=np.asarray(F, dtype=np.int64),
-                      colors=colors, normals=normals)
+    from .io import checked_arrays
+    V, F, colors, normals = checked_arrays(V, F, name, colors, normals)
+    state = MeshState(path=Path(name), V=V, F=F, colors=colors, normals=normals)
     ctx = {"input": name, "out_dir": None}
     report: dict = {"stages": []}
     for stage in [s for s in cfg.chain if s not in ("load", "save")]:  # one iteration per stage

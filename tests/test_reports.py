@@ -173,6 +173,56 @@ def test_python_api_refuses_what_is_not_a_mesh():
         repair(np.zeros((3, 3)))
 
 
+@pytest.mark.parametrize("shift", [-3, 10])
+def test_python_api_refuses_a_mesh_whose_faces_name_missing_vertices(shift):
+    """Open3D keeps whatever indices it is given: a TriangleMesh with a negative face index
+    crashed the process inside Open3D's cleanup ('double free or corruption'); it is now
+    a typed error naming the mesh."""
+    import open3d as o3d
+    from dde.errors import InvalidMeshError
+    from stages.api import repair
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V),
+                                  o3d.utility.Vector3iVector(np.array([[0, 1, 2], [1, 3, 2]]) + shift))
+    with pytest.raises(InvalidMeshError, match="scan7: .* face indices are out of range"):
+        repair(m, name="scan7")
+
+
+BAD_ARRAYS = {
+    "nan": (lambda V, F: (np.where(V == 1, np.nan, V), F), "have NaN or Inf coordinates"),
+    "points_2d": (lambda V, F: (V[:, :2], F), r"V must be an \(n, 3\) array of vertex positions, got shape \(4, 2\)"),
+    "negative_index": (lambda V, F: (V, F - 3), "face indices are out of range"),
+    "index_too_large": (lambda V, F: (V, F + 5), "face indices are out of range"),
+    "fractional_index": (lambda V, F: (V, F + 0.5), "F must hold integer vertex indices"),
+    "quads": (lambda V, F: (V, np.array([[0, 1, 3, 2]])), "split the polygons into triangles first"),
+    "no_vertices": (lambda V, F: (np.zeros((0, 3)), F), "V has no vertices"),
+    "no_faces": (lambda V, F: (V, []), "the mesh has 4 vertices but no faces"),
+    "strings": (lambda V, F: ([["a", "b", "c"]], F), r"V \(the vertex positions\) must be an array of numbers"),
+    "ragged": (lambda V, F: ([[0, 0, 0], [1, 0]], F), "must be an array of numbers"),
+    "none": (lambda V, F: (None, None), "must be an array of numbers, got NoneType"),
+    "colors_short": (lambda V, F: (V, F), r"colors must be an \(n, 3\) array, one row per vertex \(4\)"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_ARRAYS))
+def test_repair_arrays_refuses_what_is_not_a_triangle_mesh_with_a_typed_error(case):
+    """``repair_arrays`` took its arrays as given: NaN coordinates and a 2D point set ended
+    in errors from inside numpy and Open3D, an index out of range in an IndexError, a
+    negative one crashed the process.  Each is an InvalidMeshError (or EmptyMeshError)
+    that names the mesh and says what is wrong, as a file gets from read_mesh."""
+    from dde.errors import InputError
+    from stages.pipeline import repair_arrays
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    F = np.array([[0, 1, 2], [1, 3, 2]])
+    make, message = BAD_ARRAYS[case]
+    Vb, Fb = make(V, F)
+    colors = np.zeros((2, 3)) if case == "colors_short" else None
+    with pytest.raises(InputError, match=f"scan7: .*{message}"):
+        repair_arrays(Vb, Fb, compose(["input=x.ply"]), colors=colors, name="scan7")
+
+
 def test_report_html_renders_in_headless_chromium(tmp_path):
     import shutil as sh
     chromium = sh.which("chromium") or sh.which("chromium-browser")
