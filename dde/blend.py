@@ -63,7 +63,7 @@ from .laplacian import harmonic_interpolation
 from .metrics import conformal_distortion, summarize, triangle_min_angles
 from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
 from .parameterize import check_parameterization, lscm, lscm_matrix, lscm_pinned_solve, signed_areas, slim_map
-from .topology import interior_edge_stencils, local_chart, ring_faces
+from .topology import checked_mesh, interior_edge_stencils, local_chart, ring_faces
 from .triangulate import _run_triangle, point_inside, polygon_self_intersections, polygon_signed_area
 
 
@@ -718,8 +718,7 @@ def blend_group(V: np.ndarray, F: np.ndarray, labels: np.ndarray, comps: list, *
 
     Raises TopologyError, ParameterizationError, TriangulationError, OptimizationError.
     """
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F, dtype=np.int64)
+    V, F = checked_mesh(V, F, "blend_group")
     n = V.shape[0]
     if not (options.max_gap > 0 and np.isfinite(options.max_gap)):
         raise ConfigError(f"the blend's max gap must be positive, got {options.max_gap!r}")

@@ -104,6 +104,7 @@ from .energy import AttachedEnergy, MESEnergy, as_mask
 from .errors import OptimizationError
 from .geometry import vertex_normals
 from .linalg import PatternCholesky, factorize, factorize_spd
+from .topology import checked_mesh
 
 METHODS = ("sqp", "newton", "bfgs")
 DOFS = ("xyz", "normal")
@@ -985,7 +986,8 @@ def minimize_mes(X0: np.ndarray, UV: np.ndarray, F: np.ndarray, free: np.ndarray
     if bfgs_preconditioner not in ("sqp", "none"):
         raise ValueError(f"bfgs_preconditioner must be 'sqp' or 'none', got {bfgs_preconditioner!r}")
     t0 = time.perf_counter()
-    X = np.array(X0, dtype=np.float64, copy=True)
+    X = np.array(checked_mesh(X0, F, "minimize_mes", values={"UV": (UV if energy is None else None, 2)})[0],
+                 dtype=np.float64, copy=True)
     n = X.shape[0]
     free = as_mask(free, n)
     energy = MESEnergy.build(UV, F, weighting=weighting, free=free) if energy is None else energy

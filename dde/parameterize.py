@@ -12,7 +12,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import ParameterizationError
-from .topology import boundary_loops
+from .topology import boundary_loops, checked_mesh
 
 
 def signed_areas(UV: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -138,8 +138,8 @@ def lscm(V: np.ndarray, F: np.ndarray, *, pinned: tuple[int, int] | None = None,
     """
     import igl  # soft import: keeps `import dde` light
 
-    V = np.ascontiguousarray(V, dtype=np.float64)
-    F = np.ascontiguousarray(F, dtype=np.int64)
+    V, F = checked_mesh(V, F, "lscm")
+    V, F = np.ascontiguousarray(V), np.ascontiguousarray(F)
     if pinned is None:
         loops = boundary_loops(F, V.shape[0]) if loops is None else loops
         if not loops:

@@ -39,6 +39,7 @@ import scipy.sparse as sp
 from .geometry import face_areas, vertex_normals
 from .metrics import singular_values, triangle_min_angles
 from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
+from .topology import checked_mesh
 
 
 @dataclass(frozen=True)
@@ -177,7 +178,7 @@ def smooth_patch(V: np.ndarray, F: np.ndarray, UV: np.ndarray | None, free: np.n
     """
     from .energy import MESEnergy
 
-    V = np.asarray(V, dtype=np.float64)
+    V, F = checked_mesh(V, F, "smooth_patch", values={"UV": (UV, 2), "free": (np.reshape(free, (-1, 1)), 1)})
     free = np.asarray(free, dtype=bool)
     if not free.any():
         return SmoothResult(X=V.copy(), free=free, weights=weights, optimizer=None,

@@ -18,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .errors import TopologyError
+from .errors import InvalidMeshError, TopologyError
 
 
 def halfedges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -37,6 +37,43 @@ def halfedges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def next_halfedge(h: np.ndarray) -> np.ndarray:
     """Successor of half-edge ``h`` inside its face."""
     return 3 * (h // 3) + (h % 3 + 1) % 3
+
+
+def checked_mesh(V, F, where: str, dim: int = 3, *, values: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(V, F)`` as float64 ``(n, dim)`` and int64 ``(m, 3)`` arrays, or
+    :class:`~dde.errors.InvalidMeshError` saying, for the function ``where``, what is
+    wrong: a shape that is not ``(n, dim)`` / ``(m, 3)``, non-finite positions, face
+    indices that are not integers or name no vertex.  The library's entry points call
+    it first: libigl's LSCM crashed the process on a negative face index, and numpy
+    indexing reads a negative one as counted from the end.  ``values``: more per-vertex
+    arrays to check, ``{name: (array, columns)}`` (``UV``: ``(n, 2)``).  O(n + m)."""
+    def bad(msg):
+        return InvalidMeshError(f"{where}: {msg}")
+    try:
+        V = np.asarray(V, dtype=np.float64)
+        Fa = np.asarray(F)
+    except (TypeError, ValueError):
+        raise bad("V and F must be arrays of numbers") from None
+    if V.ndim != 2 or V.shape[1] != dim:
+        raise bad(f"V must be an (n, {dim}) array, got shape {V.shape}")
+    if Fa.ndim != 2 or Fa.shape[1] != 3:
+        raise bad(f"F must be an (m, 3) array of triangles, got shape {Fa.shape}")
+    if Fa.size and not np.issubdtype(Fa.dtype, np.integer):
+        if not (np.issubdtype(Fa.dtype, np.number) and np.isfinite(Fa).all() and np.all(Fa == np.round(Fa))):
+            raise bad("F must hold integer vertex indices")
+    F = Fa.astype(np.int64, copy=False)
+    if F.size and (F.min() < 0 or F.max() >= V.shape[0]):
+        raise bad(f"{int(np.sum((F < 0) | (F >= V.shape[0])))} face indices name no vertex "
+                  f"(range [0, {V.shape[0] - 1}], got {int(F.min())} to {int(F.max())})")
+    if not np.isfinite(V).all():
+        raise bad(f"{int((~np.isfinite(V).all(axis=1)).sum())} vertices have NaN or Inf coordinates")
+    for name, (a, cols) in (values or {}).items():
+        if a is None:
+            continue
+        a = np.asarray(a)
+        if a.shape != (V.shape[0], cols):
+            raise bad(f"{name} must be an ({V.shape[0]}, {cols}) array, one row per vertex, got shape {a.shape}")
+    return V, F
 
 
 # from this many half-edges on, unique_edges and twins group the half-edges by counting

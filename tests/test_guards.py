@@ -228,3 +228,50 @@ def test_every_output_stays_in_the_run_directory(tmp_path):
     assert out.is_file() and not out.is_symlink() and (run / "tex.png").is_file()
     rep = json.loads((run / "report.json").read_text())
     assert rep["status"] == "ok" and rep["output"]["texture"]["written"] is True
+
+
+def _square():
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    return V, np.array([[0, 1, 2], [1, 3, 2]])
+
+
+def _lib_calls():
+    from dde.extrapolate import extend_border
+    from dde.fill import fill_holes_in_chart
+    from dde.optimize import minimize_mes
+    from dde.parameterize import lscm
+
+    V, F = _square()
+    free = np.array([True, False, False, False])
+    loop = np.array([0, 1, 3])
+    nan = np.where(V == 1, np.nan, V)
+    return {
+        "lscm, negative index": (lambda: lscm(V, F - 3), "lscm: 5 face indices name no vertex"),
+        "lscm, index too large": (lambda: lscm(V, F + 5), "lscm: 6 face indices name no vertex"),
+        "lscm, NaN": (lambda: lscm(nan, F), "lscm: 3 vertices have NaN or Inf"),
+        "fill, negative index": (lambda: fill_holes_in_chart(V, F - 3, [loop]), "fill_holes_in_chart: 5 face"),
+        "fill, loop out of range": (lambda: fill_holes_in_chart(V, F, [np.array([0, 1, 9])]),
+                                    "fill_holes_in_chart: a hole's loop names vertices that do not exist"),
+        "fill, short loop": (lambda: fill_holes_in_chart(V, F, [np.array([0, 1])]), "at least 3 integer vertex"),
+        "fill, UV rows": (lambda: fill_holes_in_chart(V, F, [loop], UV=np.zeros((3, 2))),
+                          r"UV must be an \(4, 2\) array"),
+        "fill, quads": (lambda: fill_holes_in_chart(V, np.array([[0, 1, 3, 2]]), [loop]), r"F must be an \(m, 3\)"),
+        "minimize_mes, UV columns": (lambda: minimize_mes(V, V, F, free), r"minimize_mes: UV must be an \(4, 2\)"),
+        "minimize_mes, index": (lambda: minimize_mes(V, V[:, :2], F + 1, free), "minimize_mes: 1 face indices"),
+        "extend_border, index": (lambda: extend_border(V, F - 1, loop, distance=0.1), "extend_border: 1 face"),
+        "extend_border, loop": (lambda: extend_border(V, F, np.array([0, 7, 3]), distance=0.1),
+                                "extend_border: the border must be a loop"),
+    }
+
+
+@pytest.mark.parametrize("case", sorted(_lib_calls()))
+def test_the_library_entry_points_refuse_arrays_that_are_not_a_mesh(case):
+    """Arrays in, arrays out, checked at the door (dde.topology.checked_mesh): libigl's LSCM
+    crashed the process on a negative face index (a segmentation fault inside
+    fill_holes_in_chart), an index too large was an IndexError from numpy.  Each is an
+    InvalidMeshError naming the function and the problem."""
+    from dde.errors import InvalidMeshError
+
+    call, message = _lib_calls()[case]
+    with pytest.raises(InvalidMeshError, match=message):
+        call()
