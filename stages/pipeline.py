@@ -12,7 +12,6 @@ import time
 import traceback
 from pathlib import Path
 
-import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from dde.errors import ConfigError, DDEError

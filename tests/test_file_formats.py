@@ -622,6 +622,18 @@ def test_an_ascii_ply_with_fewer_lines_than_its_header_says_is_a_typed_error(tmp
     assert "its body has 6 lines for the 8 elements" in r.stdout, r.stdout
 
 
+def _bunny_binary_stl(tmp_path):
+    """The demo scan written as a binary STL by Open3D: ``(path, F)``."""
+    import open3d as o3d
+
+    V, F = read_mesh(DATA / "bunny_5k_holes.ply")[:2]
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F))
+    m.compute_triangle_normals()
+    good = tmp_path / "good.stl"
+    o3d.io.write_triangle_mesh(str(good), m)
+    return good, F
+
+
 @pytest.mark.parametrize("count", [0, 1234])
 def test_a_binary_stl_whose_header_count_is_wrong_is_read_whole(tmp_path, count):
     """Streaming STL writers leave the header's triangle count at 0; Open3D then reads
@@ -629,14 +641,9 @@ def test_a_binary_stl_whose_header_count_is_wrong_is_read_whole(tmp_path, count)
     50-byte triangles, they are read by the pipeline, and the report says so; the holes
     are filled as from the correct file."""
     import struct
-    import open3d as o3d
     from stages.pipeline import run_pipeline
 
-    V, F = read_mesh(DATA / "bunny_5k_holes.ply")[:2]
-    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F))
-    m.compute_triangle_normals()
-    good = tmp_path / "good.stl"
-    o3d.io.write_triangle_mesh(str(good), m)
+    good, F = _bunny_binary_stl(tmp_path)
     data = good.read_bytes()
     p = tmp_path / "streamed.stl"
     p.write_bytes(data[:80] + struct.pack("<I", count) + data[84:])
@@ -654,13 +661,7 @@ def test_a_binary_stl_whose_header_count_is_wrong_is_read_whole(tmp_path, count)
 def test_a_binary_stl_whose_free_header_starts_like_utf16_is_read_as_binary(tmp_path):
     """A binary STL's 80-byte header is free: it may start with the bytes of UTF-16's
     byte-order mark.  That is no reason to read the file as UTF-16 text."""
-    import open3d as o3d
-
-    V, F = read_mesh(DATA / "bunny_5k_holes.ply")[:2]
-    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F))
-    m.compute_triangle_normals()
-    good = tmp_path / "good.stl"
-    o3d.io.write_triangle_mesh(str(good), m)
+    good, F = _bunny_binary_stl(tmp_path)
     for bom in (b"\xff\xfe", b"\xfe\xff"):
         p = tmp_path / "bom_header.stl"
         p.write_bytes(bom + good.read_bytes()[2:])
@@ -744,13 +745,7 @@ def test_an_ascii_stl_with_a_damaged_vertex_line_is_a_typed_error_naming_the_lin
 def test_a_binary_stl_whose_header_starts_with_solid_in_upper_case_is_read_as_binary(tmp_path):
     """A binary STL's free header may start with ``SOLID`` (or ``solid``): without a
     ``facet`` keyword after it, the file is binary."""
-    import open3d as o3d
-
-    V, F = read_mesh(DATA / "bunny_5k_holes.ply")[:2]
-    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F))
-    m.compute_triangle_normals()
-    good = tmp_path / "good.stl"
-    o3d.io.write_triangle_mesh(str(good), m)
+    good, F = _bunny_binary_stl(tmp_path)
     for head in (b"SOLID exported", b"solid exported"):
         p = tmp_path / "solid_header.stl"
         p.write_bytes(head + good.read_bytes()[len(head):])
