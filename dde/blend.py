@@ -61,7 +61,7 @@ from .extrapolate import capped_lscm, poisson_extrapolation, resample_closed, ve
 from .geometry import vertex_normals
 from .laplacian import harmonic_interpolation
 from .metrics import conformal_distortion, summarize, triangle_min_angles
-from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
+from .optimize import OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
 from .parameterize import check_parameterization, lscm, lscm_matrix, lscm_pinned_solve, signed_areas, slim_map
 from .topology import checked_mesh, interior_edge_stencils, local_chart, ring_faces
 from .triangulate import _run_triangle, point_inside, polygon_self_intersections, polygon_signed_area

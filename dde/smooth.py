@@ -31,14 +31,14 @@ the charts.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
 from .geometry import face_areas, vertex_normals
 from .metrics import singular_values, triangle_min_angles
-from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
+from .optimize import OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
 from .topology import checked_mesh
 
 

@@ -338,7 +338,6 @@ def test_a_concave_polygon_is_split_into_triangles_inside_it(tmp_path, fmt):
     L = np.array([[2, 0], [2, 2], [0, 2], [0, 1], [1, 1], [1, 0]], float)  # reflex corner: 4
     outer = np.array([[3, 0], [6, 0], [6, 3], [3, 3]], float)
     inner = np.array([[4, 1], [4, 2], [5, 2], [5, 1]], float)  # clockwise: the ring's hole
-    key2 = np.r_[outer, outer[:1], inner[:1]]  # 0..3, back to 0, over to the inner ring
     key_idx = np.r_[np.arange(4), 0, 4 + np.r_[0, 1, 2, 3, 0]]  # ..inner, and back over the bridge
     P2 = np.r_[L, outer, inner]
     R = np.linalg.qr(np.random.default_rng(3).normal(size=(3, 3)))[0]
