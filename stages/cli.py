@@ -29,16 +29,38 @@ PATH_KEYS = ("input", "output_dir", "hydra.run.dir", "hydra.sweep.dir", "dataset
 
 def _quote_paths(args: list[str]) -> list[str]:
     """Quote the values of path overrides that Hydra's override grammar would misread
-    (spaces, parentheses, commas, quotes, non-ASCII...): ``input=my scan (2).ply``."""
+    (spaces, parentheses, commas, quotes, non-ASCII...): ``input=my scan (2).ply``.
+
+    In a multirun (``-m``), ``input=a.ply,b.ply`` is Hydra's sweep over two meshes: the
+    value is split at its commas into paths (:func:`_split_paths`, so that a file whose
+    own name has a comma stays whole) and each is quoted.  Before, the whole list was
+    quoted as one path and the sweep ran one job on a file that does not exist."""
     import re
+    multirun = any(a in ("-m", "--multirun") for a in args)
     out = []
     for a in args:
         k, sep, v = a.partition("=")
         if sep and k.lstrip("+~") in PATH_KEYS and v and v[0] not in "'\"" \
                 and not re.fullmatch(r"[A-Za-z0-9_./:@%+-]*", v) and "${" not in v:
-            a = f"{k}={_quote(v)}"
+            parts = _split_paths(v) if multirun and k.lstrip("+~") == "input" else [v]
+            a = f"{k}={','.join(_quote(x) for x in parts)}"
         out.append(a)
     return out
+
+
+def _split_paths(v: str) -> list[str]:
+    """The paths of a comma-separated ``input=`` sweep value: at each comma a path ends
+    unless joining the next pieces makes the name of an existing file (``scan, part
+    1.ply``); a value that is one existing file stays whole."""
+    if Path(v).is_file() or "," not in v:
+        return [v]
+    pieces = v.split(",")
+    out, i = [], 0
+    while i < len(pieces):  # a few pieces: the sweep's meshes
+        j = next((j for j in range(len(pieces), i, -1) if Path(",".join(pieces[i:j])).is_file()), i + 1)
+        out.append(",".join(pieces[i:j]))
+        i = j
+    return [x for x in out if x]
 
 
 def _progress() -> str:

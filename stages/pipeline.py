@@ -127,7 +127,8 @@ def run_pipeline(cfg: DictConfig, out_dir: str | Path) -> dict:
         inp = OmegaConf.select(cfg, "input", throw_on_missing=False)
         if inp is None or inp == "???" or OmegaConf.is_missing(cfg, "input"):
             raise ConfigError("no input mesh given: run `dde-pipeline input=<mesh>`")
-        check_config(cfg)
+        report["input"] = {"path": str(inp)}  # the load stage's full record replaces it; a run that
+        check_config(cfg)                       # fails before or in it still names its file
         ctx = {"input": str(inp), "out_dir": out_dir}
         for name in cfg.chain:  # one iteration per stage
             if name not in STAGES:

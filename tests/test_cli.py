@@ -112,3 +112,28 @@ def test_blend_placement_file_missing_is_one_line(tmp_path, demo_scan):
     p = cli(f"input={demo_scan}", "blend=manual", f"blend.placement_file={tmp_path / 'nope.json'}",
             f"output_dir={tmp_path / 'out'}")
     _one_line_error(p, "nope.json")
+
+
+def test_a_multirun_over_a_list_of_inputs_runs_one_job_per_file_and_names_each(tmp_path):
+    """``-m input=a.ply,b.ply`` is Hydra's sweep syntax; the CLI quoted the whole list as one
+    path and ran one job on a file that does not exist.  Each path is its own job now, a
+    file whose own name has a comma stays whole, and a missing one fails alone, named in
+    the summary (a run that fails before its mesh is read still records its input)."""
+    import json
+    import shutil
+    from conftest import DATA
+
+    a = tmp_path / "scan, part 1.ply"
+    b = tmp_path / "b.ply"
+    for p in (a, b):
+        shutil.copy(DATA / "bunny_5k_holes.ply", p)
+    missing = tmp_path / "missing.ply"
+    sweep = tmp_path / "sw"
+    p = cli("-m", f"input={a},{missing},{b}", f"hydra.sweep.dir={sweep}", "report_html=false",
+            "metrics.distance_to_input=false")
+    reports = sorted(sweep.glob("*/report.json"))
+    assert len(reports) == 3, p.stdout + p.stderr
+    got = {Path(json.loads(r.read_text())["input"]["path"]).name: json.loads(r.read_text())["status"] for r in reports}
+    assert got == {a.name: "ok", missing.name: "failed", b.name: "ok"}
+    md = (sweep / "summary.md").read_text()
+    assert "2 ok, 1 failed" in md and "| missing.ply | failed: no such file" in md
