@@ -25,7 +25,7 @@ import numpy as np
 from .errors import DDEError, OptimizationError, ParameterizationError, ResourceError, TopologyError, TriangulationError
 from .laplacian import biharmonic_interpolation, harmonic_interpolation
 from .fairness import smooth_parameterization
-from .geometry import PlacedTriangles, face_areas, face_normals, new_face_intersections
+from .geometry import PlacedTriangles, crossing_pairs, face_areas, face_normals, new_face_intersections
 from .metrics import triangle_min_angles
 from .skinny import interpolate_points, mes_reoptimizer, remove_skinny_triangles
 from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
@@ -197,8 +197,12 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
     def around(lo, hi):  # the caller's obstacles and the earlier fills of the chart
         mine = placed.in_box(lo, hi)
         if obstacles is None:
+            around.last_scan = 0
             return mine
-        return np.concatenate([np.asarray(obstacles(lo, hi), dtype=np.float64).reshape(-1, 3, 3), mine])
+        theirs = np.asarray(obstacles(lo, hi), dtype=np.float64).reshape(-1, 3, 3)
+        # the scan's triangles first (all of the caller's when it does not say), then fills
+        around.last_scan = int(getattr(obstacles, "last_scan", theirs.shape[0]))
+        return np.concatenate([theirs, mine])
 
     for h, loop in enumerate(holes):  # one iteration per hole
         loop = np.asarray(loop, dtype=np.int64)
@@ -481,23 +485,52 @@ def tutte_disc_map(V: np.ndarray, F: np.ndarray, hole: np.ndarray | None = None)
 _RETRY = (TriangulationError, ParameterizationError, OptimizationError)
 
 
-def surface_crossings(V, F, points, new_faces, obstacles: Obstacles | None = None) -> int:
-    """Crossing pairs of triangles (:func:`~dde.geometry.new_face_intersections`) of the
-    new faces ``new_faces`` (over ``[V; points]``) with the chart's faces ``F``, among
-    themselves, and with the triangles ``obstacles(lo, hi)`` returns for their bounding
-    box ``[lo, hi]`` (see :func:`fill_holes_in_chart`)."""
+class Crossings(int):
+    """The number of crossing pairs of :func:`surface_crossings`, and ``fills``: how many of
+    them are with the triangles of earlier fills among the obstacles (not the scan), for
+    the reports: a hole next to an earlier-filled one may be blocked by that fill alone."""
+
+    fills: int = 0
+
+    def __new__(cls, n: int, fills: int = 0):
+        out = super().__new__(cls, int(n))
+        out.fills = int(fills)
+        return out
+
+    def text(self) -> str:
+        """``"3 pairs of triangles"``, with ``"all with earlier fills"`` or ``"1 with earlier
+        fills"`` when some are."""
+        tail = ("" if not self.fills else ", all with earlier fills" if self.fills == int(self)
+                else f", {self.fills} with earlier fills")
+        return f"{int(self)} pairs of triangles{tail}"
+
+
+def surface_crossings(V, F, points, new_faces, obstacles: Obstacles | None = None) -> Crossings:
+    """Crossing pairs of triangles (:func:`~dde.geometry.crossing_pairs`) of the new faces
+    ``new_faces`` (over ``[V; points]``) with the chart's faces ``F``, among themselves,
+    and with the triangles ``obstacles(lo, hi)`` returns for their bounding box ``[lo, hi]``
+    (see :func:`fill_holes_in_chart`).  An ``obstacles`` whose attribute ``last_scan`` says
+    how many of the triangles it last returned are the scan's (the rest: earlier fills, as
+    :func:`stages.dde.chart_obstacles` returns them) gets the pairs with those fills
+    counted in :attr:`Crossings.fills`."""
     X = np.vstack([V, points])
     new_faces = np.asarray(new_faces, dtype=np.int64).reshape(-1, 3)
     if new_faces.size == 0:
-        return 0
+        return Crossings(0)
     Fo = F
+    first_fill = None  # the row of [F; obstacles] where the earlier fills' triangles start
     if obstacles is not None:
         q = X[new_faces]
         T = np.asarray(obstacles(q.min(axis=(0, 1)), q.max(axis=(0, 1))), dtype=np.float64).reshape(-1, 3, 3)
         if T.size:  # obstacle triangles as faces over vertices of their own
             Fo = np.vstack([F, X.shape[0] + np.arange(3 * T.shape[0]).reshape(-1, 3)])
             X = np.vstack([X, T.reshape(-1, 3)])
-    return new_face_intersections(X, Fo, new_faces)
+            scan = getattr(obstacles, "last_scan", None)
+            if scan is not None:
+                first_fill = F.shape[0] + int(scan)
+    _, b = crossing_pairs(X, Fo, new_faces)
+    fills = 0 if first_fill is None else int(np.sum((b >= first_fill) & (b < Fo.shape[0])))
+    return Crossings(b.size, fills)
 
 
 def _solve_in(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *, kind: str,
@@ -673,7 +706,7 @@ def _closed_without_dde(V, F, h, loop, points, T, attributes, opt: FillOptions, 
                                  f"last_resort_min_angle_deg={opt.last_resort_min_angle_deg})")
     crossing = surface_crossings(V, F, points, faces, obstacles)
     if crossing:
-        raise TriangulationError(f"it would cross the surface ({crossing} pairs of triangles)")
+        raise TriangulationError(f"it would cross the surface ({crossing.text()})")
     c = V[loop].mean(axis=0)
     frame = np.linalg.svd(V[loop] - c, full_matrices=False)[2][:2]   # the outline's best-fit plane
     res = OptimizeResult(X=points, method="none", iterations=0, energy_initial=float("nan"),
@@ -999,7 +1032,7 @@ def _fill_in_uv(V, F, UV, A, h, loop, attributes, opt: FillOptions, ids, keys, *
             # _fold_guard
             crossing = surface_crossings(V, F, X_pts, newF, None if cache is None else cache.get("obstacles"))
             if crossing:
-                raise TriangulationError(f"the minimized surface crosses the surface ({crossing} pairs of triangles)")
+                raise TriangulationError(f"the minimized surface crosses the surface ({crossing.text()})")
         return HoleFill(hole=h, points=X_pts, uv=pts_uv, faces=newF, attributes=att_new,
                         optimizer=res, initial_points=X_init, target_area=target,
                         local_vertices=vids, local_faces=np.vstack([Fl_old, Fn]), local_uv=UVl,
@@ -1056,7 +1089,7 @@ def _fold_guard(V, F, loop, vids, Fl_old, Fn, poly_local, newF, X_pts, opt: Fill
         crossing = surface_crossings(V, F, X_pts, newF, None if cache is None else cache.get("obstacles"))
         if crossing:
             accept, reason = False, f", and the outline forces a fold of {forced:.0f}° but the fill crosses " \
-                                    f"the surface ({crossing} pairs of triangles)"
+                                    f"the surface ({crossing.text()})"
     if not accept:
         raise OptimizationError(f"the minimized surface folds over {nfold} edges (flipped triangles: "
                                 f"adjacent normals more than max_fold_deg={opt.max_fold_deg:g}° apart){reason}")

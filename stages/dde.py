@@ -148,7 +148,9 @@ def chart_obstacles(state: MeshState, chart, ctx: dict, queries: int | None = No
 
     def obstacles(lo, hi):
         ids = index.faces_in_box(lo, hi)
-        return np.concatenate([state.V[state.F[ids[~inside[ids]]]], ctx["placed"].in_box(lo, hi)])
+        scan = state.V[state.F[ids[~inside[ids]]]]
+        obstacles.last_scan = scan.shape[0]  # the scan's triangles first, then the fills' (Crossings.fills)
+        return np.concatenate([scan, ctx["placed"].in_box(lo, hi)])
     return obstacles
 
 

@@ -423,7 +423,7 @@ def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, r
                 crossing = surface_crossings(Vc, chart.F[~ext.removed_faces], ext.points, ext.faces,
                                              chart_obstacles(state, chart, guard, guard["queries"]))
                 if crossing:
-                    raise TriangulationError(f"the band would cross the surface ({crossing} pairs of triangles; "
+                    raise TriangulationError(f"the band would cross the surface ({crossing.text()}; "
                                              "extrapolate.reject_crossings)")
             out["ext"] = ext
             attempts.append({"chart_rings": w, "reason": "ok"})

@@ -263,3 +263,31 @@ def test_a_hole_left_open_in_a_scan_that_crosses_itself_says_so():
     assert "the scan crosses itself around this hole (" in hint and "fill.reject_crossings=false" in hint
     assert int(hint.split("(")[1].split(" ")[0]) >= 1
     assert _self_crossing_hint(st, far) == ""
+
+
+def test_crossings_with_earlier_fills_are_told_apart_from_the_scan():
+    """A hole next to one filled before it can be blocked by that fill alone (two adjacent
+    5-edge holes of the dragon's crude decimation): the reason says which crossings are
+    with earlier fills, from the obstacles' ``last_scan`` count (the scan's triangles
+    first, then the fills', as stages.dde.chart_obstacles returns them)."""
+    from dde.fill import Crossings, surface_crossings
+
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    F = np.zeros((0, 3), dtype=np.int64)
+    new = np.array([[0, 1, 2]])
+    # two triangles through the new one, standing across the plane z = 0
+    wall = lambda x: [[x, -0.5, -1.0], [x, 1.5, -1.0], [x, 0.25, 1.0]]  # noqa: E731
+
+    def obstacles(lo, hi):
+        obstacles.last_scan = 1
+        return np.array([wall(0.2), wall(0.3)])  # one of the scan, one of an earlier fill
+    c = surface_crossings(V, F, np.zeros((0, 3)), new, obstacles)
+    assert isinstance(c, Crossings) and int(c) == 2 and c.fills == 1
+    assert c.text() == "2 pairs of triangles, 1 with earlier fills"
+
+    def only_fills(lo, hi):
+        only_fills.last_scan = 0
+        return np.array([wall(0.2)])
+    assert surface_crossings(V, F, np.zeros((0, 3)), new, only_fills).text() == "1 pairs of triangles, all with earlier fills"
+    plain = surface_crossings(V, F, np.zeros((0, 3)), new, lambda lo, hi: np.array([wall(0.2)]))
+    assert int(plain) == 1 and plain.text() == "1 pairs of triangles"
