@@ -48,7 +48,7 @@ def checked_mesh(V, F, where: str, dim: int = 3, *, values: dict | None = None) 
     indexing reads a negative one as counted from the end.  ``values``: more per-vertex
     arrays to check, ``{name: (array, columns)}`` (``UV``: ``(n, 2)``).  O(n + m)."""
     def bad(msg):
-        return InvalidMeshError(f"{where}: {msg}")
+        return InvalidMeshError(f"{where}: {msg}" if where else msg)
     try:
         V = np.asarray(V, dtype=np.float64)
         Fa = np.asarray(F)
@@ -57,7 +57,8 @@ def checked_mesh(V, F, where: str, dim: int = 3, *, values: dict | None = None) 
     if V.ndim != 2 or V.shape[1] != dim:
         raise bad(f"V must be an (n, {dim}) array, got shape {V.shape}")
     if Fa.ndim != 2 or Fa.shape[1] != 3:
-        raise bad(f"F must be an (m, 3) array of triangles, got shape {Fa.shape}")
+        raise bad(f"F must be an (m, 3) array of triangles, got shape {Fa.shape}"
+                  + ("; split the polygons into triangles first" if Fa.ndim == 2 and Fa.shape[1] > 3 else ""))
     if Fa.size and not np.issubdtype(Fa.dtype, np.integer):
         if not (np.issubdtype(Fa.dtype, np.number) and np.isfinite(Fa).all() and np.all(Fa == np.round(Fa))):
             raise bad("F must hold integer vertex indices")

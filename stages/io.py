@@ -360,47 +360,25 @@ def checked_arrays(V, F, name: str, colors=None, normals=None):
     float64 ``(n, 3)`` or ``None``) for the in-memory entry points
     (:func:`stages.pipeline.repair_arrays`, :func:`stages.api.repair`), or
     :class:`~dde.errors.InvalidMeshError` / :class:`~dde.errors.EmptyMeshError` naming
-    ``name`` and the problem, as a file gets from :func:`read_mesh`: arrays that are not
-    numbers, of the wrong shape (2D points, quads), face indices that are not integers,
-    out of range or negative (Open3D's cleanup crashed the process on a negative index),
-    NaN or Inf coordinates."""
-    def arr(x, what):
-        try:
-            a = np.asarray(x)
-            if a.dtype == object or not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
-                raise TypeError
-            return a
-        except (TypeError, ValueError):
-            raise InvalidMeshError(f"{what} must be an array of numbers, got {type(x).__name__}"
-                                   + (f" of {x.dtype}" if isinstance(x, np.ndarray) else ""), name) from None
-    Va, Fa = arr(V, "V (the vertex positions)"), arr(F, "F (the faces)")
-    if Va.ndim != 2 or Va.shape[1] != 3:
-        raise InvalidMeshError(f"V must be an (n, 3) array of vertex positions, got shape {Va.shape}", name)
-    if Fa.size == 0 and Fa.ndim <= 2:
-        Fa = Fa.reshape(0, 3)
-    if Fa.ndim != 2 or Fa.shape[1] != 3:
-        raise InvalidMeshError(f"F must be an (m, 3) array of triangles (vertex indices), got shape {Fa.shape}"
-                               + ("; split the polygons into triangles first" if Fa.ndim == 2 and Fa.shape[1] > 3
-                                  else ""), name)
-    if not np.issubdtype(Fa.dtype, np.integer):
-        if not (np.isfinite(Fa).all() and np.all(Fa == np.round(Fa))):
-            raise InvalidMeshError("F must hold integer vertex indices, got non-integer values", name)
-    Va = Va.astype(np.float64)
-    Fa = Fa.astype(np.int64)
-    if Va.shape[0] == 0:
-        raise EmptyMeshError("V has no vertices", name)
+    ``name`` and the problem, as a file gets from :func:`read_mesh`: the checks of
+    :func:`dde.topology.checked_mesh` (shapes, integer face indices that name vertices,
+    finite positions, one colour and normal per vertex; Open3D's cleanup crashed the
+    process on a negative index), and no vertex or no face."""
+    from dde.topology import checked_mesh
+
+    try:
+        if np.size(V) == 0:
+            raise EmptyMeshError("V has no vertices", name)
+        if F is not None and np.size(F) == 0:
+            raise EmptyMeshError(f"the mesh has {len(V)} vertices but no faces", name)
+        Va, Fa = checked_mesh(V, F, "", values={"colors": (colors, 3), "normals": (normals, 3)})
+    except InvalidMeshError as exc:
+        raise InvalidMeshError(exc.message, name) from None
+    except (TypeError, ValueError):  # not an array at all (np.size of a ragged list)
+        raise InvalidMeshError("V and F must be arrays of numbers", name) from None
     _checked(Path(name), Va, Fa)
-    extra = []
-    for x, what in ((colors, "colors"), (normals, "normals")):
-        if x is None:
-            extra.append(None)
-            continue
-        a = arr(x, what).astype(np.float64)
-        if a.shape != Va.shape:
-            raise InvalidMeshError(f"{what} must be an (n, 3) array, one row per vertex ({Va.shape[0]}), "
-                                   f"got shape {a.shape}", name)
-        extra.append(a)
-    return Va, Fa, extra[0], extra[1]
+    as64 = lambda x: None if x is None else np.asarray(x, dtype=np.float64)  # noqa: E731
+    return Va, Fa, as64(colors), as64(normals)
 
 
 FLOAT32_KEEP_REL = 1e-6  # Open3D's float32 positions are kept when within this fraction of the bbox diagonal

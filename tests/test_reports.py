@@ -184,23 +184,23 @@ def test_python_api_refuses_a_mesh_whose_faces_name_missing_vertices(shift):
     V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
     m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V),
                                   o3d.utility.Vector3iVector(np.array([[0, 1, 2], [1, 3, 2]]) + shift))
-    with pytest.raises(InvalidMeshError, match="scan7: .* face indices are out of range"):
+    with pytest.raises(InvalidMeshError, match="scan7: .* face indices name no vertex"):
         repair(m, name="scan7")
 
 
 BAD_ARRAYS = {
     "nan": (lambda V, F: (np.where(V == 1, np.nan, V), F), "have NaN or Inf coordinates"),
-    "points_2d": (lambda V, F: (V[:, :2], F), r"V must be an \(n, 3\) array of vertex positions, got shape \(4, 2\)"),
-    "negative_index": (lambda V, F: (V, F - 3), "face indices are out of range"),
-    "index_too_large": (lambda V, F: (V, F + 5), "face indices are out of range"),
+    "points_2d": (lambda V, F: (V[:, :2], F), r"V must be an \(n, 3\) array, got shape \(4, 2\)"),
+    "negative_index": (lambda V, F: (V, F - 3), "5 face indices name no vertex"),
+    "index_too_large": (lambda V, F: (V, F + 5), "6 face indices name no vertex"),
     "fractional_index": (lambda V, F: (V, F + 0.5), "F must hold integer vertex indices"),
     "quads": (lambda V, F: (V, np.array([[0, 1, 3, 2]])), "split the polygons into triangles first"),
     "no_vertices": (lambda V, F: (np.zeros((0, 3)), F), "V has no vertices"),
     "no_faces": (lambda V, F: (V, []), "the mesh has 4 vertices but no faces"),
-    "strings": (lambda V, F: ([["a", "b", "c"]], F), r"V \(the vertex positions\) must be an array of numbers"),
-    "ragged": (lambda V, F: ([[0, 0, 0], [1, 0]], F), "must be an array of numbers"),
-    "none": (lambda V, F: (None, None), "must be an array of numbers, got NoneType"),
-    "colors_short": (lambda V, F: (V, F), r"colors must be an \(n, 3\) array, one row per vertex \(4\)"),
+    "strings": (lambda V, F: ([["a", "b", "c"]], F), "V and F must be arrays of numbers"),
+    "ragged": (lambda V, F: ([[0, 0, 0], [1, 0]], F), "V and F must be arrays of numbers"),
+    "none": (lambda V, F: (None, None), r"V must be an \(n, 3\) array, got shape \(\)"),
+    "colors_short": (lambda V, F: (V, F), r"colors must be an \(4, 3\) array, one row per vertex"),
 }
 
 
