@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .energy import jacobians
-from .errors import ConfigError, InvalidMeshError, ParameterizationError, TriangulationError
+from .errors import ConfigError, ParameterizationError, TriangulationError
 from .geometry import face_areas
 from .laplacian import harmonic_interpolation
 from .metrics import triangle_min_angles
@@ -55,7 +55,7 @@ from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_k
 from .parameterize import check_parameterization, lscm, signed_areas
 from .skinny import (distance_to_polygon, interpolate_points, locate_points, mes_reoptimizer,
                      remove_skinny_triangles)
-from .topology import boundary_loops, checked_mesh, ring_faces
+from .topology import boundary_loops, checked_loop, checked_mesh, ring_faces
 from .triangulate import (BandTriangulation, points_in_polygon, polygon_self_intersections,
                           polygon_signed_area, triangulate_band)
 
@@ -357,11 +357,8 @@ def extend_border(V: np.ndarray, F: np.ndarray, loop: np.ndarray, *, UV: np.ndar
     TriangulationError, ParameterizationError, OptimizationError, ConfigError.
     """
     V, F = checked_mesh(V, F, "extend_border", values={"UV": (UV, 2)})
-    loop = np.asarray(loop, dtype=np.int64)
     n = V.shape[0]
-    if loop.ndim != 1 or loop.size < 3 or loop.min() < 0 or loop.max() >= n:
-        raise InvalidMeshError(f"extend_border: the border must be a loop of at least 3 vertex indices in "
-                               f"[0, {n - 1}], got {loop.size} from {loop.min(initial=0)} to {loop.max(initial=0)}")
+    loop = checked_loop(loop, n, "extend_border", "the border")
     if (distance is None) == (polygon_uv is None):
         raise ConfigError("give exactly one of distance (offset) and polygon_uv (polygon)")
     UV, kind, side = chart_parameterization(V, F, loop, UV, rings=options.local_rings, side=options.side)

@@ -25,12 +25,12 @@ import numpy as np
 from .errors import DDEError, OptimizationError, ParameterizationError, ResourceError, TopologyError, TriangulationError
 from .laplacian import biharmonic_interpolation, harmonic_interpolation
 from .fairness import smooth_parameterization
-from .geometry import PlacedTriangles, crossing_pairs, face_areas, face_normals, new_face_intersections
+from .geometry import PlacedTriangles, crossing_pairs, face_areas, face_normals
 from .metrics import triangle_min_angles
 from .skinny import interpolate_points, mes_reoptimizer, remove_skinny_triangles
 from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_kwargs, minimize_mes
 from .parameterize import check_parameterization, lscm, signed_areas
-from .topology import checked_mesh, halfedges, interior_edge_stencils, ring_faces, vertex_face_incidence
+from .topology import checked_loop, checked_mesh, halfedges, interior_edge_stencils, ring_faces, vertex_face_incidence
 from .triangulate import (PolygonTriangulation, min_dihedral_triangulation, points_in_polygon, polygon_signed_area,
                           triangulate_polygon)
 
@@ -122,23 +122,6 @@ def edge_keys(F: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
     return np.unique(np.minimum(a, b) * (1 << 31) + np.maximum(a, b))
 
 
-def _checked_loop(h, n: int, where: str) -> np.ndarray:
-    """A hole's loop as an int64 array of at least three vertex indices in ``[0, n)``, or
-    :class:`~dde.errors.InvalidMeshError` naming ``where``."""
-    from .errors import InvalidMeshError
-    try:
-        a = np.asarray(h)
-    except (TypeError, ValueError):
-        a = None
-    if a is None or a.ndim != 1 or a.size < 3 or not np.issubdtype(a.dtype, np.integer):
-        raise InvalidMeshError(f"{where}: a hole must be a loop of at least 3 integer vertex indices, got "
-                               f"{'shape ' + str(a.shape) + ' of ' + str(a.dtype) if a is not None else type(h).__name__}")
-    if a.min() < 0 or a.max() >= n:
-        raise InvalidMeshError(f"{where}: a hole's loop names vertices that do not exist "
-                               f"({int(a.min())} to {int(a.max())}; the chart has 0 to {n - 1})")
-    return a.astype(np.int64, copy=False)
-
-
 def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *,
                         UV: np.ndarray | None = None, attributes: np.ndarray | None = None,
                         options: FillOptions = FillOptions(), vertex_ids: np.ndarray | None = None,
@@ -177,7 +160,7 @@ def fill_holes_in_chart(V: np.ndarray, F: np.ndarray, holes: list[np.ndarray], *
     """
     V, F = checked_mesh(V, F, "fill_holes_in_chart", values={"UV": (UV, 2)})
     n = V.shape[0]
-    holes = [_checked_loop(h, n, "fill_holes_in_chart") for h in holes]
+    holes = [checked_loop(h, n, "fill_holes_in_chart") for h in holes]
     lscm_error = None
     UV_flipped = None  # a finite LSCM with flips somewhere in the chart
     if UV is None:

@@ -77,6 +77,23 @@ def checked_mesh(V, F, where: str, dim: int = 3, *, values: dict | None = None) 
     return V, F
 
 
+def checked_loop(h, n: int, where: str, what: str = "a hole") -> np.ndarray:
+    """A boundary loop (``what``: a hole, the border) as an int64 array of at least three
+    vertex indices in ``[0, n)``, or :class:`~dde.errors.InvalidMeshError` naming the
+    function ``where`` (the companion of :func:`checked_mesh`)."""
+    try:
+        a = np.asarray(h)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.ndim != 1 or a.size < 3 or not np.issubdtype(a.dtype, np.integer):
+        raise InvalidMeshError(f"{where}: {what} must be a loop of at least 3 integer vertex indices, got "
+                               f"{'shape ' + str(a.shape) + ' of ' + str(a.dtype) if a is not None else type(h).__name__}")
+    if a.min() < 0 or a.max() >= n:
+        raise InvalidMeshError(f"{where}: {what}'s loop names vertices that do not exist "
+                               f"({int(a.min())} to {int(a.max())}; the chart has 0 to {n - 1})")
+    return a.astype(np.int64, copy=False)
+
+
 # from this many half-edges on, unique_edges and twins group the half-edges by counting
 # sorts in scipy.sparse instead of numpy's comparison sorts (measured crossover: about
 # 3,000 faces; at 2M faces unique_edges 5x and twins 3x faster, at 338 faces 3x slower)

@@ -259,7 +259,7 @@ def _lib_calls():
         "minimize_mes, index": (lambda: minimize_mes(V, V[:, :2], F + 1, free), "minimize_mes: 1 face indices"),
         "extend_border, index": (lambda: extend_border(V, F - 1, loop, distance=0.1), "extend_border: 1 face"),
         "extend_border, loop": (lambda: extend_border(V, F, np.array([0, 7, 3]), distance=0.1),
-                                "extend_border: the border must be a loop"),
+                                "extend_border: the border's loop names vertices that do not exist"),
     }
 
 
