@@ -179,7 +179,8 @@ def read_mesh_textured(path: str | os.PathLike, notes: dict | None = None):
                 raise EmptyMeshError(f"the ASCII STL has {V.shape[0]} vertex lines but no face of three or "
                                      "more vertices", str(p))
             if notes is not None:
-                head = p.read_bytes()[:4180]
+                with open(p, "rb") as fh:
+                    head = fh.read(4180)
                 upper = head.lstrip()[:5] != b"solid" or b"facet" not in head
                 notes.update(stl_reader=("its keywords are not in lower case" if upper else "an ASCII STL")
                              + ": Open3D reads none; read by stages.io.read_stl_ascii",
@@ -376,7 +377,6 @@ def checked_arrays(V, F, name: str, colors=None, normals=None):
         raise InvalidMeshError(exc.message, name) from None
     except (TypeError, ValueError):  # not an array at all (np.size of a ragged list)
         raise InvalidMeshError("V and F must be arrays of numbers", name) from None
-    _checked(Path(name), Va, Fa)
     as64 = lambda x: None if x is None else np.asarray(x, dtype=np.float64)  # noqa: E731
     return Va, Fa, as64(colors), as64(normals)
 
@@ -1062,7 +1062,7 @@ def read_stl_binary(p: Path):
         return None
 
 
-def read_stl_ascii(p: Path):
+def read_stl_ascii(p: Path, data: bytes | None = None):
     """``(V, F, polygons split, loops dropped)`` of an ASCII STL, or ``None`` for a file
     that is not one (:func:`_ascii_stl_start`).  For the ASCII files Open3D's reader
     (assimp) reads nothing of: it matches the keywords in lower case only, and CAD
@@ -1073,11 +1073,12 @@ def read_stl_ascii(p: Path):
     is split as a fan and counted, one of fewer than three is dropped and counted.
     Each face keeps its own corners (a soup, as an STL is; cleanup welds it).  Raises
     :class:`~dde.errors.InvalidMeshError` naming the line when a ``vertex`` line does not
-    hold three numbers."""
-    try:
-        data = p.read_bytes()
-    except OSError:
-        return None
+    hold three numbers.  ``data``: the file's bytes, when the caller has read them."""
+    if data is None:
+        try:
+            data = p.read_bytes()
+        except OSError:
+            return None
     if not _ascii_stl_start(data[:84], data[84:4180]):
         return None
     lines = [ln.strip() for ln in data.splitlines()]
@@ -1132,11 +1133,12 @@ def _ascii_stl_recount(p: Path, n_open3d: int):
             head = fh.read(4180)
         if not _ascii_stl_start(head[:84], head[84:]):
             return None
-        if p.read_bytes().lower().count(b"vertex") == 3 * n_open3d:
+        data = p.read_bytes()  # read once, for the count and the parse
+        if data.lower().count(b"vertex") == 3 * n_open3d:
             return None
     except OSError:
         return None
-    own = read_stl_ascii(p)
+    own = read_stl_ascii(p, data)
     return own if own is not None and own[1].shape[0] != n_open3d else None
 
 

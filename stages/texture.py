@@ -105,8 +105,6 @@ def find_file(base: Path, name: str) -> Path | None:
     ...\\a.jpg``, another machine's folder), the file's own name next to ``base``; each
     also in any case of its letters, as a Windows file system reads them (``A.JPG`` for
     ``a.jpg``), one folder listing per part of the path."""
-    from pathlib import PureWindowsPath
-
     alt = name.replace("\\", "/")
     leaf = PureWindowsPath(name).name
     tries = [name, alt] + ([leaf] if leaf and leaf != alt else [])
