@@ -31,10 +31,24 @@ def _orient(a, b, c):
 def polygon_self_intersections(P: np.ndarray, chunk: int = 1024) -> int:
     """Number of pairs of non-adjacent edges of a closed polygon that properly cross
     or touch; 0 for a simple polygon.  Vectorized, ``O(L²)`` work in chunks."""
+    return int(_crossing_edge_pairs(P, chunk).shape[0])
+
+
+def polygon_crossing_edges(P: np.ndarray, chunk: int = 1024) -> np.ndarray:
+    """``(L,)`` bool: the edges ``P[i] -> P[i+1]`` of a closed polygon that cross or touch
+    a non-adjacent edge (the pairs :func:`polygon_self_intersections` counts)."""
+    out = np.zeros(P.shape[0], dtype=bool)
+    out[_crossing_edge_pairs(P, chunk).reshape(-1)] = True
+    return out
+
+
+def _crossing_edge_pairs(P: np.ndarray, chunk: int) -> np.ndarray:
+    """``(p, 2)`` edge indices ``i < j`` of the non-adjacent edge pairs of the closed
+    polygon ``P`` that properly cross or touch."""
     L = P.shape[0]
     A = P
     B = np.roll(P, -1, axis=0)
-    count = 0
+    found = [np.zeros((0, 2), dtype=np.int64)]
     idx = np.arange(L)
     for s in range(0, L, chunk):  # chunks of edges, not a loop over elements
         ia = idx[s:s + chunk]
@@ -54,8 +68,9 @@ def polygon_self_intersections(P: np.ndarray, chunk: int = 1024) -> int:
         ii = ia[:, None]
         gap = (jj - ii) % L
         nonadj = (gap > 1) & (gap < L - 1) & (jj > ii)
-        count += int(np.sum(cross & bb & nonadj))
-    return count
+        r, c2 = np.nonzero(cross & bb & nonadj)
+        found.append(np.c_[ia[r], c2])
+    return np.concatenate(found)
 
 
 def points_in_polygon(Q: np.ndarray, P: np.ndarray, max_pairs: int = 4_000_000) -> np.ndarray:
