@@ -55,8 +55,10 @@ from .optimize import Convergence, OptimizeResult, OptimizerSettings, minimize_k
 from .parameterize import check_parameterization, lscm, signed_areas
 from .skinny import (distance_to_polygon, interpolate_points, locate_points, mes_reoptimizer,
                      remove_skinny_triangles)
-from .topology import boundary_loops, checked_loop, checked_mesh, ring_faces
-from .triangulate import (BandTriangulation, points_in_polygon, polygon_self_intersections,
+from .topology import (boundary_loops, checked_loop, checked_mesh, face_components, pinched_vertices,
+                       ring_faces)
+from .triangulate import (BandTriangulation, points_in_polygon, polygon_crossing_edges,
+                          polygon_self_intersections,
                           polygon_signed_area, triangulate_band)
 
 MODES = ("offset", "polygon")
@@ -81,6 +83,8 @@ class ExtendOptions(OptimizerSettings):
     min_new_angle_deg: float = 0.5     # guard: a result whose new 3D triangles have a smaller angle fails
     skinny_max_rounds: int = 4         # paper step 6 on the band (a count; 0: off); offset bands and crops-free polygons
     skinny_round_iterations: int = 5   # SQP iterations after each round (a count)
+    bite_max_rings: int = 3            # a chart with no usable parameterization: bite out its border's defects, up to this radius (face rings; 0: off; trimmed_chart_parameterization)
+    bite_max_fraction: float = 0.02    # ... removing at most this fraction of the chart's faces
 
 
 @dataclass
@@ -682,6 +686,153 @@ def chart_parameterization(V: np.ndarray, F: np.ndarray, loop: np.ndarray,
                 errors.append(f"{kind} ({want}): {exc.message}")
     raise TriangulationError(f"no usable parameterization of the border's chart ({' or '.join(sides)} side; "
                              + "; ".join(errors) + ")")
+
+
+@dataclass
+class TrimmedChart:
+    """A border's chart with a few faces bitten out where its parameterization failed
+    (:func:`trimmed_chart_parameterization`).  ``kept``: ``(m,)`` bool over the original
+    chart's faces; ``vertices``: the original chart vertex of each vertex of the trimmed
+    chart ``(V, F)``; ``loop``: the border after the bites, in the trimmed chart's ids;
+    ``UV``, ``kind``, ``side``: its parameterization, as :func:`chart_parameterization`
+    returns them; ``rings``: the bites' radius (a count of face rings); ``seeds``: the
+    defect vertices the bites are centred on (original chart ids)."""
+
+    kept: np.ndarray
+    vertices: np.ndarray
+    V: np.ndarray
+    F: np.ndarray
+    loop: np.ndarray
+    UV: np.ndarray
+    kind: str
+    side: str
+    rings: int
+    seeds: np.ndarray
+
+    @property
+    def trimmed_faces(self) -> int:
+        return int((~self.kept).sum())
+
+
+def border_defects(V: np.ndarray, F: np.ndarray, loop: np.ndarray, UV: np.ndarray, rings: int) -> np.ndarray:
+    """The chart vertices where ``UV`` fails :func:`chart_parameterization`'s local tests
+    along a border: the corners of the flipped or collapsed faces within ``rings`` face
+    rings of it, and the ends of the border edges that cross another border edge in
+    parameter space (a spike of a ragged scan border, folded over by LSCM's natural
+    boundary).  Sorted unique ids; empty when the failure is not local (the border on
+    the wrong side, a collapsed or clockwise map)."""
+    n = V.shape[0]
+    loop = np.asarray(loop, dtype=np.int64)
+    near = ring_faces(F, n, loop, rings)
+    A = signed_areas(UV, F)
+    scale = float(np.max(np.abs(A))) if A.size else 0.0
+    if not (np.all(np.isfinite(UV)) and scale > 0):
+        return np.zeros(0, dtype=np.int64)
+    bad = near & (A <= 1e-14 * scale)
+    crossing = np.nonzero(polygon_crossing_edges(UV[loop]))[0]
+    return np.unique(np.concatenate([F[bad].reshape(-1), loop[crossing], loop[(crossing + 1) % loop.size]]))
+
+
+def bite_border(F: np.ndarray, n: int, loop: np.ndarray, seeds: np.ndarray, rings: int,
+                ids: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Remove the faces within ``rings`` face rings (a count) of the ``seeds``, and every
+    piece of the chart the bites cut off from its largest edge-connected part.  Returns
+    ``(kept, new_loop)``: the ``(m,)`` face mask and the border that replaces ``loop``.
+    Raises :class:`TriangulationError` when a bite reaches another boundary of the chart,
+    leaves a pinched vertex on the border (also through ``ids``, the mesh vertex of each
+    chart vertex: two chart vertices of one mesh vertex) or splits the border into
+    several loops."""
+    loop = np.asarray(loop, dtype=np.int64)
+    kept = ~ring_faces(F, n, seeds, rings)
+    if not kept.any():
+        raise TriangulationError("the bites remove the whole chart")
+    ncomp, lab = face_components(F[kept], n)
+    if ncomp > 1:  # the tips of spikes cut off by the bites go with them
+        big = int(np.argmax(np.bincount(lab)))
+        kept[np.flatnonzero(kept)[lab != big]] = False
+    Fk = F[kept]
+    key = lambda v: tuple(np.sort(v).tolist())
+    before = {key(L.vertices) for L in boundary_loops(F, n)} - {key(loop)}
+    loops = boundary_loops(Fk, n)
+    after = [key(L.vertices) for L in loops]
+    if not before <= set(after):
+        raise TriangulationError("a bite reaches another boundary of the chart")
+    others = [L for L, k in zip(loops, after) if k not in before]
+    if len(others) != 1:
+        raise TriangulationError(f"the bites leave {len(others)} border loops instead of one")
+    new_loop = others[0].vertices
+    if (np.isin(new_loop, pinched_vertices(Fk, n)).any()
+            or (ids is not None and _repeated(np.asarray(ids)[new_loop]).any())):
+        raise TriangulationError("a bite leaves a pinched vertex on the border")
+    return kept, new_loop
+
+
+def _repeated(a: np.ndarray) -> np.ndarray:
+    """Mask of the entries of ``a`` that occur more than once in it."""
+    _, inv, cnt = np.unique(a, return_inverse=True, return_counts=True)
+    return cnt[inv] > 1
+
+
+def trimmed_chart_parameterization(V: np.ndarray, F: np.ndarray, loop: np.ndarray, *, rings: int = 3,
+                                   side: str = "auto", max_bite_rings: int = 3,
+                                   max_trim_fraction: float = 0.02, ids: np.ndarray | None = None) -> TrimmedChart:
+    """A usable parameterization of a border's chart after biting out the border's
+    defects, when :func:`chart_parameterization` finds none for the whole chart.
+
+    A ragged scan border can have a spike (a finger of long triangles, the border
+    turning back on itself) that LSCM's natural boundary folds over in parameter space:
+    one face flips, or the border crosses itself, and no band can be laid beyond it.
+    The defects (:func:`border_defects` of plain LSCM) are bitten out, 1 to
+    ``max_bite_rings`` face rings around them (:func:`bite_border`), the trimmed chart
+    is parameterized again, and the defects of a failed attempt join the next bite's
+    centres.  ``ids`` (optional, the mesh vertex of each chart vertex): a mesh vertex
+    the border passes twice (a pinched vertex, split in the chart) is a defect too, since
+    a band attached to both of its copies would make non-manifold edges.  At most
+    ``max_trim_fraction`` of the chart's faces may go (a fraction).
+    The faces removed are scan faces: the caller drops them from the mesh and the band
+    rebuilds the surface there.  Raises :class:`TriangulationError` (the reasons of
+    every attempt) when no bite gives a usable parameterization."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    loop = np.asarray(loop, dtype=np.int64)
+    n, m = V.shape[0], F.shape[0]
+    try:
+        seeds = border_defects(V, F, loop, lscm(V, F, checked_faces=0), rings)
+    except ParameterizationError as exc:
+        raise TriangulationError(f"no bite: LSCM failed ({exc.message})") from None
+    if ids is not None:
+        seeds = np.union1d(seeds, loop[_repeated(np.asarray(ids)[loop])])
+    if seeds.size == 0:
+        raise TriangulationError("no bite: the parameterization has no local defect along the border")
+    errors = []
+    for r in range(1, int(max_bite_rings) + 1):  # a few bite radii
+        try:
+            kept, new_loop = bite_border(F, n, loop, seeds, r, ids)
+        except TriangulationError as exc:
+            errors.append(f"{r} ring(s): {exc.message}")
+            break  # a wider bite reaches further
+        if (m - int(kept.sum())) > max_trim_fraction * m:
+            errors.append(f"{r} ring(s): the bites would remove {m - int(kept.sum())} of {m} faces "
+                          f"(max_trim_fraction={max_trim_fraction})")
+            break
+        used = np.unique(F[kept])
+        local = np.full(n, -1, dtype=np.int64)
+        local[used] = np.arange(used.size)
+        Vk, Fk, Lk = V[used], local[F[kept]], local[new_loop]
+        try:
+            UV, kind, got_side = chart_parameterization(Vk, Fk, Lk, rings=rings, side=side)
+        except (ParameterizationError, TriangulationError) as exc:
+            errors.append(f"{r} ring(s): {exc.message}")
+            try:
+                more = border_defects(Vk, Fk, Lk, lscm(Vk, Fk, checked_faces=0), rings)
+                seeds = np.union1d(seeds, used[more])
+            except ParameterizationError:
+                pass
+            continue
+        return TrimmedChart(kept=kept, vertices=used, V=Vk, F=Fk, loop=Lk, UV=UV, kind=kind, side=got_side,
+                            rings=r, seeds=seeds)
+    raise TriangulationError(f"no bite at the border's {seeds.size} defect vertices gives a usable "
+                             "parameterization (" + "; ".join(errors) + ")")
 
 
 def _inside_domain(Q: np.ndarray, UV: np.ndarray, F: np.ndarray) -> np.ndarray:

@@ -34,16 +34,18 @@ from __future__ import annotations
 import csv
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from dde.errors import ConfigError, DDEError, InputError, ResourceError, TriangulationError
-from dde.extrapolate import ExtendOptions, chart_parameterization, extend_border
+from dde.errors import (ConfigError, DDEError, InputError, ParameterizationError, ResourceError,
+                        TriangulationError)
+from dde.extrapolate import ExtendOptions, chart_parameterization, extend_border, trimmed_chart_parameterization
 from dde.fill import surface_crossings
 from dde.skinny import distance_to_polygon
 from dde.geometry import PlacedTriangles, vertex_normals
-from dde.topology import face_components
+from dde.topology import edge_face_counts, face_components
 from .charts import per_hole_charts
 from .dde import chart_obstacles, chart_texture, optimizer_options
 from .merge import check_new_faces, new_face_texture
@@ -62,7 +64,8 @@ def extend_options(cfg) -> ExtendOptions:
         extrapolation_neighbours=int(e.extrapolation_neighbours), initial_guess=str(e.initial_guess),
         calibration_iterations=int(e.calibration_iterations), side=str(e.side),
         min_new_angle_deg=float(e.min_new_angle_deg), skinny_max_rounds=int(e.skinny_max_rounds),
-        skinny_round_iterations=int(e.skinny_round_iterations), **optimizer_options(o))
+        skinny_round_iterations=int(e.skinny_round_iterations), bite_max_rings=int(e.get("bite_max_rings", 3)),
+        bite_max_fraction=float(e.get("bite_max_fraction", 0.02)), **optimizer_options(o))
 
 
 def select_borders(state: MeshState, spec) -> list[int]:
@@ -296,12 +299,16 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None, given_polygon=Non
             Cs.append(np.clip(ext.attributes[:, :3], 0.0, 1.0) if ext.attributes is not None
                       else np.full((k, 3), 0.5))
         if state.texture is not None:
-            rim = L.halfedges if not ext.removed_faces.any() else np.zeros(0, dtype=np.int64)
+            rim = (L.halfedges if not (ext.removed_faces.any() or "bites" in got)
+                   else np.zeros(0, dtype=np.int64))
             uv, mat, how = new_face_texture(state, chart, ext.faces, ext.linear_attributes, rim, clamp=True)
             tex_parts.append((uv, mat))
             rec["texture"] = how
         groups.append(mbase + np.arange(newF.shape[0]))
         removed[chart.faces[ext.removed_faces]] = True
+        if "bites" in got:  # the border's defects bitten out before the extension
+            removed[got["trimmed_faces"]] = True
+            rec["bites"] = got["bites"]
         ext.chart_V = Vc  # for the report's pictures
         if guard is not None:  # later bands must not cross this one
             guard["placed"].add(np.vstack([Vc, ext.points])[ext.faces])
@@ -311,7 +318,8 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None, given_polygon=Non
         rec.update(_quality(Vc, chart.F, loop, ext, state.diag))
         rec.update({"extended": True, "parameterization": ext.parameterization,
                     "new_vertices": int(k), "new_faces": int(newF.shape[0]),
-                    "removed_faces": int(ext.removed_faces.sum()), "target_area_uv": ext.target_area,
+                    "removed_faces": int(ext.removed_faces.sum()) + int(got.get("bites", {}).get("trimmed_faces", 0)),
+                    "target_area_uv": ext.target_area,
                     "optimizer": ext.optimizer.summary() if ext.optimizer is not None else None,
                     **{kk: v for kk, v in ext.info.items() if kk not in ("new_vertices", "removed_faces")}})
         L.reason = (L.reason + "; " if L.reason else "") + f"extended ({mode})"
@@ -366,11 +374,21 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None, given_polygon=Non
     return state
 
 
-def prepare_border(state: MeshState, bid: int, w: int, opts: ExtendOptions) -> tuple[dict | None, str]:
+def prepare_border(state: MeshState, bid: int, w: int, opts: ExtendOptions, bite: bool = False,
+                   force_bite: str | None = None) -> tuple[dict | None, str]:
     """The ring chart of ``w`` face rings (a count of edges) around border ``bid`` and its
     parameterization (:func:`dde.extrapolate.chart_parameterization`): ``({"chart",
     "loop", "V", "UV", "kind"}, "ok")``, or ``(None, reason)``.  Needs
-    ``state.face_component`` (set by :func:`run`, or by the caller)."""
+    ``state.face_component`` (set by :func:`run`, or by the caller).
+
+    ``bite`` (offset mode, ``extrapolate.bite_max_rings`` > 0): when no parameterization
+    of the chart is usable, the border's defects are bitten out
+    (:func:`dde.extrapolate.trimmed_chart_parameterization`; also the pinched vertices the
+    border passes twice); ``force_bite``: the reason to bite without trying the whole
+    chart (its band made non-manifold edges at such a vertex).  The chart returned is then
+    the trimmed one, with ``"full_chart"`` (the chart before the bites),
+    ``"trimmed_faces"`` (the global ids of the faces bitten out, which the stage
+    removes) and ``"bites"`` (for the report)."""
     charts, fails = per_hole_charts(state, [bid], [w], 0)
     if not charts:
         return None, f"no chart: {fails.get(bid, 'no valid chart')}"
@@ -378,9 +396,25 @@ def prepare_border(state: MeshState, bid: int, w: int, opts: ExtendOptions) -> t
     loop = chart.hole_loops[0]
     Vc = state.V[chart.vertices]
     try:
+        if force_bite:
+            raise TriangulationError(force_bite)
         UV, kind, side = chart_parameterization(Vc, chart.F, loop, rings=opts.local_rings, side=opts.side)
     except DDEError as exc:
-        return None, f"{type(exc).__name__}: {exc.message}"
+        reason = f"{type(exc).__name__}: {exc.message}"
+        if not (bite and opts.bite_max_rings > 0 and isinstance(exc, (ParameterizationError, TriangulationError))):
+            return None, reason
+        try:
+            T = trimmed_chart_parameterization(Vc, chart.F, loop, rings=opts.local_rings, side=opts.side,
+                                               max_bite_rings=opts.bite_max_rings,
+                                               max_trim_fraction=opts.bite_max_fraction, ids=chart.vertices)
+        except DDEError as exc2:
+            return None, f"{reason}; {exc2.message}"
+        trimmed = replace(chart, faces=chart.faces[T.kept], vertices=chart.vertices[T.vertices], F=T.F,
+                          hole_loops=[T.loop], loops=None, UV=None, tex_uv=None, tex_seam=None)
+        bites = {"rings": T.rings, "defect_vertices": int(T.seeds.size), "trimmed_faces": T.trimmed_faces,
+                 "why": reason}
+        return {"chart": trimmed, "loop": T.loop, "V": T.V, "UV": T.UV, "kind": T.kind, "full_chart": chart,
+                "trimmed_faces": chart.faces[~T.kept], "bites": bites}, "ok"
     return {"chart": chart, "loop": loop, "V": Vc, "UV": UV, "kind": kind}, "ok"
 
 
@@ -404,8 +438,12 @@ def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, r
         widths = [int(rings or e.chart_rings)]
     if prepared is not None:
         widths = [int(prepared["chart"].ring_width)]
-    for w in widths:  # a handful of widths
-        got, reason = (prepared, "ok") if prepared is not None else prepare_border(state, bid, w, opts)
+    bite = mode == "offset"
+    queue = [(w, None) for w in widths]  # (width, reason to bite without trying the whole chart)
+    while queue:  # a handful of widths, and at most one bitten retry each
+        w, force = queue.pop(0)
+        got, reason = ((prepared, "ok") if prepared is not None
+                       else prepare_border(state, bid, w, opts, bite=bite, force_bite=force))
         if got is None:
             attempts.append({"chart_rings": w, "reason": reason})
             continue
@@ -419,9 +457,18 @@ def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, r
             ext = extend_border(Vc, chart.F, loop, UV=UV, uv_kind=kind, distance=dist,
                                 polygon_uv=polygon, attributes=att, linear_attributes=chart.tex_uv,
                                 options=opts)
+            bad = _band_nonmanifold_edges(state, chart, ext)
+            if bad:  # a border through a pinched vertex: the band joined both of its copies
+                why = (f"the band makes {bad} non-manifold edge(s) at a pinched vertex the border "
+                       "passes twice")
+                if bite and opts.bite_max_rings > 0 and prepared is None and force is None and "bites" not in got:
+                    queue.insert(0, (w, why))
+                raise TriangulationError(why)
             if guard is not None:
+                # the faces bitten out are not obstacles: they go
                 crossing = surface_crossings(Vc, chart.F[~ext.removed_faces], ext.points, ext.faces,
-                                             chart_obstacles(state, chart, guard, guard["queries"]))
+                                             chart_obstacles(state, got.get("full_chart", chart), guard,
+                                                             guard["queries"]))
                 if crossing:
                     raise TriangulationError(f"the band would cross the surface ({crossing.text()}; "
                                              "extrapolate.reject_crossings)")
@@ -433,6 +480,20 @@ def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, r
             if isinstance(exc, ResourceError):  # a resource guard said no: other widths would too
                 break
     return out
+
+
+def _band_nonmanifold_edges(state: MeshState, chart, ext) -> int:
+    """The edges, in mesh ids, that an extension's new faces would give three or more
+    faces or two in the same direction (with the chart's faces it keeps): where the band
+    joins both copies of a pinched vertex that the border passes twice.  0 when the
+    border passes no mesh vertex twice (the chart's faces are the mesh's there)."""
+    loop_ids = chart.vertices[chart.hole_loops[0]]
+    if np.unique(loop_ids).size == loop_ids.size:
+        return 0
+    gmap = np.concatenate([chart.vertices, state.V.shape[0] + np.arange(ext.points.shape[0])])
+    F = np.vstack([state.F[chart.faces[~ext.removed_faces]], gmap[ext.faces]])
+    ec = edge_face_counts(F)
+    return int(ec["non_manifold_edges"] + ec["misoriented_edges"])
 
 
 def _quality(Vc: np.ndarray, Fc: np.ndarray, loop: np.ndarray, ext, diag: float) -> dict:

@@ -421,3 +421,146 @@ def test_a_band_that_would_cross_the_scan_is_refused(tmp_path):
     (b,) = rep["extrapolation"]["borders"]
     assert b["extended"] and b["chart_ring_width_edges"] == first["chart_rings"]
     assert rep["metrics"]["self_intersections"]["self_intersections"] == pairs > 0
+
+
+def test_polygon_crossing_edges_marks_the_pair_that_crosses():
+    """A bow-tie's two crossing edges, and no edge of a simple polygon."""
+    from dde.triangulate import polygon_crossing_edges
+    bow = np.array([[0.0, 0.0], [2.0, 2.0], [2.0, 0.0], [0.0, 2.0]])  # edges 0 and 2 cross at (1, 1)
+    assert polygon_crossing_edges(bow).tolist() == [True, False, True, False]
+    assert polygon_self_intersections(bow) == 1
+    sq = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    assert not polygon_crossing_edges(sq).any() and polygon_self_intersections(sq) == 0
+
+
+def _hooked_grid(n: int = 16, up: int = 9):
+    """A planar n x n grid (unit cells, z = 0) with a hook of 1-wide cells hanging from its
+    bottom border: down 2 cells, 3 to the left, then back up ``up`` cells, lifted to
+    z = 0.3 from the grid's edge on, over the grid.  Intrinsically the hook is flat, so a
+    conformal map lays it over the grid in the plane and the border crosses itself: the
+    spike of a ragged scan border."""
+    from conftest import grid
+    UV, F = grid(n, n)
+    Vl = list(np.c_[UV, np.zeros(len(UV))])
+    a = n // 2
+    rows = [(a, 0.0, a + 1, 0.0), (a, -1.0, a + 1, -1.0), (a, -2.0, a + 1, -3.0), (a - 1, -2.0, a - 1, -3.0),
+            (a - 2, -2.0, a - 2, -3.0), (a - 2, -1.0, a - 3, -1.0)] + [(a - 2, float(k), a - 3, float(k)) for k in range(up)]
+    made: dict = {}
+
+    def vid(x, y, z):
+        if z == 0 and y >= 0:
+            return int(x) * n + int(y)  # on the grid
+        made.setdefault((x, y, z), len(Vl))
+        if made[(x, y, z)] == len(Vl):
+            Vl.append(np.array([x, y, z], float))
+        return made[(x, y, z)]
+    Fl = list(F)
+    for k in range(len(rows) - 1):  # one quad of the hook per row pair
+        (x0, y0, x1, y1), (x2, y2, x3, y3) = rows[k], rows[k + 1]
+        z0, z1 = (0.0 if k < 6 else 0.3), (0.0 if k + 1 < 6 else 0.3)
+        p0, p1, p2, p3 = vid(x0, y0, z0), vid(x1, y1, z0), vid(x2, y2, z1), vid(x3, y3, z1)
+        Fl += [[p0, p2, p3], [p0, p3, p1]]
+    return np.array(Vl, float), np.array(Fl, np.int64), F.shape[0]
+
+
+def test_a_hook_on_the_border_is_bitten_out_and_the_rest_extended():
+    """The hook makes the border cross itself under every LSCM variant; the bites remove
+    its part over the grid (and a few grid faces at its root; the stub left folds over
+    nothing), the trimmed chart's parameterization is
+    usable, and its border extends like the plain grid's: a planar band, edge-manifold
+    with the faces kept.  The default limit (2 % of the chart's faces) refuses a bite of
+    this size, with the reason."""
+    from dde.errors import TriangulationError
+    from dde.extrapolate import border_defects, trimmed_chart_parameterization
+    from dde.parameterize import check_parameterization, lscm
+
+    V, F, m_grid = _hooked_grid()
+    (L,) = boundary_loops(F, V.shape[0])
+    loop = L.vertices
+    with pytest.raises(TriangulationError, match="intersects itself"):
+        chart_parameterization(V, F, loop)
+    seeds = border_defects(V, F, loop, lscm(V, F, checked_faces=0), 3)
+    assert seeds.size and np.all(np.isin(seeds, loop))  # the ends of the crossing border edges
+    with pytest.raises(TriangulationError, match="max_trim_fraction"):
+        trimmed_chart_parameterization(V, F, loop)
+    T = trimmed_chart_parameterization(V, F, loop, max_trim_fraction=0.2)
+    assert T.side == "outer" and T.rings >= 1
+    hook = np.arange(F.shape[0]) >= m_grid
+    over = (V[F][:, :, 2] > 0).all(axis=1)              # the hook's part over the grid
+    assert not T.kept[over].any() and T.kept[hook].sum() < hook.sum() / 2
+    assert (~T.kept[~hook]).sum() <= 12                 # and a few grid faces at its root
+    assert polygon_self_intersections(T.UV[T.loop]) == 0
+    check_parameterization(T.UV, T.F)
+    assert np.array_equal(T.V, V[T.vertices]) and T.F.shape[0] == int(T.kept.sum())
+    ext = extend_border(T.V, T.F, T.loop, UV=T.UV, distance=2.0)
+    assert ext.points.shape[0] > 0
+    assert np.abs(ext.points[:, 2]).max() < 1e-6       # the plane continues as itself
+    assert is_edge_manifold(np.vstack([T.F, ext.faces]))
+
+
+def test_a_bite_that_reaches_another_boundary_is_refused():
+    """A hole two cells from the border: a bite of 1 ring at the border leaves it alone,
+    one of 3 rings would join it to the border and is refused."""
+    from conftest import grid
+    from dde.errors import TriangulationError
+    from dde.extrapolate import bite_border
+
+    UV, F = grid(12, 12)
+    n = UV.shape[0]
+    c = UV[F].mean(axis=1)
+    keep = ~((np.abs(c[:, 0] - 5.5) < 1) & (np.abs(c[:, 1] - 3.5) < 1))  # a 2 x 2-cell hole, rows 2.5-4.5
+    F = F[keep]
+    loops = boundary_loops(F, n)
+    outer = max(loops, key=lambda L: L.vertices.size).vertices
+    seed = np.array([5 * 12 + 0])  # the border vertex (5, 0) below the hole
+    kept, new_loop = bite_border(F, n, outer, seed, 1)
+    assert (~kept).sum() == 3 and new_loop.size == outer.size + 1 and seed[0] not in new_loop
+    with pytest.raises(TriangulationError, match="another boundary"):
+        bite_border(F, n, outer, seed, 3)
+
+
+def test_scan_border_through_a_pinched_vertex_is_bitten_and_extended(tmp_path):
+    """scan_patch_many_holes: the scan's border passes a pinched vertex twice and LSCM
+    folds it over (it crosses itself in parameter space), so no band could be laid beyond
+    it.  The bites remove a few faces there (the pinched vertex's too) and the border is
+    extended; the output is an edge-manifold surface with one border, which passes no
+    vertex twice, and crosses nothing.  With bites off the border is left as it is."""
+    from stages.io import read_mesh
+    from stages.pipeline import run_pipeline
+
+    path = shared("scan_patch_many_holes.ply")
+    rep = run_pipeline(compose([f"input={path}", "extrapolate=offset"]), tmp_path / "r")
+    (b,) = rep["extrapolation"]["borders"]
+    assert b["extended"] and b["bites"]["rings"] >= 1
+    assert "intersects itself" in b["bites"]["why"]
+    assert 0 < b["bites"]["trimmed_faces"] <= 0.02 * b["chart_faces"]
+    assert b["removed_faces"] == b["bites"]["trimmed_faces"] == rep["extrapolation"]["removed_faces"]
+    assert rep["metrics"]["self_intersections"]["self_intersections"] == 0
+    assert rep["output"]["edge_manifold"] and rep["output"]["boundary_loops"] == 1
+    V, F = read_mesh(rep["output"]["path"])[:2]
+    assert is_edge_manifold(F) and edge_face_counts(F)["misoriented_edges"] == 0
+    (L,) = boundary_loops(F, V.shape[0])
+    assert np.unique(L.vertices).size == L.vertices.size
+    rep0 = run_pipeline(compose([f"input={path}", "extrapolate=offset", "extrapolate.bite_max_rings=0"]),
+                        tmp_path / "off")
+    (b0,) = rep0["extrapolation"]["borders"]
+    assert not b0["extended"] and "intersects itself" in b0["reason"] and "bites" not in b0
+
+
+def test_a_band_joining_both_copies_of_a_pinched_border_vertex_is_caught():
+    """Two triangles that share only vertex 0 (a bow tie); their chart has two copies of
+    it and the border passes it twice.  A band vertex joined to both copies gives mesh
+    edge (0, new) two faces in the same direction: counted, so the attempt is refused (or
+    bitten) instead of the stage's manifold check failing the whole file."""
+    from types import SimpleNamespace
+
+    from stages.extrapolate import _band_nonmanifold_edges
+
+    st = SimpleNamespace(V=np.zeros((5, 3)), F=np.array([[0, 1, 2], [0, 3, 4]]))
+    chart = SimpleNamespace(vertices=np.array([0, 1, 2, 0, 3, 4]), faces=np.array([0, 1]),
+                            F=np.array([[0, 1, 2], [3, 4, 5]]), hole_loops=[np.array([0, 2, 1, 3, 5, 4])])
+    ext = SimpleNamespace(points=np.zeros((1, 3)), faces=np.array([[0, 6, 2], [3, 6, 5]]),
+                          removed_faces=np.zeros(2, dtype=bool))
+    assert _band_nonmanifold_edges(st, chart, ext) > 0
+    chart.vertices = np.array([0, 1, 2, 5, 3, 4])  # no pinch: not even looked at
+    assert _band_nonmanifold_edges(SimpleNamespace(V=np.zeros((6, 3)), F=st.F), chart, ext) == 0
