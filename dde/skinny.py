@@ -130,16 +130,21 @@ def _segment_distances(q: np.ndarray, A: np.ndarray, E: np.ndarray, EE: np.ndarr
     return np.sqrt(np.sum(d * d, axis=2))
 
 
-def distance_to_polygon(Q: np.ndarray, P: np.ndarray, chunk: int = 2048, near: int = 8) -> np.ndarray:
+def distance_to_polygon(Q: np.ndarray, P: np.ndarray, chunk: int = 2048, near: int = 8,
+                        budget: int = 4_000_000) -> np.ndarray:
     """Distance ``(k,)`` of points ``Q (k, d)`` to the edges of the closed polygon (or 3D
     polyline) ``P (L, d)``, in any dimension ``d``.
 
     Each point is compared with the ``near`` edges whose midpoints are nearest to it (a
     k-d tree of the midpoints); that minimum ``r`` is exact when the ``near``-th midpoint
-    is farther than ``r`` plus half the longest edge (no other edge can then come closer),
-    and the points where it is not are compared with every edge.  So a point costs about
-    ``log L`` instead of ``L`` (a 34k-vertex fill of a 518-edge hole: 18 million pairs per
-    call before); the same values."""
+    is farther than ``r`` plus half the longest edge (no other edge can then come closer).
+    A point where it is not is compared with the edges whose midpoints lie within that
+    distance of it (a ball query of the same tree): every edge nearer than ``r`` is among
+    them.  So a point costs about ``log L`` instead of ``L`` (a 34k-vertex fill of a
+    518-edge hole: 18 million pairs per call before; on a ragged 2,480-edge scan border
+    with a few edges 5 times the others', nearly every point failed the first test and
+    was compared with every edge); the same values.  ``budget``: the most point-edge
+    pairs held at once."""
     Q = np.asarray(Q, dtype=np.float64)
     P = np.asarray(P, dtype=np.float64)
     out = np.empty(Q.shape[0])
@@ -147,21 +152,43 @@ def distance_to_polygon(Q: np.ndarray, P: np.ndarray, chunk: int = 2048, near: i
         return out
     E = np.roll(P, -1, axis=0) - P
     EE = np.maximum(np.sum(E * E, axis=1), 1e-300)
-    todo = np.arange(Q.shape[0])
     m = min(near, P.shape[0])
-    if Q.shape[0] * P.shape[0] > 4 * chunk * m:  # worth a tree
-        from scipy.spatial import cKDTree
+    if not Q.shape[0] * P.shape[0] > 4 * chunk * m:  # small: every point against every edge
+        for s in range(0, Q.shape[0], chunk):  # chunks of points
+            i = np.arange(s, min(s + chunk, Q.shape[0]))
+            out[i] = np.min(_segment_distances(Q[i][:, None], P[None], E[None], EE[None]), axis=1)
+        return out
+    from itertools import chain
 
-        half = 0.5 * float(np.sqrt(EE.max()))
-        dm, j = cKDTree(P + 0.5 * E).query(Q, k=m)
-        dm, j = dm.reshape(Q.shape[0], m), j.reshape(Q.shape[0], m)
-        r = np.min(_segment_distances(Q[:, None], P[j], E[j], EE[j]), axis=1)
-        exact = dm[:, -1] - half > r + 1e-9 * half if m < P.shape[0] else np.ones(Q.shape[0], dtype=bool)
-        out[exact] = r[exact]
-        todo = np.flatnonzero(~exact)
-    for s in range(0, todo.size, chunk):  # chunks of points, against every edge
-        i = todo[s:s + chunk]
-        out[i] = np.min(_segment_distances(Q[i][:, None], P[None], E[None], EE[None]), axis=1)
+    from scipy.spatial import cKDTree
+
+    half = 0.5 * float(np.sqrt(EE.max()))
+    tree = cKDTree(P + 0.5 * E)
+    dm, j = tree.query(Q, k=m)
+    dm, j = dm.reshape(Q.shape[0], m), j.reshape(Q.shape[0], m)
+    r = np.min(_segment_distances(Q[:, None], P[j], E[j], EE[j]), axis=1)
+    exact = dm[:, -1] - half > r + 1e-9 * half if m < P.shape[0] else np.ones(Q.shape[0], dtype=bool)
+    out[exact] = r[exact]
+    todo = np.flatnonzero(~exact)
+    if todo.size == 0:
+        return out
+    # the rest: the edges whose midpoints are within r + half of the point (an edge nearer
+    # than r has its midpoint within r + its half length); r itself is such an edge's distance
+    balls = tree.query_ball_point(Q[todo], r[todo] + half * (1 + 1e-9) + 1e-300)
+    lens = np.fromiter(map(len, balls), dtype=np.int64, count=todo.size)
+    edges = np.fromiter(chain.from_iterable(balls), dtype=np.int64, count=int(lens.sum()))
+    ends = np.cumsum(lens)
+    start = 0
+    while start < todo.size:  # chunks of points, at most about `budget` pairs each
+        stop = max(start + 1, int(np.searchsorted(ends, (ends[start - 1] if start else 0) + budget, side="right")))
+        a, b = (ends[start - 1] if start else 0), ends[stop - 1]
+        e = edges[a:b]
+        owner = np.repeat(np.arange(start, stop), lens[start:stop])
+        d = _segment_distances(Q[todo[owner]][:, None], P[e][:, None], E[e][:, None], EE[e][:, None])[:, 0]
+        best = np.full(stop - start, np.inf)
+        np.minimum.at(best, owner - start, d)
+        out[todo[start:stop]] = np.minimum(best, r[todo[start:stop]])
+        start = stop
     return out
 
 

@@ -28,49 +28,45 @@ def _orient(a, b, c):
     return (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
 
 
-def polygon_self_intersections(P: np.ndarray, chunk: int = 1024) -> int:
+def polygon_self_intersections(P: np.ndarray) -> int:
     """Number of pairs of non-adjacent edges of a closed polygon that properly cross
-    or touch; 0 for a simple polygon.  Vectorized, ``O(L²)`` work in chunks."""
-    return int(_crossing_edge_pairs(P, chunk).shape[0])
+    or touch; 0 for a simple polygon (:func:`_crossing_edge_pairs`)."""
+    return int(_crossing_edge_pairs(P).shape[0])
 
 
-def polygon_crossing_edges(P: np.ndarray, chunk: int = 1024) -> np.ndarray:
+def polygon_crossing_edges(P: np.ndarray) -> np.ndarray:
     """``(L,)`` bool: the edges ``P[i] -> P[i+1]`` of a closed polygon that cross or touch
     a non-adjacent edge (the pairs :func:`polygon_self_intersections` counts)."""
     out = np.zeros(P.shape[0], dtype=bool)
-    out[_crossing_edge_pairs(P, chunk).reshape(-1)] = True
+    out[_crossing_edge_pairs(P).reshape(-1)] = True
     return out
 
 
-def _crossing_edge_pairs(P: np.ndarray, chunk: int) -> np.ndarray:
-    """``(p, 2)`` edge indices ``i < j`` of the non-adjacent edge pairs of the closed
-    polygon ``P`` that properly cross or touch."""
+def _crossing_edge_pairs(P: np.ndarray) -> np.ndarray:
+    """``(p, 2)`` edge indices ``i < j`` (sorted) of the non-adjacent edge pairs of the
+    closed polygon ``P`` that properly cross or touch.  The candidates are the pairs whose
+    bounding boxes overlap (:func:`dde.geometry._overlapping_pairs`: a uniform grid, so
+    about ``L`` pairs for a border of ``L`` edges instead of all ``L²``: a 2,480-edge scan
+    border took 0.4 s a call), then the orientation tests, vectorized."""
+    from .geometry import _overlapping_pairs
+
+    P = np.asarray(P, dtype=np.float64)
     L = P.shape[0]
+    if L < 4:
+        return np.zeros((0, 2), dtype=np.int64)
     A = P
     B = np.roll(P, -1, axis=0)
-    found = [np.zeros((0, 2), dtype=np.int64)]
-    idx = np.arange(L)
-    for s in range(0, L, chunk):  # chunks of edges, not a loop over elements
-        ia = idx[s:s + chunk]
-        a, b = A[ia][:, None], B[ia][:, None]
-        c, d = A[None], B[None]
-        o1 = _orient(a, b, c)
-        o2 = _orient(a, b, d)
-        o3 = _orient(c, d, a)
-        o4 = _orient(c, d, b)
-        cross = (o1 * o2 <= 0) & (o3 * o4 <= 0)
-        # bounding boxes must overlap (handles collinear false positives)
-        bb = ((np.minimum(a[..., 0], b[..., 0]) <= np.maximum(c[..., 0], d[..., 0]))
-              & (np.minimum(c[..., 0], d[..., 0]) <= np.maximum(a[..., 0], b[..., 0]))
-              & (np.minimum(a[..., 1], b[..., 1]) <= np.maximum(c[..., 1], d[..., 1]))
-              & (np.minimum(c[..., 1], d[..., 1]) <= np.maximum(a[..., 1], b[..., 1])))
-        jj = idx[None, :]
-        ii = ia[:, None]
-        gap = (jj - ii) % L
-        nonadj = (gap > 1) & (gap < L - 1) & (jj > ii)
-        r, c2 = np.nonzero(cross & bb & nonadj)
-        found.append(np.c_[ia[r], c2])
-    return np.concatenate(found)
+    z = np.zeros((L, 1))
+    lo, hi = np.c_[np.minimum(A, B), z], np.c_[np.maximum(A, B), z]
+    i, j = _overlapping_pairs(lo, hi, lo, hi)  # closed boxes: the old test's bounding boxes
+    gap = (j - i) % L
+    keep = (j > i) & (gap > 1) & (gap < L - 1)
+    i, j = i[keep], j[keep]
+    a, b, c, d = A[i], B[i], A[j], B[j]
+    cross = (_orient(a, b, c) * _orient(a, b, d) <= 0) & (_orient(c, d, a) * _orient(c, d, b) <= 0)
+    i, j = i[cross], j[cross]
+    order = np.lexsort((j, i))
+    return np.c_[i[order], j[order]].astype(np.int64)
 
 
 def points_in_polygon(Q: np.ndarray, P: np.ndarray, max_pairs: int = 4_000_000) -> np.ndarray:

@@ -1,13 +1,14 @@
-"""Point-in-polygon and point-to-polygon distance (dde.triangulate.points_in_polygon,
-dde.skinny.distance_to_polygon) against the all-pairs computation they replace: the same
-answers, on polygons with many edges and points on and near them."""
+"""Point-in-polygon, point-to-polygon distance and a polygon's crossing edges
+(dde.triangulate.points_in_polygon, dde.skinny.distance_to_polygon,
+dde.triangulate.polygon_crossing_edges) against the all-pairs computation they replace:
+the same answers, on polygons with many edges and points on and near them."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from dde.skinny import distance_to_polygon
-from dde.triangulate import points_in_polygon
+from dde.triangulate import _crossing_edge_pairs, _orient, points_in_polygon, polygon_crossing_edges
 
 
 def _inside_all_pairs(Q, P):
@@ -60,3 +61,45 @@ def test_distance_to_polygon_agrees_with_every_edge_tested(L, d):
     got = distance_to_polygon(Q, P)
     assert np.array_equal(got, want)
     assert np.all(got[6000:6000 + L] == 0.0)
+    for budget in (1, 500):  # the ball queries in chunks: one point at a time, a few
+        assert np.array_equal(distance_to_polygon(Q, P, budget=budget), want)
+
+
+def _crossings_all_pairs(P):
+    L = P.shape[0]
+    a, b = P[:, None], np.roll(P, -1, axis=0)[:, None]
+    c, d = P[None], np.roll(P, -1, axis=0)[None]
+    cross = (_orient(a, b, c) * _orient(a, b, d) <= 0) & (_orient(c, d, a) * _orient(c, d, b) <= 0)
+    box = np.ones_like(cross)
+    for ax in (0, 1):
+        box &= (np.minimum(a[..., ax], b[..., ax]) <= np.maximum(c[..., ax], d[..., ax]))
+        box &= (np.minimum(c[..., ax], d[..., ax]) <= np.maximum(a[..., ax], b[..., ax]))
+    i, j = np.meshgrid(np.arange(L), np.arange(L), indexing="ij")
+    gap = (j - i) % L
+    return np.argwhere(cross & box & (gap > 1) & (gap < L - 1) & (j > i))
+
+
+@pytest.mark.parametrize("kind", ["star", "random", "lattice", "spiral"])
+@pytest.mark.parametrize("L", [4, 40, 700])
+def test_polygon_crossing_edges_agree_with_every_pair_tested(kind, L):
+    """The grid's candidate pairs miss none: simple polygons (0 crossings), random ones
+    (many), lattice points (collinear overlaps and touching vertices) and a spiral closed
+    across itself."""
+    rng = np.random.default_rng(L)
+    if kind == "star":
+        P = _star(rng, L)
+    elif kind == "random":
+        P = rng.random((L, 2))
+    elif kind == "lattice":
+        P = np.round(5 * rng.random((L, 2))) / 5
+    else:
+        t = np.linspace(0, 6 * np.pi, L, endpoint=False)
+        P = np.c_[np.cos(t), np.sin(t)] * (1 + t[:, None] / 10)
+    want = _crossings_all_pairs(P)
+    got = _crossing_edge_pairs(P)
+    assert np.array_equal(got, want)
+    mask = np.zeros(L, dtype=bool)
+    mask[want.reshape(-1)] = True
+    assert np.array_equal(polygon_crossing_edges(P), mask)
+    if kind == "star":
+        assert want.shape[0] == 0
