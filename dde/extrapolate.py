@@ -695,8 +695,8 @@ class TrimmedChart:
     chart's faces; ``vertices``: the original chart vertex of each vertex of the trimmed
     chart ``(V, F)``; ``loop``: the border after the bites, in the trimmed chart's ids;
     ``UV``, ``kind``, ``side``: its parameterization, as :func:`chart_parameterization`
-    returns them; ``rings``: the bites' radius (a count of face rings); ``seeds``: the
-    defect vertices the bites are centred on (original chart ids)."""
+    returns them; ``rings``: the rounds of bites, the last one's radius (a count of face
+    rings); ``seeds``: the defect vertices the bites are centred on (original chart ids)."""
 
     kept: np.ndarray
     vertices: np.ndarray
@@ -734,16 +734,20 @@ def border_defects(V: np.ndarray, F: np.ndarray, loop: np.ndarray, UV: np.ndarra
 
 
 def bite_border(F: np.ndarray, n: int, loop: np.ndarray, seeds: np.ndarray, rings: int,
-                ids: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                ids: np.ndarray | None = None, kept: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Remove the faces within ``rings`` face rings (a count) of the ``seeds``, and every
-    piece of the chart the bites cut off from its largest edge-connected part.  Returns
-    ``(kept, new_loop)``: the ``(m,)`` face mask and the border that replaces ``loop``.
+    piece of the chart the bites cut off from its largest edge-connected part; ``kept``
+    (optional, ``(m,)`` bool): the faces left by earlier bites, which these add to (their
+    rings grow through those faces only).  Returns ``(kept, new_loop)``: the ``(m,)``
+    face mask and the border that replaces ``loop``.
     Raises :class:`TriangulationError` when a bite reaches another boundary of the chart,
     leaves a pinched vertex on the border (also through ``ids``, the mesh vertex of each
     chart vertex: two chart vertices of one mesh vertex) or splits the border into
     several loops."""
     loop = np.asarray(loop, dtype=np.int64)
-    kept = ~ring_faces(F, n, seeds, rings)
+    kept = np.ones(F.shape[0], dtype=bool) if kept is None else np.array(kept, dtype=bool)
+    idx = np.flatnonzero(kept)
+    kept[idx[ring_faces(F[idx], n, seeds, rings)]] = False
     if not kept.any():
         raise TriangulationError("the bites remove the whole chart")
     ncomp, lab = face_components(F[kept], n)
@@ -782,16 +786,17 @@ def trimmed_chart_parameterization(V: np.ndarray, F: np.ndarray, loop: np.ndarra
     A ragged scan border can have a spike (a finger of long triangles, the border
     turning back on itself) that LSCM's natural boundary folds over in parameter space:
     one face flips, or the border crosses itself, and no band can be laid beyond it.
-    The defects (:func:`border_defects` of plain LSCM) are bitten out, 1 to
-    ``max_bite_rings`` face rings around them (:func:`bite_border`), the trimmed chart
-    is parameterized again, and the defects of a failed attempt join the next bite's
-    centres.  ``ids`` (optional, the mesh vertex of each chart vertex): a mesh vertex
-    the border passes twice (a pinched vertex, split in the chart) is a defect too, since
-    a band attached to both of its copies would make non-manifold edges.  At most
-    ``max_trim_fraction`` of the chart's faces may go (a fraction).
-    The faces removed are scan faces: the caller drops them from the mesh and the band
-    rebuilds the surface there.  Raises :class:`TriangulationError` (the reasons of
-    every attempt) when no bite gives a usable parameterization."""
+    The defects (:func:`border_defects` of plain LSCM) are bitten out (1 face ring around
+    them, :func:`bite_border`) and the trimmed chart is parameterized again; when that
+    fails too, the defects it still has are bitten out, 2 rings around them, and so on up
+    to ``max_bite_rings`` rounds, each round adding to the bites before it (so the bites
+    grow only where the defects remain).  ``ids`` (optional, the mesh vertex of each chart
+    vertex): a mesh vertex the border passes twice (a pinched vertex, split in the chart)
+    is a defect too, since a band attached to both of its copies can make non-manifold
+    edges.  At most ``max_trim_fraction`` of the chart's faces may go (a fraction).  The
+    faces removed are scan faces: the caller drops them from the mesh and the band
+    rebuilds the surface there.  Raises :class:`TriangulationError` (the reasons of every
+    round) when no bite gives a usable parameterization."""
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     loop = np.asarray(loop, dtype=np.int64)
@@ -805,9 +810,10 @@ def trimmed_chart_parameterization(V: np.ndarray, F: np.ndarray, loop: np.ndarra
     if seeds.size == 0:
         raise TriangulationError("no bite: the parameterization has no local defect along the border")
     errors = []
-    for r in range(1, int(max_bite_rings) + 1):  # a few bite radii
+    kept, todo = None, seeds
+    for r in range(1, int(max_bite_rings) + 1):  # a few rounds, the bites wider each round
         try:
-            kept, new_loop = bite_border(F, n, loop, seeds, r, ids)
+            kept, new_loop = bite_border(F, n, loop, todo, r, ids, kept)
         except TriangulationError as exc:
             errors.append(f"{r} ring(s): {exc.message}")
             break  # a wider bite reaches further
@@ -823,11 +829,14 @@ def trimmed_chart_parameterization(V: np.ndarray, F: np.ndarray, loop: np.ndarra
             UV, kind, got_side = chart_parameterization(Vk, Fk, Lk, rings=rings, side=side)
         except (ParameterizationError, TriangulationError) as exc:
             errors.append(f"{r} ring(s): {exc.message}")
-            try:
-                more = border_defects(Vk, Fk, Lk, lscm(Vk, Fk, checked_faces=0), rings)
-                seeds = np.union1d(seeds, used[more])
+            try:  # the next round bites where the defects are left
+                todo = used[border_defects(Vk, Fk, Lk, lscm(Vk, Fk, checked_faces=0), rings)]
             except ParameterizationError:
-                pass
+                todo = np.zeros(0, dtype=np.int64)
+            if todo.size == 0:
+                errors.append("no local defect left to bite")
+                break
+            seeds = np.union1d(seeds, todo)
             continue
         return TrimmedChart(kept=kept, vertices=used, V=Vk, F=Fk, loop=Lk, UV=UV, kind=kind, side=got_side,
                             rings=r, seeds=seeds)

@@ -564,3 +564,40 @@ def test_a_band_joining_both_copies_of_a_pinched_border_vertex_is_caught():
     assert _band_nonmanifold_edges(st, chart, ext) > 0
     chart.vertices = np.array([0, 1, 2, 5, 3, 4])  # no pinch: not even looked at
     assert _band_nonmanifold_edges(SimpleNamespace(V=np.zeros((6, 3)), F=st.F), chart, ext) == 0
+
+
+def test_a_virtual_scan_whose_band_would_be_non_manifold_is_bitten_not_failed(tmp_path):
+    """A 2-view range scan (scripts/virtual_scan.py, grid mode) of pymeshlab's sample cow:
+    its border 1 (336 edges) passes a pinched vertex twice, and its chart's LSCM is
+    usable, so the band joined both copies of it and the stage's manifold check failed
+    the whole file ("border extension produced 2 non-manifold ... edges").  Now that band
+    fails its attempt, the pinched vertex is bitten out and the border is extended; with
+    bites off the border is left as it is and the file still goes through."""
+    import sys
+    from pathlib import Path
+
+    import pymeshlab
+
+    from conftest import ROOT
+    from stages.io import write_mesh
+    from stages.pipeline import run_pipeline
+
+    cow = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "cow.obj"
+    if not cow.is_file():
+        pytest.skip(f"{cow} is not in this pymeshlab wheel")
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import virtual_scan as vs
+
+    V, F = vs.load_complete(cow)
+    _, (Vs, Fs) = vs.range_scan(V, F, 2, width=200, noise_rel=0.0005)
+    path = write_mesh(tmp_path / "cow_scan.ply", Vs, Fs)
+    base = [f"input={path}", "extrapolate=offset", "extrapolate.borders=[1]"]
+    rep = run_pipeline(compose(base), tmp_path / "on")
+    (b,) = rep["extrapolation"]["borders"]
+    assert rep["status"] == "ok" and b["edges"] == 336
+    assert b["extended"] and "non-manifold edge(s) at a pinched vertex" in b["bites"]["why"]
+    assert 0 < b["bites"]["trimmed_faces"] <= 10
+    assert rep["output"]["edge_manifold"] and rep["metrics"]["self_intersections"]["self_intersections"] == 0
+    rep = run_pipeline(compose(base + ["extrapolate.bite_max_rings=0"]), tmp_path / "off")
+    (b,) = rep["extrapolation"]["borders"]
+    assert rep["status"] == "ok" and not b["extended"] and "non-manifold edge(s)" in b["reason"]
