@@ -242,7 +242,6 @@ def cut_disc(V, F, seed: int, radius: float, *, G=None, facts: MeshFacts | None 
 
     from dde.geometry import face_areas
 
-    n = V.shape[0]
     G = bo._edge_graph(V, F) if G is None else G
     d = dijkstra(G, indices=seed, limit=1.5 * radius)
     removed = (d < radius)[F].any(axis=1)

@@ -19,7 +19,6 @@ Writes ``benchmarks/memory_estimate.json`` and ``benchmarks/memory_estimate.md``
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 from pathlib import Path

@@ -24,7 +24,6 @@ sys.path.insert(0, str(ROOT))
 
 
 def factorization_floor(state) -> float:
-    import numpy as np
     import scipy.sparse as sp
     import scipy.sparse.linalg as sla
     from dde.laplacian import cotangent_laplacian

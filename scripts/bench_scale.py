@@ -417,7 +417,6 @@ def size_series(args, cache: Path, work: Path) -> list[dict]:
 # ---------------------------------------------------------------------------- series 2
 def hole_series(args, cache: Path) -> dict:
     from types import SimpleNamespace
-    from dde.topology import boundary_loops
     from bench_optimizers import floors
     from stages.pipeline import repair_arrays
     sys.path.insert(0, str(ROOT / "tests"))
