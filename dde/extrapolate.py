@@ -755,13 +755,9 @@ def bite_border(F: np.ndarray, n: int, loop: np.ndarray, seeds: np.ndarray, ring
         big = int(np.argmax(np.bincount(lab)))
         kept[np.flatnonzero(kept)[lab != big]] = False
     Fk = F[kept]
-    key = lambda v: tuple(np.sort(v).tolist())
-    before = {key(L.vertices) for L in boundary_loops(F, n)} - {key(loop)}
-    loops = boundary_loops(Fk, n)
-    after = [key(L.vertices) for L in loops]
-    if not before <= set(after):
+    others, intact = _loops_replacing(F, Fk, n, loop)
+    if not intact:
         raise TriangulationError("a bite reaches another boundary of the chart")
-    others = [L for L, k in zip(loops, after) if k not in before]
     if len(others) != 1:
         raise TriangulationError(f"the bites leave {len(others)} border loops instead of one")
     new_loop = others[0].vertices
@@ -883,17 +879,28 @@ def _crop(UV: np.ndarray, F: np.ndarray, loop: np.ndarray, outline: np.ndarray,
     Fk = F[~removed]
     if Fk.shape[0] == 0:
         raise TriangulationError("the border polygon crops the whole chart")
-    key = lambda L: tuple(sorted(L.vertices.tolist()))
-    before = {key(L) for L in boundary_loops(F, n)} - {tuple(sorted(loop.tolist()))}
-    loops = boundary_loops(Fk, n)
-    others = [L for L in loops if key(L) not in before]
-    if sum(key(L) in before for L in loops) != len(before):
+    others, intact = _loops_replacing(F, Fk, n, loop)
+    if not intact:
         raise TriangulationError("the border polygon reaches the chart's other boundary: "
                                  "widen the chart (extrapolate.chart_rings)")
     if len(others) != 1:
         raise TriangulationError(f"cropping to the polygon leaves {len(others)} border loops "
                                  "instead of one (the polygon cuts the surface apart)")
     return others[0].vertices, removed
+
+
+def _loops_replacing(F: np.ndarray, Fk: np.ndarray, n: int, loop: np.ndarray) -> tuple[list, bool]:
+    """For the faces ``Fk`` kept of a chart ``F`` whose border ``loop`` was cut into (a
+    polygon's crop, the bites): the boundary loops of ``Fk`` that are not loops of ``F``
+    (what replaces the border; one, when the cut keeps the surface in one piece), and
+    whether every other boundary of ``F`` is still there untouched."""
+    key = lambda v: tuple(np.sort(v).tolist())  # noqa: E731
+    before = {key(L.vertices) for L in boundary_loops(F, n)} - {key(loop)}
+    loops = boundary_loops(Fk, n)
+    keys = [key(L.vertices) for L in loops]
+    kept = [k in before for k in keys]
+    intact = sum(kept) == len(before) and before <= set(keys)
+    return [L for L, k in zip(loops, kept) if not k], intact
 
 
 def _extend_linear(att: np.ndarray, UV: np.ndarray, F: np.ndarray, inner: np.ndarray, band,
