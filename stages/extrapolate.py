@@ -395,27 +395,34 @@ def prepare_border(state: MeshState, bid: int, w: int, opts: ExtendOptions, bite
     chart = charts[0]
     loop = chart.hole_loops[0]
     Vc = state.V[chart.vertices]
+    if force_bite:
+        return _bitten(chart, loop, Vc, opts, f"TriangulationError: {force_bite}")
     try:
-        if force_bite:
-            raise TriangulationError(force_bite)
         UV, kind, side = chart_parameterization(Vc, chart.F, loop, rings=opts.local_rings, side=opts.side)
     except DDEError as exc:
         reason = f"{type(exc).__name__}: {exc.message}"
-        if not (bite and opts.bite_max_rings > 0 and isinstance(exc, (ParameterizationError, TriangulationError))):
-            return None, reason
-        try:
-            T = trimmed_chart_parameterization(Vc, chart.F, loop, rings=opts.local_rings, side=opts.side,
-                                               max_bite_rings=opts.bite_max_rings,
-                                               max_trim_fraction=opts.bite_max_fraction, ids=chart.vertices)
-        except DDEError as exc2:
-            return None, f"{reason}; {exc2.message}"
-        trimmed = replace(chart, faces=chart.faces[T.kept], vertices=chart.vertices[T.vertices], F=T.F,
-                          hole_loops=[T.loop], loops=None, UV=None, tex_uv=None, tex_seam=None)
-        bites = {"rings": T.rings, "defect_vertices": int(T.seeds.size), "trimmed_faces": T.trimmed_faces,
-                 "why": reason}
-        return {"chart": trimmed, "loop": T.loop, "V": T.V, "UV": T.UV, "kind": T.kind, "full_chart": chart,
-                "trimmed_faces": chart.faces[~T.kept], "bites": bites}, "ok"
+        if bite and opts.bite_max_rings > 0 and isinstance(exc, (ParameterizationError, TriangulationError)):
+            return _bitten(chart, loop, Vc, opts, reason)
+        return None, reason
     return {"chart": chart, "loop": loop, "V": Vc, "UV": UV, "kind": kind}, "ok"
+
+
+def _bitten(chart, loop: np.ndarray, Vc: np.ndarray, opts: ExtendOptions, reason: str) -> tuple[dict | None, str]:
+    """:func:`prepare_border`'s result for ``chart`` with its border's defects bitten out
+    (:func:`dde.extrapolate.trimmed_chart_parameterization`), ``reason`` saying why the
+    whole chart would not do; ``(None, reason + why no bite does)`` when none does."""
+    try:
+        T = trimmed_chart_parameterization(Vc, chart.F, loop, rings=opts.local_rings, side=opts.side,
+                                           max_bite_rings=opts.bite_max_rings,
+                                           max_trim_fraction=opts.bite_max_fraction, ids=chart.vertices)
+    except DDEError as exc:
+        return None, f"{reason}; {exc.message}"
+    trimmed = replace(chart, faces=chart.faces[T.kept], vertices=chart.vertices[T.vertices], F=T.F,
+                      hole_loops=[T.loop], loops=None, UV=None, tex_uv=None, tex_seam=None)
+    bites = {"rings": T.rings, "defect_vertices": int(T.seeds.size), "trimmed_faces": T.trimmed_faces,
+             "why": reason}
+    return {"chart": trimmed, "loop": T.loop, "V": T.V, "UV": T.UV, "kind": T.kind, "full_chart": chart,
+            "trimmed_faces": chart.faces[~T.kept], "bites": bites}, "ok"
 
 
 def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, rings=None,
