@@ -263,18 +263,22 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None, given_polygon=Non
     # the crossing guard: the mesh's faces indexed once (on the first query), the bands so far
     guard = {"placed": PlacedTriangles(), "queries": len(ids)} if bool(e.get("reject_crossings", True)) else None
     t0 = time.perf_counter()
+
+    def out_of_time() -> bool:
+        return budget is not None and time.perf_counter() - t0 > float(budget)
+
     for bid in ids:  # one iteration per border
         L = state.loops[bid]
         rec = {"id": bid, "edges": L.edges, "perimeter": L.perimeter, "extended": False}
         rep["borders"].append(rec)
-        if budget is not None and time.perf_counter() - t0 > float(budget):
+        if out_of_time():
             # the resource guard: the borders left are reported, not attempted
             rec["reason"] = (f"not attempted: the extrapolate stage's time budget "
                              f"(extrapolate.time_budget_s={budget}) was used up")
             rec["attempts"] = []
             continue
         got = _extend_one(state, bid, e, mode, dist, polygon, opts, poly_rings if mode == "polygon" else None,
-                          (prepared or {}).get(bid), guard)
+                          (prepared or {}).get(bid), guard, out_of_time)
         rec["attempts"] = got["attempts"]
         if "chart" in got:
             chart, loop, Vc, UV, kind = got["chart"], got["loop"], got["V"], got["UV"], got["kind"]
@@ -284,7 +288,9 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None, given_polygon=Non
                                              {"chart_rings": int(chart.ring_width)})
         ext = got.get("ext")
         if ext is None and mode != "none":
-            rec["reason"] = got["attempts"][-1]["reason"] if got["attempts"] else "no chart"
+            tried = [a["reason"] for a in got["attempts"] if not a["reason"].startswith("not attempted")]
+            rec["reason"] = (tried[-1] if tried else "no chart") + "".join(
+                f"; other chart widths {a['reason']}" for a in got["attempts"] if a["reason"].startswith("not attempted"))
             if mode == "polygon":  # the one border the user asked for: a failure is an error
                 raise TriangulationError(f"border {bid} could not be moved to the polygon: {rec['reason']}",
                                          str(state.path))
@@ -426,7 +432,8 @@ def _bitten(chart, loop: np.ndarray, Vc: np.ndarray, opts: ExtendOptions, reason
 
 
 def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, rings=None,
-                prepared: dict | None = None, guard: dict | None = None) -> dict:
+                prepared: dict | None = None, guard: dict | None = None,
+                out_of_time=None) -> dict:
     """Chart, parameterize and extend one border, trying the chart widths in turn: a
     ring too narrow puts the caps of :func:`dde.extrapolate.capped_lscm` next to the
     border, one too wide can overlap itself.  Returns the last chart tried and the
@@ -437,7 +444,12 @@ def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, r
     the chart's faces that it keeps, the rest of the mesh, the bands placed so far
     (``guard["placed"]``) or each other fails its attempt (:func:`dde.fill.surface_crossings`,
     the test of the hole fills), so the next width is tried; the mesh's faces are indexed
-    once, in ``guard["index"]``."""
+    once, in ``guard["index"]``.
+
+    ``out_of_time()``: true once the stage's time budget is used up; the widths not
+    started by then are recorded as not attempted (the budget's semantics for the
+    borders, applied to the attempts of one border).  Every attempt records its
+    ``seconds``."""
     attempts: list = []
     out: dict = {"attempts": attempts}
     widths = chart_widths(e)
@@ -448,11 +460,17 @@ def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, r
     bite = mode == "offset"
     queue = [(w, None) for w in widths]  # (width, reason to bite without trying the whole chart)
     while queue:  # a handful of widths, and at most one bitten retry each
+        if attempts and out_of_time is not None and out_of_time():
+            attempts.append({"chart_rings": [w for w, _ in queue], "seconds": 0.0,
+                             "reason": (f"not attempted: the extrapolate stage's time budget "
+                                        f"(extrapolate.time_budget_s={e.get('time_budget_s')}) was used up")})
+            break
         w, force = queue.pop(0)
+        t_att = time.perf_counter()
         got, reason = ((prepared, "ok") if prepared is not None
                        else prepare_border(state, bid, w, opts, bite=bite, force_bite=force))
         if got is None:
-            attempts.append({"chart_rings": w, "reason": reason})
+            attempts.append({"chart_rings": w, "reason": reason, "seconds": time.perf_counter() - t_att})
             continue
         out.update(got)
         if mode == "none":
@@ -480,10 +498,11 @@ def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, r
                     raise TriangulationError(f"the band would cross the surface ({crossing.text()}; "
                                              "extrapolate.reject_crossings)")
             out["ext"] = ext
-            attempts.append({"chart_rings": w, "reason": "ok"})
+            attempts.append({"chart_rings": w, "reason": "ok", "seconds": time.perf_counter() - t_att})
             return out
         except DDEError as exc:
-            attempts.append({"chart_rings": w, "reason": f"{type(exc).__name__}: {exc.message}"})
+            attempts.append({"chart_rings": w, "reason": f"{type(exc).__name__}: {exc.message}",
+                             "seconds": time.perf_counter() - t_att})
             if isinstance(exc, ResourceError):  # a resource guard said no: other widths would too
                 break
     return out

@@ -392,13 +392,10 @@ def test_face_scan_border_extended(tmp_path):
     assert bs[0]["new_triangle_min_angle_deg"]["count"] > 0
 
 
-def test_a_band_that_would_cross_the_scan_is_refused(tmp_path):
-    """extrapolate.reject_crossings: a wall stands just beyond the disc's border, so the
-    10 % band passes through it.  With the guard every chart width's band crosses it and
-    the border is left as it is, with the reason; without it the band is kept and the
-    metrics (Open3D's test) count as many crossing pairs as the guard saw in that band."""
+def _wall_case(tmp_path) -> list:
+    """A disc with a wall standing just beyond its border (a file in ``tmp_path``), and the
+    overrides that extend its border by 10 % of the diagonal: every band crosses the wall."""
     from stages.io import write_mesh
-    from stages.pipeline import run_pipeline
 
     UV, F = _disc(area=0.004)
     V = np.c_[UV, _height(UV[:, 0], UV[:, 1])]
@@ -409,6 +406,17 @@ def test_a_band_that_would_cross_the_scan_is_refused(tmp_path):
     FW = np.concatenate([np.c_[q(i, j), q(i + 1, j), q(i + 1, j + 1)], np.c_[q(i, j), q(i + 1, j + 1), q(i, j + 1)]])
     path = write_mesh(tmp_path / "disc_wall.ply", np.vstack([V, W]), np.vstack([F, FW + len(V)]))
     base = [f"input={path}", "extrapolate=offset", "extrapolate.distance_rel_diag=0.1", "extrapolate.borders=[0]"]
+    return base
+
+
+def test_a_band_that_would_cross_the_scan_is_refused(tmp_path):
+    """extrapolate.reject_crossings: a wall stands just beyond the disc's border, so the
+    10 % band passes through it.  With the guard every chart width's band crosses it and
+    the border is left as it is, with the reason; without it the band is kept and the
+    metrics (Open3D's test) count as many crossing pairs as the guard saw in that band."""
+    from stages.pipeline import run_pipeline
+
+    base = _wall_case(tmp_path)
     rep = run_pipeline(compose(base), tmp_path / "on")
     (b,) = rep["extrapolation"]["borders"]
     assert not b["extended"] and "would cross the surface" in b["reason"]
@@ -421,6 +429,32 @@ def test_a_band_that_would_cross_the_scan_is_refused(tmp_path):
     (b,) = rep["extrapolation"]["borders"]
     assert b["extended"] and b["chart_ring_width_edges"] == first["chart_rings"]
     assert rep["metrics"]["self_intersections"]["self_intersections"] == pairs > 0
+
+
+def test_the_time_budget_stops_the_widths_of_the_border_in_progress(tmp_path, monkeypatch):
+    """extrapolate.time_budget_s bounds the attempts of the border in progress, not only the
+    borders not started: once it is used up, the chart widths left are recorded as not
+    attempted, with the reason, and the border's reason keeps the last one tried.  The
+    budget is made to run out during the first attempt (a deterministic clock: the stage's
+    out_of_time test is replaced), on the wall case where every width fails."""
+    import stages.extrapolate as sx
+    from stages.pipeline import run_pipeline
+
+    base = _wall_case(tmp_path)
+    rep = run_pipeline(compose(base), tmp_path / "all")
+    (b,) = rep["extrapolation"]["borders"]
+    n = len(b["attempts"])
+    assert n > 1 and all(a["seconds"] > 0 for a in b["attempts"])
+    one = sx._extend_one
+    monkeypatch.setattr(sx, "_extend_one", lambda *a: one(*a[:-1], lambda: True))
+    rep = run_pipeline(compose(base + ["extrapolate.time_budget_s=600"]), tmp_path / "budget")
+    (c,) = rep["extrapolation"]["borders"]
+    assert not c["extended"] and len(c["attempts"]) == 2
+    assert c["attempts"][0] == {**b["attempts"][0], "seconds": c["attempts"][0]["seconds"]}
+    skipped = c["attempts"][1]
+    assert skipped["reason"].startswith("not attempted") and "time_budget_s=600" in skipped["reason"]
+    assert skipped["chart_rings"] == [a["chart_rings"] for a in b["attempts"][1:]]
+    assert c["reason"] == b["attempts"][0]["reason"] + "; other chart widths " + skipped["reason"]
 
 
 def test_polygon_crossing_edges_marks_the_pair_that_crosses():

@@ -26,4 +26,4 @@ bite_max_rings: 3            # offset: a chart whose border LSCM folds over (a s
 bite_max_fraction: 0.02      # ... removing at most this fraction of the chart's faces
 min_new_angle_deg: 0.5       # guard: an extension whose new 3D triangles have a smaller angle (degrees) fails
 reject_crossings: true       # guard: an extension whose new triangles cross the surface (the kept chart, the rest of the mesh, the bands so far, each other) fails its attempt, so the next chart width is tried, else the border is left as it is (false: keep it; metrics.self_intersections counts it)
-time_budget_s: null          # resource guard: borders not started within this many seconds of the stage are reported, not attempted (null: none)
+time_budget_s: null          # resource guard: borders, and chart widths of the border in progress, not started within this many seconds of the stage are reported, not attempted (null: none)
