@@ -351,6 +351,9 @@ def extend_border(V: np.ndarray, F: np.ndarray, loop: np.ndarray, *, UV: np.ndar
         integrated as the positions are (:func:`poisson_extrapolation`), so an affine
         function continues as itself.
     uv_kind : how a given ``UV`` was made, for the report.
+    options : the band's settings and its optimizer's; ``options.warm_start_sqp_iterations``
+        applies to the first minimization (from the initial guess, an extrapolation far
+        from the minimum), not to the one after step 6, which starts next to it.
 
     Returns
     -------
@@ -467,7 +470,9 @@ def extend_border(V: np.ndarray, F: np.ndarray, loop: np.ndarray, *, UV: np.ndar
             free = np.ones(band.points.shape[0], dtype=bool)
             on_old = ~free
             X0 = _initial_guess(V, UV, inner, band, on_old, np.zeros((free.size, 3)), Jv_all, options)
-            r1 = minimize_mes(*system(band, sk.X_points, free), **min_kw)
+            # from step 6's points, next to the minimum: no SQP warm start (measured on
+            # face000's long border, one started there went 5 -> 19 iterations, 10 -> 97 s)
+            r1 = minimize_mes(*system(band, sk.X_points, free), **dict(min_kw, warm_start_sqp_iterations=0))
             X = r1.X[nl:]
             skinny["final"] = r1.summary()
     info["skinny_removal"] = skinny

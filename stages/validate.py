@@ -157,6 +157,7 @@ RULES: dict = {
     "extrapolate.calibration_iterations": _count(),
     "extrapolate.skinny_max_rounds": _count(),
     "extrapolate.skinny_round_iterations": _count(),
+    "extrapolate.warm_start_sqp_iterations": _count(),
     "extrapolate.bite_max_rings": _count(what="a count of face rings"),
     "extrapolate.bite_max_fraction": FRACTION,
     "extrapolate.min_new_angle_deg": GUARD_ANGLE,

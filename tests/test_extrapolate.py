@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import triangle
 
-from dde.extrapolate import border_turning, chart_parameterization, extend_border, variable_offset
+from dde.extrapolate import ExtendOptions, border_turning, chart_parameterization, extend_border, variable_offset
 from dde.skinny import distance_to_polygon
 from dde.topology import boundary_loops, edge_face_counts, is_edge_manifold
 from dde.triangulate import points_in_polygon, polygon_self_intersections, triangulate_band
@@ -151,6 +151,36 @@ def test_height_field_is_recovered_near_the_old_border(height_field):
     m = ext.outline_uv.shape[0]
     w = distance_to_polygon(X[:m], V[loop])
     assert np.median(w) == pytest.approx(0.3, rel=0.05)
+
+
+def test_the_band_warm_start_reaches_the_same_minimum(monkeypatch):
+    """extrapolate.warm_start_sqp_iterations: the band's Newton starts with that many SQP
+    iterations (a band starts far from its minimum: 2.8-3.1x faster on face000's long
+    border, README) and ends at the same surface, within 1e-6 of the diagonal, on the
+    same triangulation.  The stage's default is 3, the optimize group's (the fills') 0."""
+    from stages.extrapolate import extend_options
+
+    UV, F = _disc()
+    V = np.c_[UV, _height(UV[:, 0], UV[:, 1])]
+    loop = _border(F, V.shape[0])
+    runs = {w: extend_border(V, F, loop, distance=0.3,
+                             options=ExtendOptions(skinny_max_rounds=0, warm_start_sqp_iterations=w))
+            for w in (0, 3)}
+    a, b = runs[0], runs[3]
+    assert np.array_equal(a.faces, b.faces) and a.points.shape == b.points.shape
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    assert np.abs(a.points - b.points).max() < 1e-6 * diag
+    assert "sqp" not in a.optimizer.step_kinds
+    assert b.optimizer.step_kinds[:3] == ["sqp"] * 3 and b.optimizer.converged
+    # with step 6 on, the minimization after it starts next to the minimum: no warm start
+    import dde.extrapolate as de
+    seen, real = [], de.minimize_mes
+    monkeypatch.setattr(de, "minimize_mes", lambda *a, **k: seen.append(k["warm_start_sqp_iterations"]) or real(*a, **k))
+    c = extend_border(V, F, loop, distance=0.3, options=ExtendOptions(warm_start_sqp_iterations=3, spacing_scale=2.0))
+    assert c.info["skinny_removal"]["inserted"] > 0 and seen == [3, 0]
+    assert extend_options(compose(["extrapolate=offset"])).warm_start_sqp_iterations == 3
+    assert extend_options(compose(["extrapolate=offset", "extrapolate.warm_start_sqp_iterations=0",
+                                   "optimize.warm_start_sqp_iterations=5"])).warm_start_sqp_iterations == 0
 
 
 def test_smooth_across_the_old_border(height_field):

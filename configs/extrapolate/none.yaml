@@ -22,6 +22,7 @@ side: auto                   # where the surface continues: auto (from the borde
 calibration_iterations: 2    # offset: rounds that rescale the offset so the initial guess's 3D width is the distance (a count)
 skinny_max_rounds: 4         # paper step 6 on the band: rounds of inserting vertices where new triangles are large in 3D (a count; 0: off)
 skinny_round_iterations: 5   # SQP iterations after each round (a count)
+warm_start_sqp_iterations: 3  # SQP iterations before Newton/BFGS in the band's minimizations (a count): a band starts far from the minimum
 bite_max_rings: 3            # offset: a chart whose border LSCM folds over (a spike of a ragged border) has its defects bitten out, up to this many face rings around them (a count; 0: off); the faces go, the band rebuilds the surface there
 bite_max_fraction: 0.02      # ... removing at most this fraction of the chart's faces
 min_new_angle_deg: 0.5       # guard: an extension whose new 3D triangles have a smaller angle (degrees) fails
