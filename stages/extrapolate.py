@@ -383,8 +383,17 @@ def run(state: MeshState, cfg, *, out_dir: Path | None = None, given_polygon=Non
     return state
 
 
+def border_chart(state: MeshState, bid: int, w: int):
+    """The ring chart of ``w`` face rings (a count of edges) around border ``bid``:
+    ``(chart, "ok")``, or ``(None, reason)`` when that width gives no valid chart."""
+    charts, fails = per_hole_charts(state, [bid], [w], 0)
+    if not charts:
+        return None, f"no chart: {fails.get(bid, 'no valid chart')}"
+    return charts[0], "ok"
+
+
 def prepare_border(state: MeshState, bid: int, w: int, opts: ExtendOptions, bite: bool = False,
-                   force_bite: str | None = None) -> tuple[dict | None, str]:
+                   force_bite: str | None = None, chart=None) -> tuple[dict | None, str]:
     """The ring chart of ``w`` face rings (a count of edges) around border ``bid`` and its
     parameterization (:func:`dde.extrapolate.chart_parameterization`): ``({"chart",
     "loop", "V", "UV", "kind"}, "ok")``, or ``(None, reason)``.  Needs
@@ -397,11 +406,12 @@ def prepare_border(state: MeshState, bid: int, w: int, opts: ExtendOptions, bite
     chart (its band made non-manifold edges at such a vertex).  The chart returned is then
     the trimmed one, with ``"full_chart"`` (the chart before the bites),
     ``"trimmed_faces"`` (the global ids of the faces bitten out, which the stage
-    removes) and ``"bites"`` (for the report)."""
-    charts, fails = per_hole_charts(state, [bid], [w], 0)
-    if not charts:
-        return None, f"no chart: {fails.get(bid, 'no valid chart')}"
-    chart = charts[0]
+    removes) and ``"bites"`` (for the report).  ``chart``: the :func:`border_chart` of
+    that width when the caller has it."""
+    if chart is None:
+        chart, why = border_chart(state, bid, w)
+        if chart is None:
+            return None, why
     loop = chart.hole_loops[0]
     Vc = state.V[chart.vertices]
     if force_bite:
@@ -462,6 +472,7 @@ def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, r
         widths = [int(prepared["chart"].ring_width)]
     bite = mode == "offset"
     queue = [(w, None) for w in widths]  # (width, reason to bite without trying the whole chart)
+    tried: dict = {}  # (chart faces, forced bite) -> (width, reason) of the attempts that failed
     while queue:  # a handful of widths, and at most one bitten retry each
         if attempts and out_of_time is not None and out_of_time():
             attempts.append({"chart_rings": [w for w, _ in queue], "seconds": 0.0,
@@ -470,10 +481,26 @@ def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, r
             break
         w, force = queue.pop(0)
         t_att = time.perf_counter()
-        got, reason = ((prepared, "ok") if prepared is not None
-                       else prepare_border(state, bid, w, opts, bite=bite, force_bite=force))
+        key = None
+        if prepared is not None:
+            got, reason = prepared, "ok"
+        else:
+            chart, reason = border_chart(state, bid, w)
+            if chart is not None:
+                # a width whose chart has the faces of one tried already (a small island: every
+                # width gives the whole of it) would give the same result: not computed again
+                key = (chart.faces.tobytes(), force)
+                if key in tried:
+                    w0, why0 = tried[key]
+                    attempts.append({"chart_rings": w, "seconds": time.perf_counter() - t_att,
+                                     "reason": f"the same chart as at {w0} rings: {why0}"})
+                    continue
+            got, reason = ((None, reason) if chart is None
+                           else prepare_border(state, bid, w, opts, bite=bite, force_bite=force, chart=chart))
         if got is None:
             attempts.append({"chart_rings": w, "reason": reason, "seconds": time.perf_counter() - t_att})
+            if key is not None:
+                tried[key] = (w, reason)
             continue
         out.update(got)
         if mode == "none":
@@ -506,6 +533,8 @@ def _extend_one(state: MeshState, bid: int, e, mode: str, dist, polygon, opts, r
         except DDEError as exc:
             attempts.append({"chart_rings": w, "reason": f"{type(exc).__name__}: {exc.message}",
                              "seconds": time.perf_counter() - t_att})
+            if key is not None:
+                tried[key] = (w, attempts[-1]["reason"])
             if isinstance(exc, ResourceError):  # a resource guard said no: other widths would too
                 break
     return out

@@ -452,7 +452,13 @@ def test_a_band_that_would_cross_the_scan_is_refused(tmp_path):
     assert not b["extended"] and "would cross the surface" in b["reason"]
     assert len(b["attempts"]) > 1 and all("cross" in a["reason"] for a in b["attempts"])
     assert rep["metrics"]["self_intersections"]["self_intersections"] == 0
-    assert rep["extrapolation"]["crossing_index"]["queries"] == len(b["attempts"])
+    # a width whose chart is one tried already is not computed again: it has that one's result
+    same = [a for a in b["attempts"] if a["reason"].startswith("the same chart as at ")]
+    for a in same:
+        w0 = int(a["reason"].split("the same chart as at ")[1].split()[0])
+        (orig,) = [o for o in b["attempts"] if o["chart_rings"] == w0]
+        assert a["reason"].endswith(": " + orig["reason"]) and a["chart_rings"] != w0
+    assert rep["extrapolation"]["crossing_index"]["queries"] == len(b["attempts"]) - len(same)
     first = b["attempts"][0]  # the width the unguarded run keeps: the guard's count, Open3D's below
     pairs = int(first["reason"].split("surface (")[1].split()[0])
     rep = run_pipeline(compose(base + ["extrapolate.reject_crossings=false"]), tmp_path / "off")
