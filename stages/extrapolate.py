@@ -67,7 +67,7 @@ def extend_options(cfg) -> ExtendOptions:
         skinny_round_iterations=int(e.skinny_round_iterations), bite_max_rings=int(e.get("bite_max_rings", 3)),
         bite_max_fraction=float(e.get("bite_max_fraction", 0.02)),
         # the band's minimizations start from an extrapolation, far from the minimum: their
-        # own SQP warm start (README, Known limits: 2.8-3.1x on face000's long border)
+        # own SQP warm start (README, Extending borders: 1.6-3.1x faster on face000's long border)
         **{**optimizer_options(o), "warm_start_sqp_iterations": int(e.get("warm_start_sqp_iterations", 0))})
 
 
