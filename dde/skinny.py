@@ -177,12 +177,11 @@ def distance_to_polygon(Q: np.ndarray, P: np.ndarray, chunk: int = 2048, near: i
     balls = tree.query_ball_point(Q[todo], r[todo] + half * (1 + 1e-9) + 1e-300)
     lens = np.fromiter(map(len, balls), dtype=np.int64, count=todo.size)
     edges = np.fromiter(chain.from_iterable(balls), dtype=np.int64, count=int(lens.sum()))
-    ends = np.cumsum(lens)
+    offs = np.concatenate([[0], np.cumsum(lens)])  # point t's edges: edges[offs[t]:offs[t + 1]]
     start = 0
     while start < todo.size:  # chunks of points, at most about `budget` pairs each
-        stop = max(start + 1, int(np.searchsorted(ends, (ends[start - 1] if start else 0) + budget, side="right")))
-        a, b = (ends[start - 1] if start else 0), ends[stop - 1]
-        e = edges[a:b]
+        stop = max(start + 1, int(np.searchsorted(offs[1:], offs[start] + budget, side="right")))
+        e = edges[offs[start]:offs[stop]]
         owner = np.repeat(np.arange(start, stop), lens[start:stop])
         d = _segment_distances(Q[todo[owner]][:, None], P[e][:, None], E[e][:, None], EE[e][:, None])[:, 0]
         best = np.full(stop - start, np.inf)
